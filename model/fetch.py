@@ -35,6 +35,10 @@ class ChecksumError(ValueError):
     """A file whose SHA-256 differs from the registry's."""
 
 
+class DownloadError(OSError):
+    """A download that failed or was cut short; nothing of it was kept."""
+
+
 @dataclass(frozen=True)
 class Entry:
     path: str  # relative to the data directory, "/"-separated
@@ -84,6 +88,7 @@ def fetch_data(dest: str | os.PathLike | None = None, *, mirror: str | None = No
     whose bytes do not match; nothing unverified is kept.
     """
     import pooch
+    import requests
 
     dest = Path(dest) if dest is not None else default_download_dir()
     by_path = {e.path: e for e in registry()}
@@ -101,7 +106,10 @@ def fetch_data(dest: str | os.PathLike | None = None, *, mirror: str | None = No
         try:
             store.fetch(p, progressbar=progress)
         except ValueError as exc:  # pooch's hash mismatch
-            raise ChecksumError(f"{p}: downloaded from {urls[p]} but {exc}") from exc
+            raise ChecksumError(f"{p}: downloaded from {urls[p]} but {exc}; the file was not kept") from exc
+        except requests.RequestException as exc:
+            raise DownloadError(f"{p}: the download from {urls[p]} failed ({exc}); nothing of it was kept, "
+                                f"run fetch-data again to retry") from exc
     for e in derived:
         _derive(e, dest)
     log.info("fetched %d files into %s", len(downloads) + len(derived), dest)

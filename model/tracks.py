@@ -17,6 +17,7 @@ File formats (owned here and in :mod:`model.livelink`):
 from __future__ import annotations
 
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -155,13 +156,16 @@ def load_npz(path: str | os.PathLike) -> WeightTrack:
     """Read a track .npz written by :func:`save_npz`."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if str(z.get("format", "")) != NPZ_FORMAT:
-                raise ValueError(f"{path}: not a facestudy track file (no format = {NPZ_FORMAT!r})")
-            if int(z["version"]) > NPZ_VERSION:
-                raise ValueError(f"{path}: track format version {int(z['version'])} is newer than this reader ({NPZ_VERSION})")
-            aux_names = [str(a) for a in z["aux_names"]]
-            aux = {k: z["aux"][:, i] for i, k in enumerate(aux_names)}
-            return WeightTrack(z["weights"], tuple(str(n) for n in z["names"]), float(z["fps"]), aux, str(path))
-    except (OSError, KeyError, EOFError) as exc:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path}: cannot read a track .npz ({exc})") from exc
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise ValueError(f"{path}: cannot read a track .npz (it holds a single array)")
+    with z:
+        if "format" not in z.files or str(z["format"]) != NPZ_FORMAT:
+            raise ValueError(f"{path}: not a facestudy track file (no format = {NPZ_FORMAT!r})")
+        if int(z["version"]) > NPZ_VERSION:
+            raise ValueError(f"{path}: track format version {int(z['version'])} is newer than this reader ({NPZ_VERSION})")
+        aux_names = [str(a) for a in z["aux_names"]]
+        aux = {k: z["aux"][:, i] for i, k in enumerate(aux_names)}
+        return WeightTrack(z["weights"], tuple(str(n) for n in z["names"]), float(z["fps"]), aux, str(path))

@@ -1,0 +1,64 @@
+"""Shared fixtures. Tests read the real data in place (../shared/data beside the checkout, or
+$FACESTUDY_DATA_DIR). Without it a test that needs data is skipped, except under CI (CI=true),
+where it fails."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_cache(tmp_path_factory):
+    """Rig caches and hash memos go to a per-run folder, never the user's cache."""
+    if "FACESTUDY_CACHE_DIR" not in os.environ:
+        os.environ["FACESTUDY_CACHE_DIR"] = str(tmp_path_factory.mktemp("cache"))
+    yield
+
+
+def need_data(path: Path, what: str) -> Path:
+    if not path.exists():
+        msg = f"{what} not found at {path} (set FACESTUDY_DATA_DIR, or place ../shared/data beside the checkout)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return path
+
+
+@pytest.fixture(scope="session")
+def data_dir() -> Path:
+    from model.datadir import data_dir as resolve
+
+    root = resolve()
+    need_data(root / "ict-facekit" / "FaceXModel" / "generic_neutral_mesh.obj", "the ICT-FaceKit rig")
+    need_data(root / "facegood" / "bs_value" / "bs_value_1114_2_01.npy", "the FACEGOOD corpus")
+    return root
+
+
+@pytest.fixture(scope="session")
+def ict_folder(data_dir) -> Path:
+    return data_dir / "ict-facekit" / "FaceXModel"
+
+
+@pytest.fixture(scope="session")
+def ict_rig(ict_folder):
+    from model.ict import load_ict_facekit
+
+    return load_ict_facekit(ict_folder)
+
+
+@pytest.fixture(scope="session")
+def corpus(data_dir):
+    from model import FacegoodCorpus
+
+    return FacegoodCorpus(data_dir)
+
+
+@pytest.fixture(scope="session")
+def take01(corpus):
+    return corpus.load("1114_2_01")

@@ -1,0 +1,54 @@
+"""Every package's command line: --help, honest placeholders, and the main job on real data."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+PACKAGES = ["model", "stimuli", "study_app", "analysis"]
+
+
+def run(*args, **kw):
+    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=300, **kw)
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_help(package):
+    out = run(package, "--help")
+    assert out.returncode == 0 and "usage: python -m" in out.stdout
+
+
+@pytest.mark.parametrize("argv", [
+    ["model", "fit", "capture.npy"], ["model", "train"], ["model", "predict", "a.wav"], ["model", "evaluate", "c"],
+    ["stimuli", "build", "study.toml"], ["study_app", "bundle"], ["analysis", "report"],
+])
+def test_placeholders_say_so_and_fail(argv):
+    out = run(*argv)
+    assert out.returncode != 0 and "not implemented yet" in out.stderr
+
+
+def test_summary_main_job(data_dir, tmp_path):
+    out = run("model", "summary", "--take", "1114_2_01", "--out", str(tmp_path / "out"))
+    assert out.returncode == 0, out.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["rig"]["arkit_shapes_driven"] == 51 and summary["rig"]["arkit_shapes_missing"] == ["tongueOut"]
+    assert summary["take"]["frames"] == 3295 and summary["take"]["jawOpen_rms_correlation"] > 0.6
+    from PIL import Image
+
+    img = np.asarray(Image.open(tmp_path / "out" / "weights.png").convert("L"), dtype=float)
+    assert img.shape[0] > 500 and img.std() > 20  # a real plot, not a blank page
+
+
+def test_errors_are_one_line_not_tracebacks(tmp_path):
+    out = run("model", "summary", "--take", "1114_2_07", "--out", str(tmp_path), "--data-dir", str(tmp_path))
+    assert out.returncode == 1 and "Traceback" not in out.stderr and "fetch-data" in out.stderr
+
+
+def test_data_dir_command(data_dir):
+    out = run("model", "data-dir", env={**os.environ, "FACESTUDY_DATA_DIR": str(data_dir)})
+    assert out.returncode == 0 and out.stdout.startswith(str(data_dir))
+    out = run("model", "verify-data", "--only", "facegood/", env={**os.environ, "FACESTUDY_DATA_DIR": str(data_dir)})
+    assert out.returncode == 0 and "all files verified" in out.stderr

@@ -1,0 +1,120 @@
+"""Live Link Face CSV: the project's own round trip and a file in the real app's layout."""
+
+import logging
+
+import numpy as np
+import pytest
+
+from model import UnknownShapeError, WeightTrack
+from model.livelink import format_timecode, parse_timecode, read_livelink_csv, write_livelink_csv
+from model.shapes import ARKIT_NAMES
+
+# The header of a CSV exported by the Live Link Face app: 52 blendshapes then 9 rotations.
+APP_HEADER = (
+    "Timecode,BlendShapeCount,EyeBlinkLeft,EyeLookDownLeft,EyeLookInLeft,EyeLookOutLeft,EyeLookUpLeft,"
+    "EyeSquintLeft,EyeWideLeft,EyeBlinkRight,EyeLookDownRight,EyeLookInRight,EyeLookOutRight,EyeLookUpRight,"
+    "EyeSquintRight,EyeWideRight,JawForward,JawRight,JawLeft,JawOpen,MouthClose,MouthFunnel,MouthPucker,"
+    "MouthRight,MouthLeft,MouthSmileLeft,MouthSmileRight,MouthFrownLeft,MouthFrownRight,MouthDimpleLeft,"
+    "MouthDimpleRight,MouthStretchLeft,MouthStretchRight,MouthRollLower,MouthRollUpper,MouthShrugLower,"
+    "MouthShrugUpper,MouthPressLeft,MouthPressRight,MouthLowerDownLeft,MouthLowerDownRight,MouthUpperUpLeft,"
+    "MouthUpperUpRight,BrowDownLeft,BrowDownRight,BrowInnerUp,BrowOuterUpLeft,BrowOuterUpRight,CheekPuff,"
+    "CheekSquintLeft,CheekSquintRight,NoseSneerLeft,NoseSneerRight,TongueOut,HeadYaw,HeadPitch,HeadRoll,"
+    "LeftEyeYaw,LeftEyePitch,LeftEyeRoll,RightEyeYaw,RightEyePitch,RightEyeRoll"
+)
+
+
+def app_csv(path, timecodes, jaw_values):
+    rows = [APP_HEADER]
+    for tc, jaw in zip(timecodes, jaw_values):
+        shapes = ["0.0123"] * 17 + [str(jaw)] + ["0.00145"] * 34   # JawOpen is the 18th shape
+        rotations = ["-0.0521", "0.1187", "0.0093", "0.2", "-0.1", "0", "0.21", "-0.11", "0"]
+        rows.append(",".join([tc, "61", *shapes, *rotations]))
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_app_layout_loads(tmp_path):
+    tcs = ["14:03:52:58.207", "14:03:52:59.207", "14:03:53:00.207", "14:03:53:01.207"]
+    path = app_csv(tmp_path / "take.csv", tcs, [0.1, 0.2, 0.3, 0.4])
+    assert len(APP_HEADER.split(",")) == 63
+    tr = read_livelink_csv(path, fps=60)
+    assert tr.names == ARKIT_NAMES and tr.frames == 4 and tr.fps == 60
+    assert np.allclose(tr.column("jawOpen"), [0.1, 0.2, 0.3, 0.4])
+    assert np.allclose(tr.column("eyeBlinkLeft"), 0.0123)
+    assert list(tr.aux) == ["HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw", "LeftEyePitch", "LeftEyeRoll",
+                            "RightEyeYaw", "RightEyePitch", "RightEyeRoll"]
+    assert np.allclose(tr.aux["HeadPitch"], 0.1187)
+    assert read_livelink_csv(path, fps=60, keep_aux=False).aux == {}
+
+
+def test_fps_is_inferred_from_timecodes(tmp_path):
+    tcs = [format_timecode(i, 60) for i in range(150)]  # 2.5 s at 60 fps
+    tr = read_livelink_csv(app_csv(tmp_path / "t.csv", tcs, np.linspace(0, 1, 150)))
+    assert tr.fps == 60 and tr.frames == 150
+
+
+def test_round_trip_is_exact(tmp_path):
+    rng = np.random.default_rng(7)
+    tr = WeightTrack(rng.uniform(0, 1, (95, 4)), ("mouthClose", "jawOpen", "eyeBlinkRight", "cheekPuff"), 30,
+                     aux={"HeadYaw": rng.normal(size=95)})
+    path = write_livelink_csv(tr, tmp_path / "out.csv")
+    back = read_livelink_csv(path, fps=30)
+    assert back.names == tr.names and back.frames == tr.frames
+    assert np.array_equal(back.weights, tr.weights)  # bit-exact float32
+    assert np.array_equal(back.aux["HeadYaw"], tr.aux["HeadYaw"])
+    assert path.read_text().splitlines()[0] == "Timecode,BlendShapeCount,MouthClose,JawOpen,EyeBlinkRight,CheekPuff,HeadYaw"
+    assert read_livelink_csv(path).fps == 30  # inferred
+
+
+def test_full_layout_is_the_apps(tmp_path):
+    tr = WeightTrack(np.full((3, 1), 0.25), ("jawOpen",), 30)
+    path = write_livelink_csv(tr, tmp_path / "full.csv", layout="full")
+    lines = path.read_text().splitlines()
+    assert lines[0] == APP_HEADER
+    assert lines[1].split(",")[:2] == ["00:00:00:00.000", "61"]
+    back = read_livelink_csv(path, fps=30)
+    assert back.names == ARKIT_NAMES and np.allclose(back.column("jawOpen"), 0.25)
+    assert np.count_nonzero(back.weights) == 3
+
+
+def test_timecodes():
+    assert format_timecode(0, 30) == "00:00:00:00.000"
+    assert format_timecode(31, 30) == "00:00:01:01.000"
+    assert format_timecode(3600 * 30 + 59, 30) == "01:00:01:29.000"
+    assert parse_timecode("00:00:01:15.500", 30) == pytest.approx(1 + 15.5 / 30)
+    for fps in (24, 25, 29.97, 30, 60):
+        for i in (0, 1, 17, 1234, 99999):
+            assert round(parse_timecode(format_timecode(i, fps), fps) * fps) == i
+
+
+def test_dropped_frames_are_interpolated(tmp_path, caplog):
+    tcs = ["00:00:00:00.000", "00:00:00:01.000", "00:00:00:03.000"]
+    with caplog.at_level(logging.WARNING):
+        tr = read_livelink_csv(app_csv(tmp_path / "d.csv", tcs, [0.0, 0.2, 0.6]), fps=30)
+    assert tr.frames == 4 and np.allclose(tr.column("jawOpen"), [0, 0.2, 0.4, 0.6])
+    assert "interpolating" in caplog.text
+
+
+def test_bad_files(tmp_path):
+    p = tmp_path / "x.csv"
+    p.write_text("Time,Count,JawOpen\n0,1,0.5\n")
+    with pytest.raises(ValueError, match="must start with 'Timecode,BlendShapeCount'"):
+        read_livelink_csv(p)
+    p.write_text("Timecode,BlendShapeCount,JawOpen,Smirk\n00:00:00:00.000,2,0.5,0.1\n")
+    with pytest.raises(UnknownShapeError, match="'Smirk' in x.csv column 4"):
+        read_livelink_csv(p, fps=30)
+    p.write_text("Timecode,BlendShapeCount,JawOpen\n00:00:00:00.000,1,abc\n")
+    with pytest.raises(ValueError, match="row 2, column 'JawOpen': 'abc' is not a number"):
+        read_livelink_csv(p, fps=30)
+    p.write_text("Timecode,BlendShapeCount,JawOpen\n00:00:00:00.000,1,1.7\n")
+    with pytest.raises(ValueError, match=r"outside \[0, 1\]"):
+        read_livelink_csv(p, fps=30)
+    p.write_text("Timecode,BlendShapeCount,JawOpen\n00:00:00:00.000,1,0.5,0.2\n")
+    with pytest.raises(ValueError, match="row 2 has 4 cells, the header has 3"):
+        read_livelink_csv(p, fps=30)
+    p.write_text("Timecode,BlendShapeCount,JawOpen\n")
+    with pytest.raises(ValueError, match="no frames"):
+        read_livelink_csv(p, fps=30)
+    p.write_text("Timecode,BlendShapeCount,JawOpen\n00:00:00:02.000,1,0.5\n00:00:00:01.000,1,0.5\n")
+    with pytest.raises(ValueError, match="backwards or repeat at row 3"):
+        read_livelink_csv(p, fps=30)
