@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import os
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+
+from .provenance import Fingerprint, fingerprint_files
 
 
 class AudioError(ValueError):
@@ -24,7 +26,8 @@ class Audio:
 
     samples: np.ndarray
     sr: int
-    source: str = ""
+    source: str = ""  # where it came from, for messages
+    fingerprint: Fingerprint = field(default_factory=Fingerprint)  # SHA-256 of its source file
 
     @property
     def duration(self) -> float:
@@ -38,7 +41,7 @@ class Audio:
         import soxr
 
         y = soxr.resample(self.samples, self.sr, sr, quality="HQ").astype(np.float32)
-        return Audio(y, int(sr), self.source)
+        return replace(self, samples=y, sr=int(sr))
 
 
 def _wav_declared_bytes(path: Path) -> tuple[int, int] | None:
@@ -85,7 +88,8 @@ def load_audio(path: str | os.PathLike, sr: int | None = None) -> Audio:
         raise AudioError(f"{path}: truncated audio file: {len(data)} of {info.frames} samples could be read")
     if len(data) == 0:
         raise AudioError(f"{path}: the audio file holds no samples")
-    audio = Audio(np.ascontiguousarray(data.mean(axis=1), dtype=np.float32), int(rate), str(path))
+    audio = Audio(np.ascontiguousarray(data.mean(axis=1), dtype=np.float32), int(rate), str(path),
+                  fingerprint_files([path]))
     return audio.resample(sr) if sr is not None else audio
 
 

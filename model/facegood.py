@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .provenance import fingerprint_files
 from .shapes import canonical_name
 from .tracks import WeightTrack
 
@@ -130,7 +131,8 @@ def load_track(npy: str | os.PathLike, channel_names_file, mapping_file, *, anim
     values = _load_npy(npy)
     names = read_channel_names(channel_names_file)
     weights, arkit = to_arkit(values, names, read_mapping(mapping_file), animated_only=animated_only, where=str(npy))
-    return WeightTrack(weights, arkit, FPS, source=str(npy))
+    fp = fingerprint_files([npy, channel_names_file, mapping_file])
+    return WeightTrack(weights, arkit, FPS, source=str(npy), fingerprint=fp)
 
 
 def _load_npy(path) -> np.ndarray:

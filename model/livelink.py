@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .provenance import fingerprint_files
 from .shapes import ARKIT_NAMES, UnknownShapeError, canonical_name, livelink_name
 from .tracks import WeightTrack
 
@@ -144,7 +145,7 @@ def read_livelink_csv(path: str | os.PathLike, fps: float | None = None, *, keep
         grid = np.arange(n)
         weights = np.stack([np.interp(grid, frame_pos, weights[:, s]) for s in range(weights.shape[1])], axis=1)
         aux = {k: np.interp(grid, frame_pos, v) for k, v in aux.items()}
-    return WeightTrack(weights, tuple(names), fps, aux, source=str(path))
+    return WeightTrack(weights, tuple(names), fps, aux, source=str(path), fingerprint=fingerprint_files([path]))
 
 
 def _is_float(text: str) -> bool:

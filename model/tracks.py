@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import os
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from .provenance import Fingerprint, fingerprint_files
 from .shapes import canonical_names
 
 NPZ_FORMAT = "facestudy.track"
@@ -60,7 +61,8 @@ class WeightTrack:
     names: tuple[str, ...]
     fps: float
     aux: dict[str, np.ndarray] = field(default_factory=dict)
-    source: str = ""
+    source: str = ""  # where it came from, for messages
+    fingerprint: Fingerprint = field(default_factory=Fingerprint)  # SHA-256 of its source files
 
     def __post_init__(self) -> None:
         where = self.source or "track"
@@ -111,11 +113,11 @@ class WeightTrack:
         if missing:
             raise KeyError(f"{self.source or 'track'} has no shape(s) {', '.join(missing)}")
         idx = [self.names.index(n) for n in names]
-        return WeightTrack(self.weights[:, idx], names, self.fps, self.aux, self.source)
+        return replace(self, weights=self.weights[:, idx], names=names)
 
     def slice_frames(self, start: int, stop: int) -> "WeightTrack":
         aux = {k: v[start:stop] for k, v in self.aux.items()}
-        return WeightTrack(self.weights[start:stop], self.names, self.fps, aux, self.source)
+        return replace(self, weights=self.weights[start:stop], aux=aux)
 
     def resample(self, fps: float) -> "WeightTrack":
         """The track at another frame rate, by linear interpolation between frames.
@@ -133,7 +135,7 @@ class WeightTrack:
         w = self.weights.astype(np.float64)
         new = (1 - t) * w[i0] + t * w[i1]
         aux = {k: ((1 - t[:, 0]) * v[i0] + t[:, 0] * v[i1]) for k, v in self.aux.items()}
-        return WeightTrack(np.clip(new, 0, 1), self.names, fps, aux, self.source)
+        return replace(self, weights=np.clip(new, 0, 1), fps=fps, aux=aux)
 
 
 def save_npz(track: WeightTrack, path: str | os.PathLike) -> Path:
@@ -168,4 +170,5 @@ def load_npz(path: str | os.PathLike) -> WeightTrack:
             raise ValueError(f"{path}: track format version {int(z['version'])} is newer than this reader ({NPZ_VERSION})")
         aux_names = [str(a) for a in z["aux_names"]]
         aux = {k: z["aux"][:, i] for i, k in enumerate(aux_names)}
-        return WeightTrack(z["weights"], tuple(str(n) for n in z["names"]), float(z["fps"]), aux, str(path))
+        return WeightTrack(z["weights"], tuple(str(n) for n in z["names"]), float(z["fps"]), aux, str(path),
+                           fingerprint_files([path]))

@@ -124,3 +124,9 @@ def test_take_from_a_live_link_csv(take01, tmp_path):
     sf.write(tmp_path / "cap.flac", y, 16000)
     take = load_take(tmp_path / "cap.flac", tmp_path / "cap.csv", fps=30)
     assert take.name == "cap" and np.array_equal(take.track.weights, tr.weights)
+
+
+def test_audio_and_track_fingerprints(take01):
+    assert set(take01.audio.fingerprint.files) == {"1114_2_01.wav"}
+    assert set(take01.track.fingerprint.files) == {"bs_value_1114_2_01.npy", "channel_names.txt", "arkit_mapping.csv"}
+    assert take01.audio.resample(8000).fingerprint == take01.audio.fingerprint

@@ -76,3 +76,16 @@ def test_npz_that_is_not_a_track(tmp_path):
     (tmp_path / "junk.npz").write_bytes(b"junk")
     with pytest.raises(ValueError, match="cannot read a track"):
         load_npz(tmp_path / "junk.npz")
+
+
+def test_file_loaders_report_a_fingerprint(tmp_path):
+    import hashlib
+
+    from model.livelink import read_livelink_csv, write_livelink_csv
+
+    tr = ramp_track()
+    for path, load in ((save_npz(tr, tmp_path / "a.npz"), load_npz),
+                       (write_livelink_csv(tr, tmp_path / "a.csv"), read_livelink_csv)):
+        back = load(path)
+        assert back.fingerprint.files == {path.name: hashlib.sha256(path.read_bytes()).hexdigest()}
+        assert back.select(["jawOpen"]).fingerprint == back.fingerprint  # derived tracks keep it
