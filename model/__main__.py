@@ -10,7 +10,6 @@ from pathlib import Path
 log = logging.getLogger("model")
 
 NOT_YET = {
-    "fit": "fit blendshape weights to a vertex capture (the capture-fitting issue)",
     "train": "train the audio-to-face model (the model issue)",
     "evaluate": "evaluate a model checkpoint (the model issue)",
     "predict": "predict a face track from speech with the bundled model (the model issue)",
@@ -36,6 +35,97 @@ def load_rig_default(data_dir):
     from .ict import default_folder, load_ict_facekit
 
     return load_ict_facekit(default_folder(data_dir), progress=True)
+
+
+def _rig(args):
+    from . import load_rig
+
+    return load_rig(args.rig) if args.rig else load_rig_default(args.data_dir)
+
+
+def _write_json(path: Path, data: dict) -> Path:
+    import json
+    import os
+
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+    return path
+
+
+def _simulate(args) -> int:
+    import numpy as np
+
+    from . import FacegoodCorpus
+    from .livelink import write_livelink_csv
+    from .shapes import shape_set
+    from .simulate import KinectNoise, simulate_capture
+
+    rig = _rig(args)
+    take = FacegoodCorpus(args.data_dir).load(args.take)
+    track = take.track.select([n for n in shape_set(args.shapes) if n in take.track.names])
+    first = int(round(args.start * track.fps))
+    last = track.frames if args.seconds is None else min(track.frames, first + int(round(args.seconds * track.fps)))
+    if first >= last:
+        raise ValueError(f"--start {args.start} s is past the end of take {take.name} ({take.duration:.1f} s)")
+    sim = simulate_capture(rig, track.slice_frames(first, last), noise=KinectNoise(seed=args.seed))
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    np.save(out / "capture.npy", sim.capture.vertices)
+    np.savetxt(out / "index_map.txt", sim.capture.rig_index, fmt="%d")
+    write_livelink_csv(sim.truth, out / "truth.csv")
+    sim.head_pose.save(out / "truth.headpose.npz")
+    _write_json(out / "simulation.json", {"take": take.name, "start_s": args.start, "frames": sim.capture.frames,
+                                          "rig": rig.fingerprint.as_dict(), **sim.record()})
+    log.info("simulated %d frames of %d vertices from take %s into %s", sim.capture.frames,
+             sim.capture.vertices.shape[1], take.name, out)
+    return 0
+
+
+def _fit(args) -> int:
+    import numpy as np
+
+    from .capture import load_capture_vertices
+    from .fit_capture import CaptureFitter, processed_frame, weight_errors
+    from .fit_figure import fit_figure
+    from .livelink import read_livelink_csv, write_livelink_csv
+    from .shapes import shape_set
+
+    rig = _rig(args)
+    capture = load_capture_vertices(args.capture, args.fps, index_map=args.index_map)
+    fitter = CaptureFitter.for_capture(rig, shape_set(args.shapes), capture, method=args.method,
+                                       filter=not args.no_filter, k=args.k, h=args.h, align=not args.no_align,
+                                       damping=args.damping, smoothness=args.smoothness, symmetry=args.symmetry)
+    result = fitter.fit(capture, missing=args.missing, progress=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_livelink_csv(result.track, args.out)
+    report = {"capture": capture.fingerprint.as_dict(), "rig": rig.fingerprint.as_dict(), "settings": result.settings,
+              "frames": result.track.frames, "fps": result.track.fps,
+              "frames_with_filled_vertices": result.flagged_frames.tolist(),
+              "objective": {"median": float(np.median(result.objective)), "max": float(result.objective.max()),
+                            "units": f"{rig.units}^2"}}
+    stem = args.out.with_suffix("")
+    if result.head_pose is not None:
+        report["head_pose_file"] = result.head_pose.save(Path(f"{stem}.headpose.npz")).name
+    if args.truth:
+        report["error_vs_truth"] = weight_errors(result.track, read_livelink_csv(args.truth, fps=capture.fps))
+        log.info("mean absolute weight error against %s: %.4f", args.truth, report["error_vs_truth"]["mean_abs"])
+    if args.figure:
+        frame = args.figure_frame
+        if frame is None:
+            frame = int(np.argmax(result.track.weights.sum(axis=1)))  # the most expressive frame
+        captured = processed_frame(fitter, capture, result, frame, args.missing)
+        fit_figure(rig, result.track.names, result.track.weights[frame], captured, fitter.observed, args.figure,
+                   title=f"{Path(args.capture).name}, frame {frame} ({frame / capture.fps:.2f} s)")
+        report["figure"] = {"path": str(args.figure), "frame": frame}
+        log.info("wrote the figure: %s", args.figure)
+    _write_json(Path(f"{stem}.fit.json"), report)
+    log.info("wrote %s (%d frames, %d shapes) and %s.fit.json", args.out, result.track.frames,
+             len(result.track.names), stem.name)
+    if len(result.flagged_frames):
+        log.warning("%d frame(s) had missing vertices, filled by %r (listed in the report)",
+                    len(result.flagged_frames), args.missing)
+    return 0
 
 
 def _fetch(args) -> int:
@@ -107,6 +197,43 @@ def parser() -> argparse.ArgumentParser:
     d = sub.add_parser("data-dir", help="print the data directory in use and why")
     data_opt(d)
     d.set_defaults(run=_data_dir)
+
+    sim = sub.add_parser("simulate-capture", help="simulate a Kinect-like vertex capture of a FACEGOOD take on the rig")
+    data_opt(sim)
+    sim.add_argument("--take", default="1114_2_01", help="FACEGOOD take (default: %(default)s)")
+    sim.add_argument("--start", type=float, default=0.0, help="start in seconds (default: 0)")
+    sim.add_argument("--seconds", type=float, help="length in seconds (default: to the end)")
+    sim.add_argument("--shapes", default="paper22", help="shapes to drive: a set (paper22, facegood27) or a list")
+    sim.add_argument("--rig", type=Path, help="FaceXModel folder or .gltf/.glb (default: ICT-FaceKit)")
+    sim.add_argument("--seed", type=int, default=0, help="seed of every random draw (default: 0)")
+    sim.add_argument("--out", type=Path, required=True, help="output folder (capture.npy, index_map.txt, truth.csv, ...)")
+    sim.set_defaults(run=_simulate)
+
+    fit = sub.add_parser("fit", help="fit blendshape weights to a vertex capture; write a Live Link Face CSV")
+    data_opt(fit)
+    fit.add_argument("capture", type=Path, help="vertex capture: .npy (frames, n, 3) or .csv (x0,y0,z0,x1,...)")
+    fit.add_argument("--rig", type=Path, help="FaceXModel folder or .gltf/.glb (default: ICT-FaceKit)")
+    fit.add_argument("--shapes", default="paper22", help="a set (paper22, facegood27, arkit52) or comma-separated "
+                     "ARKit names (default: %(default)s)")
+    fit.add_argument("--out", type=Path, required=True, help="output Live Link Face CSV")
+    fit.add_argument("--fps", type=float, default=30.0, help="the capture's frame rate (default: %(default)s)")
+    fit.add_argument("--index-map", type=Path, help="rig vertex of each capture vertex (.npy/.txt/.csv/.json); "
+                     "not needed when the capture has all of the rig's vertices")
+    fit.add_argument("--method", default="exact", choices=["exact", "tnc", "lbfgsb", "slsqp"],
+                     help="solver (default: exact; the others are the paper's scipy baselines)")
+    fit.add_argument("--no-filter", action="store_true", help="skip the adaptive moving-average filter")
+    fit.add_argument("--k", type=int, default=5, help="filter length k in frames (default: %(default)s)")
+    fit.add_argument("--h", type=float, default=0.01, help="filter H per capture unit (default: %(default)s)")
+    fit.add_argument("--no-align", action="store_true", help="skip removing rigid head motion")
+    fit.add_argument("--missing", default="interpolate", choices=["interpolate", "hold"],
+                     help="how untracked (NaN) vertices are filled (default: %(default)s)")
+    fit.add_argument("--damping", type=float, default=0.0, help="L2 damping weight (default: 0)")
+    fit.add_argument("--smoothness", type=float, default=0.0, help="temporal smoothness weight (default: 0)")
+    fit.add_argument("--symmetry", type=float, default=0.0, help="left/right symmetry weight (default: 0)")
+    fit.add_argument("--truth", type=Path, help="Live Link Face CSV of the true weights, to report the error")
+    fit.add_argument("--figure", type=Path, help="write a Fig. 8-style PNG (captured, fitted, error heat map)")
+    fit.add_argument("--figure-frame", type=int, help="frame for the figure (default: the most expressive)")
+    fit.set_defaults(run=_fit)
 
     for name, what in NOT_YET.items():
         n = sub.add_parser(name, help=f"(not implemented yet) {what}")

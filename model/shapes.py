@@ -91,3 +91,43 @@ def canonical_names(names: Iterable[str], *, where: str = "") -> tuple[str, ...]
 def livelink_name(name: str) -> str:
     """Live Link Face's column name for a canonical shape: ``jawOpen`` -> ``JawOpen``."""
     return name[0].upper() + name[1:]
+
+
+#: Named shape sets for fitting and for the model's outputs.
+#: ``facegood27``: the 27 mouth and jaw shapes that the FACEGOOD corpus animates.
+#: ``paper22``: the paper fits 22 blendshapes but does not list them here; this set is our
+#: stand-in: ``facegood27`` less the five lateral and forward jaw and mouth shifts (``jawForward``,
+#: ``jawLeft``, ``jawRight``, ``mouthLeft``, ``mouthRight``), which are zero throughout the
+#: FACEGOOD takes.
+SHAPE_SETS: dict[str, tuple[str, ...]] = {
+    "arkit52": ARKIT_NAMES,
+    "facegood27": (
+        "jawForward", "jawLeft", "jawRight", "jawOpen", "mouthClose", "mouthFunnel", "mouthPucker",
+        "mouthLeft", "mouthRight", "mouthSmileLeft", "mouthSmileRight", "mouthFrownLeft", "mouthFrownRight",
+        "mouthDimpleLeft", "mouthDimpleRight", "mouthStretchLeft", "mouthStretchRight", "mouthRollLower",
+        "mouthRollUpper", "mouthShrugLower", "mouthShrugUpper", "mouthPressLeft", "mouthPressRight",
+        "mouthLowerDownLeft", "mouthLowerDownRight", "mouthUpperUpLeft", "mouthUpperUpRight",
+    ),
+}
+SHAPE_SETS["paper22"] = tuple(n for n in SHAPE_SETS["facegood27"]
+                              if n not in ("jawForward", "jawLeft", "jawRight", "mouthLeft", "mouthRight"))
+
+
+def shape_set(spec: str) -> tuple[str, ...]:
+    """Shapes named by a set name (``paper22``) or a comma-separated list of names."""
+    spec = spec.strip()
+    if spec in SHAPE_SETS:
+        return SHAPE_SETS[spec]
+    names = [s for s in (p.strip() for p in spec.split(",")) if s]
+    if not names:
+        raise ValueError(f"no shapes in {spec!r}; give a set ({', '.join(SHAPE_SETS)}) or comma-separated names")
+    return canonical_names(names, where="the shape list")
+
+
+def mirror_name(name: str) -> str | None:
+    """The left/right counterpart of a canonical name (``mouthSmileLeft`` -> ``mouthSmileRight``)."""
+    for a, b in (("Left", "Right"), ("Right", "Left")):
+        if name.endswith(a):
+            other = name[: -len(a)] + b
+            return other if other in _BY_LOWER.values() else None
+    return None

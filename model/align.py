@@ -1,0 +1,57 @@
+"""Rigid alignment of captured faces to the rig (per-frame Kabsch / Procrustes).
+
+Real captures include head motion. Each frame's rotation R and translation t are estimated on the
+rigid part of the face by least squares (Kabsch's SVD solution), then removed:
+aligned = R^T (captured - t). The removed motion is kept as a :class:`~model.capture.HeadPose`
+(captured ~= R @ rig + t) for rendering.
+
+The rigid part: by default the observed vertices that the rig's expressions move least (the
+``fraction`` of them with the smallest largest displacement over all the rig's shapes, i.e. the
+upper nose, forehead sides and temples of the ICT head); or an explicit list of rig vertices.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .capture import CaptureError, HeadPose
+from .rig import Rig
+
+
+def rigid_subset(rig: Rig, observed: np.ndarray, fraction: float = 0.1, minimum: int = 10) -> np.ndarray:
+    """Positions (into ``observed``) of the observed rig vertices that expressions move least."""
+    motion = np.linalg.norm(rig.deltas[:, observed], axis=2).max(axis=0)
+    count = max(minimum, int(round(fraction * len(observed))))
+    if count > len(observed):
+        raise CaptureError(f"rigid alignment needs at least {minimum} observed vertices, the capture has {len(observed)}")
+    return np.sort(np.argsort(motion, kind="stable")[:count])
+
+
+def kabsch(source: np.ndarray, target: np.ndarray):
+    """Rotations R (frames, 3, 3) and translations t (frames, 3) minimising
+    sum ||R @ target_i + t - source_i||^2, for source (frames, n, 3) and target (n, 3)."""
+    src = np.asarray(source, dtype=np.float64)
+    tgt = np.asarray(target, dtype=np.float64)
+    cs = src.mean(axis=1)
+    ct = tgt.mean(axis=0)
+    h = np.einsum("ni,fnj->fij", tgt - ct, src - cs[:, None])  # covariance, target -> source
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("fij,fjk->fik", vt.transpose(0, 2, 1), u.transpose(0, 2, 1))))
+    fix = np.ones((len(src), 3))
+    fix[:, 2] = d
+    r = np.einsum("fji,fj,fkj->fik", vt, fix, u)  # V diag(1,1,d) U^T
+    t = cs - np.einsum("fij,j->fi", r, ct)
+    return r, t
+
+
+def align_to_rig(vertices: np.ndarray, reference: np.ndarray, rigid: np.ndarray, fps: float):
+    """Remove per-frame rigid motion: (aligned vertices, HeadPose).
+
+    ``vertices`` (frames, n, 3) captured; ``reference`` (n, 3) the rig's neutral at the same
+    vertices; ``rigid`` positions into n of the vertices used to estimate the motion.
+    """
+    if len(rigid) < 3:
+        raise CaptureError("rigid alignment needs at least 3 rigid vertices")
+    r, t = kabsch(vertices[:, rigid], reference[rigid])
+    aligned = np.einsum("fji,fnj->fni", r, vertices - t[:, None, :])  # R^T (v - t)
+    return aligned.astype(np.float32), HeadPose(r, t, fps)

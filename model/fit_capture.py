@@ -1,0 +1,176 @@
+"""The capture-fitting chain: fill missing vertices -> adaptive filter -> rigid alignment -> fit.
+
+:class:`CaptureFitter` fits a whole :class:`~model.capture.VertexCapture` (:meth:`~CaptureFitter.fit`)
+or a stream of frame chunks (:meth:`~CaptureFitter.fit_chunks`), in chunks either way so that
+memory stays bounded (about ``chunk`` x n x 3 x 8 bytes of work space) however long the capture.
+Filter history and solver warm start carry across chunks, so the weights do not depend on the
+chunk size. The stream is causal: missing vertices are held (``"hold"``), whereas a whole capture
+in memory may interpolate them (``"interpolate"``, the default).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .align import align_to_rig, rigid_subset
+from .capture import CaptureError, HeadPose, VertexCapture, fill_missing
+from .filtering import adaptive_moving_average
+from .fit import METHODS, ExactSolver, FitProblem, solve_scipy
+from .rig import Rig
+from .tracks import WeightTrack
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class FitResult:
+    """Fitted weights, the removed head motion, and which frames had missing vertices filled."""
+
+    track: WeightTrack
+    head_pose: HeadPose | None
+    filled_vertices: np.ndarray  # (frames,) count of vertices filled per frame
+    objective: np.ndarray  # (frames,) ||v - b0 - D e||^2 after filtering and alignment, capture units^2
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def flagged_frames(self) -> np.ndarray:
+        return np.nonzero(self.filled_vertices)[0]
+
+
+class CaptureFitter:
+    """Fits vertex captures of one rig to a shape set.
+
+    ``observed``: the rig vertex of each capture vertex. ``filter``: apply the adaptive moving
+    average (``k``, ``h``). ``align``: remove rigid head motion (on ``rigid`` rig vertices, by
+    default the least-moving tenth of the observed ones). ``method``: ``"exact"`` or a baseline.
+    """
+
+    def __init__(self, rig: Rig, shapes, observed: np.ndarray, *, method: str = "exact", filter: bool = True,
+                 k: int = 5, h: float = 0.01, align: bool = True, rigid: np.ndarray | None = None,
+                 damping: float = 0.0, smoothness: float = 0.0, symmetry: float = 0.0, chunk: int = 4096):
+        if method not in METHODS:
+            raise ValueError(f"unknown fitting method {method!r}; choose from {', '.join(METHODS)}")
+        self.rig, self.method, self.chunk = rig, method, int(chunk)
+        self.observed = np.asarray(observed)
+        self.problem = FitProblem.from_rig(rig, shapes, self.observed, damping=damping,
+                                           smoothness=smoothness, symmetry=symmetry)
+        self.filter, self.k, self.h, self.align = filter, k, h, align
+        if rigid is None:
+            self.rigid = rigid_subset(rig, self.observed)
+        else:
+            pos = {v: i for i, v in enumerate(self.observed.tolist())}
+            missing = [int(v) for v in rigid if int(v) not in pos]
+            if missing:
+                raise CaptureError(f"rigid vertex {missing[0]} is not among the capture's observed vertices")
+            self.rigid = np.array([pos[int(v)] for v in rigid])
+        self.reference = rig.neutral[self.observed].astype(np.float64)
+        self.settings = {"method": method, "shapes": list(self.problem.names), "filter": filter, "k": k, "h": h,
+                         "align": align, "rigid_vertices": int(len(self.rigid)), "damping": damping,
+                         "smoothness": smoothness, "symmetry": symmetry, "observed_vertices": int(len(self.observed))}
+
+    @classmethod
+    def for_capture(cls, rig: Rig, shapes, capture: VertexCapture, **kw) -> "CaptureFitter":
+        return cls(rig, shapes, capture.rig_vertices(rig.n_vertices), **kw)
+
+    def fit(self, capture: VertexCapture, *, missing: str = "interpolate", progress: bool = False) -> FitResult:
+        """Fit a whole capture (missing vertices filled by ``missing``, see model.capture)."""
+        self._check(capture.vertices.shape[1], capture.source)
+        filled, counts = fill_missing(capture.vertices, missing, where=capture.source or "capture")
+        chunks = ((filled[s:s + self.chunk], counts[s:s + self.chunk]) for s in range(0, capture.frames, self.chunk))
+        parts = list(self._run(chunks, capture.fps, progress, total=capture.frames))
+        weights = np.concatenate([p[0] for p in parts])
+        pose = None
+        if self.align:
+            pose = HeadPose(np.concatenate([p[1].rotation for p in parts]),
+                            np.concatenate([p[1].translation for p in parts]), capture.fps)
+        track = WeightTrack(weights, self.problem.names, capture.fps, source=f"fit of {capture.source or 'capture'}",
+                            fingerprint=capture.fingerprint)
+        return FitResult(track, pose, counts, np.concatenate([p[2] for p in parts]), {**self.settings, "missing": missing})
+
+    def fit_chunks(self, chunks: Iterable[np.ndarray], fps: float, *,
+                   source: str = "stream") -> Iterator[tuple[np.ndarray, HeadPose | None, np.ndarray]]:
+        """Fit a stream of (t, n, 3) chunks causally: yields (weights, head pose, filled counts) per chunk.
+
+        Missing vertices are held at their last observation (a vertex missing before it was ever
+        observed takes its first observation in the same chunk, else it is an error)."""
+        def held(stream):
+            last = None
+            for c in stream:
+                c = np.asarray(c, dtype=np.float32)
+                self._check(c.shape[1], source)
+                block = c if last is None else np.concatenate([last[None], c])
+                filled, counts = fill_missing(block, "hold", where=source)
+                if last is not None:
+                    filled, counts = filled[1:], counts[1:]
+                last = filled[-1]
+                yield filled, counts
+
+        for weights, pose, _, counts in self._run(held(chunks), fps, False, total=None):
+            yield weights, pose, counts
+
+    # --- internals ---
+
+    def _check(self, n: int, source: str) -> None:
+        if n != len(self.observed):
+            raise CaptureError(f"{source or 'capture'}: {n} vertices per frame, but the fitter was set up "
+                               f"for {len(self.observed)} observed vertices")
+
+    def _run(self, chunks, fps, progress, total):
+        """(weights, pose, objective, filled counts) for each (frames, filled counts) chunk."""
+        solver = ExactSolver(self.problem) if self.method == "exact" else None
+        history = None
+        bar = tqdm(total=total, unit="frame", desc=f"fitting ({self.method})", disable=not progress)
+        for raw, counts in chunks:
+            frames = raw
+            if self.filter:
+                frames = adaptive_moving_average(raw, self.k, self.h, history=history)
+                tail = raw[-self.k:] if self.k else raw[:0]
+                history = tail if history is None else np.concatenate([history, tail])[-self.k:]
+            pose = None
+            if self.align:
+                frames, pose = align_to_rig(frames, self.reference, self.rigid, fps)
+            linear, norms = self.problem.linear_terms(frames, norms=True)
+            if solver is not None:
+                weights = solver.solve(linear)
+            else:
+                weights = solve_scipy(self.problem, frames, self.method)
+            weights = np.clip(weights, 0, 1)
+            bar.update(len(raw))
+            yield weights, pose, self.problem.objective_from_terms(linear, norms, weights), counts
+        bar.close()
+
+
+def processed_frame(fitter: CaptureFitter, capture: VertexCapture, result: FitResult, frame: int,
+                    missing: str = "interpolate") -> np.ndarray:
+    """Frame ``frame`` of the capture as the fitter saw it: filled, filtered and aligned (n, 3)."""
+    where = capture.source or "capture"
+    if missing == "hold":
+        filled = fill_missing(capture.vertices[: frame + 1], missing, where=where)[0]
+    else:
+        filled = fill_missing(capture.vertices, missing, where=where)[0][: frame + 1]
+    start = max(0, frame - fitter.k)
+    v = filled[start: frame + 1]
+    if fitter.filter:
+        v = adaptive_moving_average(v, fitter.k, fitter.h)
+    v = v[-1].astype(np.float64)
+    if result.head_pose is not None:
+        r, t = result.head_pose.rotation[frame], result.head_pose.translation[frame]
+        v = (v - t) @ r
+    return v
+
+
+def weight_errors(fitted: WeightTrack, truth: WeightTrack) -> dict:
+    """Mean absolute weight error per shape (and overall) of a fit against the true track."""
+    common = [n for n in fitted.names if n in truth.names]
+    if not common:
+        raise ValueError("the fitted and true tracks share no shapes")
+    n = min(fitted.frames, truth.frames)
+    a, b = fitted.select(common).weights[:n], truth.select(common).weights[:n]
+    per = np.abs(a - b).mean(axis=0)
+    return {"mean_abs": float(per.mean()), "max_abs": float(np.abs(a - b).max()),
+            "per_shape": {k: float(v) for k, v in zip(common, per)}}
