@@ -85,21 +85,33 @@ def _simulate(args) -> int:
 def _fit(args) -> int:
     import numpy as np
 
-    from .capture import load_capture_vertices
-    from .fit_capture import CaptureFitter, processed_frame, weight_errors
+    from .capture import VertexCapture, load_capture_vertices, read_index_map
+    from .fit_capture import CaptureFitter, fit_npy_file, processed_frame, weight_errors
+    from .provenance import fingerprint_files
     from .fit_figure import fit_figure
     from .livelink import read_livelink_csv, write_livelink_csv
     from .shapes import shape_set
 
     rig = _rig(args)
-    capture = load_capture_vertices(args.capture, args.fps, index_map=args.index_map)
-    fitter = CaptureFitter.for_capture(rig, shape_set(args.shapes), capture, method=args.method,
-                                       filter=not args.no_filter, k=args.k, h=args.h, align=not args.no_align,
-                                       damping=args.damping, smoothness=args.smoothness, symmetry=args.symmetry)
-    result = fitter.fit(capture, missing=args.missing, progress=True)
+    options = dict(method=args.method, filter=not args.no_filter, k=args.k, h=args.h, align=not args.no_align,
+                   damping=args.damping, smoothness=args.smoothness, symmetry=args.symmetry)
+    shapes = shape_set(args.shapes)
+    if args.missing == "hold" and args.capture.suffix.lower() == ".npy":
+        # causal: stream the capture from disk in chunks, in bounded memory
+        vertices = np.load(args.capture, mmap_mode="r")
+        index = read_index_map(args.index_map) if args.index_map else None
+        probe = VertexCapture(np.zeros((1, vertices.shape[1], 3)), args.fps, index, str(args.capture))
+        fitter = CaptureFitter.for_capture(rig, shapes, probe, **options)
+        result = fit_npy_file(fitter, args.capture, args.fps, progress=True)
+        fingerprint = fingerprint_files([args.capture] + ([args.index_map] if args.index_map else []))
+    else:
+        capture = load_capture_vertices(args.capture, args.fps, index_map=args.index_map)
+        fitter = CaptureFitter.for_capture(rig, shapes, capture, **options)
+        result = fitter.fit(capture, missing=args.missing, progress=True)
+        vertices, fingerprint = capture.vertices, capture.fingerprint
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_livelink_csv(result.track, args.out)
-    report = {"capture": capture.fingerprint.as_dict(), "rig": rig.fingerprint.as_dict(), "settings": result.settings,
+    report = {"capture": fingerprint.as_dict(), "rig": rig.fingerprint.as_dict(), "settings": result.settings,
               "frames": result.track.frames, "fps": result.track.fps,
               "frames_with_filled_vertices": result.flagged_frames.tolist(),
               "objective": {"median": float(np.median(result.objective)), "max": float(result.objective.max()),
@@ -108,15 +120,15 @@ def _fit(args) -> int:
     if result.head_pose is not None:
         report["head_pose_file"] = result.head_pose.save(Path(f"{stem}.headpose.npz")).name
     if args.truth:
-        report["error_vs_truth"] = weight_errors(result.track, read_livelink_csv(args.truth, fps=capture.fps))
+        report["error_vs_truth"] = weight_errors(result.track, read_livelink_csv(args.truth, fps=args.fps))
         log.info("mean absolute weight error against %s: %.4f", args.truth, report["error_vs_truth"]["mean_abs"])
     if args.figure:
         frame = args.figure_frame
         if frame is None:
             frame = int(np.argmax(result.track.weights.sum(axis=1)))  # the most expressive frame
-        captured = processed_frame(fitter, capture, result, frame, args.missing)
+        captured = processed_frame(fitter, vertices, result, frame, args.missing)
         fit_figure(rig, result.track.names, result.track.weights[frame], captured, fitter.observed, args.figure,
-                   title=f"{Path(args.capture).name}, frame {frame} ({frame / capture.fps:.2f} s)")
+                   title=f"{Path(args.capture).name}, frame {frame} ({frame / args.fps:.2f} s)")
         report["figure"] = {"path": str(args.figure), "frame": frame}
         log.info("wrote the figure: %s", args.figure)
     _write_json(Path(f"{stem}.fit.json"), report)

@@ -53,5 +53,11 @@ def align_to_rig(vertices: np.ndarray, reference: np.ndarray, rigid: np.ndarray,
     if len(rigid) < 3:
         raise CaptureError("rigid alignment needs at least 3 rigid vertices")
     r, t = kabsch(vertices[:, rigid], reference[rigid])
-    aligned = np.einsum("fji,fnj->fni", r, vertices - t[:, None, :])  # R^T (v - t)
-    return aligned.astype(np.float32), HeadPose(r, t, fps)
+    from ._kernels import remove_rigid
+
+    v = np.ascontiguousarray(vertices)
+    if v.dtype not in (np.float32, np.float64):
+        v = v.astype(np.float64)
+    aligned = np.empty(v.shape, np.float32)
+    remove_rigid(v, r, t, aligned)  # R^T (v - t), float64 arithmetic
+    return aligned, HeadPose(r, t, fps)

@@ -165,14 +165,26 @@ def load_capture_vertices(path: str | os.PathLike, fps: float, *, index_map=None
     return VertexCapture(v, fps, index_map, str(path), fingerprint_files(sources))
 
 
+def all_finite(v: np.ndarray) -> bool:
+    """Whether an array holds no NaN or infinity, in one fast pass (a dot product, which any
+    NaN or infinity makes non-finite; an overflow only sends the caller down its careful path)."""
+    flat = np.ascontiguousarray(v).reshape(-1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool(np.isfinite(np.dot(flat, flat)))
+
+
 def fill_missing(vertices: np.ndarray, policy: str = "interpolate", *, where: str = "capture"):
     """Vertices with NaN coordinates filled (see the module docstring) and the count of filled
     vertices per frame. A vertex counts as missing when any of its coordinates is NaN."""
-    v = np.array(vertices, dtype=np.float32, copy=True)
+    v = np.asarray(vertices, dtype=np.float32)
+    if all_finite(v):  # the common case: nothing to fill, nothing copied
+        return v, np.zeros(len(v), np.int64)
+    if np.isinf(v).any():
+        f = int(np.argwhere(np.isinf(v))[0, 0])
+        raise CaptureError(f"{where}: infinite coordinates at frame {f}")
+    v = v.copy()
     missing = np.isnan(v).any(axis=2)  # (frames, n)
     per_frame = missing.sum(axis=1)
-    if not per_frame.any():
-        return v, per_frame
     never = np.nonzero(missing.all(axis=0))[0]
     if len(never):
         raise CaptureError(f"{where}: vertex {int(never[0])} is never tracked "
@@ -233,3 +245,63 @@ class HeadPose:
             if str(z["format"]) != HEADPOSE_FORMAT:
                 raise ValueError(f"{path}: not a head pose file")
             return HeadPose(Rotation.from_quat(z["quaternion_xyzw"]).as_matrix(), z["translation"], float(z["fps"]))
+
+
+def iter_npy_chunks(path: str | os.PathLike, chunk: int = 4096, *, prefetch: bool = True):
+    """Read a (frames, n, 3) ``.npy`` capture ``chunk`` frames at a time, so that memory stays
+    bounded however long the file (three chunk buffers). With ``prefetch`` a thread reads ahead
+    while the caller works. A yielded array is overwritten once the next one has been yielded:
+    copy what you keep."""
+    import queue
+    import threading
+
+    path = Path(path)
+    f = open(path, "rb")
+    version = np.lib.format.read_magic(f)
+    read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+    shape, fortran, dtype = read_header(f)
+    if fortran or len(shape) != 3 or shape[2] != 3 or dtype.kind != "f":
+        f.close()
+        raise CaptureError(f"{path}: expected a C-ordered float array of shape (frames, n, 3), "
+                           f"got {dtype} {shape}{' (Fortran order)' if fortran else ''}")
+    frame_bytes = shape[1] * 3 * dtype.itemsize
+    buffers = [np.empty((min(chunk, shape[0]), shape[1], 3), dtype) for _ in range(3 if prefetch else 1)]
+
+    def read(i: int, start: int):
+        part = buffers[i % len(buffers)][: min(chunk, shape[0] - start)]
+        got = f.readinto(memoryview(part).cast("B"))
+        if got != part.size * dtype.itemsize:
+            raise CaptureError(f"{path}: truncated: frame {start + got // frame_bytes} of {shape[0]} is missing")
+        return part
+
+    starts = list(range(0, shape[0], chunk))
+    try:
+        if not prefetch:
+            for i, start in enumerate(starts):
+                yield read(i, start)
+            return
+        ready: queue.Queue = queue.Queue(maxsize=1)
+
+        def reader():
+            for i, start in enumerate(starts):
+                try:
+                    ready.put(read(i, start))
+                except CaptureError as exc:
+                    ready.put(exc)
+                    return
+
+        thread = threading.Thread(target=reader, daemon=True)
+        thread.start()
+        for _ in starts:
+            item = ready.get()
+            if isinstance(item, Exception):
+                raise item
+            yield item
+        thread.join()
+    finally:
+        f.close()
+
+
+def npy_frames(path: str | os.PathLike) -> int:
+    """Frame count of a ``.npy`` capture, from its header."""
+    return int(np.load(path, mmap_mode="r").shape[0])

@@ -23,31 +23,23 @@ def adaptive_moving_average(frames: np.ndarray, k: int = 5, h: float = 0.01, *, 
 
     ``history``: up to k raw frames that precede ``frames`` (for filtering a stream in chunks:
     pass the last k raw frames of the previous chunk). NaN is not allowed: fill missing vertices
-    first (:func:`model.capture.fill_missing`).
+    first (:func:`model.capture.fill_missing`). Sums are in float64 (a numba kernel, parallel over
+    frames); the result has the input's float dtype (float64 for integer input).
     """
+    from ._kernels import adaptive_filter
+
     if k < 0 or h < 0:
         raise ValueError(f"k and H must be >= 0, got k={k}, H={h}")
     x = np.asarray(frames)
-    if np.isnan(x).any():
+    dtype = x.dtype if x.dtype in (np.float32, np.float64) else np.float64
+    flat = np.ascontiguousarray(x.reshape(len(x), -1), dtype=dtype)
+    if np.isnan(flat).any():
         raise ValueError("the filter got NaN coordinates; fill missing vertices first (model.capture.fill_missing)")
     n_hist = 0 if history is None else min(len(history), k)
-    full = x if not n_hist else np.concatenate([np.asarray(history)[-n_hist:], x])
-    flat = full.reshape(len(full), -1).astype(np.float64)
-    n = len(flat)
-    idx = np.arange(n)
-    d = np.zeros(n)
-    for lag in range(1, k + 1):
-        if lag >= n:
-            break
-        norm = np.linalg.norm(flat[lag:] - flat[:-lag], axis=1)
-        d[lag:] = np.maximum(d[lag:], norm)
-    num = flat.copy()  # j = 0, weight 1
-    den = np.ones(n)
-    for j in range(1, k + 1):
-        if j >= n:
-            break
-        w = np.where(idx >= j, np.exp(-j * h * d), 0.0)
-        num[j:] += w[j:, None] * flat[:-j]
-        den += w
-    out = (num / den[:, None])[n_hist:]
-    return out.reshape(x.shape).astype(x.dtype if np.issubdtype(x.dtype, np.floating) else np.float64)
+    hist = np.ascontiguousarray(np.asarray(history, dtype=dtype)[len(history) - n_hist:].reshape(n_hist, -1)) \
+        if n_hist else np.zeros((0, flat.shape[1]), dtype)
+    if hist.shape[1] != flat.shape[1]:
+        raise ValueError(f"history frames have {hist.shape[1] // 3} vertices, the frames {flat.shape[1] // 3}")
+    out = np.empty_like(flat)
+    adaptive_filter(flat, hist, int(k), float(h), out)
+    return out.reshape(x.shape)

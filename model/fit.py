@@ -6,11 +6,12 @@ Each frame's weights e in [0, 1]^m minimise
                                         stacked over the observed vertices, capture units^2)
 
 Expanding, f(e) = e^T G e - 2 c^T e + ||v - b0||^2 with G = D^T D shared by every frame and
-c = D^T (v - b0), one row of a single matrix product per frame. The default solver (``"exact"``)
-then solves each small box-constrained QP exactly with a primal active-set method (compiled with
-numba, warm-started from the previous frame's active set, frames split across cores in contiguous
-blocks), and ends when the KKT conditions hold: gradient zero on free weights, pointing out of
-the box on weights at 0 or 1. :func:`kkt_violation` checks that independently.
+c = D^T (v - b0), one row of a single (K x m) product per frame. The default solver (``"exact"``)
+then solves each small box-constrained QP exactly by block principal pivoting (numba kernels in
+:mod:`model._kernels`; each frame starts from the previous frame's partition into free weights and
+weights at 0 or 1; frames are split across cores in contiguous blocks) and stops only when the
+KKT conditions hold: gradient zero on free weights, pointing out of the box on weights at 0 or 1.
+:func:`kkt_violation` checks that independently.
 
 Optional terms, all off by default so that the default is the paper's objective:
 
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -86,24 +88,30 @@ class FitProblem:
         """v - b0, (T, 3n) float64."""
         return np.asarray(frames, dtype=np.float64).reshape(len(frames), -1) - self.offset
 
-    def linear_terms(self, frames: np.ndarray, block: int = 1024, *, norms: bool = False):
-        """c = D^T (v - b0) for every frame: (T, m), a matrix product in float64; with
-        ``norms``, also ||v - b0||^2 per frame, so that f(e) = ||v - b0||^2 - 2 c.e + e.G e.
+    @cached_property
+    def _padded_basis(self) -> np.ndarray:
+        """D with zero columns up to a multiple of 8 (the kernel's vector width)."""
+        mp = -(-self.m // 8) * 8
+        out = np.zeros((self.basis.shape[0], mp))
+        out[:, : self.m] = self.basis
+        return out
 
-        Works through ``block`` frames at a time in one reused float64 buffer: casting a whole
-        float32 capture at once costs more in page faults than the product itself.
-        """
-        flat = np.asarray(frames).reshape(len(frames), -1)
-        out = np.empty((len(flat), self.m))
+    def linear_terms(self, frames: np.ndarray, *, norms: bool = False):
+        """c = D^T (v - b0) for every frame, (T, m) float64; with ``norms`` also ||v - b0||^2
+        per frame, so that f(e) = ||v - b0||^2 - 2 c.e + e.G e. Accumulated in float64 straight
+        from the vertices' own dtype (numba kernel)."""
+        from ._kernels import linear_terms as kernel
+
+        flat = np.ascontiguousarray(np.asarray(frames).reshape(len(frames), -1))
+        if flat.dtype not in (np.float32, np.float64):
+            flat = flat.astype(np.float64)
+        if flat.shape[1] != self.basis.shape[0]:
+            raise ValueError(f"frames have {flat.shape[1] // 3} vertices, the problem {self.basis.shape[0] // 3}")
+        out = np.empty((len(flat), self._padded_basis.shape[1]))
         sq = np.empty(len(flat))
-        buf = np.empty((min(block, len(flat)), flat.shape[1]))
-        for s in range(0, len(flat), block):
-            part = buf[: min(block, len(flat) - s)]
-            np.subtract(flat[s:s + len(part)], self.offset, out=part)
-            np.matmul(part, self.basis, out=out[s:s + len(part)])
-            if norms:
-                sq[s:s + len(part)] = np.einsum("ij,ij->i", part, part)
-        return (out, sq) if norms else out
+        kernel(flat, self.offset, self._padded_basis, out, sq)
+        c = np.ascontiguousarray(out[:, : self.m])
+        return (c, sq) if norms else c
 
     def objective_from_terms(self, linear: np.ndarray, norms: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """f(e) from :meth:`linear_terms` (with ``norms``) without touching the vertices again."""
@@ -130,38 +138,43 @@ def kkt_violation(hessian: np.ndarray, linear: np.ndarray, weights: np.ndarray) 
     return bounds.max(axis=1) / scale
 
 
-# --- the exact solver (kernels in model/_qp.py, compiled by numba on first use) ---
+# --- the exact solver (kernels in model/_kernels.py, compiled by numba on first use) ---
 
 
 class ExactSolver:
     """Stateful exact solver: consecutive calls continue from the last frame's solution."""
 
-    def __init__(self, problem: FitProblem, *, threads: int | None = None, tol: float = 1e-13, max_iter: int | None = None):
+    def __init__(self, problem: FitProblem, *, threads: int | None = None, tol: float = 1e-13,
+                 max_iter: int | None = None):
         self.problem = problem
         self.tol = tol
         self.max_iter = max_iter or 20 * problem.m + 20
+        self.state = -np.ones(problem.m, np.int8)  # the first frame starts with every weight at 0
         self.e = np.zeros(problem.m)
-        self.w = -np.ones(problem.m, np.int8)  # start with every weight at 0 (feasible)
         self.threads = threads
 
     def solve(self, linear: np.ndarray) -> np.ndarray:
         """Weights (T, m) for linear terms c (T, m)."""
         import numba
 
-        from ._qp import solve_blocks as kernel
+        from ._kernels import solve_blocks
+
         linear = np.ascontiguousarray(linear, dtype=np.float64)
         t = len(linear)
+        out = np.empty((t, self.problem.m))
+        if t == 0:
+            return out
         mu = self.problem.smoothness
         threads = 1 if mu else (self.threads or numba.get_num_threads())
-        nblocks = max(1, min(threads, t // 64 or 1))
+        nblocks = max(1, min(threads, t // 64))
         starts = np.linspace(0, t, nblocks + 1).astype(np.int64)
+        state0 = np.repeat(self.state[None], nblocks, axis=0)
         e0 = np.repeat(self.e[None], nblocks, axis=0)
-        w0 = np.repeat(self.w[None], nblocks, axis=0)
-        out = np.empty((t, self.problem.m))
-        iters, last_e, last_w = kernel(self.problem.hessian, linear, out, starts, e0, w0, mu, self.tol, self.max_iter)
+        iters, last_state = solve_blocks(self.problem.hessian, linear, out, starts, state0, e0, mu,
+                                         self.tol, self.max_iter)
         if (iters < 0).any():
-            raise RuntimeError(f"the active-set solver did not converge on {(iters < 0).sum()} frame(s)")
-        self.e, self.w = last_e[-1].copy(), last_w[-1].copy()
+            raise RuntimeError(f"the QP solver did not converge on {(iters < 0).sum()} frame(s)")
+        self.state, self.e = last_state[-1].copy(), out[-1].copy()
         return out
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .align import align_to_rig, rigid_subset
-from .capture import CaptureError, HeadPose, VertexCapture, fill_missing
+from .capture import CaptureError, HeadPose, VertexCapture, all_finite, fill_missing
 from .filtering import adaptive_moving_average
 from .fit import METHODS, ExactSolver, FitProblem, solve_scipy
 from .rig import Rig
@@ -93,8 +93,9 @@ class CaptureFitter:
         return FitResult(track, pose, counts, np.concatenate([p[2] for p in parts]), {**self.settings, "missing": missing})
 
     def fit_chunks(self, chunks: Iterable[np.ndarray], fps: float, *,
-                   source: str = "stream") -> Iterator[tuple[np.ndarray, HeadPose | None, np.ndarray]]:
-        """Fit a stream of (t, n, 3) chunks causally: yields (weights, head pose, filled counts) per chunk.
+                   source: str = "stream") -> Iterator[tuple[np.ndarray, HeadPose | None, np.ndarray, np.ndarray]]:
+        """Fit a stream of (t, n, 3) chunks causally: yields (weights, head pose, objective, filled
+        counts) per chunk.
 
         Missing vertices are held at their last observation (a vertex missing before it was ever
         observed takes its first observation in the same chunk, else it is an error)."""
@@ -103,15 +104,17 @@ class CaptureFitter:
             for c in stream:
                 c = np.asarray(c, dtype=np.float32)
                 self._check(c.shape[1], source)
-                block = c if last is None else np.concatenate([last[None], c])
-                filled, counts = fill_missing(block, "hold", where=source)
-                if last is not None:
-                    filled, counts = filled[1:], counts[1:]
-                last = filled[-1]
+                if all_finite(c):  # nothing missing: no copy
+                    filled, counts = c, np.zeros(len(c), np.int64)
+                else:
+                    block = c if last is None else np.concatenate([last[None], c])
+                    filled, counts = fill_missing(block, "hold", where=source)
+                    if last is not None:
+                        filled, counts = filled[1:], counts[1:]
+                last = filled[-1].copy()
                 yield filled, counts
 
-        for weights, pose, _, counts in self._run(held(chunks), fps, False, total=None):
-            yield weights, pose, counts
+        yield from self._run(held(chunks), fps, False, total=None)
 
     # --- internals ---
 
@@ -129,8 +132,8 @@ class CaptureFitter:
             frames = raw
             if self.filter:
                 frames = adaptive_moving_average(raw, self.k, self.h, history=history)
-                tail = raw[-self.k:] if self.k else raw[:0]
-                history = tail if history is None else np.concatenate([history, tail])[-self.k:]
+                tail = raw[-self.k:] if self.k else raw[:0]  # copied: the chunk's buffer may be reused
+                history = tail.copy() if history is None else np.concatenate([history, tail])[-self.k:].copy()
             pose = None
             if self.align:
                 frames, pose = align_to_rig(frames, self.reference, self.rigid, fps)
@@ -145,16 +148,14 @@ class CaptureFitter:
         bar.close()
 
 
-def processed_frame(fitter: CaptureFitter, capture: VertexCapture, result: FitResult, frame: int,
-                    missing: str = "interpolate") -> np.ndarray:
-    """Frame ``frame`` of the capture as the fitter saw it: filled, filtered and aligned (n, 3)."""
-    where = capture.source or "capture"
-    if missing == "hold":
-        filled = fill_missing(capture.vertices[: frame + 1], missing, where=where)[0]
-    else:
-        filled = fill_missing(capture.vertices, missing, where=where)[0][: frame + 1]
-    start = max(0, frame - fitter.k)
-    v = filled[start: frame + 1]
+def processed_frame(fitter: CaptureFitter, vertices: np.ndarray, result: FitResult, frame: int,
+                    missing: str = "interpolate", context: int = 30) -> np.ndarray:
+    """Frame ``frame`` of a capture's vertices (an array or a memory map) as the fitter saw it:
+    filled (from ``context`` frames around it), filtered and aligned; (n, 3). For figures."""
+    lo = max(0, frame - fitter.k - context)
+    hi = frame + 1 if missing == "hold" else min(len(vertices), frame + 1 + context)
+    window, _ = fill_missing(np.asarray(vertices[lo:hi], dtype=np.float32), missing)
+    v = window[max(0, frame - fitter.k) - lo: frame + 1 - lo]
     if fitter.filter:
         v = adaptive_moving_average(v, fitter.k, fitter.h)
     v = v[-1].astype(np.float64)
@@ -174,3 +175,24 @@ def weight_errors(fitted: WeightTrack, truth: WeightTrack) -> dict:
     per = np.abs(a - b).mean(axis=0)
     return {"mean_abs": float(per.mean()), "max_abs": float(np.abs(a - b).max()),
             "per_shape": {k: float(v) for k, v in zip(common, per)}}
+
+
+def fit_npy_file(fitter: CaptureFitter, path, fps: float, *, progress: bool = False) -> FitResult:
+    """Fit a ``.npy`` capture streamed from disk in chunks (bounded memory; missing vertices held)."""
+    from .capture import iter_npy_chunks, npy_frames
+
+    total = npy_frames(path)
+    bar = tqdm(total=total, unit="frame", desc=f"fitting ({fitter.method})", disable=not progress)
+    weights, rotations, translations, objective, counts = [], [], [], [], []
+    for w, pose, f, c in fitter.fit_chunks(iter_npy_chunks(path, fitter.chunk), fps, source=str(path)):
+        weights.append(w)
+        objective.append(f)
+        counts.append(c)
+        if pose is not None:
+            rotations.append(pose.rotation)
+            translations.append(pose.translation)
+        bar.update(len(w))
+    bar.close()
+    track = WeightTrack(np.concatenate(weights), fitter.problem.names, fps, source=f"fit of {path}")
+    pose = HeadPose(np.concatenate(rotations), np.concatenate(translations), fps) if rotations else None
+    return FitResult(track, pose, np.concatenate(counts), np.concatenate(objective), {**fitter.settings, "missing": "hold"})

@@ -1,0 +1,245 @@
+"""Numba kernels of the exact fitting solver used by :mod:`model.fit`.
+
+Kept apart so that importing :mod:`model` does not import numba; compiled on first use and cached
+on disk by numba.
+
+- :func:`linear_terms`: c = D^T (v - b0) and ||v - b0||^2 per frame, accumulated in float64 from
+  float32 vertices without a float64 copy of them, four frames at a time so that each row of D is
+  loaded once per four frames.
+- :func:`solve_blocks`: box-constrained QPs, min 1/2 e^T H e - c^T e on [0, 1]^m, one per frame,
+  by block principal pivoting (Judice & Pires, "A block principal pivoting algorithm for
+  large-scale strictly monotone linear complementarity problems", Computers & OR 21(5), 1994),
+  with Murty's single-index rule as the backup that guarantees termination. Each frame starts
+  from the previous frame's partition (and reuses its Cholesky factor when the partition has not
+  changed); frames are split into contiguous blocks, one per thread.
+"""
+
+import numba
+import numpy as np
+
+_PRIMAL_TOL = 1e-14  # a free weight this far outside [0, 1] counts as infeasible
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def linear_terms(v, offset, basis, out, norms):
+    """out[t, :m] = basis^T (v[t] - offset), norms[t] = ||v[t] - offset||^2 (float64 sums).
+
+    ``basis`` (K, mp) may be zero-padded to a multiple of 8 columns (faster); ``out`` is (T, mp).
+    """
+    t_count, k_count = v.shape
+    mp = basis.shape[1]
+    for b in numba.prange((t_count + 3) // 4):
+        t0 = 4 * b
+        n = min(4, t_count - t0)
+        acc = np.zeros((4, mp))
+        sq = np.zeros(4)
+        if n == 4:
+            for k in range(k_count):
+                o = offset[k]
+                x0 = np.float64(v[t0, k]) - o
+                x1 = np.float64(v[t0 + 1, k]) - o
+                x2 = np.float64(v[t0 + 2, k]) - o
+                x3 = np.float64(v[t0 + 3, k]) - o
+                sq[0] += x0 * x0
+                sq[1] += x1 * x1
+                sq[2] += x2 * x2
+                sq[3] += x3 * x3
+                for j in range(mp):
+                    d = basis[k, j]
+                    acc[0, j] += x0 * d
+                    acc[1, j] += x1 * d
+                    acc[2, j] += x2 * d
+                    acc[3, j] += x3 * d
+        else:
+            for i in range(n):
+                for k in range(k_count):
+                    x = np.float64(v[t0 + i, k]) - offset[k]
+                    sq[i] += x * x
+                    for j in range(mp):
+                        acc[i, j] += x * basis[k, j]
+        for i in range(n):
+            for j in range(mp):
+                out[t0 + i, j] = acc[i, j]
+            norms[t0 + i] = sq[i]
+
+
+@numba.njit(cache=True)
+def _factor_free(h, state, free, chol):
+    """Cholesky factor of h restricted to the free weights; returns their count."""
+    m = state.shape[0]
+    nf = 0
+    for i in range(m):
+        if state[i] == 0:
+            free[nf] = i
+            nf += 1
+    for a in range(nf):
+        for b in range(a + 1):
+            s = h[free[a], free[b]]
+            for k in range(b):
+                s -= chol[a, k] * chol[b, k]
+            if a == b:
+                chol[a, a] = np.sqrt(max(s, 1e-300))
+            else:
+                chol[a, b] = s / chol[b, b]
+    return nf
+
+
+@numba.njit(cache=True)
+def solve_frame(h, c, e, state, factored, tol, max_iter, chol, free, nf0, x, g):
+    """One frame by block principal pivoting. ``state`` (-1 at 0, +1 at 1, 0 free) is the starting
+    partition and is updated; ``factored`` is the partition that ``chol`` currently factors (with
+    ``nf0`` free weights). ``e`` receives the solution. Returns (iterations or -1, nf)."""
+    m = c.shape[0]
+    scale = 0.0
+    for i in range(m):
+        scale = max(scale, abs(c[i]))
+    for i in range(m):
+        scale = max(scale, abs(h[i, i]))
+    gtol = tol * scale
+    best = m + 1
+    chances = 3
+    nf = nf0
+    for it in range(max_iter):
+        same = True
+        for i in range(m):
+            if state[i] != factored[i]:
+                same = False
+                break
+        if not same:
+            nf = _factor_free(h, state, free, chol)
+            for i in range(m):
+                factored[i] = state[i]
+        # minimiser over the free weights, the others at their bounds
+        for i in range(m):
+            e[i] = 1.0 if state[i] > 0 else 0.0
+        for a in range(nf):
+            i = free[a]
+            s = c[i]
+            for j in range(m):
+                if state[j] > 0:
+                    s -= h[i, j]
+            for k in range(a):
+                s -= chol[a, k] * x[k]
+            x[a] = s / chol[a, a]
+        for a in range(nf - 1, -1, -1):
+            s = x[a]
+            for k in range(a + 1, nf):
+                s -= chol[k, a] * x[k]
+            x[a] = s / chol[a, a]
+            e[free[a]] = x[a]
+        # primal infeasibility (free weights outside the box), dual (bound weights whose gradient
+        # points into the box)
+        violations = 0
+        last = -1
+        for i in range(m):
+            if state[i] == 0:
+                bad = e[i] < -_PRIMAL_TOL or e[i] > 1.0 + _PRIMAL_TOL
+            else:
+                s = -c[i]
+                for j in range(m):
+                    s += h[i, j] * e[j]
+                g[i] = s
+                bad = (s < -gtol) if state[i] < 0 else (s > gtol)
+            if bad:
+                violations += 1
+                last = i
+        if violations == 0:
+            for i in range(m):
+                e[i] = min(1.0, max(0.0, e[i]))
+            return it + 1, nf
+        if violations < best:
+            best = violations
+            chances = 3
+            full = True
+        elif chances > 0:
+            chances -= 1
+            full = True
+        else:
+            full = False  # Murty's rule: exchange only the last infeasible index
+        for i in range(m):
+            if not full and i != last:
+                continue
+            if state[i] == 0:
+                if e[i] < -_PRIMAL_TOL:
+                    state[i] = -1
+                elif e[i] > 1.0 + _PRIMAL_TOL:
+                    state[i] = 1
+            elif (g[i] < -gtol) if state[i] < 0 else (g[i] > gtol):
+                state[i] = 0
+    return -1, nf
+
+
+@numba.njit(cache=True, parallel=True)
+def solve_blocks(h, cs, e_out, starts, state0, e0, mu, tol, max_iter):
+    """Solve the frames of ``cs`` (T, m) in contiguous blocks, one per thread, each frame starting
+    from the previous frame's partition. ``mu``: temporal smoothness (+ mu ||e_t - e_{t-1}||^2);
+    ``state0`` / ``e0``: partition and weights before each block's first frame."""
+    m = cs.shape[1]
+    nblocks = starts.shape[0] - 1
+    iters = np.zeros(cs.shape[0], np.int32)
+    last_state = np.zeros((nblocks, m), np.int8)
+    hm = h.copy()
+    for i in range(m):
+        hm[i, i] += mu
+    for b in numba.prange(nblocks):
+        state = state0[b].copy()
+        factored = np.full(m, 2, np.int8)  # nothing factored yet
+        e = e0[b].copy()
+        chol = np.empty((m, m))
+        free = np.empty(m, np.int64)
+        x = np.empty(m)
+        g = np.empty(m)
+        c = np.empty(m)
+        nf = 0
+        for t in range(starts[b], starts[b + 1]):
+            for i in range(m):
+                c[i] = cs[t, i] + mu * e[i]
+            iters[t], nf = solve_frame(hm, c, e, state, factored, tol, max_iter, chol, free, nf, x, g)
+            for i in range(m):
+                e_out[t, i] = e[i]
+        last_state[b] = state
+    return iters, last_state
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def adaptive_filter(x, hist, k, h, out):
+    """The adaptive moving average of :mod:`model.filtering` over flattened frames ``x`` (T, K),
+    with ``hist`` (H, K) the raw frames before them (H <= k); float64 sums, written to ``out``."""
+    t_count, k_count = x.shape
+    n_hist = hist.shape[0]
+    for i in numba.prange(t_count):
+        avail = min(k, i + n_hist)  # predecessors that exist
+        d = 0.0
+        for lag in range(1, avail + 1):
+            prev = x[i - lag] if i - lag >= 0 else hist[n_hist + i - lag]
+            s = 0.0
+            for q in range(k_count):
+                diff = np.float64(x[i, q]) - np.float64(prev[q])
+                s += diff * diff
+            d = max(d, np.sqrt(s))
+        w = np.empty(avail + 1)
+        den = 0.0
+        for j in range(avail + 1):
+            w[j] = np.exp(-j * h * d)
+            den += w[j]
+        for q in range(k_count):
+            out[i, q] = w[0] * np.float64(x[i, q])
+        for j in range(1, avail + 1):
+            prev = x[i - j] if i - j >= 0 else hist[n_hist + i - j]
+            for q in range(k_count):
+                out[i, q] += w[j] * np.float64(prev[q])
+        for q in range(k_count):
+            out[i, q] /= den
+
+
+@numba.njit(cache=True, parallel=True)
+def remove_rigid(v, r, t, out):
+    """out[f, n] = R_f^T (v[f, n] - t_f) for vertices v (T, n, 3): undo per-frame rigid motion."""
+    for f in numba.prange(v.shape[0]):
+        for n in range(v.shape[1]):
+            x = np.float64(v[f, n, 0]) - t[f, 0]
+            y = np.float64(v[f, n, 1]) - t[f, 1]
+            z = np.float64(v[f, n, 2]) - t[f, 2]
+            out[f, n, 0] = r[f, 0, 0] * x + r[f, 1, 0] * y + r[f, 2, 0] * z
+            out[f, n, 1] = r[f, 0, 1] * x + r[f, 1, 1] * y + r[f, 2, 1] * z
+            out[f, n, 2] = r[f, 0, 2] * x + r[f, 1, 2] * y + r[f, 2, 2] * z
