@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job, headless, on the default data: each stage's output goes under OUT (default
-# demo-output/). Stages so far: the rig and one recorded take, summarised and plotted.
+# demo-output/). Stages so far: the rig and one recorded take, summarised and plotted; a simulated
+# Kinect-like capture of 20 s of that take, fitted back to blendshapes (Fig. 8-style figure).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 OUT=${1:-demo-output}
@@ -16,8 +17,15 @@ stage() {  # stage NAME COMMAND...: run one stage, report its wall time
 }
 
 stage "rig and take summary" "$PY" -m model summary --take 1114_2_01 --out "$OUT/take-summary"
+stage "simulate a capture" "$PY" -m model simulate-capture --take 1114_2_01 --start 30 --seconds 20 \
+    --shapes paper22 --seed 0 --out "$OUT/capture"
+stage "fit the capture" "$PY" -m model fit "$OUT/capture/capture.npy" --index-map "$OUT/capture/index_map.txt" \
+    --shapes paper22 --out "$OUT/fit/track.csv" --truth "$OUT/capture/truth.csv" --figure "$OUT/fit/fig8.png"
 
 echo
 echo "Outputs:"
 echo "  $OUT/take-summary/summary.json   what the rig and the take hold"
 echo "  $OUT/take-summary/weights.png    the take's blendshape weights over time"
+echo "  $OUT/capture/                    simulated capture (capture.npy, index_map.txt, truth.csv)"
+echo "  $OUT/fit/track.csv               fitted weights (Live Link Face CSV); track.fit.json: report, error"
+echo "  $OUT/fit/fig8.png                captured face, fitted face, per-vertex error"

@@ -68,9 +68,11 @@ def part_methods(args, ctx):
     from model.fit import fit_frames
 
     rig, shapes, obs, problem, tracks = ctx
-    frames = real_frames(rig, shapes, obs, tracks[0], 3000)
+    # all five takes (16,4xx frames) of real motion with 1 mm jitter, as float32 like a capture file
+    frames = np.concatenate([real_frames(rig, shapes, obs, t, t.frames, seed=i) for i, t in enumerate(tracks)])
+    frames = frames.astype(np.float32)
     fit_frames(problem, frames[:10])  # compile
-    print("\n## methods: frames per second (real motion, 1346 vertices, 22 shapes)")
+    print(f"\n## methods: frames per second (real motion, {frames.shape[1]} vertices, 22 shapes, float32)")
     exact = median_time(lambda: fit_frames(problem, frames), args.runs)
     rows = [("exact", len(frames), len(frames) / exact)]
     for method in ("tnc", "lbfgsb", "slsqp"):
