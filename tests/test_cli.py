@@ -22,7 +22,7 @@ def test_help(package):
 
 
 @pytest.mark.parametrize("argv", [
-    ["model", "fit", "capture.npy"], ["model", "train"], ["model", "predict", "a.wav"], ["model", "evaluate", "c"],
+    ["model", "train"], ["model", "predict", "a.wav"], ["model", "evaluate", "c"],
     ["stimuli", "build", "study.toml"], ["study_app", "bundle"], ["analysis", "report"],
 ])
 def test_placeholders_say_so_and_fail(argv):
