@@ -9,11 +9,7 @@ from pathlib import Path
 
 log = logging.getLogger("model")
 
-NOT_YET = {
-    "train": "train the audio-to-face model (the model issue)",
-    "evaluate": "evaluate a model checkpoint (the model issue)",
-    "predict": "predict a face track from speech with the bundled model (the model issue)",
-}
+NOT_YET: dict[str, str] = {}
 
 
 def _summary(args) -> int:
@@ -140,6 +136,68 @@ def _fit(args) -> int:
     return 0
 
 
+def _train(args) -> int:
+    import shlex
+
+    from . import FacegoodCorpus
+    from .train import TrainConfig, train
+
+    cfg = TrainConfig.from_toml(args.config, seed=args.seed, max_epochs=args.max_epochs, max_minutes=args.max_minutes)
+    command = "python -m model " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    path = train(cfg, FacegoodCorpus(args.data_dir), args.out, resume=args.resume, command=command)
+    log.info("wrote %s (metrics per epoch in %s)", path, args.out / "metrics.jsonl")
+    return 0
+
+
+def _evaluate(args) -> int:
+    from . import FacegoodCorpus
+    from .checkpoint import load_checkpoint
+    from .evaluate import evaluate
+
+    ck = load_checkpoint(args.checkpoint)
+    summary, _ = evaluate(ck, FacegoodCorpus(args.data_dir), args.takes, train_takes=args.train_takes, out_dir=args.out)
+    import pandas as pd
+
+    with pd.option_context("display.width", 160, "display.max_columns", 20, "display.precision", 4):
+        print(summary[["take", "method", "mse", "rel_mse", "jaw_r", "jaw_lag_frames", "jitter",
+                       "jitter_silence", "captured_jitter_silence"]].to_string(index=False))
+    log.info("wrote %s/summary.csv, per_shape.csv and plots", args.out)
+    return 0
+
+
+def _predict(args) -> int:
+    from .audio import load_audio
+    from .checkpoint import load_checkpoint
+    from .livelink import write_livelink_csv
+    from .predict import predict_audio
+
+    ck = load_checkpoint(args.checkpoint)
+    track = predict_audio(ck, load_audio(args.audio))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_livelink_csv(track, args.out)
+    log.info("wrote %s: %d frames at %g fps, %d shapes, from %s", args.out, track.frames, track.fps,
+             len(track.names), "the bundled model" if args.checkpoint is None else args.checkpoint)
+    return 0
+
+
+def _export(args) -> int:
+    import json
+
+    from .checkpoint import load_checkpoint, save_checkpoint
+
+    ck = load_checkpoint(args.checkpoint)
+    metrics = dict(ck.metadata.get("metrics", {}))
+    if args.evaluation:
+        import pandas as pd
+
+        table = pd.read_csv(args.evaluation)
+        metrics["evaluation"] = json.loads(table.to_json(orient="records"))
+    path = save_checkpoint(args.out, ck.network, ck.features, ck.normalizer, ck.shapes,
+                           training=ck.metadata["training"], metrics=metrics, half=args.half)
+    log.info("wrote %s (%.1f MB)", path, path.stat().st_size / 1e6)
+    return 0
+
+
 def _fetch(args) -> int:
     from .fetch import fetch_data
 
@@ -247,6 +305,37 @@ def parser() -> argparse.ArgumentParser:
     fit.add_argument("--figure-frame", type=int, help="frame for the figure (default: the most expressive)")
     fit.set_defaults(run=_fit)
 
+    tr = sub.add_parser("train", help="train the audio-to-face model from a TOML configuration")
+    data_opt(tr)
+    tr.add_argument("--config", type=Path, required=True, help="training configuration (see configs/bundled.toml)")
+    tr.add_argument("--out", type=Path, required=True, help="output folder (model.pt/.json, metrics.jsonl, state.pt)")
+    tr.add_argument("--resume", action="store_true", help="continue the run in --out from its last epoch")
+    tr.add_argument("--seed", type=int, help="override the configuration's seed")
+    tr.add_argument("--max-epochs", type=int, help="override the configuration's max_epochs")
+    tr.add_argument("--max-minutes", type=float, help="override the configuration's time budget")
+    tr.set_defaults(run=_train)
+
+    ev = sub.add_parser("evaluate", help="score a checkpoint and two baselines on FACEGOOD takes")
+    data_opt(ev)
+    ev.add_argument("checkpoint", type=Path, help="NAME.pt (with NAME.json beside it)")
+    ev.add_argument("--takes", nargs="+", default=["1114_2_05"], help="takes to score (default: %(default)s)")
+    ev.add_argument("--train-takes", nargs="+", help="training takes for the baselines (default: the checkpoint's)")
+    ev.add_argument("--out", type=Path, required=True, help="output folder (summary.csv, per_shape.csv, plots)")
+    ev.set_defaults(run=_evaluate)
+
+    pr = sub.add_parser("predict", help="predict a face track from speech (Live Link Face CSV)")
+    pr.add_argument("audio", type=Path, help="speech: WAV, FLAC or OGG, any sample rate")
+    pr.add_argument("--out", type=Path, required=True, help="output Live Link Face CSV, one row per video frame")
+    pr.add_argument("--checkpoint", type=Path, help="NAME.pt (default: the bundled model)")
+    pr.set_defaults(run=_predict)
+
+    ex = sub.add_parser("export", help="copy a checkpoint, e.g. to half precision for bundling")
+    ex.add_argument("checkpoint", type=Path)
+    ex.add_argument("--out", type=Path, required=True)
+    ex.add_argument("--half", action="store_true", help="store float16 tensors")
+    ex.add_argument("--evaluation", type=Path, help="an evaluate summary.csv to record in the metadata")
+    ex.set_defaults(run=_export)
+
     for name, what in NOT_YET.items():
         n = sub.add_parser(name, help=f"(not implemented yet) {what}")
         n.set_defaults(run=_not_yet(name))
@@ -261,7 +350,7 @@ def main(argv=None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         return args.run(args)
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError) as exc:  # CheckpointError, CaptureError, ... are ValueErrors
         log.error("%s", exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
         return 1
 

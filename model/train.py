@@ -1,0 +1,243 @@
+"""Training the audio-to-face model (``python -m model train --config FILE.toml --out DIR``).
+
+The configuration (:class:`TrainConfig`, a TOML file whose keys are its fields) fixes everything,
+the seed included. Takes are split whole: a take is in training or in validation, never both,
+and the augmented copies of a training take (:mod:`model.augment`) stay in training. Each epoch
+cuts every training copy into windows of ``window_frames`` frames from a random offset, shuffles
+them into mini-batches, and trains with Adam on the mean squared error; the validation loss
+(whole validation takes, raw audio) halves the learning rate when it stalls and decides early
+stopping. The output folder holds:
+
+- ``model.pt`` / ``model.json``: the best weights and their metadata (:mod:`model.checkpoint`);
+- ``metrics.jsonl``: one line per epoch (train and validation loss, seconds);
+- ``state.pt``: everything needed to resume (``--resume``): weights, optimiser, epoch, best
+  loss, the random generators' states.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+import tomllib
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .augment import PATTERNS, pattern_copies
+from .checkpoint import save_checkpoint
+from .features import FeatureConfig, Normalizer, compute_features
+from .shapes import shape_set
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that decides a trained model (times in seconds)."""
+
+    feature_set: str = "aweight"
+    lookahead_s: float = 0.1
+    fps: float = 30.0
+    shapes: str = "facegood27"
+    train_takes: tuple[str, ...] = ("1114_2_01", "1114_2_02", "1114_2_03", "1114_2_04")
+    val_takes: tuple[str, ...] = ("1114_2_05",)
+    pattern: str = "mixed"
+    snr_db: float = 20.0
+    hidden: int = 600
+    layers: int = 2
+    dropout: float = 0.3
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    batch: int = 32
+    window_frames: int = 90
+    max_epochs: int = 40
+    patience: int = 8  # epochs without a better validation loss before stopping
+    lr_patience: int = 2  # epochs without improvement before the learning rate halves
+    max_minutes: float = 0.0  # 0: no time limit
+    seed: int = 0
+    ema: float = 0.0  # > 0: validate and save an exponential moving average of the weights (decay per step)
+    threads: int = 2
+
+    def __post_init__(self) -> None:
+        if self.pattern not in PATTERNS:
+            raise ValueError(f"pattern must be one of {', '.join(PATTERNS)}, not {self.pattern!r}")
+        both = set(self.train_takes) & set(self.val_takes)
+        if both:
+            raise ValueError(f"take(s) {', '.join(sorted(both))} are in both training and validation; "
+                             f"takes are split whole")
+        if not self.train_takes or not self.val_takes:
+            raise ValueError("training and validation need at least one take each")
+
+    def feature_config(self) -> FeatureConfig:
+        return FeatureConfig(self.feature_set, fps=self.fps, lookahead_s=self.lookahead_s)
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike, **overrides) -> "TrainConfig":
+        path = Path(path)
+        try:
+            table = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ValueError(f"cannot read the training configuration {path}: {exc}") from exc
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(table) - known)
+        if unknown:
+            raise ValueError(f"{path}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        for key in ("train_takes", "val_takes"):
+            if key in table:
+                table[key] = tuple(table[key])
+        return replace(cls(**table), **{k: v for k, v in overrides.items() if v is not None})
+
+
+@dataclass
+class Sequence:
+    features: np.ndarray  # (frames, dim), normalised
+    targets: np.ndarray  # (frames, shapes)
+    take: str
+
+
+def prepare(cfg: TrainConfig, corpus):
+    """(train sequences, validation sequences, normaliser, shape names, take fingerprints)."""
+    fc = cfg.feature_config()
+    names = shape_set(cfg.shapes)
+    raw_train, val, prints = [], [], {}
+    for i, name in enumerate(tqdm(cfg.train_takes + cfg.val_takes, desc="features", unit="take")):
+        take = corpus.load(name)
+        prints[name] = take.fingerprint.as_dict()
+        track = take.track.select([n for n in names if n in take.track.names])
+        names = track.names
+        copies = pattern_copies(take.audio, cfg.pattern, snr_db=cfg.snr_db, seed=cfg.seed + i) \
+            if name in cfg.train_takes else [take.audio]
+        for audio in copies:
+            seq = Sequence(compute_features(audio, fc, track.frames), track.weights, name)
+            (raw_train if name in cfg.train_takes else val).append(seq)
+    normalizer = Normalizer.fit([s.features for s in raw_train])  # training data only
+    for s in raw_train + val:
+        s.features = normalizer(s.features)
+    return raw_train, val, normalizer, tuple(names), prints
+
+
+def _windows(seqs, length: int, rng: np.random.Generator):
+    out = []
+    for si, s in enumerate(seqs):
+        offset = int(rng.integers(0, length))
+        for start in range(offset, len(s.features) - length + 1, length):
+            out.append((si, start))
+    rng.shuffle(out)
+    return out
+
+
+def _val_loss(net, val, torch, device) -> float:
+    net.eval()
+    total, count = 0.0, 0
+    with torch.no_grad():
+        for s in val:
+            x = torch.from_numpy(s.features)[None].to(device)
+            y = torch.from_numpy(s.targets)[None].to(device)
+            pred, _ = net(x)
+            total += float(((pred - y) ** 2).sum())
+            count += y.numel()
+    return total / count
+
+
+def train(cfg: TrainConfig, corpus, out_dir: str | os.PathLike, *, resume: bool = False,
+          command: str = "", progress: bool = True) -> Path:
+    """Train and write the output folder (see the module docstring); returns ``model.pt``."""
+    import torch
+
+    from .network import AudioToFace
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    state_path, metrics_path = out / "state.pt", out / "metrics.jsonl"
+    if (out / "model.pt").exists() and not resume:
+        raise FileExistsError(f"{out} already holds a trained model; use --resume to continue it or "
+                              f"choose another --out (nothing is overwritten)")
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    device = "cuda" if torch.cuda.is_available() else "cpu"
+    train_seqs, val_seqs, normalizer, names, prints = prepare(cfg, corpus)
+    fc = cfg.feature_config()
+    net = AudioToFace(fc.dim, len(names), cfg.hidden, cfg.layers, cfg.dropout).to(device)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=cfg.lr_patience)
+    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+    averaged = AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(cfg.ema)) if cfg.ema else None
+    evaluated = averaged.module if averaged is not None else net
+    epoch, best, best_epoch, stale, elapsed = 0, float("inf"), 0, 0, 0.0
+    best_state = None
+    if resume and state_path.exists():
+        saved = torch.load(state_path, map_location=device, weights_only=False)
+        if saved["config"] != asdict(cfg):
+            raise ValueError(f"{state_path} was made with another configuration; resume needs the same one")
+        net.load_state_dict(saved["net"])
+        opt.load_state_dict(saved["opt"])
+        sched.load_state_dict(saved["sched"])
+        if averaged is not None:
+            averaged.load_state_dict(saved["averaged"])
+        epoch, best, best_epoch, stale, elapsed = (saved[k] for k in ("epoch", "best", "best_epoch", "stale", "elapsed"))
+        best_state = saved["best_state"]
+        rng.bit_generator.state = saved["rng"]
+        torch.set_rng_state(saved["torch_rng"])
+        log.info("resuming %s after epoch %d (best validation loss %.5f at epoch %d)", out, epoch, best, best_epoch)
+    (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
+    started = time.perf_counter() - elapsed
+    stop_reason = "max_epochs"
+    while epoch < cfg.max_epochs:
+        if stale >= cfg.patience:
+            stop_reason = "early stopping"
+            break
+        if cfg.max_minutes and (time.perf_counter() - started) / 60 >= cfg.max_minutes:
+            stop_reason = "time budget"
+            break
+        t0 = time.perf_counter()
+        net.train()
+        windows = _windows(train_seqs, cfg.window_frames, rng)
+        losses = []
+        bar = tqdm(range(0, len(windows), cfg.batch), desc=f"epoch {epoch + 1}", unit="batch", disable=not progress,
+                   leave=False)
+        for b in bar:
+            chunk = windows[b:b + cfg.batch]
+            x = torch.from_numpy(np.stack([train_seqs[i].features[s:s + cfg.window_frames] for i, s in chunk])).to(device)
+            y = torch.from_numpy(np.stack([train_seqs[i].targets[s:s + cfg.window_frames] for i, s in chunk])).to(device)
+            pred, _ = net(x)
+            loss = ((pred - y) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+            opt.step()
+            if averaged is not None:
+                averaged.update_parameters(net)
+            losses.append(loss.item())
+        epoch += 1
+        val = _val_loss(evaluated, val_seqs, torch, device)
+        sched.step(val)
+        if val < best - 1e-7:
+            best, best_epoch, stale = val, epoch, 0
+            best_state = {k: v.detach().cpu().clone() for k, v in evaluated.state_dict().items()}
+        else:
+            stale += 1
+        record = {"epoch": epoch, "train_loss": float(np.mean(losses)), "val_loss": val,
+                  "seconds": time.perf_counter() - t0, "best_epoch": best_epoch}
+        with open(metrics_path, "a") as f:
+            f.write(json.dumps(record) + "\n")
+        log.info("epoch %d: train %.5f, validation %.5f%s (%.1f s)", epoch, record["train_loss"], val,
+                 " (best)" if best_epoch == epoch else "", record["seconds"])
+        torch.save({"config": asdict(cfg), "net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+                    "averaged": averaged.state_dict() if averaged is not None else None, "epoch": epoch,
+                    "best": best, "best_epoch": best_epoch, "stale": stale, "best_state": best_state,
+                    "elapsed": time.perf_counter() - started, "rng": rng.bit_generator.state,
+                    "torch_rng": torch.get_rng_state()}, state_path.with_suffix(".part"))
+        os.replace(state_path.with_suffix(".part"), state_path)
+    net.load_state_dict(best_state)
+    training = {"config": asdict(cfg), "train_takes": {t: prints[t] for t in cfg.train_takes},
+                "val_takes": {t: prints[t] for t in cfg.val_takes}, "seed": cfg.seed, "pattern": cfg.pattern,
+                "epochs_run": epoch, "best_epoch": best_epoch, "stopped_by": stop_reason,
+                "wall_seconds": time.perf_counter() - started, "command": command, "device": device}
+    metrics = {"val_mse": best}
+    return save_checkpoint(out / "model.pt", net.cpu(), fc, normalizer, names, training=training, metrics=metrics)
