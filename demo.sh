@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job, headless, on the default data: each stage's output goes under OUT (default
 # demo-output/). Stages so far: the rig and one recorded take, summarised and plotted; a simulated
-# Kinect-like capture of 20 s of that take, fitted back to blendshapes (Fig. 8-style figure).
+# Kinect-like capture of 20 s of that take, fitted back to blendshapes (Fig. 8-style figure); the
+# bundled audio-to-face model predicting face tracks for unseen speech (English and Mandarin).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 OUT=${1:-demo-output}
@@ -21,6 +22,11 @@ stage "simulate a capture" "$PY" -m model simulate-capture --take 1114_2_01 --st
     --shapes paper22 --seed 0 --out "$OUT/capture"
 stage "fit the capture" "$PY" -m model fit "$OUT/capture/capture.npy" --index-map "$OUT/capture/index_map.txt" \
     --shapes paper22 --out "$OUT/fit/track.csv" --truth "$OUT/capture/truth.csv" --figure "$OUT/fit/fig8.png"
+DATA=$("$PY" -m model data-dir | cut -f1)
+stage "predict from unseen speech" "$PY" -m model predict "$DATA/librispeech/198-209-0000.ogg" \
+    --out "$OUT/predict/198-209-0000.csv"
+stage "predict from unseen speech (same speaker)" "$PY" -m model predict "$DATA/facegood/wav/1114_2_06.wav" \
+    --out "$OUT/predict/1114_2_06.csv"
 
 echo
 echo "Outputs:"
@@ -29,3 +35,4 @@ echo "  $OUT/take-summary/weights.png    the take's blendshape weights over time
 echo "  $OUT/capture/                    simulated capture (capture.npy, index_map.txt, truth.csv)"
 echo "  $OUT/fit/track.csv               fitted weights (Live Link Face CSV); track.fit.json: report, error"
 echo "  $OUT/fit/fig8.png                captured face, fitted face, per-vertex error"
+echo "  $OUT/predict/*.csv               face tracks predicted from speech (Live Link Face CSV, 30 fps)"

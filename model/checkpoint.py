@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import platform
 from dataclasses import dataclass
 from importlib import resources
@@ -130,7 +131,7 @@ def load_checkpoint(path: str | os.PathLike | None = None, *, feature_set: str |
     try:
         state = torch.load(pt, map_location=device, weights_only=True)
         network.load_state_dict({k: v.float() for k, v in state.items()})
-    except (RuntimeError, KeyError, OSError, EOFError) as exc:
+    except (RuntimeError, KeyError, OSError, EOFError, pickle.UnpicklingError) as exc:
         raise CheckpointError(f"{pt}: the weights do not load into the network described by {js.name} ({exc})") from exc
     network.eval()
     normalizer = Normalizer.from_dict(meta["normalization"])

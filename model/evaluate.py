@@ -68,7 +68,7 @@ def jitter(w: np.ndarray, mask: np.ndarray | None = None) -> float:
 
 
 def _pearson(a: np.ndarray, b: np.ndarray) -> float:
-    if a.std() < 1e-12 or b.std() < 1e-12:
+    if a.std() < 1e-7 or b.std() < 1e-7:  # constant (to float32 rounding): r is undefined
         return float("nan")
     return float(np.corrcoef(a, b)[0, 1])
 

@@ -93,7 +93,8 @@ class StreamingPredictor:
             feats = _window_features(seg, self.cfg, self._half)
             out.append(self.lstm.step(self.checkpoint.normalizer(feats)[0]))
         self.next_frame = max(self.next_frame, stop)
-        keep = max(self._start(self.next_frame), self.offset)  # drop audio no later window needs
+        # drop the audio that no later window needs (but never past what has arrived)
+        keep = min(max(self._start(self.next_frame), self.offset), self.received)
         self.samples = self.samples[keep - self.offset:]
         self.offset = keep
         return np.array(out, np.float32).reshape(-1, len(self.checkpoint.shapes))
