@@ -69,13 +69,14 @@ def part_streaming(args):
     half = segs.shape[1] // 2
     lstm = NumpyLSTM(ck.network)
     ours, torch_times = [], []
-    with threadpool_limits(1), torch.no_grad():
-        state = None
-        for k, seg in enumerate(segs):
+    with threadpool_limits(1), torch.no_grad():  # one loop each: interleaving evicts each other's weights
+        for seg in segs:
             t = time.perf_counter()
             x = ck.normalizer(_window_features(seg, ck.features, half))
             lstm.step(x[0])
             ours.append(time.perf_counter() - t)
+        state = None
+        for seg in segs:
             t = time.perf_counter()
             x = ck.normalizer(_window_features(seg, ck.features, half))
             y, state = ck.network(torch.from_numpy(x)[None], state)

@@ -10,9 +10,10 @@ integer hop).
 Blocks (each per frame):
 
 - ``spectrogram``: log power STFT, ``n_fft // 2 + 1`` bins (log10 of power + 1e-10);
-- ``aweight``: the same spectrum A-weighted (``librosa.perceptual_weighting`` with
-  ``kind="A"``, in dB / 10, no ``top_db`` clipping so that every frame depends on its own window
-  only);
+- ``aweight``: the same spectrum A-weighted: 10 log10(power) + librosa's A-weighting curve
+  (``librosa.A_weighting``, floored at -80 dB), in dB / 10; what
+  ``librosa.perceptual_weighting(kind="A", ref=1, top_db=None)`` computes, without its global
+  ``top_db`` clipping, so that every frame depends on its own window only;
 - ``cepstrum``: the real cepstrum (inverse FFT of the log magnitude), coefficients 1..``n_cepstrum``;
 - ``mfcc``: ``n_mfcc`` MFCCs of a 40-band mel spectrum;
 - ``chroma``: 12-bin chromagram (``librosa.feature.chroma_stft``).
@@ -26,6 +27,7 @@ training takes only and stored with the model.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -84,6 +86,20 @@ def frame_count(duration_s: float, fps: float) -> int:
     return int(np.ceil(duration_s * fps - 1e-9))
 
 
+@functools.lru_cache(maxsize=16)
+def _hann(win: int) -> np.ndarray:
+    return np.hanning(win + 2)[1:-1]  # symmetric Hann without its zero end points
+
+
+@functools.lru_cache(maxsize=16)
+def _a_weighting_db(n_fft: int, sr: int) -> np.ndarray:
+    """librosa's A-weighting curve (dB, floored at -80) at the FFT bin frequencies."""
+    import librosa
+
+    with np.errstate(divide="ignore"):  # -inf dB at 0 Hz, floored by librosa
+        return librosa.A_weighting(np.fft.rfftfreq(n_fft, 1 / sr), min_db=-80.0)
+
+
 def _framed_power(y: np.ndarray, cfg: FeatureConfig, frames: int) -> np.ndarray:
     """Power spectra (frames, n_fft // 2 + 1) of Hann windows centred on t / fps + lookahead."""
     win = int(round(cfg.window_s * cfg.sr))
@@ -93,7 +109,7 @@ def _framed_power(y: np.ndarray, cfg: FeatureConfig, frames: int) -> np.ndarray:
     pad_right = max(0, int(starts.max()) + win - len(y)) if frames else 0
     padded = np.pad(y.astype(np.float64), (pad_left, pad_right))
     idx = (starts + pad_left)[:, None] + np.arange(win)[None, :]
-    segments = padded[idx] * np.hanning(win + 2)[1:-1]  # symmetric Hann without zero ends
+    segments = padded[idx] * _hann(win)
     spec = np.fft.rfft(segments, n=cfg.n_fft, axis=1)
     return np.abs(spec) ** 2
 
@@ -103,31 +119,40 @@ def compute_features(audio: Audio, cfg: FeatureConfig, frames: int | None = None
 
     Silent audio gives finite features (log floor); audio shorter than one frame gives one frame.
     """
-    import librosa
-
     y = audio.resample(cfg.sr).samples if audio.sr != cfg.sr else audio.samples
     if not np.all(np.isfinite(y)):
         raise ValueError(f"{audio.source or 'audio'}: samples contain NaN or infinity")
     n = frame_count(len(y) / cfg.sr, cfg.fps) if frames is None else int(frames)
     n = max(n, 1)
-    power = _framed_power(y, cfg, n)
-    freqs = np.fft.rfftfreq(cfg.n_fft, 1 / cfg.sr)
+    return features_from_power(_framed_power(y, cfg, n), cfg)
+
+
+def window_power(segment: np.ndarray, cfg: FeatureConfig) -> np.ndarray:
+    """The power spectrum (1, n_fft // 2 + 1) of one analysis window's samples, as
+    :func:`compute_features` computes it for each frame (for streaming)."""
+    seg = np.asarray(segment, dtype=np.float64) * _hann(len(segment))
+    return np.abs(np.fft.rfft(seg, n=cfg.n_fft))[None] ** 2
+
+
+def features_from_power(power: np.ndarray, cfg: FeatureConfig) -> np.ndarray:
+    """The feature blocks of ``cfg`` from power spectra (frames, n_fft // 2 + 1)."""
     out = []
     for block in cfg.blocks:
         if block == "spectrogram":
             out.append(np.log10(power + 1e-10))
-        elif block == "aweight":
-            with np.errstate(divide="ignore"):  # the A curve is -inf dB at 0 Hz; librosa floors it at -80
-                weighted = librosa.perceptual_weighting(power.T + 1e-10, freqs, kind="A", ref=1.0, amin=1e-10,
-                                                        top_db=None)
-            out.append(weighted.T / 10.0)
+        elif block == "aweight":  # = librosa.perceptual_weighting(kind="A", ref=1, top_db=None), in dB / 10
+            out.append((10.0 * np.log10(power + 1e-10) + _a_weighting_db(cfg.n_fft, cfg.sr)) / 10.0)
         elif block == "cepstrum":
             ceps = np.fft.irfft(0.5 * np.log(power + 1e-10), n=cfg.n_fft, axis=1)
             out.append(ceps[:, 1: 1 + cfg.n_cepstrum])
         elif block == "mfcc":
+            import librosa
+
             mel = librosa.feature.melspectrogram(S=power.T, sr=cfg.sr, n_fft=cfg.n_fft, n_mels=40, fmax=cfg.sr / 2)
             out.append(librosa.feature.mfcc(S=librosa.power_to_db(mel, amin=1e-10, top_db=None), n_mfcc=cfg.n_mfcc).T)
         elif block == "chroma":
+            import librosa
+
             out.append(librosa.feature.chroma_stft(S=power.T + 1e-12, sr=cfg.sr, n_fft=cfg.n_fft, tuning=0.0).T)
     return np.concatenate(out, axis=1).astype(np.float32)
 

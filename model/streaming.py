@@ -18,7 +18,7 @@ import numpy as np
 
 from .audio import Audio
 from .checkpoint import Checkpoint
-from .features import FeatureConfig, compute_features
+from .features import FeatureConfig, features_from_power, window_power
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
@@ -118,10 +118,7 @@ class StreamingPredictor:
 
 def _window_features(segment: np.ndarray, cfg: FeatureConfig, half: int) -> np.ndarray:
     """Features of one analysis window (its samples), exactly as model.features computes them."""
-    from dataclasses import replace
-
-    one = replace(cfg, lookahead_s=half / cfg.sr)  # frame 0's window is then the whole segment
-    return compute_features(Audio(segment, cfg.sr), one, 1)
+    return features_from_power(window_power(segment, cfg), cfg)
 
 
 def stream_audio(checkpoint: Checkpoint, audio: Audio, piece_s: float = 0.02) -> np.ndarray:
