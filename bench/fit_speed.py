@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import timings
 
 PAPER_FRAMES = 186_142
 
@@ -56,12 +57,7 @@ def real_frames(rig, shapes, obs, track, n, jitter=0.1, seed=0):
 
 
 def median_time(fn, runs):
-    times = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+    return statistics.median(timings(fn, runs))
 
 
 def part_methods(args, ctx):

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import timings
 
 
 def part_features(args):
@@ -47,8 +48,8 @@ def part_features(args):
     with threadpool_limits(1):
         compute_features(audio, cfg)
         baseline()
-        ours = statistics.median(_time(lambda: compute_features(audio, cfg)) for _ in range(args.runs))
-        base = statistics.median(_time(baseline) for _ in range(args.runs))
+        ours = statistics.median(timings(lambda: compute_features(audio, cfg), args.runs))
+        base = statistics.median(timings(baseline, args.runs))
     print(f"\n## features ('all', {cfg.dim} dims, one core, {audio.duration:.1f} s of audio)")
     print(f"  ours            median {ours * 1e3:7.1f} ms = {audio.duration / ours:7.0f}x real time")
     print(f"  librosa blocks  median {base * 1e3:7.1f} ms = {audio.duration / base:7.0f}x real time")
@@ -98,12 +99,6 @@ def part_training(args):
     print(f"\n## training run {run}")
     print(f"  epochs {len(rows)} (best {meta['training']['best_epoch']}, stopped by {meta['training']['stopped_by']}), "
           f"median {statistics.median(secs):.1f} s/epoch, total wall time {meta['training']['wall_seconds'] / 60:.1f} min")
-
-
-def _time(fn) -> float:
-    t = time.perf_counter()
-    fn()
-    return time.perf_counter() - t
 
 
 def main() -> None:

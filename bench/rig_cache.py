@@ -12,17 +12,9 @@ import os
 import platform
 import statistics
 import tempfile
-import time
 from pathlib import Path
 
-
-def timed(fn, runs):
-    out = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return out
+from timing import timings
 
 
 def main() -> None:
@@ -39,9 +31,9 @@ def main() -> None:
         cache = Path(tmp) / "rigs"
         load_ict_facekit(folder, cache=cache)  # fills the cache and the hash memo
         files = sorted(folder.glob("*.obj")) + [folder / "vertex_indices.json", folder / "ICTFaceModelMaterial.mtl"]
-        hashing = timed(lambda: fingerprint_files(files, root=folder, memo=False), args.runs)
-        parse = timed(lambda: load_ict_facekit(folder, cache=False), args.runs)
-        cached = timed(lambda: load_ict_facekit(folder, cache=cache), args.runs)
+        hashing = timings(lambda: fingerprint_files(files, root=folder, memo=False), args.runs)
+        parse = timings(lambda: load_ict_facekit(folder, cache=False), args.runs)
+        cached = timings(lambda: load_ict_facekit(folder, cache=cache), args.runs)
     med = {k: statistics.median(v) for k, v in {"hash": hashing, "parse": parse, "cached": cached}.items()}
     print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, Python {platform.python_version()}")
     print(f"runs: {args.runs}")

@@ -11,7 +11,8 @@ stopping. The output folder holds:
 - ``model.pt`` / ``model.json``: the best weights and their metadata (:mod:`model.checkpoint`);
 - ``metrics.jsonl``: one line per epoch (train and validation loss, seconds);
 - ``state.pt``: everything needed to resume (``--resume``): weights, optimiser, epoch, best
-  loss, the random generators' states.
+  loss, the random generators' states. A resumed run must have the same configuration except
+  for its budget (``max_epochs``, ``patience``, ``max_minutes``).
 """
 
 from __future__ import annotations
@@ -173,8 +174,11 @@ def train(cfg: TrainConfig, corpus, out_dir: str | os.PathLike, *, resume: bool 
     best_state = None
     if resume and state_path.exists():
         saved = torch.load(state_path, map_location=device, weights_only=False)
-        if saved["config"] != asdict(cfg):
-            raise ValueError(f"{state_path} was made with another configuration; resume needs the same one")
+        budget = {"max_epochs", "patience", "max_minutes"}  # a resumed run may be given more time
+        changed = sorted(k for k, v in asdict(cfg).items() if k not in budget and saved["config"].get(k) != v)
+        if changed:
+            raise ValueError(f"{state_path} was made with another configuration ({', '.join(changed)} differ); "
+                             f"resume may change only {', '.join(sorted(budget))}")
         net.load_state_dict(saved["net"])
         opt.load_state_dict(saved["opt"])
         sched.load_state_dict(saved["sched"])

@@ -173,13 +173,13 @@ def test_train_resume_and_no_overwrite(data_dir, tmp_path):
     again = run("train", "--config", str(cfg), "--out", str(tmp_path / "run"))
     assert again.returncode == 1 and "already holds a trained model" in again.stderr
     more = run("train", "--config", str(cfg), "--out", str(tmp_path / "run"), "--resume", "--max-epochs", "2")
-    assert more.returncode == 1 and "another configuration" in more.stderr  # max_epochs is part of it
-    cfg.write_text(cfg.read_text().replace("max_epochs = 1", "max_epochs = 2"))
-    (tmp_path / "run" / "model.pt").unlink()
-    fresh = run("train", "--config", str(cfg), "--out", str(tmp_path / "run2"))
-    assert fresh.returncode == 0
-    lines = (tmp_path / "run2" / "metrics.jsonl").read_text().splitlines()
-    assert [json.loads(l)["epoch"] for l in lines] == [1, 2]
+    assert more.returncode == 0, more.stderr
+    lines = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(l)["epoch"] for l in lines] == [1, 2]  # epoch 1 kept, epoch 2 added
+    assert json.loads((tmp_path / "run" / "model.json").read_text())["training"]["epochs_run"] == 2
+    cfg.write_text(cfg.read_text().replace("hidden = 8", "hidden = 9"))
+    other = run("train", "--config", str(cfg), "--out", str(tmp_path / "run"), "--resume")
+    assert other.returncode == 1 and "hidden differ" in other.stderr
     bad = tmp_path / "bad.toml"
     bad.write_text("hiden = 3\n")
     out = run("train", "--config", str(bad), "--out", str(tmp_path / "x"))
