@@ -22,7 +22,6 @@ def test_help(package):
 
 
 @pytest.mark.parametrize("argv", [
-    ["model", "train"], ["model", "predict", "a.wav"], ["model", "evaluate", "c"],
     ["stimuli", "build", "study.toml"], ["study_app", "bundle"], ["analysis", "report"],
 ])
 def test_placeholders_say_so_and_fail(argv):
