@@ -9,9 +9,6 @@ from pathlib import Path
 
 log = logging.getLogger("model")
 
-NOT_YET: dict[str, str] = {}
-
-
 def _summary(args) -> int:
     from . import FacegoodCorpus, load_rig
     from .summary import write_summary
@@ -228,13 +225,6 @@ def _data_dir(args) -> int:
     return 0
 
 
-def _not_yet(name):
-    def run(args) -> int:
-        log.error("'python -m model %s' is not implemented yet: %s", name, NOT_YET[name])
-        return 2
-    return run
-
-
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m model", description="The experimenter's tools: rigs, "
                                 "takes, capture fitting and the audio-to-face model.")
@@ -335,17 +325,11 @@ def parser() -> argparse.ArgumentParser:
     ex.add_argument("--half", action="store_true", help="store float16 tensors")
     ex.add_argument("--evaluation", type=Path, help="an evaluate summary.csv to record in the metadata")
     ex.set_defaults(run=_export)
-
-    for name, what in NOT_YET.items():
-        n = sub.add_parser(name, help=f"(not implemented yet) {what}")
-        n.set_defaults(run=_not_yet(name))
     return p
 
 
 def main(argv=None) -> int:
-    args, extra = parser().parse_known_args(argv)
-    if extra and args.command not in NOT_YET:
-        parser().error(f"unrecognized arguments: {' '.join(extra)}")
+    args = parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     try:

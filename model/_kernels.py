@@ -12,6 +12,9 @@ on disk by numba.
   with Murty's single-index rule as the backup that guarantees termination. Each frame starts
   from the previous frame's partition (and reuses its Cholesky factor when the partition has not
   changed); frames are split into contiguous blocks, one per thread.
+- :func:`adaptive_filter`: the adaptive moving average of :mod:`model.filtering`, parallel over
+  frames.
+- :func:`remove_rigid`: R^T (v - t) per frame, for :mod:`model.align`.
 """
 
 import numba
