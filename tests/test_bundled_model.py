@@ -1,6 +1,5 @@
 """The bundled audio-to-face model: shipped, documented, better than the baselines, one command."""
 
-import json
 import subprocess
 import sys
 
