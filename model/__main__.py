@@ -10,10 +10,10 @@ from pathlib import Path
 log = logging.getLogger("model")
 
 def _summary(args) -> int:
-    from . import FacegoodCorpus, load_rig
+    from . import FacegoodCorpus
     from .summary import write_summary
 
-    rig = load_rig(args.rig) if args.rig else load_rig_default(args.data_dir)
+    rig = _rig(args)
     corpus = FacegoodCorpus(args.data_dir)
     take = corpus.load(args.take)
     paths = write_summary(rig, take, args.out)
@@ -38,12 +38,10 @@ def _rig(args):
 
 def _write_json(path: Path, data: dict) -> Path:
     import json
-    import os
 
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
-    return path
+    from .files import write_text_atomic
+
+    return write_text_atomic(path, json.dumps(data, indent=2))
 
 
 def _simulate(args) -> int:

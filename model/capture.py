@@ -229,13 +229,12 @@ class HeadPose:
         return Rotation.from_matrix(self.rotation).as_euler("YXZ", degrees=True)
 
     def save(self, path: str | os.PathLike) -> Path:
-        path = Path(path)
-        tmp = path.with_name(path.name + ".part")
-        with open(tmp, "wb") as f:
+        from .files import atomic_path
+
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
             np.savez_compressed(f, format=HEADPOSE_FORMAT, version=1, quaternion_xyzw=self.quaternions(),
                                 translation=self.translation, fps=np.float64(self.fps))
-        os.replace(tmp, path)
-        return path
+        return Path(path)
 
     @staticmethod
     def load(path: str | os.PathLike) -> "HeadPose":

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .features import FeatureConfig, Normalizer
+from .files import atomic_path, write_text_atomic
 from .shapes import canonical_names
 
 FORMAT = "facestudy.audio2face"
@@ -81,12 +82,9 @@ def save_checkpoint(path: str | os.PathLike, network, features: FeatureConfig, n
                     "dropout": network.dropout.p},
         "shapes": list(shapes), "training": training, "metrics": metrics, "versions": library_versions(),
     }
-    tmp = path.with_name(path.name + ".part")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
-    jtmp = path.with_suffix(".json.part")
-    jtmp.write_text(json.dumps(meta, indent=1))
-    os.replace(jtmp, path.with_suffix(".json"))
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+    write_text_atomic(path.with_suffix(".json"), json.dumps(meta, indent=1))
     return path
 
 

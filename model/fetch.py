@@ -23,6 +23,7 @@ from pathlib import Path
 
 from . import facegood
 from .datadir import default_download_dir
+from .files import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -73,9 +74,8 @@ def _derive(entry: Entry, dest: Path) -> None:
     if digest != entry.sha256:
         raise ChecksumError(f"{entry.path} derived from {upstream.name} has SHA-256 {digest}, "
                             f"the registry expects {entry.sha256}; not written")
-    tmp = target.with_name(target.name + ".part")
-    tmp.write_bytes(data)
-    os.replace(tmp, target)
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(data)
 
 
 def fetch_data(dest: str | os.PathLike | None = None, *, mirror: str | None = None,

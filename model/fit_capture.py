@@ -82,15 +82,21 @@ class CaptureFitter:
         self._check(capture.vertices.shape[1], capture.source)
         filled, counts = fill_missing(capture.vertices, missing, where=capture.source or "capture")
         chunks = ((filled[s:s + self.chunk], counts[s:s + self.chunk]) for s in range(0, capture.frames, self.chunk))
-        parts = list(self._run(chunks, capture.fps, progress, total=capture.frames))
-        weights = np.concatenate([p[0] for p in parts])
-        pose = None
-        if self.align:
-            pose = HeadPose(np.concatenate([p[1].rotation for p in parts]),
-                            np.concatenate([p[1].translation for p in parts]), capture.fps)
-        track = WeightTrack(weights, self.problem.names, capture.fps, source=f"fit of {capture.source or 'capture'}",
+        parts = self._run(chunks, capture.fps, progress, total=capture.frames)
+        return self.collect(parts, capture.fps, source=capture.source or "capture", missing=missing,
                             fingerprint=capture.fingerprint)
-        return FitResult(track, pose, counts, np.concatenate([p[2] for p in parts]), {**self.settings, "missing": missing})
+
+    def collect(self, parts, fps: float, *, source: str, missing: str, fingerprint=None) -> FitResult:
+        """One FitResult from the (weights, pose, objective, filled counts) chunks of a fit."""
+        parts = list(parts)
+        pose = None
+        if self.align and parts:
+            pose = HeadPose(np.concatenate([p[1].rotation for p in parts]),
+                            np.concatenate([p[1].translation for p in parts]), fps)
+        track = WeightTrack(np.concatenate([p[0] for p in parts]), self.problem.names, fps, source=f"fit of {source}",
+                            **({"fingerprint": fingerprint} if fingerprint is not None else {}))
+        return FitResult(track, pose, np.concatenate([p[3] for p in parts]), np.concatenate([p[2] for p in parts]),
+                         {**self.settings, "missing": missing})
 
     def fit_chunks(self, chunks: Iterable[np.ndarray], fps: float, *,
                    source: str = "stream") -> Iterator[tuple[np.ndarray, HeadPose | None, np.ndarray, np.ndarray]]:
@@ -181,18 +187,14 @@ def fit_npy_file(fitter: CaptureFitter, path, fps: float, *, progress: bool = Fa
     """Fit a ``.npy`` capture streamed from disk in chunks (bounded memory; missing vertices held)."""
     from .capture import iter_npy_chunks, npy_frames
 
-    total = npy_frames(path)
-    bar = tqdm(total=total, unit="frame", desc=f"fitting ({fitter.method})", disable=not progress)
-    weights, rotations, translations, objective, counts = [], [], [], [], []
-    for w, pose, f, c in fitter.fit_chunks(iter_npy_chunks(path, fitter.chunk), fps, source=str(path)):
-        weights.append(w)
-        objective.append(f)
-        counts.append(c)
-        if pose is not None:
-            rotations.append(pose.rotation)
-            translations.append(pose.translation)
-        bar.update(len(w))
+    bar = tqdm(total=npy_frames(path), unit="frame", desc=f"fitting ({fitter.method})", disable=not progress)
+
+    def counted(parts):
+        for part in parts:
+            bar.update(len(part[0]))
+            yield part
+
+    result = fitter.collect(counted(fitter.fit_chunks(iter_npy_chunks(path, fitter.chunk), fps, source=str(path))),
+                            fps, source=str(path), missing="hold")
     bar.close()
-    track = WeightTrack(np.concatenate(weights), fitter.problem.names, fps, source=f"fit of {path}")
-    pose = HeadPose(np.concatenate(rotations), np.concatenate(translations), fps) if rotations else None
-    return FitResult(track, pose, np.concatenate(counts), np.concatenate(objective), {**fitter.settings, "missing": "hold"})
+    return result

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import atomic_path
 from .provenance import fingerprint_files
 from .shapes import ARKIT_NAMES, UnknownShapeError, canonical_name, livelink_name
 from .tracks import WeightTrack
@@ -176,12 +177,10 @@ def write_livelink_csv(track: WeightTrack, path: str | os.PathLike, *, layout: s
         raise ValueError(f"layout must be 'track' or 'full', not {layout!r}")
     aux = [track.aux.get(k, np.zeros(track.frames, np.float32)) for k in aux_names]
     count = len(shape_names) + len(aux_names)
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "w", newline="") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         out = csv.writer(f, lineterminator="\n")
         out.writerow(["Timecode", "BlendShapeCount", *map(livelink_name, shape_names), *aux_names])
         for i in range(track.frames):
             cells = [f"{v:.9g}" for v in weights[i].tolist()] + [f"{a[i]:.9g}" for a in aux]
             out.writerow([format_timecode(i, track.fps), count, *cells])
-    os.replace(tmp, path)
     return path

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .datadir import cache_dir
+from .files import atomic_path
 from .provenance import Fingerprint
 from .shapes import SPLIT_SHAPES, canonical_names
 from .tracks import validate_weights
@@ -217,9 +218,8 @@ def cached(kind: str, fingerprint: Fingerprint, build: Callable[[], Rig], cache:
     rig = build()
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.name}.{os.getpid()}.part")
-        _savez_compressed(tmp, _to_arrays(rig))
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            _savez_compressed(tmp, _to_arrays(rig))
         for old in folder.glob(f"{kind}-{fingerprint.sha256[:24]}-v*.npz"):  # other cache versions
             if old != path:
                 old.unlink(missing_ok=True)

@@ -19,6 +19,7 @@ import numpy as np
 
 from .audio import frame_rms
 from .corpus import Take
+from .files import write_text_atomic
 from .rig import Rig
 from .shapes import ARKIT_NAMES
 
@@ -95,8 +96,5 @@ def write_summary(rig: Rig, take: Take, out_dir: str | os.PathLike) -> dict[str,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(rig, take)
-    json_path = out / "summary.json"
-    tmp = json_path.with_name(json_path.name + ".part")
-    tmp.write_text(json.dumps(summary, indent=2))
-    os.replace(tmp, json_path)
+    json_path = write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
     return {"summary": json_path, "plot": plot_weights(take, out / "weights.png")}

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import atomic_path
 from .provenance import Fingerprint, fingerprint_files
 from .shapes import canonical_names
 
@@ -143,14 +144,12 @@ def save_npz(track: WeightTrack, path: str | os.PathLike) -> Path:
     path = Path(path)
     aux_names = list(track.aux)
     aux = np.stack([track.aux[k] for k in aux_names], axis=1) if aux_names else np.zeros((track.frames, 0), np.float32)
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "wb") as f:
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(
             f, format=NPZ_FORMAT, version=NPZ_VERSION, weights=track.weights,
             names=np.array(track.names), fps=np.float64(track.fps),
             aux_names=np.array(aux_names, dtype=str), aux=aux,
         )
-    os.replace(tmp, path)
     return path
 
 

@@ -31,6 +31,7 @@ from tqdm.auto import tqdm
 from .augment import PATTERNS, pattern_copies
 from .checkpoint import save_checkpoint
 from .features import FeatureConfig, Normalizer, compute_features
+from .files import atomic_path
 from .shapes import shape_set
 
 log = logging.getLogger(__name__)
@@ -232,12 +233,13 @@ def train(cfg: TrainConfig, corpus, out_dir: str | os.PathLike, *, resume: bool 
             f.write(json.dumps(record) + "\n")
         log.info("epoch %d: train %.5f, validation %.5f%s (%.1f s)", epoch, record["train_loss"], val,
                  " (best)" if best_epoch == epoch else "", record["seconds"])
-        torch.save({"config": asdict(cfg), "net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
-                    "averaged": averaged.state_dict() if averaged is not None else None, "epoch": epoch,
-                    "best": best, "best_epoch": best_epoch, "stale": stale, "best_state": best_state,
-                    "elapsed": time.perf_counter() - started, "rng": rng.bit_generator.state,
-                    "torch_rng": torch.get_rng_state()}, state_path.with_suffix(".part"))
-        os.replace(state_path.with_suffix(".part"), state_path)
+        resume_state = {"config": asdict(cfg), "net": net.state_dict(), "opt": opt.state_dict(),
+                        "sched": sched.state_dict(), "averaged": averaged.state_dict() if averaged is not None else None,
+                        "epoch": epoch, "best": best, "best_epoch": best_epoch, "stale": stale,
+                        "best_state": best_state, "elapsed": time.perf_counter() - started,
+                        "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
+        with atomic_path(state_path) as tmp:
+            torch.save(resume_state, tmp)
     net.load_state_dict(best_state)
     training = {"config": asdict(cfg), "train_takes": {t: prints[t] for t in cfg.train_takes},
                 "val_takes": {t: prints[t] for t in cfg.val_takes}, "seed": cfg.seed, "pattern": cfg.pattern,
