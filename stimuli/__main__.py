@@ -1,25 +1,89 @@
-"""``python -m stimuli``: build blinded stimulus bundles (not implemented yet)."""
+"""``python -m stimuli``: build blinded stimulus bundles from a study definition."""
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
+from pathlib import Path
 
-COMMANDS = {
-    "build": "build a blinded bundle and its key from a study TOML",
-    "preview": "experimenter previews of a built study",
-}
+log = logging.getLogger("stimuli")
+
+
+def _build(args) -> int:
+    from .build import build
+
+    report = build(args.study, args.out, replace_existing=args.replace, progress=not args.quiet,
+                   previews=not args.no_previews, workers=args.workers)
+    log.info("bundle: %s (for participant machines)", report.manifest.parent)
+    log.info("key:    %s (keep it with the experimenter)", report.key)
+    log.info("rendered %d stimulus file(s) (%d frames), reused %d; %s", len(report.rendered),
+             report.frames_rendered, len(report.reused),
+             ", ".join(f"{k} {v:.1f} s" for k, v in report.seconds.items()))
+    return 0
+
+
+def _check(args) -> int:
+    from .build import plan
+    from .schedule import predicted_coverage
+
+    p = plan(args.study)
+    log.info("study %s: %d stimuli from %d clip(s), %d version(s); driven shapes: %s", p.study.study_id,
+             len(p.stimuli), len(p.study.clips), p.study.versions, ", ".join(p.driven))
+    by_clip: dict = {}
+    for s in p.stimuli:
+        by_clip.setdefault(s.clip.where, []).append(s)
+    for where, items in by_clip.items():
+        s0 = items[0]
+        cover = predicted_coverage([s.schedule for s in items], s0.material.duration, s0.clip.schedule)
+        log.info("%s %s: %.2f s, %d version(s), %.0f%% of the eligible time predicted in some version",
+                 where, s0.clip.name, s0.material.duration, len(items), 100 * cover)
+    log.info("all inputs are valid; nothing was rendered")
+    return 0
+
+
+def _verify(args) -> int:
+    from .bundle import read_manifest, verify_bundle
+
+    m = read_manifest(args.bundle)
+    verify_bundle(m)
+    log.info("%s: %d stimuli (+ practice) match the manifest (stimulus set %s)", args.bundle, len(m.stimuli),
+             m.stimulus_set[:12])
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m stimuli", description="Build blinded stimulus bundles (videos + "
+                                "manifest for participants, a hidden key for the analyst) from a study TOML.")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    b = sub.add_parser("build", help="validate, render and write OUT/bundle and OUT/key")
+    b.add_argument("study", type=Path, help="study definition (.toml; see examples/demo-study.toml)")
+    b.add_argument("--out", type=Path, required=True, help="output folder")
+    b.add_argument("--replace", action="store_true", help="replace a bundle of other stimuli in OUT "
+                   "(its key is archived in OUT/key/archive)")
+    b.add_argument("--workers", type=int, help="rendering processes (default: the study's render.workers)")
+    b.add_argument("--no-previews", action="store_true", help="skip the timeline and frame previews")
+    b.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    b.set_defaults(run=_build)
+    c = sub.add_parser("check", help="validate a study and draw its schedules without rendering")
+    c.add_argument("study", type=Path, help="study definition (.toml)")
+    c.set_defaults(run=_check)
+    v = sub.add_parser("verify", help="check a bundle's files against its manifest (SHA-256)")
+    v.add_argument("bundle", type=Path, help="bundle folder (OUT/bundle)")
+    v.set_defaults(run=_verify)
+    return p
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m stimuli", description="Build blinded stimulus bundles "
-                                "from a study definition (not implemented yet).")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, what in COMMANDS.items():
-        sub.add_parser(name, help=f"(not implemented yet) {what}", add_help=True)
-    args, _ = p.parse_known_args(argv)
-    print(f"python -m stimuli {args.command}: not implemented yet ({COMMANDS[args.command]})", file=sys.stderr)
-    return 2
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.run(args)
+    except (OSError, ValueError, KeyError) as exc:  # StudyError, BundleError, ScheduleError are ValueErrors
+        log.error("%s", exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
+        return 1
 
 
 if __name__ == "__main__":

@@ -1,0 +1,148 @@
+"""Benchmark: render + encode throughput (frames/s) of the stimulus pipeline vs a naive baseline,
+side by side in one process, at 640x480 and 1280x720; and peak memory against clip length.
+
+- candidate: ``stimuli.render.render_frames`` (worker processes, one GL context each, vertex
+  buffers updated in place, the project's skin shader, 1.5x supersampling) streamed into
+  ``stimuli.encode.write_mp4`` in the main process;
+- baseline (the issue's naive pipeline): one process, a new pyrender mesh per frame with pyrender's
+  default shader and 4x MSAA, each frame written as a PNG, then the PNGs encoded;
+- also the candidate with one worker (same look, no parallelism), to separate the two gains.
+
+Target: candidate >= 2x the baseline and >= 20 frames/s at 640x480 on 2 cores. Memory: the
+candidate's peak RSS (main process + workers) for clips of 150 and 600 frames.
+
+    .venv/bin/python bench/render_speed.py [--frames 90] [--runs 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+
+def weights_for(rig, frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """A real FACEGOOD weight track (take 1114_2_01) on the rig, and small head motion."""
+    from model import FacegoodCorpus
+    from stimuli.build import rig_weights
+    from stimuli.idle import IdleParams, synthetic_head_motion
+
+    take = FacegoodCorpus().load("1114_2_01")
+    track = take.track.slice_frames(300, 300 + frames)
+    poses = synthetic_head_motion(frames, 30.0, IdleParams(), np.random.default_rng(0))
+    return rig_weights(rig, track), poses
+
+
+def candidate(rig, w, poses, settings, out: Path) -> float:
+    from stimuli.encode import write_mp4
+    from stimuli.render import render_frames
+
+    audio = np.zeros(int(len(w) / settings.fps * 48000), np.float32)
+    t = time.perf_counter()
+    write_mp4(out, render_frames(rig, w, poses, settings), len(w), settings.fps, audio, 48000)
+    return time.perf_counter() - t
+
+
+def baseline(rig, w, poses, settings, out: Path) -> float:
+    """One process; a new pyrender mesh per frame; PNGs on disk; then encoded."""
+    import av
+    import pyrender
+    from PIL import Image
+
+    from stimuli.render import FaceRenderer, rotation_about
+
+    t = time.perf_counter()
+    probe = FaceRenderer.__new__(FaceRenderer)  # only for the same camera and lights
+    probe.rig, probe.settings = rig, settings
+    probe.scene = pyrender.Scene(bg_color=(*settings.background, 1.0), ambient_light=(0.12, 0.12, 0.12))
+    probe._add_camera_and_lights(pyrender)
+    scene = probe.scene
+    r = pyrender.OffscreenRenderer(settings.width, settings.height)
+    material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(0.7, 0.48, 0.38, 1.0), roughnessFactor=0.6)
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, (wi, pose) in enumerate(zip(w, poses)):
+            v = rig.evaluate(wi)[rig.render.vertex]
+            import trimesh
+
+            mesh = pyrender.Mesh.from_trimesh(trimesh.Trimesh(v, rig.render.faces, process=False), material=material)
+            node = scene.add(mesh, pose=rotation_about(pose))
+            color, _ = r.render(scene)
+            scene.remove_node(node)
+            Image.fromarray(color).save(Path(tmp) / f"{i:06d}.png")
+        with av.open(str(out), "w") as c:
+            s = c.add_stream("libx264", rate=int(settings.fps))
+            s.width, s.height, s.pix_fmt = settings.width, settings.height, "yuv420p"
+            for i in range(len(w)):
+                img = np.asarray(Image.open(Path(tmp) / f"{i:06d}.png").convert("RGB"))
+                c.mux(s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")))
+            c.mux(s.encode(None))
+    r.delete()
+    return time.perf_counter() - t
+
+
+def peak_rss_mb(frames: int) -> float:
+    """Peak RSS (MB) of a fresh process rendering ``frames`` frames at 640x480, workers included."""
+    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import render_speed as b; "
+            f"b._memory_child({frames})")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def _memory_child(frames: int) -> None:
+    from model import load_rig
+    from stimuli.render import RenderSettings
+
+    rig = load_rig()
+    w, poses = weights_for(rig, frames)
+    with tempfile.TemporaryDirectory() as tmp:
+        candidate(rig, w, poses, RenderSettings(width=640, height=480, workers=2), Path(tmp) / "m.mp4")
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    print(f"{(own + 2 * kids) / 1024:.1f}")  # workers: two children, each at most ru_maxrss
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--frames", type=int, default=90)
+    p.add_argument("--runs", type=int, default=3)
+    p.add_argument("--sizes", default="640x480,1280x720")
+    args = p.parse_args()
+    from model import load_rig
+    from stimuli.render import RenderSettings
+
+    rig = load_rig()
+    w, poses = weights_for(rig, args.frames)
+    print(f"machine: {platform.node()} ({os.cpu_count()} cores), python {platform.python_version()}; "
+          f"{args.frames} frames per run, {args.runs} runs, medians")
+    with tempfile.TemporaryDirectory() as tmp:
+        for size in args.sizes.split(","):
+            width, height = map(int, size.split("x"))
+            st = RenderSettings(width=width, height=height, workers=2)
+            res = {"candidate (2 workers)": [], "candidate (1 worker)": [], "baseline (naive)": []}
+            for _ in range(args.runs):
+                res["candidate (2 workers)"].append(candidate(rig, w, poses, st, Path(tmp) / "a.mp4"))
+                res["candidate (1 worker)"].append(candidate(rig, w, poses, replace(st, workers=1), Path(tmp) / "b.mp4"))
+                res["baseline (naive)"].append(baseline(rig, w, poses, st, Path(tmp) / "c.mp4"))
+            fps = {k: args.frames / statistics.median(v) for k, v in res.items()}
+            for k, v in fps.items():
+                runs = ", ".join(f"{args.frames / x:.1f}" for x in res[k])
+                print(f"{size} {k:24s} {v:6.1f} frames/s  (runs: {runs})")
+            print(f"{size} ratio candidate / baseline: {fps['candidate (2 workers)'] / fps['baseline (naive)']:.2f}x")
+    for frames in (150, 600):
+        print(f"peak RSS, {frames}-frame clip at 640x480 (main + 2 workers): {peak_rss_mb(frames):.0f} MB")
+
+
+if __name__ == "__main__":
+    main()

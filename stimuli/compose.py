@@ -1,0 +1,101 @@
+"""Composition: the face a clip version shows, frame by frame.
+
+For the model-driven shapes the composed weight is ``(1 - a(t)) * captured + a(t) * predicted``
+where ``a(t)`` is 1 inside predicted intervals and 0 outside, blended across every boundary by a
+raised-cosine crossfade centred on it (``crossfade`` seconds long: the interval's nominal ends are
+the crossfades' midpoints, where a = 0.5). ``a`` is continuous with a continuous first derivative,
+so a switch shows no jump in position or speed. Every other shape, the idle layer (blinks) and the
+head pose are the captured clip's, identical in both conditions.
+
+Catch intervals replace the driven shapes by an obvious artifact: ``freeze`` holds the values of
+the interval's first frame; ``av_shift`` shows the face from ``shift`` seconds earlier (the face
+lags the voice).
+
+Frame ``i`` shows time ``i / fps``; a frame belongs to an interval [a, b) when a <= i / fps < b.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from model.tracks import WeightTrack
+
+from .schedule import Catch, Interval
+
+
+def raised_cosine(u: np.ndarray) -> np.ndarray:
+    """0 for u <= 0, 1 for u >= 1, (1 - cos(pi u)) / 2 between: continuous in value and slope."""
+    u = np.clip(u, 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(np.pi * u)
+
+
+def switch_weight(times: np.ndarray, intervals: Sequence[Interval], crossfade: float) -> np.ndarray:
+    """a(t) in [0, 1]: the share of the predicted face at each time (seconds)."""
+    t = np.asarray(times, np.float64)
+    a = np.zeros(len(t))
+    for start, end in intervals:
+        if crossfade > 0:
+            up = raised_cosine((t - (start - crossfade / 2)) / crossfade)
+            down = raised_cosine(((end + crossfade / 2) - t) / crossfade)
+            a = np.maximum(a, np.minimum(up, down))
+        else:
+            a = np.maximum(a, ((t >= start) & (t < end)).astype(float))
+    return a
+
+
+def transition_zones(intervals: Sequence[Interval], crossfade: float) -> list[Interval]:
+    """The crossfades, (start, end) in seconds, two per predicted interval."""
+    h = crossfade / 2
+    return [z for a, b in intervals for z in ((a - h, a + h), (b - h, b + h))]
+
+
+def frame_range(interval: Interval, fps: float) -> tuple[int, int]:
+    """Frames [first, stop) whose times i / fps lie in the half-open interval [a, b)."""
+    a, b = interval
+    return int(np.ceil(a * fps - 1e-9)), int(np.ceil(b * fps - 1e-9))
+
+
+def compose(captured: WeightTrack, predicted: WeightTrack, driven: Sequence[str], intervals: Sequence[Interval],
+            crossfade: float, catches: Sequence[Catch] = (), shift: float = 0.4) -> WeightTrack:
+    """The composed track: ``captured`` with the ``driven`` shapes switched to ``predicted`` inside
+    ``intervals`` (and artifacts inside ``catches``). Both tracks must have the same frames and fps."""
+    if captured.fps != predicted.fps or captured.frames != predicted.frames:
+        raise ValueError(f"captured ({captured.frames} frames at {captured.fps:g} fps) and predicted "
+                         f"({predicted.frames} frames at {predicted.fps:g} fps) tracks differ in length or rate")
+    missing = [n for n in driven if n not in captured.names]
+    if missing:
+        raise ValueError(f"the captured track lacks driven shape(s) {', '.join(missing)}")
+    idx = [captured.names.index(n) for n in driven]
+    cap = captured.weights[:, idx].astype(np.float64)
+    pred = predicted.select(driven).weights.astype(np.float64)
+    a = switch_weight(captured.times(), intervals, crossfade)[:, None]
+    mixed = (1 - a) * cap + a * pred
+    for c in catches:
+        first, stop = frame_range((c.start, c.end), captured.fps)
+        if c.kind == "freeze":
+            mixed[first:stop] = mixed[first]
+        elif c.kind == "av_shift":
+            lag = int(round(shift * captured.fps))
+            src = np.arange(first, stop) - lag
+            mixed[first:stop] = mixed[np.clip(src, 0, None)]
+        else:
+            raise ValueError(f"unknown catch kind {c.kind!r}")
+    weights = captured.weights.copy()
+    weights[:, idx] = np.clip(mixed, 0, 1)
+    return replace(captured, weights=weights, source=f"{captured.source} composed")
+
+
+def overlay(track: WeightTrack, layer: WeightTrack) -> WeightTrack:
+    """``track`` with ``layer``'s shapes added (or set where ``track`` lacks them), clipped to [0, 1]."""
+    if layer.frames != track.frames:
+        raise ValueError(f"layer has {layer.frames} frames, track {track.frames}")
+    names = list(track.names) + [n for n in layer.names if n not in track.names]
+    w = np.zeros((track.frames, len(names)), np.float32)
+    w[:, :len(track.names)] = track.weights
+    for j, n in enumerate(layer.names):
+        k = names.index(n)
+        w[:, k] = np.clip(w[:, k] + layer.weights[:, j], 0, 1)
+    return replace(track, weights=w, names=tuple(names))

@@ -1,0 +1,26 @@
+#version 330 core
+// Vertex shader for stimuli.render: rigid model transforms only (no non-uniform scale), so the
+// normal matrix is the rotation part of M * inst_m. Attribute locations come from pyrender's defines.
+layout(location = 0) in vec3 position;
+layout(location = NORMAL_LOC) in vec3 normal;
+layout(location = TEXCOORD_0_LOC) in vec2 texcoord_0;  // x: roughness
+layout(location = COLOR_0_LOC) in vec4 color_0;  // base colour
+layout(location = INST_M_LOC) in mat4 inst_m;
+
+uniform mat4 M;
+uniform mat4 V;
+uniform mat4 P;
+
+out vec3 frag_position;
+out vec3 frag_normal;
+out vec4 frag_look;
+
+void main()
+{
+    mat4 model = M * inst_m;
+    vec4 world = model * vec4(position, 1.0);
+    gl_Position = P * V * world;
+    frag_position = world.xyz;
+    frag_normal = mat3(model) * normal;
+    frag_look = vec4(color_0.rgb, texcoord_0.x);
+}

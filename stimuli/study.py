@@ -1,0 +1,366 @@
+"""The study definition: a TOML file the experimenter writes (format owned here).
+
+Paths are relative to the TOML file, or start with ``data:`` for the data directory
+(:func:`model.datadir.data_dir`). Times are in seconds. Unknown keys are errors (a typo must not
+silently fall back to a default). Example: ``examples/demo-study.toml``.
+
+Top level::
+
+    study_id = "demo"            # letters, digits, - and _
+    seed = 7                     # every random draw (schedules, idle layer) derives from it
+    versions = 2                 # versions per clip = participant groups (Latin square)
+    rig = "data:ict-facekit/FaceXModel"   # FaceXModel folder or .gltf/.glb
+    model = "bundled"            # or the path of a checkpoint (NAME.pt + NAME.json)
+    driven_shapes = "model"      # shapes switched to the prediction: "model" (all it outputs),
+                                 # a set name (paper22, facegood27) or a list of ARKit names
+    instructions = "..."         # shown to participants before the practice clip
+    consent = "..."              # consent text the app shows first
+
+    [takes.NAME]                 # a recorded take: audio plus captured motion
+    facegood = "1114_2_01"       # a FACEGOOD take in the data directory, or:
+    audio = "take.wav"           # WAV/FLAC/OGG ...
+    capture = "take.csv"         # Live Link Face CSV, track .npz, or a vertex capture .npy
+    index_map = "map.txt"        # vertex captures only: rig vertex of each captured vertex
+    fit_shapes = "paper22"       # vertex captures only: shapes to fit (default paper22)
+
+    [schedule]                   # defaults for every clip (stimuli.schedule.ScheduleParams)
+    count = 2
+    min_duration = 2.0 ...
+
+    [render]                     # stimuli.render.RenderSettings: width, height, fps, supersample, workers
+    [encode]                     # stimuli.encode.EncodeSettings: crf, preset
+    [idle]                       # stimuli.idle.IdleParams: blink_rate_per_min, head_motion_deg ...
+    [session]                    # for the app: phases, break_every, mark_key
+
+    [practice]                   # one clip, same keys as a [[clips]] table
+    [[clips]]
+    name = "monologue"           # the experimenter's label; never shown to participants
+    take = "NAME"
+    start = 5.0                  # seconds in the take
+    end = 25.0
+    [clips.schedule]             # optional per-clip overrides of [schedule]
+
+A two-person dialogue gives ``other_audio`` (the other party's voice) and ``turns`` instead of
+``start``/``end``: the clip is the turns played one after another; an avatar turn is a stretch of
+the take, an other turn a stretch of ``other_audio`` during which the avatar listens (captured
+mouth at rest, blended over the crossfade at each turn edge)::
+
+    other_audio = "data:librispeech/198-209-0000.ogg"
+    turns = [{speaker = "avatar", start = 40.0, end = 48.0},
+             {speaker = "other", start = 0.0, end = 6.5},
+             {speaker = "avatar", start = 48.0, end = 56.0}]
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from .encode import EncodeSettings
+from .idle import IdleParams
+from .render import RenderSettings
+from .schedule import ScheduleParams, ScheduleError
+
+ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+PHASES = ("first", "repeated")
+
+
+class StudyError(ValueError):
+    """A study definition that is malformed or names inputs that cannot be used; lists every problem."""
+
+    def __init__(self, path, problems: list[str]):
+        self.problems = list(problems)
+        head = f"{path}: {len(self.problems)} problem(s) in the study definition:"
+        super().__init__("\n  - ".join([head, *self.problems]))
+
+
+@dataclass(frozen=True)
+class Turn:
+    speaker: str  # "avatar" or "other"
+    start: float  # seconds in that speaker's source
+    end: float
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+
+@dataclass(frozen=True)
+class ClipSpec:
+    """One clip: a stretch of a take, or a dialogue of turns."""
+
+    name: str
+    take: str
+    turns: tuple[Turn, ...]
+    other_audio: Path | None
+    schedule: ScheduleParams
+    where: str = ""  # "clips[0]" for messages
+
+    @property
+    def duration(self) -> float:
+        """Nominal seconds (before snapping each turn to whole frames)."""
+        return sum(t.duration for t in self.turns)
+
+    @property
+    def is_dialogue(self) -> bool:
+        return self.other_audio is not None
+
+
+@dataclass(frozen=True)
+class TakeSpec:
+    name: str
+    facegood: str | None = None
+    audio: Path | None = None
+    capture: Path | None = None
+    index_map: Path | None = None
+    fit_shapes: str = "paper22"
+
+    @property
+    def kind(self) -> str:
+        if self.facegood:
+            return "facegood"
+        return "vertices" if self.capture is not None and self.capture.suffix.lower() == ".npy" else "track"
+
+
+@dataclass(frozen=True)
+class SessionSpec:
+    """What the participant app does (written into the manifest)."""
+
+    phases: tuple[str, ...] = PHASES
+    break_every: int = 4  # clips between breaks (0: none)
+    mark_key: str = "Space"
+
+
+@dataclass(frozen=True)
+class Study:
+    path: Path
+    study_id: str
+    seed: int
+    versions: int
+    rig: Path
+    model: Path | None  # None: the bundled model
+    driven_shapes: str | tuple[str, ...]
+    takes: dict[str, TakeSpec]
+    clips: tuple[ClipSpec, ...]
+    practice: ClipSpec | None
+    render: RenderSettings = RenderSettings()
+    encode: EncodeSettings = EncodeSettings()
+    idle: IdleParams = IdleParams()
+    session: SessionSpec = SessionSpec()
+    instructions: str = ""
+    consent: str = ""
+    data_dir: Path | None = None
+    schedule: ScheduleParams = field(default_factory=ScheduleParams)
+
+
+def _dataclass_from(cls, table: dict, where: str, problems: list[str], base=None):
+    """An instance of the dataclass ``cls`` from a TOML table (unknown keys reported)."""
+    names = {f.name: f for f in fields(cls)}
+    kw = {}
+    for key, value in table.items():
+        if key not in names:
+            problems.append(f"{where}.{key}: unknown key (known: {', '.join(names)})")
+            continue
+        if isinstance(value, list):
+            value = tuple(value)
+        kw[key] = value
+    if base is not None:
+        from dataclasses import replace
+
+        if "fraction" in kw and "count" not in kw:
+            kw["count"] = None
+        if "count" in kw and "fraction" not in kw:
+            kw["fraction"] = None
+        return replace(base, **kw)
+    try:
+        return cls(**kw)
+    except TypeError as exc:
+        problems.append(f"{where}: {exc}")
+        return cls()
+
+
+def _number(table, key, where, problems, kind=float, required=True):
+    if key not in table:
+        if required:
+            problems.append(f"{where}.{key}: missing")
+        return None
+    v = table[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (kind is int and not isinstance(v, int)):
+        problems.append(f"{where}.{key} = {v!r}: must be a {'whole number' if kind is int else 'number'}")
+        return None
+    return kind(v)
+
+
+class _Resolver:
+    def __init__(self, base: Path, data_dir: Path | None):
+        self.base, self.data = base, data_dir
+
+    def __call__(self, value, where: str, problems: list[str], must_exist: bool = True) -> Path | None:
+        if not isinstance(value, str) or not value:
+            problems.append(f"{where} = {value!r}: must be a path (text)")
+            return None
+        if value.startswith("data:"):
+            if self.data is None:
+                from model.datadir import data_dir
+
+                try:
+                    self.data = data_dir()
+                except Exception as exc:  # noqa: BLE001 - report, do not crash
+                    problems.append(f"{where} = {value!r}: no data directory ({exc})")
+                    return None
+            path = self.data / value[5:].lstrip("/")
+        else:
+            path = Path(value).expanduser()
+            path = path if path.is_absolute() else self.base / path
+        if must_exist and not path.exists():
+            problems.append(f"{where} = {value!r}: file not found ({path})")
+        return path
+
+
+def _clip(table: dict, where: str, default: ScheduleParams, resolve: _Resolver, problems: list[str]) -> ClipSpec | None:
+    allowed = {"name", "take", "start", "end", "other_audio", "turns", "schedule"}
+    for key in table:
+        if key not in allowed:
+            problems.append(f"{where}.{key}: unknown key (known: {', '.join(sorted(allowed))})")
+    name = table.get("name", where)
+    if not isinstance(name, str) or not ID_PATTERN.match(name):
+        problems.append(f"{where}.name = {name!r}: use letters, digits, - and _ (up to 64)")
+    take = table.get("take")
+    if not isinstance(take, str):
+        problems.append(f"{where}.take: missing (the name of a [takes.NAME] table)")
+    sched = _dataclass_from(ScheduleParams, table.get("schedule", {}), f"{where}.schedule", problems, base=default)
+    other = None
+    if "turns" in table:
+        if "start" in table or "end" in table:
+            problems.append(f"{where}: give either start/end or turns, not both")
+        if "other_audio" not in table:
+            problems.append(f"{where}: turns need other_audio (the other party's voice)")
+        else:
+            other = resolve(table["other_audio"], f"{where}.other_audio", problems)
+        turns = []
+        for k, t in enumerate(table["turns"] if isinstance(table["turns"], list) else []):
+            w = f"{where}.turns[{k}]"
+            if not isinstance(t, dict) or t.get("speaker") not in ("avatar", "other"):
+                problems.append(f"{w}: needs speaker = \"avatar\" or \"other\", start and end")
+                continue
+            s, e = _number(t, "start", w, problems), _number(t, "end", w, problems)
+            if s is not None and e is not None:
+                if not (0 <= s < e):
+                    problems.append(f"{w}: start {s:g} and end {e:g} must satisfy 0 <= start < end")
+                turns.append(Turn(t["speaker"], s, e))
+        if not any(t.speaker == "avatar" for t in turns):
+            problems.append(f"{where}.turns: no avatar turn")
+    else:
+        if "other_audio" in table:
+            problems.append(f"{where}.other_audio needs turns (when each party speaks)")
+        s, e = _number(table, "start", where, problems), _number(table, "end", where, problems)
+        turns = []
+        if s is not None and e is not None:
+            if not (0 <= s < e):
+                problems.append(f"{where}: start {s:g} and end {e:g} must satisfy 0 <= start < end")
+            turns = [Turn("avatar", s, e)]
+    try:
+        sched.check(f"{where}.schedule")
+    except ScheduleError as exc:
+        problems.append(str(exc))
+    return ClipSpec(name if isinstance(name, str) else where, take if isinstance(take, str) else "", tuple(turns),
+                    other, sched, where)
+
+
+def load_study(path, *, data_dir=None) -> Study:
+    """Parse and check a study TOML (files named must exist); raises :class:`StudyError`."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise StudyError(path, ["file not found"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(path, [f"not valid TOML: {exc}"]) from None
+    problems: list[str] = []
+    resolve = _Resolver(path.parent.resolve(), Path(data_dir) if data_dir else None)
+    top = {"study_id", "seed", "versions", "rig", "model", "driven_shapes", "instructions", "consent", "takes",
+           "schedule", "render", "encode", "idle", "session", "practice", "clips"}
+    for key in doc:
+        if key not in top:
+            problems.append(f"{key}: unknown key (known: {', '.join(sorted(top))})")
+    study_id = doc.get("study_id")
+    if not isinstance(study_id, str) or not ID_PATTERN.match(study_id):
+        problems.append(f"study_id = {study_id!r}: use letters, digits, - and _ (up to 64)")
+    seed = _number(doc, "seed", "study", problems, int)
+    versions = _number(doc, "versions", "study", problems, int)
+    if versions is not None and versions < 1:
+        problems.append(f"versions = {versions}: must be >= 1")
+    rig = resolve(doc.get("rig", "data:ict-facekit/FaceXModel"), "rig", problems)
+    model_path = None
+    if doc.get("model", "bundled") != "bundled":
+        p = resolve(doc["model"], "model", problems, must_exist=False)
+        if p is not None:
+            p = p.with_suffix(".pt") if p.suffix != ".pt" else p
+            if not p.exists():
+                problems.append(f"model = {doc['model']!r}: checkpoint not found ({p})")
+            model_path = p
+    driven = doc.get("driven_shapes", "model")
+    driven = tuple(driven) if isinstance(driven, list) else driven
+    takes = {}
+    for name, t in (doc.get("takes") or {}).items():
+        where = f"takes.{name}"
+        if not isinstance(t, dict):
+            problems.append(f"{where}: must be a table")
+            continue
+        unknown = set(t) - {"facegood", "audio", "capture", "index_map", "fit_shapes"}
+        for key in sorted(unknown):
+            problems.append(f"{where}.{key}: unknown key (known: facegood, audio, capture, index_map, fit_shapes)")
+        if "facegood" in t:
+            if "audio" in t or "capture" in t:
+                problems.append(f"{where}: give facegood or audio + capture, not both")
+            takes[name] = TakeSpec(name, facegood=str(t["facegood"]))
+        elif "audio" in t and "capture" in t:
+            takes[name] = TakeSpec(name, audio=resolve(t["audio"], f"{where}.audio", problems),
+                                   capture=resolve(t["capture"], f"{where}.capture", problems),
+                                   index_map=resolve(t["index_map"], f"{where}.index_map", problems)
+                                   if "index_map" in t else None,
+                                   fit_shapes=str(t.get("fit_shapes", "paper22")))
+        else:
+            problems.append(f"{where}: needs facegood = \"TAKE\" or both audio and capture")
+    schedule = _dataclass_from(ScheduleParams, doc.get("schedule", {}), "schedule", problems, base=ScheduleParams())
+    clips = []
+    raw_clips = doc.get("clips", [])
+    if not isinstance(raw_clips, list) or not raw_clips:
+        problems.append("clips: no [[clips]] tables")
+        raw_clips = []
+    for k, c in enumerate(raw_clips):
+        clip = _clip(c, f"clips[{k}]", schedule, resolve, problems)
+        clips.append(clip)
+    practice = _clip(doc["practice"], "practice", schedule, resolve, problems) if "practice" in doc else None
+    names = [c.name for c in clips]
+    for n in sorted({n for n in names if names.count(n) > 1}):
+        problems.append(f"clips: the name {n!r} is used more than once")
+    for c in clips + ([practice] if practice else []):
+        if c.take and c.take not in takes:
+            problems.append(f"{c.where}.take = {c.take!r}: no such take (takes: {', '.join(takes) or 'none'})")
+    render = _dataclass_from(RenderSettings, doc.get("render", {}), "render", problems)
+    try:
+        render.validate()
+    except ValueError as exc:
+        problems.append(str(exc))
+    idle = _dataclass_from(IdleParams, doc.get("idle", {}), "idle", problems)
+    try:
+        idle.check()
+    except ValueError as exc:
+        problems.append(str(exc))
+    session = _dataclass_from(SessionSpec, doc.get("session", {}), "session", problems)
+    bad_phases = [p for p in session.phases if p not in PHASES]
+    if bad_phases or not session.phases:
+        problems.append(f"session.phases = {list(session.phases)!r}: each must be one of {', '.join(PHASES)}")
+    encode = _dataclass_from(EncodeSettings, doc.get("encode", {}), "encode", problems)
+    for key in ("instructions", "consent"):
+        if not isinstance(doc.get(key, ""), str):
+            problems.append(f"{key}: must be text")
+    if problems:
+        raise StudyError(path, problems)
+    return Study(path=path, study_id=study_id, seed=seed, versions=versions, rig=rig, model=model_path,
+                 driven_shapes=driven, takes=takes, clips=tuple(clips), practice=practice, render=render,
+                 encode=encode, idle=idle, session=session, instructions=doc.get("instructions", ""),
+                 consent=doc.get("consent", ""), data_dir=resolve.data, schedule=schedule)
