@@ -311,7 +311,26 @@ def _created_by() -> dict:
     return {"package": "facestudy", "version": __version__, "pyrender": pyrender.__version__, "av": av.__version__}
 
 
-def write_bundle(plan_: Plan, renders: dict[str, Path], out: Path, *, replace_existing: bool = False) -> None:
+def _refuse_other_build(out: Path, digests: dict[str, str]) -> None:
+    """Before rendering: refuse if ``out`` holds a bundle built from other inputs (its key's render
+    digests differ), so that a mistaken build neither renders for nothing nor replaces stimuli
+    that sessions may already have used."""
+    key = out / "key" / "key.json"
+    if not (out / "bundle" / "manifest.json").is_file() or not key.is_file():
+        return
+    try:
+        old = {s["id"]: s.get("render_digest") for s in json.loads(key.read_text())["stimuli"]}
+    except (ValueError, KeyError):
+        old = None
+    if old != digests:
+        raise FileExistsError(
+            f"{out / 'bundle'} holds a build of other stimuli (its inputs or settings differ from this study's); "
+            "sessions run with it need its key. Build into a new folder, or pass --replace to replace it "
+            f"(its key is kept in {out / 'key' / 'archive'})")
+
+
+def write_bundle(plan_: Plan, renders: dict[str, Path], out: Path, *, replace_existing: bool = False,
+                 digests: dict[str, str] | None = None) -> None:
     """Stage ``OUT/bundle`` and ``OUT/key`` from rendered files and swap them in."""
     st = plan_.study
     created = _created_by()
@@ -342,7 +361,7 @@ def write_bundle(plan_: Plan, renders: dict[str, Path], out: Path, *, replace_ex
            "driven_shapes": list(plan_.driven),
            "settings": {"render": asdict(st.render), "encode": asdict(st.encode), "idle": asdict(st.idle)},
            "latin_square": square, "groups": groups,
-           "stimuli": [_key_record(p) for p in plan_.stimuli]}
+           "stimuli": [{**_key_record(p), "render_digest": (digests or {}).get(p.id)} for p in plan_.stimuli]}
     bundle_dir, key_dir = out / "bundle", out / "key"
     old = bundle_dir / "manifest.json"
     if old.is_file():
@@ -406,8 +425,11 @@ def build(study_path, out, *, replace_existing: bool = False, progress: bool = T
     report.seconds["predict+compose"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     todo = []
+    digests = {s.id: render_digest(p, composed[s.id]) for s in p.stimuli}
+    if not replace_existing:
+        _refuse_other_build(out, digests)
     for s in p.stimuli:
-        renders[s.id] = cache / "renders" / f"{render_digest(p, composed[s.id])}.mp4"
+        renders[s.id] = cache / "renders" / f"{digests[s.id]}.mp4"
         if renders[s.id].is_file():
             report.reused.append(s.id)
         else:
@@ -423,7 +445,7 @@ def build(study_path, out, *, replace_existing: bool = False, progress: bool = T
                 report.frames_rendered += s.material.frames
     report.seconds["render"] = time.perf_counter() - t2
     t3 = time.perf_counter()
-    write_bundle(p, renders, out, replace_existing=replace_existing)
+    write_bundle(p, renders, out, replace_existing=replace_existing, digests=digests)
     report.seconds["bundle"] = time.perf_counter() - t3
     if previews:
         from .preview import write_previews

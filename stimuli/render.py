@@ -8,7 +8,7 @@ a CPU rasteriser), and anti-aliasing by supersampling (render ``supersample`` ti
 down) and/or MSAA. pyrender always asks for 4x MSAA, which Mesa's llvmpipe runs 3x slower than
 no MSAA; ``msaa`` sets the sample count it gets. Per frame it evaluates the rig, recomputes
 smooth vertex normals on the welded mesh and writes positions and normals into the primitives'
-existing GPU vertex buffers (``glBufferSubData``): pyrender itself uploads a mesh only once.
+existing GPU vertex buffer (``glBufferData`` on its buffer id): pyrender itself uploads a mesh only once.
 
 :func:`render_frames` renders a whole clip in worker processes (one context each) and yields the
 frames in order with a bounded number in flight, so memory does not grow with the clip's length.
@@ -116,6 +116,9 @@ def rotation_about(pose: np.ndarray, pivot: np.ndarray = PIVOT) -> np.ndarray:
     return out
 
 
+_RETIRED_PLATFORMS: list = []
+
+
 class FaceRenderer:
     """One offscreen OpenGL context rendering the rig's face with given weights and head pose."""
 
@@ -199,7 +202,7 @@ class FaceRenderer:
 
     def render(self, rig_weights: np.ndarray, pose: np.ndarray | None = None) -> np.ndarray:
         """One frame, (height, width, 3) uint8 RGB, for rig weights (S,) and a 4x4 head pose."""
-        from OpenGL.GL import GL_ARRAY_BUFFER, glBindBuffer, glBufferSubData
+        from OpenGL.GL import GL_ARRAY_BUFFER, GL_DYNAMIC_DRAW, glBindBuffer, glBufferData
 
         v = self.vertices(rig_weights)
         n = vertex_normals(v, self.rig.faces, self._normal_op)
@@ -209,9 +212,10 @@ class FaceRenderer:
         self.renderer._platform.make_current()
         if prim._vaid is None:  # first frame: pyrender uploads the buffers itself
             prim.positions, prim.normals = data[:, :3].copy(), data[:, 3:6].copy()
-        else:  # later frames: overwrite the interleaved vertex buffer in place
+        else:  # later frames: give the interleaved vertex buffer new storage holding this frame's data
             glBindBuffer(GL_ARRAY_BUFFER, prim._buffers[0])
-            glBufferSubData(GL_ARRAY_BUFFER, 0, data.nbytes, data)
+            glBufferData(GL_ARRAY_BUFFER, data.nbytes, data, GL_DYNAMIC_DRAW)
+            glBindBuffer(GL_ARRAY_BUFFER, 0)
         self.scene.set_pose(self._head, rotation_about(pose) if pose is not None else np.eye(4))
         color = self._render_scene()
         if self._size != (self.settings.width, self.settings.height):
@@ -239,7 +243,21 @@ class FaceRenderer:
         return color
 
     def close(self) -> None:
-        self.renderer.delete()
+        """Free this renderer's GL objects. The (empty) EGL context itself is left to process exit:
+        pyrender's ``delete`` calls ``eglTerminate`` on the process-wide EGL display, which breaks
+        every other renderer in the process."""
+        r = self.renderer
+        platform = getattr(r, "_platform", None)
+        if platform is None:
+            return
+        if type(platform).__name__ != "EGLPlatform":
+            r.delete()
+            return
+        platform.make_current()
+        r._renderer.delete()
+        # keep the platform object alive: its __del__ (and OffscreenRenderer's) would terminate the display
+        _RETIRED_PLATFORMS.append(platform)
+        r._platform = None
 
     def __enter__(self):
         return self
@@ -298,6 +316,9 @@ _WORKER: FaceRenderer | None = None
 
 def _init_worker(rig, settings: RenderSettings) -> None:
     global _WORKER
+    import faulthandler
+
+    faulthandler.enable()  # a crash in the GL stack prints where it happened
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     # one rasteriser thread per worker: the workers already use the cores (Mesa llvmpipe reads this
     # when the context is created)

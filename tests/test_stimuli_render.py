@@ -1,0 +1,127 @@
+"""Offscreen rendering of the ICT rig and MP4 encoding (real rig, EGL/Mesa, PyAV)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stimuli.encode import EncodeSettings, decode_frames, probe_mp4, write_mp4
+from stimuli.render import FaceRenderer, RenderPool, RenderSettings
+
+SMALL = RenderSettings(width=160, height=120, supersample=1.0, workers=1, frame_top=2.0, frame_bottom=-12.0)
+
+
+@pytest.fixture(scope="module")
+def renderer(ict_rig):
+    r = FaceRenderer(ict_rig, SMALL)
+    yield r
+    r.close()
+
+
+def _weights(rig, **named):
+    w = np.zeros(rig.n_shapes, np.float32)
+    for name, value in named.items():
+        for j in rig.resolve(name):
+            w[j] = value
+    return w
+
+
+def test_vertex_updates_reach_the_gpu(ict_rig, renderer):
+    neutral = renderer.render(_weights(ict_rig))
+    open_ = renderer.render(_weights(ict_rig, jawOpen=0.8))
+    back = renderer.render(_weights(ict_rig))
+    again = renderer.render(_weights(ict_rig, jawOpen=0.8))
+    assert neutral.shape == (120, 160, 3) and neutral.dtype == np.uint8
+    changed = np.abs(open_.astype(int) - neutral).max(axis=2) > 10
+    assert changed.sum() > 200  # the open jaw shows
+    # the mouth opens (the image's lower middle); the area between the eyes stays as it was
+    assert changed[55:100, 55:105].sum() > 500
+    assert changed[0:10, 65:95].sum() < 5
+    np.testing.assert_array_equal(neutral, back)  # the buffer is overwritten, not accumulated
+    np.testing.assert_array_equal(open_, again)
+
+
+def test_frames_are_not_blank_and_show_the_face(ict_rig, renderer):
+    img = renderer.render(_weights(ict_rig)).astype(int)
+    bg = np.array(SMALL.background) ** (1 / 2.2) * 255  # pyrender's clear colour, shown as given
+    corner = img[:5, :5].reshape(-1, 3).mean(axis=0)
+    center = img[50:70, 70:90].reshape(-1, 3).mean(axis=0)
+    assert np.abs(corner - img[0, 0]).max() < 2  # plain background
+    assert np.abs(center - corner).max() > 20  # the face differs from it
+    assert center[0] > center[2]  # skin is warmer than blue
+    assert bg.shape == (3,)
+
+
+def test_head_pose_moves_the_head(ict_rig, renderer):
+    from scipy.spatial.transform import Rotation
+
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("y", 8, degrees=True).as_matrix()
+    a = renderer.render(_weights(ict_rig))
+    b = renderer.render(_weights(ict_rig), pose)
+    assert np.abs(a.astype(int) - b).max(axis=2).astype(bool).sum() > 300
+
+
+def test_supersampling_renders_at_the_configured_size(ict_rig):
+    from dataclasses import replace
+
+    with FaceRenderer(ict_rig, replace(SMALL, supersample=1.5)) as r:
+        img = r.render(_weights(ict_rig))
+    assert img.shape == (120, 160, 3)
+
+
+def test_worker_pool_gives_the_same_frames_in_order(ict_rig, renderer):
+    from dataclasses import replace
+
+    rng = np.random.default_rng(0)
+    w = np.zeros((20, ict_rig.n_shapes), np.float32)
+    w[:, list(ict_rig.resolve("jawOpen"))] = rng.uniform(0, 1, (20, 1))
+    poses = np.repeat(np.eye(4)[None], 20, axis=0)
+    with RenderPool(ict_rig, replace(SMALL, workers=2)) as pool:
+        frames = list(pool.frames(w, poses, chunk=3))
+    local = [renderer.render(wi, p) for wi, p in zip(w, poses)]
+    assert len(frames) == 20
+    for a, b in zip(frames, local):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_settings_are_validated():
+    for bad in (dict(width=161), dict(height=0), dict(fps=0), dict(supersample=5), dict(msaa=3), dict(workers=0)):
+        with pytest.raises(ValueError):
+            RenderSettings(**bad).validate()
+
+
+# --- encoding ---
+
+def test_mp4_has_exact_frames_and_synchronised_streams(tmp_path):
+    fps, n, sr = 30.0, 75, 22050
+    frames = [np.full((64, 96, 3), 3 * i, np.uint8) for i in range(n)]
+    audio = 0.2 * np.sin(2 * np.pi * 440 * np.arange(int(2.7 * sr)) / sr)  # longer than the video: cut
+    path = tmp_path / "clip.mp4"
+    write_mp4(path, iter(frames), n, fps, audio, sr, EncodeSettings(crf=10))
+    info = probe_mp4(path)
+    assert info.frames == n and info.fps == fps
+    assert (info.video_codec, info.pix_fmt, info.audio_codec, info.audio_rate) == ("h264", "yuv420p", "aac", 48000)
+    assert info.video_start == 0.0 and info.audio_start == 0.0
+    assert abs(info.video_duration - n / fps) <= 1 / fps
+    assert abs(info.audio_duration - n / fps) <= 1 / fps
+    decoded = decode_frames(path, [0, 40, 74])
+    for i, img in decoded.items():
+        assert abs(float(img.mean()) - 3 * i) < 2.0  # the frame at index i is frame i
+    assert set(info.tags) <= {"major_brand", "minor_version", "compatible_brands", "encoder",
+                              "video:language", "video:handler_name", "audio:language", "audio:handler_name"}
+
+
+def test_mp4_frame_count_mismatch_is_an_error(tmp_path):
+    frames = [np.zeros((32, 32, 3), np.uint8)] * 5
+    with pytest.raises(ValueError, match="5 frames were rendered but 6"):
+        write_mp4(tmp_path / "x.mp4", iter(frames), 6, 30.0, np.zeros(8000), 16000)
+
+
+def test_encoding_is_deterministic(tmp_path):
+    rng = np.random.default_rng(1)
+    frames = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(12)]
+    audio = rng.uniform(-0.1, 0.1, 8000)
+    for name in ("a.mp4", "b.mp4"):
+        write_mp4(tmp_path / name, iter(frames), 12, 30.0, audio, 16000)
+    assert (tmp_path / "a.mp4").read_bytes() == (tmp_path / "b.mp4").read_bytes()
