@@ -2,7 +2,8 @@
 # The main job, headless, on the default data: each stage's output goes under OUT (default
 # demo-output/). Stages so far: the rig and one recorded take, summarised and plotted; a simulated
 # Kinect-like capture of 20 s of that take, fitted back to blendshapes (Fig. 8-style figure); the
-# bundled audio-to-face model predicting face tracks for unseen speech (English and Mandarin).
+# bundled audio-to-face model predicting face tracks for unseen speech (English and Mandarin); a small
+# blinded study (2 clips x 2 versions + practice) rendered headless into a bundle and its key.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 OUT=${1:-demo-output}
@@ -27,6 +28,8 @@ stage "predict from unseen speech" "$PY" -m model predict "$DATA/librispeech/198
     --out "$OUT/predict/198-209-0000.csv"
 stage "predict from unseen speech (same speaker)" "$PY" -m model predict "$DATA/facegood/wav/1114_2_06.wav" \
     --out "$OUT/predict/1114_2_06.csv"
+stage "build the demo study (renders about 2,900 frames)" "$PY" -m stimuli build examples/demo-study.toml \
+    --out "$OUT/study"
 
 echo
 echo "Outputs:"
@@ -36,3 +39,5 @@ echo "  $OUT/capture/                    simulated capture (capture.npy, index_m
 echo "  $OUT/fit/track.csv               fitted weights (Live Link Face CSV); track.fit.json: report, error"
 echo "  $OUT/fit/fig8.png                captured face, fitted face, per-vertex error"
 echo "  $OUT/predict/*.csv               face tracks predicted from speech (Live Link Face CSV, 30 fps)"
+echo "  $OUT/study/bundle/               blinded bundle for participant machines (manifest.json, clips/*.mp4)"
+echo "  $OUT/study/key/                  the hidden key (key.json), schedules.csv, previews/*.png"

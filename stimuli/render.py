@@ -333,18 +333,24 @@ def _render_chunk(weights: np.ndarray, poses: np.ndarray) -> np.ndarray:
 class RenderPool:
     """Worker processes with one renderer each, kept for many clips (a build starts them once).
 
-    ``workers <= 1`` renders in this process instead.
+    ``workers <= 1`` renders in this process instead. Rendering a frame is a pure function of its
+    weights and pose, so when a worker dies (Mesa's llvmpipe has been seen to crash very rarely,
+    inside ``glDrawElements``) the pool is restarted and the lost chunks are rendered again, up to
+    ``retries`` times per clip.
     """
 
-    def __init__(self, rig, settings: RenderSettings):
-        self.rig, self.settings = rig, settings
+    def __init__(self, rig, settings: RenderSettings, retries: int = 3):
+        self.rig, self.settings, self.retries = rig, settings, retries
         self._pool = self._local = None
+
+    def _start(self) -> None:
+        ctx = mp.get_context("spawn")  # a fresh process per context: GL state does not survive fork
+        self._pool = ProcessPoolExecutor(self.settings.workers, mp_context=ctx, initializer=_init_worker,
+                                         initargs=(self.rig, self.settings))
 
     def __enter__(self) -> "RenderPool":
         if self.settings.workers > 1:
-            ctx = mp.get_context("spawn")  # a fresh process per context: GL state does not survive fork
-            self._pool = ProcessPoolExecutor(self.settings.workers, mp_context=ctx, initializer=_init_worker,
-                                             initargs=(self.rig, self.settings))
+            self._start()
         return self
 
     def __exit__(self, *exc) -> None:
@@ -356,6 +362,8 @@ class RenderPool:
     def frames(self, rig_weights: np.ndarray, poses: np.ndarray, *, chunk: int = 8) -> Iterator[np.ndarray]:
         """Frames (height, width, 3) uint8, in order, for rig weights (frames, S) and poses
         (frames, 4, 4); ``chunk`` frames per task, at most two tasks per worker in flight."""
+        from concurrent.futures.process import BrokenProcessPool
+
         n = len(rig_weights)
         if poses.shape != (n, 4, 4):
             raise ValueError(f"poses have shape {poses.shape}, expected ({n}, 4, 4)")
@@ -365,15 +373,37 @@ class RenderPool:
             for w, p in zip(rig_weights, poses):
                 yield self._local.render(w, p)
             return
-        pending: deque = deque()
+        starts = list(range(0, n, chunk))
         limit = 2 * self.settings.workers
-        for start in range(0, n, chunk):
-            pending.append(self._pool.submit(_render_chunk, rig_weights[start:start + chunk],
-                                             poses[start:start + chunk]))
-            if len(pending) >= limit:
-                yield from pending.popleft().result()
-        while pending:
-            yield from pending.popleft().result()
+        pending: deque = deque()  # (start, future)
+        retries = self.retries
+
+        def submit(start):
+            pending.append((start, self._pool.submit(_render_chunk, rig_weights[start:start + chunk],
+                                                     poses[start:start + chunk])))
+
+        nxt = 0
+        while nxt < len(starts) or pending:
+            while nxt < len(starts) and len(pending) < limit:
+                submit(starts[nxt])
+                nxt += 1
+            start, future = pending[0]
+            try:
+                frames = future.result()
+            except BrokenProcessPool:
+                if retries <= 0:
+                    raise
+                retries -= 1
+                log.warning("a rendering worker died; restarting the workers and rendering frames %d.. again", start)
+                self._pool.shutdown(cancel_futures=True)
+                self._start()
+                lost = [s for s, _ in pending]
+                pending.clear()
+                for s in lost:
+                    submit(s)
+                continue
+            pending.popleft()
+            yield from frames
 
 
 def render_frames(rig, rig_weights: np.ndarray, poses: np.ndarray, settings: RenderSettings, *,
@@ -381,3 +411,7 @@ def render_frames(rig, rig_weights: np.ndarray, poses: np.ndarray, settings: Ren
     """Render one clip's frames with a :class:`RenderPool` of its own (see there)."""
     with RenderPool(rig, settings) as pool:
         yield from pool.frames(rig_weights, poses, chunk=chunk)
+
+
+def _die(*_args):  # used by the tests: a worker that crashes like a segfaulting driver
+    os._exit(1)

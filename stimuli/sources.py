@@ -76,8 +76,9 @@ def load_take(spec: TakeSpec, data_dir: Path | None, rig=None) -> LoadedTake:
             raise SourceError(f"takes.{spec.name}: a vertex capture needs the rig to be fitted")
         from .idle import captured_head_motion
 
-        capture = load_capture_vertices(spec.capture, 30.0, index_map=spec.index_map)
-        fitter = CaptureFitter.for_capture(rig, shape_set(spec.fit_shapes), capture)
+        shapes = shape_set(spec.fit_shapes) if isinstance(spec.fit_shapes, str) else spec.fit_shapes
+        capture = load_capture_vertices(spec.capture, spec.fps, index_map=spec.index_map)
+        fitter = CaptureFitter.for_capture(rig, [n for n in shapes if rig.supports(n)], capture)
         result = fitter.fit(capture)
         track, hp = result.track, result.head_pose
         head = captured_head_motion(hp.rotation, hp.translation) if hp is not None else None

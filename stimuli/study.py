@@ -21,7 +21,8 @@ Top level::
     audio = "take.wav"           # WAV/FLAC/OGG ...
     capture = "take.csv"         # Live Link Face CSV, track .npz, or a vertex capture .npy
     index_map = "map.txt"        # vertex captures only: rig vertex of each captured vertex
-    fit_shapes = "paper22"       # vertex captures only: shapes to fit (default paper22)
+    fit_shapes = "facegood27"    # vertex captures only: shapes to fit (a set name or a list)
+    fps = 30.0                   # vertex captures only: the capture's frame rate
 
     [schedule]                   # defaults for every clip (stimuli.schedule.ScheduleParams)
     count = 2
@@ -115,7 +116,8 @@ class TakeSpec:
     audio: Path | None = None
     capture: Path | None = None
     index_map: Path | None = None
-    fit_shapes: str = "paper22"
+    fit_shapes: str | tuple[str, ...] = "facegood27"
+    fps: float = 30.0
 
     @property
     def kind(self) -> str:
@@ -309,9 +311,9 @@ def load_study(path, *, data_dir=None) -> Study:
         if not isinstance(t, dict):
             problems.append(f"{where}: must be a table")
             continue
-        unknown = set(t) - {"facegood", "audio", "capture", "index_map", "fit_shapes"}
+        unknown = set(t) - {"facegood", "audio", "capture", "index_map", "fit_shapes", "fps"}
         for key in sorted(unknown):
-            problems.append(f"{where}.{key}: unknown key (known: facegood, audio, capture, index_map, fit_shapes)")
+            problems.append(f"{where}.{key}: unknown key (known: facegood, audio, capture, index_map, fit_shapes, fps)")
         if "facegood" in t:
             if "audio" in t or "capture" in t:
                 problems.append(f"{where}: give facegood or audio + capture, not both")
@@ -321,7 +323,9 @@ def load_study(path, *, data_dir=None) -> Study:
                                    capture=resolve(t["capture"], f"{where}.capture", problems),
                                    index_map=resolve(t["index_map"], f"{where}.index_map", problems)
                                    if "index_map" in t else None,
-                                   fit_shapes=str(t.get("fit_shapes", "paper22")))
+                                   fit_shapes=tuple(t["fit_shapes"]) if isinstance(t.get("fit_shapes"), list)
+                                   else str(t.get("fit_shapes", "facegood27")),
+                                   fps=float(t.get("fps", 30.0)))
         else:
             problems.append(f"{where}: needs facegood = \"TAKE\" or both audio and capture")
     schedule = _dataclass_from(ScheduleParams, doc.get("schedule", {}), "schedule", problems, base=ScheduleParams())

@@ -21,12 +21,22 @@ def test_help(package):
     assert out.returncode == 0 and "usage: python -m" in out.stdout
 
 
-@pytest.mark.parametrize("argv", [
-    ["stimuli", "build", "study.toml"], ["study_app", "bundle"], ["analysis", "report"],
-])
+@pytest.mark.parametrize("argv", [["study_app", "bundle"], ["analysis", "report"]])
 def test_placeholders_say_so_and_fail(argv):
     out = run(*argv)
     assert out.returncode != 0 and "not implemented yet" in out.stderr
+
+
+@pytest.mark.parametrize("command", ["build", "check", "verify"])
+def test_stimuli_subcommand_help(command):
+    out = run("stimuli", command, "--help")
+    assert out.returncode == 0 and f"usage: python -m stimuli {command}" in out.stdout
+
+
+def test_stimuli_build_of_a_missing_study_fails_clearly(tmp_path):
+    out = run("stimuli", "build", str(tmp_path / "study.toml"), "--out", str(tmp_path / "out"))
+    assert out.returncode == 1 and "study.toml: 1 problem(s)" in out.stderr and "file not found" in out.stderr
+    assert not (tmp_path / "out").exists()
 
 
 def test_summary_main_job(data_dir, tmp_path):

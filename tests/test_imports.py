@@ -11,9 +11,10 @@ HEAVY = ["torch", "pyrender", "librosa", "OpenGL", "model.rig", "model.ict", "Py
 
 @pytest.mark.parametrize("package,allowed", [
     ("study_app", {"PyQt6"}), ("analysis", set()), ("model", {"model.rig", "model.ict"}), ("stimuli", set()),
+    ("stimuli.bundle", set()),  # the manifest/key readers the app and the analysis use
 ])
 def test_import_is_light(package, allowed):
-    code = (f"import sys, {package}; "
+    code = (f"import sys, {package}; assert 'numpy' not in sys.modules or {package!r} != 'stimuli.bundle'; "
             f"print(','.join(m for m in {HEAVY!r} if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     loaded = set(filter(None, out.stdout.strip().split(",")))

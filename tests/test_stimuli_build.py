@@ -440,3 +440,36 @@ def test_cli_check_and_verify(built, capsys, caplog):
     assert main(["verify", str(root / "out" / "bundle")]) == 0
     assert main(["check", str(root / "nope.toml")]) == 1
     assert "file not found" in caplog.text
+
+
+def test_a_vertex_capture_take_is_fitted_and_keeps_its_head_motion(tmp_path, ict_rig, take01):
+    """A take whose capture is a vertex sequence (Kinect-like, simulated here) is fitted to the
+    rig before composition, and its captured head motion drives the render."""
+    import soundfile as sf
+
+    from model.shapes import shape_set
+    from model.simulate import KinectNoise, simulate_capture
+    from stimuli.build import plan
+    from stimuli.study import load_study
+
+    seconds = 8.0
+    frames = int(seconds * 30)
+    track = take01.track.select([n for n in shape_set("facegood27") if n in take01.track.names])
+    sim = simulate_capture(ict_rig, track.slice_frames(0, frames), noise=KinectNoise(seed=3))
+    np.save(tmp_path / "capture.npy", sim.capture.vertices)
+    np.savetxt(tmp_path / "index_map.txt", sim.capture.rig_index, fmt="%d")
+    sf.write(tmp_path / "voice.wav", take01.audio.samples[:int(seconds * take01.audio.sr)], take01.audio.sr)
+    text = STUDY.replace('[takes.a]\nfacegood = "1114_2_01"',
+                         '[takes.a]\naudio = "voice.wav"\ncapture = "capture.npy"\nindex_map = "index_map.txt"')
+    text = text.replace("start = 15.0\nend = 22.0", "start = 0.5\nend = 7.5").replace(
+        "start = 40.0\nend = 44.0", "start = 1.0\nend = 5.0")
+    p = plan(load_study(write_study(tmp_path, text)))
+    (mono,) = {s.material for s in p.stimuli if s.clip.name == "mono"}
+    truth = track.slice_frames(15, 15 + mono.frames)
+    fitted = mono.captured.select(truth.names).weights
+    assert np.abs(fitted - truth.weights).mean() < 0.02
+    assert mono.head is not None and mono.head.shape == (mono.frames, 4, 4)
+    from scipy.spatial.transform import Rotation
+
+    angles = Rotation.from_matrix(mono.head[:, :3, :3]).magnitude()
+    assert np.degrees(angles).max() > 0.5  # the simulated head moves

@@ -18,6 +18,13 @@ def renderer(ict_rig):
     r.close()
 
 
+def assert_same_picture(a: np.ndarray, b: np.ndarray) -> None:
+    """Equal up to llvmpipe's rare single-level pixel flips (it is not bit-reproducible across
+    contexts and thread counts)."""
+    d = np.abs(a.astype(int) - b)
+    assert a.shape == b.shape and d.max() <= 2 and (d > 0).mean() < 1e-3
+
+
 def _weights(rig, **named):
     w = np.zeros(rig.n_shapes, np.float32)
     for name, value in named.items():
@@ -82,7 +89,7 @@ def test_worker_pool_gives_the_same_frames_in_order(ict_rig, renderer):
     local = [renderer.render(wi, p) for wi, p in zip(w, poses)]
     assert len(frames) == 20
     for a, b in zip(frames, local):
-        np.testing.assert_array_equal(a, b)
+        assert_same_picture(a, b)
 
 
 def test_settings_are_validated():
@@ -125,3 +132,31 @@ def test_encoding_is_deterministic(tmp_path):
     for name in ("a.mp4", "b.mp4"):
         write_mp4(tmp_path / name, iter(frames), 12, 30.0, audio, 16000)
     assert (tmp_path / "a.mp4").read_bytes() == (tmp_path / "b.mp4").read_bytes()
+
+
+def test_pool_survives_a_dying_worker(ict_rig, renderer, monkeypatch, caplog):
+    """A worker that dies mid-clip is replaced and its frames are rendered again, in order."""
+    from dataclasses import replace
+
+    import stimuli.render as sr
+
+    w = np.zeros((24, ict_rig.n_shapes), np.float32)
+    w[:, list(ict_rig.resolve("jawOpen"))] = np.linspace(0, 1, 24)[:, None]
+    poses = np.repeat(np.eye(4)[None], 24, axis=0)
+    with RenderPool(ict_rig, replace(SMALL, workers=2)) as pool:
+        real = sr._render_chunk
+        calls = {"n": 0}
+
+        def submit_killer(fn, *args):
+            calls["n"] += 1
+            return original_submit(sr._die if calls["n"] == 3 else fn, *args)
+
+        original_submit = pool._pool.submit
+        monkeypatch.setattr(pool._pool, "submit", submit_killer)
+        frames = list(pool.frames(w, poses, chunk=4))
+        assert real is sr._render_chunk
+    assert "a rendering worker died" in caplog.text  # the pool was restarted, the lost chunks redone
+    local = [renderer.render(wi, p) for wi, p in zip(w, poses)]
+    assert len(frames) == 24
+    for a, b in zip(frames, local):
+        assert_same_picture(a, b)
