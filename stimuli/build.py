@@ -303,12 +303,11 @@ def _key_record(p: Planned) -> dict:
 
 
 def _created_by() -> dict:
-    import av
-    import pyrender
+    from importlib.metadata import version
 
     from model import __version__
 
-    return {"package": "facestudy", "version": __version__, "pyrender": pyrender.__version__, "av": av.__version__}
+    return {"package": "facestudy", "version": __version__, "pyrender": version("pyrender"), "av": version("av")}
 
 
 def _refuse_other_build(out: Path, digests: dict[str, str]) -> None:

@@ -267,6 +267,8 @@ def _clip(table: dict, where: str, default: ScheduleParams, resolve: _Resolver, 
         sched.check(f"{where}.schedule")
     except ScheduleError as exc:
         problems.append(str(exc))
+    except TypeError:
+        problems.append(f"{where}.schedule: durations, gaps and margins must be numbers (seconds)")
     return ClipSpec(name if isinstance(name, str) else where, take if isinstance(take, str) else "", tuple(turns),
                     other, sched, where)
 
@@ -347,13 +349,13 @@ def load_study(path, *, data_dir=None) -> Study:
     render = _dataclass_from(RenderSettings, doc.get("render", {}), "render", problems)
     try:
         render.validate()
-    except ValueError as exc:
-        problems.append(str(exc))
+    except (ValueError, TypeError) as exc:
+        problems.append(f"render: {exc}")
     idle = _dataclass_from(IdleParams, doc.get("idle", {}), "idle", problems)
     try:
         idle.check()
-    except ValueError as exc:
-        problems.append(str(exc))
+    except (ValueError, TypeError) as exc:
+        problems.append(f"idle: {exc}")
     session = _dataclass_from(SessionSpec, doc.get("session", {}), "session", problems)
     bad_phases = [p for p in session.phases if p not in PHASES]
     if bad_phases or not session.phases:

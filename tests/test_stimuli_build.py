@@ -407,6 +407,7 @@ def test_tampered_bundle_is_named(built, tmp_path):
     (("min_gap = 1.0", "min_gap = 1.0\ncount_of_things = 3"), ["schedule.count_of_things: unknown key"]),
     (("count = 1", "count = 4"), ["clips[0] (mono", "need at least"]),
     (("width = 160", "width = 161"), ["render.width = 161"]),
+    (("min_duration = 1.5", 'min_duration = "long"'), ["must be numbers (seconds)"]),
     (('model = "bundled"', 'model = "bundled"\ndriven_shapes = ["tongueOut", "jawOpen"]'),
      ["the model does not predict tongueOut", "has no shape 'tongueOut'"]),
     (("workers = 2", "workers = 2\nfps = 25.0"), ["render.fps = 25 but the model predicts at 30 fps"]),

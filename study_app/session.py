@@ -1,0 +1,85 @@
+"""Session planning without Qt: participant groups, the clip order, and where to resume.
+
+- Group: the manifest's participant groups are numbered 1..G; by default participant ``P017`` is
+  in group ``(17 - 1) mod G + 1`` (the experimenter may choose another on the first screen).
+- Order: the group's stimuli shuffled with ``random.Random(seed)``, the seed being the first
+  8 bytes of SHA-256 of ``"<stimulus set>:<participant>"`` as an integer; it is logged in
+  ``session_start`` so the order can be recomputed and audited.
+- Resume (after a crash or kill): the plan continues at the first clip not completed. A clip is
+  completed when every configured phase is done (``clip_end`` of the first viewing, and
+  ``intervals_final`` of the repeated viewing). **Rule for an interrupted first viewing**: a
+  participant who has seen part of a clip can no longer give a first impression of it, so it is
+  never shown again as a first viewing; the new log records ``clip_interrupted`` for it (with the
+  log and the marks that were made), analysis excludes it from first-viewing scores, and the
+  session continues with that clip's repeated viewing (if configured), then the remaining clips.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import random
+import re
+from dataclasses import dataclass
+
+
+def default_group(participant: str, n_groups: int) -> int:
+    """Group 1..n_groups from the participant code's number."""
+    digits = re.sub(r"\D", "", participant)
+    return (int(digits) - 1) % n_groups + 1 if digits else 1
+
+
+def order_seed(stimulus_set: str, participant: str) -> int:
+    return int.from_bytes(hashlib.sha256(f"{stimulus_set}:{participant}".encode()).digest()[:8], "big")
+
+
+def clip_order(stimuli: list[str], stimulus_set: str, participant: str) -> tuple[list[str], int]:
+    """The participant's presentation order of ``stimuli`` and the seed that produced it."""
+    seed = order_seed(stimulus_set, participant)
+    order = list(stimuli)
+    random.Random(seed).shuffle(order)
+    return order, seed
+
+
+@dataclass(frozen=True)
+class Step:
+    clip: str
+    phase: str  # "first" or "repeated"
+
+
+@dataclass(frozen=True)
+class ResumePlan:
+    steps: tuple[Step, ...]  # what is still to do, in order
+    completed: tuple[str, ...]  # clips with nothing left to do
+    interrupted: tuple[str, ...]  # clips whose first viewing was cut short (never shown first again)
+    resumes: tuple[str, ...]  # the earlier log files this plan continues
+
+
+def plan_session(order: list[str], phases: tuple[str, ...], earlier: list = ()) -> ResumePlan:
+    """The steps left for ``order`` given earlier logs (``study_app.log.LogData``) of the same
+    participant and session, oldest first (see the module docstring for the rule)."""
+    done: dict[str, set[str]] = {c: set() for c in order}
+    started_first: set[str] = set()
+    interrupted: set[str] = set()
+    for log in earlier:
+        for r in log.records:
+            clip = r.get("clip")
+            if clip not in done:
+                continue
+            if r["event"] == "clip_start" and r["phase"] == "first":
+                started_first.add(clip)
+            elif r["event"] == "clip_end" and r["phase"] == "first":
+                done[clip].add("first")
+            elif r["event"] == "intervals_final" and r["phase"] == "repeated":
+                done[clip].add("repeated")
+            elif r["event"] == "clip_interrupted":
+                interrupted.add(clip)
+    interrupted |= {c for c in started_first if "first" not in done[c]}
+    steps, completed = [], []
+    for clip in order:
+        todo = [p for p in phases if p not in done[clip] and not (p == "first" and clip in interrupted)]
+        if todo:
+            steps.extend(Step(clip, p) for p in todo)
+        else:
+            completed.append(clip)
+    return ResumePlan(tuple(steps), tuple(completed), tuple(c for c in order if c in interrupted),
+                      tuple(str(log.path) for log in earlier))
