@@ -1,18 +1,41 @@
-"""``python -m study_app BUNDLE_DIR``: run a participant session (not implemented yet)."""
+"""``python -m study_app BUNDLE_DIR``: run a participant session on a blinded bundle."""
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
+from pathlib import Path
+
+log = logging.getLogger("study_app")
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m study_app", description="Run a participant session on a "
-                                "blinded stimulus bundle (not implemented yet).")
-    p.add_argument("bundle", metavar="BUNDLE_DIR", help="folder with the bundle's manifest.json and videos")
+                                "blinded stimulus bundle; every event is logged to LOGS as it happens.")
+    p.add_argument("bundle", metavar="BUNDLE_DIR", type=Path, help="folder with the bundle's manifest.json and videos")
+    p.add_argument("--logs", type=Path, help="folder for session logs (default: BUNDLE_DIR/../logs)")
+    p.add_argument("--fullscreen", action="store_true", help="full-screen window")
     args = p.parse_args(argv)
-    print(f"python -m study_app {args.bundle}: not implemented yet (the participant app)", file=sys.stderr)
-    return 2
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    from stimuli.bundle import BundleError, read_manifest, verify_bundle
+
+    try:
+        manifest = read_manifest(args.bundle)
+        verify_bundle(manifest)  # every clip's SHA-256, before anything is shown
+    except BundleError as exc:
+        log.error("%s", exc)
+        return 1
+    from PyQt6.QtWidgets import QApplication
+
+    from .app import StudyWindow
+
+    app = QApplication(sys.argv[:1])
+    window = StudyWindow(manifest, args.logs or args.bundle.resolve().parent / "logs", fullscreen=args.fullscreen)
+    if not args.fullscreen:
+        window.resize(1280, 800)
+        window.show()
+    return app.exec()
 
 
 if __name__ == "__main__":

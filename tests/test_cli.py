@@ -21,7 +21,7 @@ def test_help(package):
     assert out.returncode == 0 and "usage: python -m" in out.stdout
 
 
-@pytest.mark.parametrize("argv", [["study_app", "bundle"], ["analysis", "report"]])
+@pytest.mark.parametrize("argv", [["analysis", "report"]])
 def test_placeholders_say_so_and_fail(argv):
     out = run(*argv)
     assert out.returncode != 0 and "not implemented yet" in out.stderr

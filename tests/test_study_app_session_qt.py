@@ -1,0 +1,248 @@
+"""The participant app, offscreen, driven by synthetic key events on a small generated bundle
+(clips whose frames show their own index as a grey level)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+pytest.importorskip("PyQt6.QtMultimedia")
+
+from PyQt6.QtCore import Qt  # noqa: E402
+
+from stimuli.bundle import BundleError, read_manifest, sha256_path, verify_bundle  # noqa: E402
+from study_app.log import read_log  # noqa: E402
+
+FPS = 30.0
+
+
+def make_bundle(root, seconds=(1.5, 1.5, 1.5), practice=1.0):
+    """A bundle in the manifest format (stimuli/bundle.py): two groups, three clips, a practice."""
+    from stimuli.encode import write_mp4
+
+    (root / "clips").mkdir(parents=True)
+    records = []
+    for k, sec in enumerate(list(seconds) + [practice]):
+        sid = f"s{k:02d}test"
+        n = int(round(sec * FPS))
+        frames = [np.full((48, 64, 3), (3 * i) % 256, np.uint8) for i in range(n)]
+        path = root / "clips" / f"{sid}.mp4"
+        write_mp4(path, iter(frames), n, FPS, np.zeros(int(sec * 16000), np.float32), 16000)
+        records.append({"id": sid, "item": f"c{k + 1:02d}", "file": f"clips/{sid}.mp4", "duration_s": sec,
+                        "frames": n, "fps": FPS, "sha256": sha256_path(path), "bytes": path.stat().st_size})
+    practice_rec = records.pop()
+    ids = [r["id"] for r in records]
+    manifest = {"format": "facestudy.manifest", "schema_version": 1, "study_id": "qt-test", "stimulus_set": "set1",
+                "stimuli": records, "groups": [{"group": 1, "stimuli": ids}, {"group": 2, "stimuli": ids[::-1]}],
+                "practice": practice_rec, "instructions": "Hold Space when it looks odd.", "consent": "Agree?",
+                "session": {"phases": ["first", "repeated"], "break_every": 2, "mark_key": "Space"}}
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    return read_manifest(root)
+
+
+@pytest.fixture
+def bundle(tmp_path):
+    return make_bundle(tmp_path / "bundle")
+
+
+def events(window):
+    return [r["event"] for r in read_log(window.log.path).records] if window.log else []
+
+
+def key(qtbot, window, k, release=True):
+    qtbot.keyPress(window, k)
+    if release:
+        qtbot.keyRelease(window, k)
+
+
+def test_a_complete_session_with_both_phases_practice_and_a_break(qtbot, bundle, tmp_path):
+    from study_app.app import TITLE, StudyWindow
+
+    w = StudyWindow(bundle, tmp_path / "logs")
+    qtbot.addWidget(w)
+    w.show()
+    w.setup.participant.setText("P002")
+    assert w.setup.group.currentText() == "2"  # suggested from the code
+    key(qtbot, w, Qt.Key.Key_Return)
+    assert w.state == "consent"
+    key(qtbot, w, Qt.Key.Key_Y)
+    key(qtbot, w, Qt.Key.Key_Return)  # instructions
+    clips_seen = []
+    for _ in range(4):  # practice + 3 clips
+        qtbot.waitUntil(lambda: w.state == "first" and w.frame_us is not None and w.frame_us > 300_000, timeout=10000)
+        clips_seen.append(w.current.id)
+        qtbot.keyPress(w, Qt.Key.Key_Space)
+        qtbot.keyPress(w, Qt.Key.Key_Space, Qt.KeyboardModifier.NoModifier)  # a second press while held: ignored
+        qtbot.wait(200)
+        qtbot.keyRelease(w, Qt.Key.Key_Space)
+        qtbot.waitUntil(lambda: w.state == "repeated", timeout=10000)
+        w.player.pause()
+        w.player.setPosition(200)
+        key(qtbot, w, Qt.Key.Key_BracketLeft)
+        w.player.setPosition(700)
+        key(qtbot, w, Qt.Key.Key_BracketRight)
+        key(qtbot, w, Qt.Key.Key_Return)
+        if w.state == "break":
+            key(qtbot, w, Qt.Key.Key_Return)
+    qtbot.waitUntil(lambda: w.state == "end", timeout=5000)
+    assert w.windowTitle() == TITLE
+    data = read_log(w.log.path)
+    ev = [r["event"] for r in data.records]
+    assert ev[:3] == ["session_start", "consent", "instructions"] and ev[-1] == "session_end"
+    assert ev.count("clip_end") == 4 and ev.count("intervals_final") == 4 and ev.count("break_start") == 1
+    assert ev.count("mark_press") == 4 and ev.count("mark_release") == 4  # the repeated press was ignored
+    start = data.records[0]["data"]
+    assert start["group"] == 2 and sorted(start["order"]) == sorted(bundle.groups[2])
+    assert clips_seen[0] == bundle.practice.id and clips_seen[1:] == start["order"]
+    for r in data.records:
+        if r["event"] in ("mark_press", "mark_release"):
+            assert r["phase"] == "first" and r["media_time_us"] is not None
+            assert r["clip_sha256"] == bundle.stimulus(r["clip"]).sha256
+        if r["event"] == "intervals_final":
+            (a, b), = r["data"]["intervals_us"]
+            assert abs(a - 200_000) < 50_000 and abs(b - 700_000) < 50_000
+    presses = [r for r in data.records if r["event"] == "mark_press"]
+    releases = [r for r in data.records if r["event"] == "mark_release"]
+    for p, q in zip(presses, releases):
+        assert q["media_time_us"] > p["media_time_us"] >= 300_000
+        assert q["monotonic_ns"] - p["monotonic_ns"] > 150e6  # held about 200 ms
+
+
+def test_declining_consent_records_only_the_refusal(qtbot, bundle, tmp_path):
+    from study_app.app import StudyWindow
+
+    w = StudyWindow(bundle, tmp_path / "logs")
+    qtbot.addWidget(w)
+    w.setup.participant.setText("P003")
+    key(qtbot, w, Qt.Key.Key_Return)
+    key(qtbot, w, Qt.Key.Key_N)
+    assert w.state == "end"
+    assert events(w) == ["session_start", "consent", "session_end"]
+    assert read_log(w.log.path).records[1]["data"] == {"accepted": False}
+
+
+def test_a_name_is_refused_as_participant_code(qtbot, bundle, tmp_path):
+    from study_app.app import StudyWindow
+
+    w = StudyWindow(bundle, tmp_path / "logs")
+    qtbot.addWidget(w)
+    w.setup.participant.setText("Jane Doe")
+    key(qtbot, w, Qt.Key.Key_Return)
+    assert w.state == "setup" and "not a name" in w.setup.message.text()
+    assert not (tmp_path / "logs").exists()
+
+
+def test_tampered_or_incomplete_bundles_are_refused_naming_the_clip(bundle, tmp_path):
+    from study_app.__main__ import main
+
+    bad = tmp_path / "bad"
+    shutil.copytree(bundle.root, bad)
+    m = read_manifest(bad)
+    (bad / m.stimuli[0].file).write_bytes(b"not a video")
+    with pytest.raises(BundleError, match=f"altered clip {m.stimuli[0].file}"):
+        verify_bundle(m)
+    assert main([str(bad)]) == 1
+    (bad / m.stimuli[0].file).unlink()
+    with pytest.raises(BundleError, match=f"missing clip {m.stimuli[0].file}"):
+        verify_bundle(m)
+
+
+DRIVER = """
+import sys
+from pathlib import Path
+from PyQt6.QtCore import Qt, QTimer
+from PyQt6.QtTest import QTest
+from PyQt6.QtWidgets import QApplication
+from stimuli.bundle import read_manifest
+from study_app.app import StudyWindow
+
+app = QApplication([])
+w = StudyWindow(read_manifest(sys.argv[1]), Path(sys.argv[2]))
+w.show()
+w.setup.participant.setText("P004")
+for k in (Qt.Key.Key_Return, Qt.Key.Key_Y, Qt.Key.Key_Return):
+    QTest.keyClick(w, k)
+
+def tick():  # mark in every first viewing, confirm every repeated one at once
+    if w.state == "first" and w.frame_us and w.frame_us > 300_000 and not w.held:
+        QTest.keyPress(w, Qt.Key.Key_Space)
+        QTimer.singleShot(150, lambda: QTest.keyRelease(w, Qt.Key.Key_Space))
+    elif w.state == "repeated":
+        QTest.keyClick(w, Qt.Key.Key_Return)
+
+t = QTimer()
+t.timeout.connect(tick)
+t.start(50)
+app.exec()
+"""
+
+
+def test_kill_mid_clip_then_resume(qtbot, tmp_path):
+    """kill -9 during a first viewing: every completed mark is in the log, the log parses, and a
+    restart for the same participant resumes at the clip, recorded as interrupted (module rule)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from study_app.app import StudyWindow
+
+    bundle = make_bundle(tmp_path / "bundle", seconds=(1.5, 1.5, 1.5))
+    logs = tmp_path / "logs"
+    proc = subprocess.Popen([sys.executable, "-c", DRIVER, str(bundle.root), str(logs)])
+    try:
+        deadline = time.monotonic() + 60
+        target = None
+        while time.monotonic() < deadline:
+            files = list((logs / "P004").glob("*.jsonl")) if (logs / "P004").exists() else []
+            if files:
+                recs = read_log(files[0]).records
+                starts = [r for r in recs if r["event"] == "clip_start" and r["phase"] == "first"]
+                # practice, clip 1 done; clip 2 started and marked: kill now
+                if len(starts) >= 3 and any(r["event"] == "mark_press" and r["clip"] == starts[2]["clip"]
+                                            for r in recs):
+                    target = starts[2]["clip"]
+                    break
+            time.sleep(0.02)
+        assert target is not None, "the driven session did not reach the third clip"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        proc.kill()
+    crashed = read_log(files[0])
+    marks = [r for r in crashed.records if r["event"] == "mark_press"]
+    assert len(marks) >= 3  # practice, clip 1 and the interrupted clip: nothing lost
+    assert sum(r["event"] == "intervals_final" for r in crashed.records) == 2
+    w = StudyWindow(bundle, logs)
+    qtbot.addWidget(w)
+    w.start_session("P004", 1, 1)
+    assert w.state == "continue"
+    recs = read_log(w.log.path).records
+    assert recs[0]["data"]["resumes"] == [str(files[0])]
+    interrupted = [r for r in recs if r["event"] == "clip_interrupted"]
+    assert [r["clip"] for r in interrupted] == [target]
+    assert w.steps[0].clip == target and w.steps[0].phase == "repeated"  # never a second first viewing
+    assert crashed.path.read_bytes() == files[0].read_bytes()  # the crashed log is untouched
+
+
+def test_index_frames_survive_coding(tmp_path):
+    from stimuli.encode import decode_frames, write_mp4
+    from study_app.timing import index_frames, read_index
+
+    frames = index_frames(90)
+    write_mp4(tmp_path / "i.mp4", iter(frames), 90, FPS, np.zeros(48000, np.float32), 16000)
+    decoded = decode_frames(tmp_path / "i.mp4")
+    assert [read_index(decoded[i]) for i in range(90)] == list(range(90))
+
+
+def test_mark_media_time_matches_the_frame_on_screen(qtbot, tmp_path):
+    """Marks posted when chosen frames arrive: the logged media time names the frame shown when
+    the key event was handled, within one frame period for >= 99% of marks."""
+    from study_app.timing import measure, write_timing_bundle
+
+    errors = measure(write_timing_bundle(tmp_path / "bundle"), tmp_path / "logs")["logged"]
+    assert len(errors) >= 50
+    assert np.mean(np.abs(errors) <= 1) >= 0.99, np.unique(errors, return_counts=True)
