@@ -1,8 +1,11 @@
 """The participant app (PyQt6): sessions, marking unnatural moments, crash-proof logs.
 
-Built so far (the participant-app issue is in progress): :mod:`study_app.log`, the session log
-format with its durable writer and the reader ``analysis`` uses, and :mod:`study_app.session`,
-groups, the seeded clip order and the resume rule. The Qt screens, playback and timing are not
-built yet; ``python -m study_app`` says so. The package reads only a bundle's ``manifest.json``
-and videos (through :mod:`stimuli.bundle`) and imports without torch, pyrender or the rig.
+- :mod:`study_app.log`: the session log format, its durable writer and the reader ``analysis`` uses;
+- :mod:`study_app.session`: groups, the seeded clip order and the resume rule (no Qt);
+- :mod:`study_app.app`: the window and its screens (PyQt6, Qt Multimedia);
+- :mod:`study_app.timing`: the mark-timing harness (index clips, measurement).
+
+The package reads only a bundle's ``manifest.json`` and videos (through :mod:`stimuli.bundle`)
+and imports without torch, pyrender or the rig. Importing it loads nothing heavy; the Qt modules
+load with :mod:`study_app.app`.
 """
