@@ -3,7 +3,8 @@
 # demo-output/). Stages so far: the rig and one recorded take, summarised and plotted; a simulated
 # Kinect-like capture of 20 s of that take, fitted back to blendshapes (Fig. 8-style figure); the
 # bundled audio-to-face model predicting face tracks for unseen speech (English and Mandarin); a small
-# blinded study (2 clips x 2 versions + practice) rendered headless into a bundle and its key.
+# blinded study (2 clips x 2 versions + practice) rendered headless into a bundle and its key; one
+# session of simulated input through the real participant app, offscreen, writing its log.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 OUT=${1:-demo-output}
@@ -30,6 +31,8 @@ stage "predict from unseen speech (same speaker)" "$PY" -m model predict "$DATA/
     --out "$OUT/predict/1114_2_06.csv"
 stage "build the demo study (renders about 2,900 frames)" "$PY" -m stimuli build examples/demo-study.toml \
     --out "$OUT/study"
+stage "one simulated session through the participant app (plays the clips in real time)" \
+    "$PY" -m study_app "$OUT/study/bundle" --logs "$OUT/sessions" --simulate P001 --seed 1
 
 echo
 echo "Outputs:"
@@ -41,3 +44,4 @@ echo "  $OUT/fit/fig8.png                captured face, fitted face, per-vertex 
 echo "  $OUT/predict/*.csv               face tracks predicted from speech (Live Link Face CSV, 30 fps)"
 echo "  $OUT/study/bundle/               blinded bundle for participant machines (manifest.json, clips/*.mp4)"
 echo "  $OUT/study/key/                  the hidden key (key.json), schedules.csv, previews/*.png"
+echo "  $OUT/sessions/P001/*.jsonl       the simulated session's log (format: study_app/log.py)"

@@ -20,10 +20,9 @@ import logging
 import time
 from pathlib import Path
 
-from PyQt6.QtCore import Qt, QTimer, QUrl
-from PyQt6.QtGui import QKeyEvent, QPainter, QColor
-from PyQt6.QtMultimedia import QAudioOutput, QMediaPlayer
-from PyQt6.QtMultimediaWidgets import QVideoWidget
+from PyQt6.QtCore import QRect, Qt, QTimer, QUrl
+from PyQt6.QtGui import QColor, QImage, QKeyEvent, QPainter
+from PyQt6.QtMultimedia import QAudioOutput, QMediaPlayer, QVideoSink
 from PyQt6.QtWidgets import (QComboBox, QLabel, QLineEdit, QMainWindow, QSpinBox, QStackedWidget, QVBoxLayout,
                              QWidget, QFormLayout)
 
@@ -56,11 +55,13 @@ class SetupScreen(QWidget):
         self.group = QComboBox()
         self.group.addItems([str(g) for g in range(1, n_groups + 1)])
         self.message = QLabel()
+        self.versions = QLabel(wordWrap=True)
         self.participant.textChanged.connect(self._suggest_group)
         form = QFormLayout(self)
         form.addRow("Participant code", self.participant)
         form.addRow("Session", self.session)
         form.addRow("Group", self.group)
+        form.addRow("Stimuli of the group", self.versions)
         form.addRow(QLabel("Press Enter to start."))
         form.addRow(self.message)
 
@@ -73,18 +74,70 @@ class SetupScreen(QWidget):
 
 
 class Timeline(QWidget):
-    """The repeated viewing's intervals (seconds) and playhead, drawn as bars."""
+    """The repeated viewing's intervals (seconds) and playhead, drawn as bars, edited with the
+    mouse: drag on empty space adds an interval, drag near an end moves that end, a right click
+    on an interval deletes it. (The keys of the module docstring do the same without a mouse.)"""
+
+    GRAB_PX = 6
 
     def __init__(self):
         super().__init__()
         self.setMinimumHeight(40)
         self.duration, self.playhead, self.intervals, self.pending = 1.0, 0.0, [], None
+        self._drag: tuple[int, int] | None = None  # (interval index, 0 = start / 1 = end)
+
+    # seconds-level editing (the mouse handlers convert pixels)
+    def press(self, t: float, grab: float = 0.0) -> None:
+        for k, (a, b) in enumerate(self.intervals):
+            for end, x in ((0, a), (1, b)):
+                if abs(t - x) <= grab:
+                    self._drag = (k, end)
+                    return
+        self.intervals.append((t, t))
+        self._drag = (len(self.intervals) - 1, 1)
+
+    def move(self, t: float) -> None:
+        if self._drag is None:
+            return
+        k, end = self._drag
+        a, b = self.intervals[k]
+        t = min(max(t, 0.0), self.duration)
+        self.intervals[k] = (t, b) if end == 0 else (a, t)
+        self.update()
+
+    def release(self, t: float) -> None:
+        self.move(t)
+        self._drag = None
+        cleaned = merge([tuple(sorted(iv)) for iv in self.intervals if abs(iv[1] - iv[0]) > 1e-3])
+        self.intervals[:] = cleaned
+        self.update()
+
+    def delete_at(self, t: float) -> None:
+        self.intervals[:] = [(a, b) for a, b in self.intervals if not a <= t <= b]
+        self.update()
+
+    def _t(self, e) -> float:
+        return e.position().x() / max(1, self.width()) * self.duration
+
+    def mousePressEvent(self, e) -> None:
+        if e.button() == Qt.MouseButton.RightButton:
+            self.delete_at(self._t(e))
+        elif e.button() == Qt.MouseButton.LeftButton:
+            self.press(self._t(e), self.GRAB_PX / max(1, self.width()) * self.duration)
+
+    def mouseMoveEvent(self, e) -> None:
+        self.move(self._t(e))
+
+    def mouseReleaseEvent(self, e) -> None:
+        if e.button() == Qt.MouseButton.LeftButton:
+            self.release(self._t(e))
 
     def paintEvent(self, _event) -> None:
         p = QPainter(self)
         w, h = self.width(), self.height()
         p.fillRect(0, 0, w, h, QColor(60, 60, 60))
         for a, b in self.intervals:
+            a, b = sorted((a, b))
             p.fillRect(int(a / self.duration * w), 4, max(1, int((b - a) / self.duration * w)), h - 8,
                        QColor(230, 160, 40))
         if self.pending is not None:
@@ -93,12 +146,41 @@ class Timeline(QWidget):
         p.end()
 
 
+class VideoView(QWidget):
+    """Shows the frames a ``QVideoSink`` receives, scaled to fit on black. Painting the sink's
+    own frames (rather than using ``QVideoWidget``) means the picture on screen is exactly the
+    frame whose ``startTime()`` a mark records, and the screen can be captured for the docs."""
+
+    def __init__(self):
+        super().__init__()
+        self.sink = QVideoSink(self)
+        self.sink.videoFrameChanged.connect(self._frame)
+        self.image = QImage()
+
+    def videoSink(self) -> QVideoSink:
+        return self.sink
+
+    def _frame(self, frame) -> None:
+        if frame.isValid():
+            self.image = frame.toImage()
+            self.update()
+
+    def paintEvent(self, _event) -> None:
+        p = QPainter(self)
+        p.fillRect(self.rect(), QColor(0, 0, 0))
+        if not self.image.isNull():
+            scaled = self.image.size().scaled(self.size(), Qt.AspectRatioMode.KeepAspectRatio)
+            x, y = (self.width() - scaled.width()) // 2, (self.height() - scaled.height()) // 2
+            p.drawImage(QRect(x, y, scaled.width(), scaled.height()), self.image)
+        p.end()
+
+
 class ClipScreen(QWidget):
     """Video, progress text and (in the repeated viewing) the timeline."""
 
     def __init__(self):
         super().__init__()
-        self.video = QVideoWidget()
+        self.video = VideoView()
         self.progress = QLabel(alignment=Qt.AlignmentFlag.AlignCenter)
         self.hint = QLabel(alignment=Qt.AlignmentFlag.AlignCenter)
         self.timeline = Timeline()
@@ -122,14 +204,17 @@ class StudyWindow(QMainWindow):
         self.stack = QStackedWidget()
         self.setCentralWidget(self.stack)
         self.setup = SetupScreen(len(manifest.groups))
+        self.setup.group.currentIndexChanged.connect(
+            lambda i: self.setup.versions.setText(", ".join(manifest.groups.get(i + 1, ()))))
+        self.setup.versions.setText(", ".join(manifest.groups.get(1, ())))
         self.text = TextScreen()
         self.clip = ClipScreen()
         for w in (self.setup, self.text, self.clip):
             self.stack.addWidget(w)
-        self.player = QMediaPlayer()
-        self.audio = QAudioOutput()
+        self.player = QMediaPlayer(self)
+        self.audio = QAudioOutput(self)
         self.player.setAudioOutput(self.audio)
-        self.player.setVideoOutput(self.clip.video)
+        self.player.setVideoSink(self.clip.video.videoSink())
         self.clip.video.videoSink().videoFrameChanged.connect(self._frame)
         self.player.mediaStatusChanged.connect(self._status)
         self.frame_us: int | None = None  # startTime of the last frame delivered
@@ -145,6 +230,12 @@ class StudyWindow(QMainWindow):
             self.showFullScreen()
 
     # --- events ---
+
+    def closeEvent(self, e) -> None:
+        self.player.stop()
+        if self.log is not None and self.state not in ("end",):
+            self.log.write("session_end", reason="window closed")
+        super().closeEvent(e)
 
     def _frame(self, frame) -> None:
         if frame.isValid():
@@ -165,6 +256,14 @@ class StudyWindow(QMainWindow):
             return
         if self.state == "first" and e.key() == self.mark_key and self.held:
             self._mark("mark_release")
+
+    def mousePressEvent(self, e) -> None:  # a held mouse button marks like the key
+        if self.state == "first" and e.button() == Qt.MouseButton.LeftButton and not self.held:
+            self._mark("mark_press", input="mouse")
+
+    def mouseReleaseEvent(self, e) -> None:
+        if self.state == "first" and e.button() == Qt.MouseButton.LeftButton and self.held:
+            self._mark("mark_release", input="mouse")
 
     # --- screens ---
 
@@ -325,11 +424,10 @@ class StudyWindow(QMainWindow):
         elif key == Qt.Key.Key_BracketRight and tl.pending is not None:
             a, b = sorted((tl.pending, t))
             if b > a:
-                self.review.append((a, b))
-                self.review.sort()
+                self.review[:] = merge(self.review + [(a, b)])
             tl.pending = None
         elif key == Qt.Key.Key_Delete:
-            self.review[:] = [(a, b) for a, b in self.review if not a <= t <= b]
+            tl.delete_at(t)
         elif key in (Qt.Key.Key_Return, Qt.Key.Key_Enter):
             self.player.stop()
             s = self.current

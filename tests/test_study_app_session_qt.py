@@ -246,3 +246,70 @@ def test_mark_media_time_matches_the_frame_on_screen(qtbot, tmp_path):
     errors = measure(write_timing_bundle(tmp_path / "bundle"), tmp_path / "logs")["logged"]
     assert len(errors) >= 50
     assert np.mean(np.abs(errors) <= 1) >= 0.99, np.unique(errors, return_counts=True)
+
+
+def test_timeline_editing_with_the_mouse(qtbot):
+    from PyQt6.QtCore import QPoint
+
+    from study_app.app import Timeline
+
+    tl = Timeline()
+    qtbot.addWidget(tl)
+    tl.resize(500, 40)
+    tl.duration = 10.0
+    tl.press(2.0)
+    tl.move(4.0)
+    tl.release(4.5)  # drag on empty space adds [2, 4.5]
+    tl.press(6.0)
+    tl.release(5.0)  # dragged leftwards: [5, 6]
+    assert tl.intervals == [(2.0, 4.5), (5.0, 6.0)]
+    tl.press(4.5, grab=0.1)  # grab the end of the first interval
+    tl.release(5.5)  # now it overlaps the second: merged
+    assert tl.intervals == [(2.0, 6.0)]
+    tl.press(7.0)
+    tl.release(7.0)  # a click without a drag adds nothing
+    assert tl.intervals == [(2.0, 6.0)]
+    qtbot.mouseClick(tl, Qt.MouseButton.RightButton, pos=QPoint(150, 20))  # 3.0 s: inside -> deleted
+    assert tl.intervals == []
+
+
+def test_a_held_mouse_button_marks_in_the_first_viewing(qtbot, bundle, tmp_path):
+    from study_app.app import StudyWindow
+
+    w = StudyWindow(bundle, tmp_path / "logs")
+    qtbot.addWidget(w)
+    w.show()
+    w.start_session("P011", 1, 1)
+    key(qtbot, w, Qt.Key.Key_Y)
+    key(qtbot, w, Qt.Key.Key_Return)
+    qtbot.waitUntil(lambda: w.state == "first" and (w.frame_us or 0) > 200_000, timeout=10000)
+    qtbot.mousePress(w, Qt.MouseButton.LeftButton)
+    qtbot.wait(100)
+    qtbot.mouseRelease(w, Qt.MouseButton.LeftButton)
+    recs = read_log(w.log.path).records
+    marks = [r for r in recs if r["event"] in ("mark_press", "mark_release")]
+    assert [r["event"] for r in marks] == ["mark_press", "mark_release"]
+    assert all(r["data"] == {"input": "mouse"} for r in marks)
+    assert w.setup.versions.text() == ", ".join(bundle.groups[1])
+
+
+def test_simulated_session_through_the_real_app_with_screenshots(bundle, tmp_path):
+    from PIL import Image
+
+    from study_app.simulate import run_session
+
+    path = run_session(bundle, tmp_path / "logs", "P012", seed=3, screenshots=tmp_path / "shots",
+                       mean_gap_s=0.5, mean_hold_s=0.2)
+    data = read_log(path)
+    ev = [r["event"] for r in data.records]
+    assert ev[0] == "session_start" and ev[-1] == "session_end" and ev.count("intervals_final") == 4
+    assert ev.count("mark_press") >= 1 and ev.count("mark_press") == ev.count("mark_release")
+    shots = sorted(p.name for p in (tmp_path / "shots").glob("*.png"))
+    for name in ("app-setup.png", "app-consent.png", "app-instructions.png", "app-first-viewing.png",
+                 "app-repeated-viewing.png", "app-break.png", "app-end.png"):
+        assert name in shots
+    for name in shots:
+        img = np.asarray(Image.open(tmp_path / "shots" / name).convert("L"), float)
+        assert img.std() > 3, name  # not blank
+    video = np.asarray(Image.open(tmp_path / "shots" / "app-first-viewing.png").convert("L"), float)
+    assert video.std() > 20  # the video frame is in the screenshot
