@@ -1,5 +1,11 @@
 """Scoring and statistics: detection rate (eq. 7), ambiguity (eq. 8), detection theory, equivalence
 tests and mixed models over session logs and the hidden key.
 
-Not implemented yet (the analysis issue). Must import without torch, pyrender or the rig.
+Built so far (the analysis issue is in progress): :mod:`analysis.intervals` (exact interval
+arithmetic), :mod:`analysis.scoring` (eqs. 7-8 for one clip version, marks from session-log
+records), :mod:`analysis.load` (key + logs with the stimulus-set, checksum, duplicate and
+incomplete-session rules) and :mod:`analysis.table` (the tidy participant x clip x phase table).
+Not built yet: the lag sweep, event and SDT views, catch-based exclusion, statistics, simulated
+observers, the report; ``python -m analysis`` says so. Must import without
+torch, pyrender or the rig.
 """

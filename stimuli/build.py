@@ -333,9 +333,10 @@ def write_bundle(plan_: Plan, renders: dict[str, Path], out: Path, *, replace_ex
     """Stage ``OUT/bundle`` and ``OUT/key`` from rendered files and swap them in."""
     st = plan_.study
     created = _created_by()
-    records, practice = [], None
+    records, practice, checksums = [], None, {}
     for p in plan_.stimuli:
         rec = _stimulus_record(p, renders[p.id], f"clips/{p.id}.mp4")
+        checksums[p.id] = rec["sha256"]
         if p.practice:
             practice = rec
         else:
@@ -360,7 +361,8 @@ def write_bundle(plan_: Plan, renders: dict[str, Path], out: Path, *, replace_ex
            "driven_shapes": list(plan_.driven),
            "settings": {"render": asdict(st.render), "encode": asdict(st.encode), "idle": asdict(st.idle)},
            "latin_square": square, "groups": groups,
-           "stimuli": [{**_key_record(p), "render_digest": (digests or {}).get(p.id)} for p in plan_.stimuli]}
+           "stimuli": [{**_key_record(p), "sha256": checksums[p.id], "render_digest": (digests or {}).get(p.id)}
+                       for p in plan_.stimuli]}
     bundle_dir, key_dir = out / "bundle", out / "key"
     old = bundle_dir / "manifest.json"
     if old.is_file():

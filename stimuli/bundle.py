@@ -32,7 +32,8 @@ Nothing in the manifest depends on a schedule.
     inputs: {model: {path, sha256}, rig: {sha256, files}, takes: {name: {sha256, files}}},
     settings: {render, encode, idle},
     latin_square: [[version of item 1, ...] per group],
-    stimuli: [ {id, item, clip (the study's name), version, practice, duration_s, frames, fps,
+    stimuli: [ {id, item, clip (the study's name), version, practice, duration_s, frames, fps, sha256,
+                render_digest (what the cached render's name is derived from),
                 seed (the clip's SeedSequence entropy), schedule (parameters),
                 predicted: [interval], transitions: [interval], catch: [interval + kind],
                 segments: [{speaker, start_s, end_s}]} ]
@@ -120,6 +121,7 @@ class KeyEntry:
     transitions: tuple[Interval, ...]
     catch: tuple[CatchInterval, ...]
     raw: dict
+    sha256: str = ""  # the clip file's checksum (as in the manifest)
 
 
 @dataclass(frozen=True)
@@ -237,7 +239,7 @@ def read_key(path: os.PathLike | str) -> Key:
                 str(e["id"]), str(e["item"]), str(e["clip"]), int(e["version"]), bool(e["practice"]),
                 float(e["duration_s"]), int(e["frames"]), float(e["fps"]),
                 tuple(_interval(i, w) for i in e["predicted"]), tuple(_interval(i, w) for i in e["transitions"]),
-                tuple(_interval(i, w, catch=True) for i in e["catch"]), e)
+                tuple(_interval(i, w, catch=True) for i in e["catch"]), e, str(e.get("sha256", "")))
         return Key(str(doc["study_id"]), str(doc["stimulus_set"]), int(doc["seed"]), entries, doc)
     except KeyError as exc:
         raise BundleError(f"{path}: missing field {exc}") from None

@@ -1,0 +1,62 @@
+"""Scoring one participant's marks on one clip version: the paper's eqs. 7 and 8, exactly.
+
+    U = the participant's unnatural intervals, shifted earlier by the reaction lag, within the clip
+    P = predicted intervals minus the excluded zones (transitions and catch intervals by default)
+    C = the rest of the clip minus the excluded zones
+    detection rate = |P ∩ U| / |P|        (eq. 7)
+    ambiguity      = |C ∩ U| / |C|        (eq. 8)
+
+Marks come from session logs (:mod:`study_app.log`): in the first viewing a ``mark_press`` /
+``mark_release`` pair is one interval (media times in microseconds); in the repeated viewing the
+``intervals_final`` record lists them. A press never released (the session was killed) gives no
+interval. Not finished: the event view, SDT, statistics and the report of the analysis issue.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .intervals import Interval, intersect, length, normalize, shift, subtract
+
+
+@dataclass(frozen=True)
+class Rates:
+    detection: float  # |P ∩ U| / |P|, NaN when P is empty
+    ambiguity: float  # |C ∩ U| / |C|, NaN when C is empty
+    predicted_s: float  # |P|
+    captured_s: float  # |C|
+    marked_s: float  # |U| within the clip
+
+
+def rates(marked: list[Interval], predicted: list[Interval], duration: float, *, lag: float = 0.0,
+          exclude: list[Interval] = ()) -> Rates:
+    """Detection rate and ambiguity for one clip version (seconds; ``lag`` >= 0 shifts marks earlier)."""
+    u = shift(marked, -lag, 0.0, duration)
+    p = subtract(intersect(predicted, [(0.0, duration)]), exclude)
+    c = subtract(subtract([(0.0, duration)], predicted), exclude)
+    lp, lc = length(p), length(c)
+    return Rates(length(intersect(p, u)) / lp if lp > 0 else math.nan,
+                 length(intersect(c, u)) / lc if lc > 0 else math.nan, lp, lc, length(u))
+
+
+def first_viewing_marks(records, clip: str) -> list[Interval]:
+    """Press-release pairs of the first viewing of ``clip`` as intervals in seconds."""
+    out, start = [], None
+    for r in records:
+        if r.get("clip") != clip or r.get("phase") != "first":
+            continue
+        if r["event"] == "mark_press" and start is None:
+            start = r["media_time_us"] / 1e6
+        elif r["event"] == "mark_release" and start is not None:
+            out.append((start, r["media_time_us"] / 1e6))
+            start = None
+    return normalize(out)
+
+
+def repeated_viewing_marks(records, clip: str) -> list[Interval] | None:
+    """The confirmed intervals of the repeated viewing of ``clip`` (the last confirmation), or None."""
+    final = [r for r in records if r["event"] == "intervals_final" and r.get("clip") == clip]
+    if not final:
+        return None
+    return normalize((a / 1e6, b / 1e6) for a, b in final[-1]["data"]["intervals_us"])

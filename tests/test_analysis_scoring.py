@@ -1,0 +1,165 @@
+"""Exact interval arithmetic and eqs. 7-8, against hand-made cases and brute-force sampling."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from analysis.intervals import clip, complement, intersect, length, normalize, shift, subtract
+from analysis.scoring import first_viewing_marks, rates, repeated_viewing_marks
+
+
+def test_hand_made_cases():
+    # touching intervals merge; nested ones vanish into the outer; empty and reversed ones
+    assert normalize([(1, 2), (2, 3)]) == [(1, 3)]
+    assert normalize([(1, 5), (2, 3)]) == [(1, 5)]
+    assert normalize([(4, 4), (3, 2)]) == [(2, 3)]
+    assert normalize([]) == []
+    assert intersect([(0, 2), (3, 5)], [(1, 4)]) == [(1, 2), (3, 4)]
+    assert intersect([(0, 1)], [(1, 2)]) == []  # touching: nothing shared
+    assert subtract([(0, 10)], [(2, 3), (5, 6)]) == [(0, 2), (3, 5), (6, 10)]
+    assert subtract([(2, 3)], [(0, 10)]) == []
+    assert complement([(1, 2)], 0, 3) == [(0, 1), (2, 3)]
+    assert clip([(-1, 1), (9, 12)], 0, 10) == [(0, 1), (9, 10)]  # marks past the clip's end
+    assert shift([(0.2, 1.0), (3, 4)], -0.5, 0, 10) == [(0, 0.5), (2.5, 3.5)]  # lag past 0 clips
+    assert length([(0, 1), (0.5, 2)]) == 2.0
+
+
+def test_rates_by_hand():
+    predicted = [(2.0, 4.0), (6.0, 7.0)]  # 3 s predicted in a 10 s clip
+    marked = [(2.5, 3.5), (8.0, 9.0)]  # 1 s inside, 1 s outside
+    r = rates(marked, predicted, 10.0)
+    assert r.detection == pytest.approx(1 / 3) and r.ambiguity == pytest.approx(1 / 7)
+    # a 0.5 s reaction lag moves the marks earlier: [2, 3) and [7.5, 8.5)
+    r = rates(marked, predicted, 10.0, lag=0.5)
+    assert r.detection == pytest.approx(1 / 3) and r.ambiguity == pytest.approx(1 / 7)
+    # excluding the transitions (0.1 s around each boundary) shrinks both P and C
+    zones = [(1.95, 2.05), (3.95, 4.05), (5.95, 6.05), (6.95, 7.05)]
+    r = rates(marked, predicted, 10.0, exclude=zones)
+    assert r.predicted_s == pytest.approx(3.0 - 0.2) and r.captured_s == pytest.approx(7.0 - 0.2)
+    assert math.isnan(rates(marked, [], 10.0).detection)
+
+
+ivs = st.lists(st.tuples(st.floats(-2, 12), st.floats(-2, 12)), max_size=6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(marked=ivs, predicted=ivs, exclude=ivs, lag=st.floats(0, 1.5))
+def test_rates_equal_brute_force_sampling(marked, predicted, exclude, lag):
+    duration, step = 10.0, 1e-3
+    t = (np.arange(int(duration / step)) + 0.5) * step  # sample midpoints
+
+    def inside(intervals, x):
+        m = np.zeros(len(x), bool)
+        for a, b in intervals:
+            a, b = min(a, b), max(a, b)
+            m |= (x >= a) & (x < b)
+        return m
+
+    u = inside(marked, t + lag)
+    ex = inside(exclude, t)
+    p = inside(predicted, t) & ~ex
+    c = ~inside(predicted, t) & ~ex
+    r = rates(marked, predicted, duration, lag=lag, exclude=exclude)
+    tol = 4 * 6 * step  # each interval end can shift the sampled count by one sample
+    if p.sum() * step > 0.1:
+        assert r.detection == pytest.approx((u & p).sum() / p.sum(), abs=tol / (p.sum() * step))
+    if c.sum() * step > 0.1:
+        assert r.ambiguity == pytest.approx((u & c).sum() / c.sum(), abs=tol / (c.sum() * step))
+
+
+def _rec(event, clip, phase, us=None, **data):
+    return {"event": event, "clip": clip, "phase": phase, "media_time_us": us, "data": data}
+
+
+def test_marks_from_log_records():
+    records = [_rec("clip_start", "a", "first", 0), _rec("mark_press", "a", "first", 1_000_000),
+               _rec("mark_release", "a", "first", 1_500_000), _rec("mark_press", "b", "first", 100),
+               _rec("mark_press", "a", "first", 3_000_000), _rec("mark_release", "a", "first", 3_250_000),
+               _rec("mark_press", "a", "first", 5_000_000),  # never released: the session was killed
+               _rec("intervals_final", "a", "repeated", intervals_us=[[2_000_000, 2_500_000]]),
+               _rec("intervals_final", "a", "repeated", intervals_us=[[1_000_000, 1_200_000]])]
+    assert first_viewing_marks(records, "a") == [(1.0, 1.5), (3.0, 3.25)]
+    assert repeated_viewing_marks(records, "a") == [(1.0, 1.2)]  # the last confirmation counts
+    assert repeated_viewing_marks(records, "b") is None
+
+
+def _key(tmp_path, stimulus_set="set1"):
+    """A key in the stimuli key format with one item in two versions and a practice clip."""
+    import json
+
+    def iv(a, b):
+        return {"start_s": a, "end_s": b, "start_frame": int(np.ceil(a * 30)), "end_frame": int(np.ceil(b * 30))}
+
+    def entry(sid, version, predicted, practice=False):
+        trans = [iv(x - 0.075, x + 0.075) for p in predicted for x in p]
+        return {"id": sid, "item": "p01" if practice else "c01", "clip": "mono", "version": version,
+                "practice": practice, "duration_s": 10.0, "frames": 300, "fps": 30.0, "seed": [1, 0],
+                "sha256": sid * 4, "predicted": [iv(*p) for p in predicted], "transitions": trans, "catch": []}
+
+    key = {"format": "facestudy.key", "schema_version": 1, "study_id": "t", "stimulus_set": stimulus_set, "seed": 1,
+           "stimuli": [entry("sa", 0, [(2.0, 4.0)]), entry("sb", 1, [(6.0, 8.0)]),
+                       entry("sp", 0, [(3.0, 5.0)], practice=True)]}
+    path = tmp_path / "key.json"
+    path.write_text(json.dumps(key))
+    return path
+
+
+def _session(folder, pid, marks_first, marks_repeated, *, clip="sa", complete=True, stimulus_set="set1"):
+    from study_app.log import SessionLog
+
+    with SessionLog.create(folder, pid, 1, stimulus_set) as log:
+        log.write("session_start", group=1)
+        log.write("clip_start", clip=clip, clip_sha256=clip * 4, phase="first", media_time_us=0)
+        for a, b in marks_first:
+            log.write("mark_press", clip=clip, clip_sha256=clip * 4, phase="first", media_time_us=int(a * 1e6))
+            log.write("mark_release", clip=clip, clip_sha256=clip * 4, phase="first", media_time_us=int(b * 1e6))
+        if complete:
+            log.write("clip_end", clip=clip, clip_sha256=clip * 4, phase="first", media_time_us=10_000_000)
+            log.write("intervals_final", clip=clip, clip_sha256=clip * 4, phase="repeated",
+                      intervals_us=[[int(a * 1e6), int(b * 1e6)] for a, b in marks_repeated])
+            log.write("session_end", reason="completed")
+        return log.path
+
+
+def test_score_table_from_a_key_and_logs(tmp_path):
+    from analysis.load import load_sessions
+    from analysis.table import score_table
+
+    key = _key(tmp_path)
+    logs = tmp_path / "logs"
+    _session(logs, "P001", [(2.5, 3.5)], [(2.0, 4.0), (8.0, 9.0)])
+    _session(logs, "P002", [(6.5, 7.0)], [], clip="sb", complete=False)
+    s = load_sessions(key, logs)
+    assert [p.parent.name for p in s.incomplete] == ["P002"]
+    t = score_table(s, lag=0.0).set_index(["participant", "phase"])
+    first = t.loc[("P001", "first")]
+    assert first["detection"] == pytest.approx(1.0 / (2.0 - 0.15))  # P without its transition zones
+    assert first["ambiguity"] == 0.0
+    rep = t.loc[("P001", "repeated")]
+    assert rep["detection"] == pytest.approx(1.0) and rep["ambiguity"] == pytest.approx(1.0 / (8.0 - 0.15))
+    assert t.loc[("P002", "first")]["excluded"] == "interrupted"  # started, never ended
+    assert t.loc[("P002", "repeated")]["excluded"] == "not completed"
+    lagged = score_table(s, lag=0.5).set_index(["participant", "phase"]).loc[("P001", "first")]
+    assert lagged["detection"] == pytest.approx((3.0 - 2.075) / (2.0 - 0.15))
+
+
+def test_mismatched_and_duplicate_logs_are_refused(tmp_path):
+    import shutil
+
+    from analysis.load import StudyMismatchError, load_sessions
+
+    key = _key(tmp_path)
+    logs = tmp_path / "logs"
+    path = _session(logs, "P001", [(2.5, 3.5)], [])
+    shutil.copy(path, path.with_name("copy.jsonl"))
+    with pytest.raises(StudyMismatchError, match="duplicates"):
+        load_sessions(key, logs)
+    other = tmp_path / "other"
+    _session(other, "P003", [], [], stimulus_set="set2")
+    with pytest.raises(StudyMismatchError, match="another build"):
+        load_sessions(key, other)
