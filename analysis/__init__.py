@@ -4,8 +4,9 @@ tests and mixed models over session logs and the hidden key.
 Built so far (the analysis issue is in progress): :mod:`analysis.intervals` (exact interval
 arithmetic), :mod:`analysis.scoring` (eqs. 7-8 for one clip version, marks from session-log
 records), :mod:`analysis.load` (key + logs with the stimulus-set, checksum, duplicate and
-incomplete-session rules) and :mod:`analysis.table` (the tidy participant x clip x phase table).
-Not built yet: the lag sweep, event and SDT views, catch-based exclusion, statistics, simulated
+incomplete-session rules), :mod:`analysis.table` (the tidy participant x clip x phase table) and
+:mod:`analysis.sdt` (segment hit/false-alarm counts, d', c, beta with the log-linear correction).
+Not built yet: the lag sweep, the event view, catch-based exclusion, statistics, simulated
 observers, the report; ``python -m analysis`` says so. Must import without
 torch, pyrender or the rig.
 """

@@ -163,3 +163,33 @@ def test_mismatched_and_duplicate_logs_are_refused(tmp_path):
     _session(other, "P003", [], [], stimulus_set="set2")
     with pytest.raises(StudyMismatchError, match="another build"):
         load_sessions(key, other)
+
+
+def test_dprime_matches_a_published_calculator():
+    """Perlman's |STAT dprime(1) manual (October 1985), EXAMPLE: `dprime .7 .4` prints
+    d' 0.78 and beta 0.90 (from cd.textfiles.com/pcsig08/901_1000/DISK0992/DPRIME.MAN)."""
+    from analysis.sdt import dprime
+
+    r = dprime(7, 10, 4, 10, correction="none")
+    assert round(r.d, 2) == 0.78 and round(r.beta, 2) == 0.90
+    assert r.c == pytest.approx(-(0.5244005 - 0.2533471) / 2, abs=1e-6)
+
+
+def test_loglinear_correction_keeps_extreme_rates_finite():
+    from analysis.sdt import dprime
+
+    r = dprime(10, 10, 0, 10)
+    assert r.hit_rate == pytest.approx(10.5 / 11) and r.fa_rate == pytest.approx(0.5 / 11)
+    assert math.isfinite(r.d) and r.d > 3 and r.c == pytest.approx(0.0, abs=1e-12)
+
+
+def test_segment_counts_by_hand():
+    from analysis.sdt import segment_counts
+
+    predicted = [(2.0, 4.0), (6.5, 7.2)]  # segments 2, 3 signal; 6 (0.5 s) signal; 7 (0.2 s) neither
+    marked = [(2.2, 2.4), (8.5, 8.6), (7.1, 7.15)]
+    c = segment_counts(marked, predicted, 10.0)
+    assert (c.signals, c.noises) == (3, 6)  # noise: 0, 1, 4, 5, 8, 9
+    assert (c.hits, c.false_alarms) == (1, 1)  # segment 2; segment 8 (segment 7 is neither)
+    lagged = segment_counts([(3.2, 3.4)], predicted, 10.0, lag=1.0)
+    assert lagged.hits == 1  # moved into segment 2
