@@ -4,9 +4,10 @@ tests and mixed models over session logs and the hidden key.
 Built so far (the analysis issue is in progress): :mod:`analysis.intervals` (exact interval
 arithmetic), :mod:`analysis.scoring` (eqs. 7-8 for one clip version, marks from session-log
 records), :mod:`analysis.load` (key + logs with the stimulus-set, checksum, duplicate and
-incomplete-session rules), :mod:`analysis.table` (the tidy participant x clip x phase table) and
+incomplete-session rules), :mod:`analysis.table` (the tidy participant x clip x phase table with
+segment SDT columns, the lag sweep, catch-interval attention checks and an inclusion rule) and
 :mod:`analysis.sdt` (segment hit/false-alarm counts, d', c, beta with the log-linear correction).
-Not built yet: the lag sweep, the event view, catch-based exclusion, statistics, simulated
-observers, the report; ``python -m analysis`` says so. Must import without
+Not built yet: the event view, statistics, simulated observers, the report; ``python -m
+analysis`` says so. Must import without
 torch, pyrender or the rig.
 """

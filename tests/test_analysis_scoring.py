@@ -193,3 +193,33 @@ def test_segment_counts_by_hand():
     assert (c.hits, c.false_alarms) == (1, 1)  # segment 2; segment 8 (segment 7 is neither)
     lagged = segment_counts([(3.2, 3.4)], predicted, 10.0, lag=1.0)
     assert lagged.hits == 1  # moved into segment 2
+
+
+def test_sdt_columns_lag_sweep_and_catch_checks(tmp_path):
+    import json
+
+    from analysis.load import load_sessions
+    from analysis.table import attentive, catch_table, lag_sweep, score_table
+
+    key = _key(tmp_path)
+    doc = json.loads(key.read_text())
+    doc["stimuli"][0]["catch"] = [{"start_s": 7.0, "end_s": 8.0, "start_frame": 210, "end_frame": 240,
+                                   "kind": "freeze"}]
+    key.write_text(json.dumps(doc))
+    logs = tmp_path / "logs"
+    _session(logs, "P001", [(2.5, 3.5), (8.2, 8.6)], [(2.0, 4.0)])  # catch at 7-8 s marked at 8.2 s
+    _session(logs, "P002", [(3.0, 3.4)], [], clip="sa")  # never marks the catch
+    s = load_sessions(key, logs)
+    t = score_table(s, lag=0.0).set_index(["participant", "phase"])
+    row = t.loc[("P001", "first")]
+    # signal segments [2, 3) and [3, 4), both overlapped by the mark at 2.5-3.5 s; the catch
+    # interval's segment [7, 8) is excluded, so the noise segments are 0, 1, 4, 5, 6, 8, 9 and
+    # the mark at 8.2-8.6 s is one false alarm
+    assert (row["signals"], row["hits"], row["noises"], row["false_alarms"]) == (2, 2, 7, 1)
+    assert row["dprime"] > 0
+    sweep = lag_sweep(s, lags=(0.0, 0.5))
+    assert list(sweep["lag_s"]) == [0.0, 0.0, 0.5, 0.5] and set(sweep["phase"]) == {"first", "repeated"}
+    catches = catch_table(s)
+    first = catches[catches["phase"] == "first"].set_index("participant")["hit"]
+    assert bool(first["P001"]) and not bool(first["P002"])
+    assert attentive(catches, 0.5) == {"P001"}
