@@ -7,7 +7,8 @@ records), :mod:`analysis.load` (key + logs with the stimulus-set, checksum, dupl
 incomplete-session rules), :mod:`analysis.table` (the tidy participant x clip x phase table with
 segment SDT columns, the lag sweep, catch-interval attention checks and an inclusion rule) and
 :mod:`analysis.sdt` (segment hit/false-alarm counts, d', c, beta with the log-linear correction).
-Not built yet: the event view, statistics, simulated observers, the report; ``python -m
-analysis`` says so. Must import without
+:mod:`analysis.scoring` also has the event view (hits within a tolerance, false alarms per
+minute). Not built yet: statistics, simulated observers, the report; ``python -m analysis`` says
+so. Must import without
 torch, pyrender or the rig.
 """

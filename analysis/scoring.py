@@ -60,3 +60,33 @@ def repeated_viewing_marks(records, clip: str) -> list[Interval] | None:
     if not final:
         return None
     return normalize((a / 1e6, b / 1e6) for a, b in final[-1]["data"]["intervals_us"])
+
+
+@dataclass(frozen=True)
+class Events:
+    hits: int  # predicted intervals marked within the tolerance
+    predicted: int  # predicted intervals
+    false_alarms: int  # marks that overlap no predicted or catch interval (with the tolerance)
+    captured_min: float  # minutes of captured time (excluded zones aside)
+
+    @property
+    def hit_rate(self) -> float:
+        return self.hits / self.predicted if self.predicted else math.nan
+
+    @property
+    def false_alarms_per_min(self) -> float:
+        return self.false_alarms / self.captured_min if self.captured_min > 0 else math.nan
+
+
+def events(marked: list[Interval], predicted: list[Interval], duration: float, *, tolerance: float = 1.5,
+           catch: list[Interval] = (), exclude: list[Interval] = ()) -> Events:
+    """The event view: a predicted interval is hit when a mark overlaps [start, end + tolerance)
+    (the tolerance covers the reaction); a mark overlapping no predicted or catch interval so
+    extended is a false alarm, counted per minute of captured time."""
+    marks = normalize(marked)
+    windows = [(a, min(duration, b + tolerance)) for a, b in normalize(predicted)]
+    hits = sum(1 for w in windows if intersect(marks, [w]))
+    allowed = windows + [(a, min(duration, b + tolerance)) for a, b in normalize(catch)]
+    fas = sum(1 for m in marks if not intersect([m], allowed))
+    captured = subtract(subtract([(0.0, duration)], predicted), list(exclude) + list(catch))
+    return Events(hits, len(windows), fas, length(captured) / 60.0)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .intervals import intersect
 from .load import Sessions
-from .scoring import first_viewing_marks, rates, repeated_viewing_marks
+from .scoring import events, first_viewing_marks, rates, repeated_viewing_marks
 from .sdt import dprime, segment_counts
 
 #: Default reaction lag (s) by which marks are moved earlier. Simple visual reaction times are
@@ -20,10 +20,12 @@ def _marks_by_participant(sessions: Sessions) -> dict[str, list[dict]]:
 
 
 def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
-                exclude_catch: bool = True, segment_s: float = 1.0):
+                exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5):
     """A pandas DataFrame: participant, stimulus, item, clip, version, phase, detection, ambiguity,
     predicted_s, captured_s, marked_s, segment counts (hits, signals, false_alarms, noises), dprime,
-    criterion, excluded (the reason a row is not scored, or "")."""
+    criterion, the event view (event_hits, event_predicted, event_false_alarms,
+    false_alarms_per_min; marks within ``tolerance_s`` after an interval count), excluded (the
+    reason a row is not scored, or "")."""
     import pandas as pd
 
     rows = []
@@ -49,10 +51,15 @@ def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_trans
                 r = rates(marks, predicted, e.duration_s, lag=lag, exclude=exclude)
                 k = segment_counts(marks, predicted, e.duration_s, lag=lag, exclude=exclude, segment_s=segment_s)
                 sdt = dprime(k.hits, k.signals, k.false_alarms, k.noises)
+                ev = events(marks, predicted, e.duration_s, tolerance=tolerance_s,
+                            catch=[(i.start_s, i.end_s) for i in e.catch],
+                            exclude=[(i.start_s, i.end_s) for i in e.transitions])
                 rows.append({**base, "phase": phase, "detection": r.detection, "ambiguity": r.ambiguity,
                              "predicted_s": r.predicted_s, "captured_s": r.captured_s, "marked_s": r.marked_s,
                              "hits": k.hits, "signals": k.signals, "false_alarms": k.false_alarms,
-                             "noises": k.noises, "dprime": sdt.d, "criterion": sdt.c, "excluded": ""})
+                             "noises": k.noises, "dprime": sdt.d, "criterion": sdt.c, "event_hits": ev.hits,
+                             "event_predicted": ev.predicted, "event_false_alarms": ev.false_alarms,
+                             "false_alarms_per_min": ev.false_alarms_per_min, "excluded": ""})
     return pd.DataFrame(rows)
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from PyQt6.QtCore import QRect, Qt, QTimer, QUrl
 from PyQt6.QtGui import QColor, QImage, QKeyEvent, QPainter
-from PyQt6.QtMultimedia import QAudioOutput, QMediaPlayer, QVideoSink
+from PyQt6.QtMultimedia import QAudioOutput, QMediaDevices, QMediaPlayer, QVideoSink
 from PyQt6.QtWidgets import (QComboBox, QLabel, QLineEdit, QMainWindow, QSpinBox, QStackedWidget, QVBoxLayout,
                              QWidget, QFormLayout)
 
@@ -213,7 +213,10 @@ class StudyWindow(QMainWindow):
             self.stack.addWidget(w)
         self.player = QMediaPlayer(self)
         self.audio = QAudioOutput(self)
-        self.player.setAudioOutput(self.audio)
+        if QMediaDevices.audioOutputs():
+            self.player.setAudioOutput(self.audio)
+        else:  # without a device Qt's PulseAudio output can block the GUI thread (seen on pause + stop)
+            log.warning("no audio output device: clips play without sound")
         self.player.setVideoSink(self.clip.video.videoSink())
         self.clip.video.videoSink().videoFrameChanged.connect(self._frame)
         self.player.mediaStatusChanged.connect(self._status)
@@ -429,7 +432,7 @@ class StudyWindow(QMainWindow):
         elif key == Qt.Key.Key_Delete:
             tl.delete_at(t)
         elif key in (Qt.Key.Key_Return, Qt.Key.Key_Enter):
-            self.player.stop()
+            self.player.pause()  # the next clip's setSource replaces it
             s = self.current
             self.log.write("intervals_final", clip=s.id, clip_sha256=s.sha256, phase="repeated",
                            intervals_us=[[int(round(a * 1e6)), int(round(b * 1e6))] for a, b in merge(self.review)])

@@ -217,9 +217,26 @@ def test_sdt_columns_lag_sweep_and_catch_checks(tmp_path):
     # the mark at 8.2-8.6 s is one false alarm
     assert (row["signals"], row["hits"], row["noises"], row["false_alarms"]) == (2, 2, 7, 1)
     assert row["dprime"] > 0
+    assert (row["event_hits"], row["event_predicted"], row["event_false_alarms"]) == (1, 1, 0)  # 8.2 s: catch
     sweep = lag_sweep(s, lags=(0.0, 0.5))
     assert list(sweep["lag_s"]) == [0.0, 0.0, 0.5, 0.5] and set(sweep["phase"]) == {"first", "repeated"}
     catches = catch_table(s)
     first = catches[catches["phase"] == "first"].set_index("participant")["hit"]
     assert bool(first["P001"]) and not bool(first["P002"])
     assert attentive(catches, 0.5) == {"P001"}
+
+
+def test_event_view_by_hand():
+    from analysis.scoring import events
+
+    predicted = [(2.0, 4.0), (10.0, 12.0), (20.0, 21.0)]
+    marked = [(4.8, 5.2),   # 0.8 s after the first interval ended: within 1.5 s, a hit
+              (30.0, 31.0),  # far from everything: a false alarm
+              (40.5, 41.0),  # just after the catch at 40-40.5 s: not a false alarm
+              (50.0, 50.5)]  # a false alarm
+    e = events(marked, predicted, 60.0, tolerance=1.5, catch=[(40.0, 40.5)])
+    assert (e.hits, e.predicted, e.false_alarms) == (1, 3, 2)
+    assert e.hit_rate == pytest.approx(1 / 3)
+    assert e.captured_min == pytest.approx((60.0 - 5.0 - 0.5) / 60)
+    assert e.false_alarms_per_min == pytest.approx(2 / ((60.0 - 5.5) / 60))
+    assert events([], predicted, 60.0).hits == 0 and math.isnan(events([], [], 0.0).hit_rate)
