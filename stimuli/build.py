@@ -238,6 +238,7 @@ class Composed:
     shown: WeightTrack
     poses: np.ndarray
     mix: np.ndarray
+    rig_weights: np.ndarray  # (frames, rig shapes): what is rendered, computed once
 
 
 def compose_stimulus(plan_: Plan, p: Planned, predicted: WeightTrack) -> Composed:
@@ -250,7 +251,7 @@ def compose_stimulus(plan_: Plan, p: Planned, predicted: WeightTrack) -> Compose
     blinks = blink_track(m.frames, m.fps, plan_.study.idle, idle_rng)
     shown = overlay(shown, blinks)
     poses = m.head if m.head is not None else synthetic_head_motion(m.frames, m.fps, plan_.study.idle, idle_rng)
-    return Composed(p, m.captured, predicted, shown, poses, m.mix)
+    return Composed(p, m.captured, predicted, shown, poses, m.mix, rig_weights(plan_.rig, shown))
 
 
 def rig_weights(rig, track: WeightTrack) -> np.ndarray:
@@ -262,7 +263,7 @@ def rig_weights(rig, track: WeightTrack) -> np.ndarray:
 def render_digest(plan_: Plan, c: Composed) -> str:
     st = plan_.study
     return _digest("render", RENDERER_VERSION, plan_.rig.fingerprint.sha256, asdict(replace(st.render, workers=0)),
-                   asdict(st.encode), rig_weights(plan_.rig, c.shown), c.poses.astype(np.float32), c.mix)
+                   asdict(st.encode), c.rig_weights, c.poses.astype(np.float32), c.mix)
 
 
 def render_stimulus(plan_: Plan, c: Composed, path: Path, pool, *, progress: bool = True) -> None:
@@ -274,7 +275,7 @@ def render_stimulus(plan_: Plan, c: Composed, path: Path, pool, *, progress: boo
     from .sources import MIX_RATE
 
     st = plan_.study
-    w = rig_weights(plan_.rig, c.shown)
+    w = c.rig_weights
     frames = pool.frames(w, c.poses)
     bar = tqdm(frames, total=len(w), unit="frame", desc=f"rendering {c.planned.id}", disable=not progress, leave=False)
     path.parent.mkdir(parents=True, exist_ok=True)

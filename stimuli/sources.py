@@ -11,6 +11,7 @@ that cuts do not click. The other party's voice is scaled to the avatar's RMS le
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,11 @@ class LoadedTake:
     track: WeightTrack
     head: np.ndarray | None  # (frames, 4, 4) captured head motion, or None
     fingerprint: Fingerprint
+
+    @cached_property
+    def audio_mix_rate(self) -> Audio:
+        """The take's audio at MIX_RATE, resampled once for all the clips cut from it."""
+        return self.audio.resample(MIX_RATE)
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,7 +119,7 @@ def clip_material(clip: ClipSpec, take: LoadedTake, other: Audio | None, fps: fl
     voice, mix, weights, heads, segments = [], [], [], [], []
     rest = np.zeros(track.weights.shape[1], np.float32)
     other48 = other.resample(MIX_RATE) if other is not None else None
-    avatar48 = take.audio.resample(MIX_RATE)
+    avatar48 = take.audio_mix_rate
     level = _rms(avatar48.samples)
     t_clip = 0.0
     for k, turn in enumerate(clip.turns):

@@ -163,7 +163,7 @@ def test_key_records_the_truth(built, data_dir):
 
 def _reference_renders(study_path, out: Path, stimulus_id: str):
     """Uncompressed renders of one stimulus with the captured-only and predicted-only face."""
-    from stimuli.build import compose_stimulus, plan, predicted_track, rig_weights
+    from stimuli.build import compose_stimulus, plan, predicted_track
     from stimuli.render import RenderPool
     from stimuli.study import load_study
 
@@ -175,8 +175,8 @@ def _reference_renders(study_path, out: Path, stimulus_id: str):
     whole = ((0.0, s.material.duration + 1.0),)
     predicted_only = compose_stimulus(p, replace(s, schedule=replace(s.schedule, predicted=whole, catch=())), pred)
     with RenderPool(p.rig, replace(study.render, workers=1)) as pool:
-        cap = np.stack(list(pool.frames(rig_weights(p.rig, captured_only.shown), captured_only.poses)))
-        prd = np.stack(list(pool.frames(rig_weights(p.rig, predicted_only.shown), predicted_only.poses)))
+        cap = np.stack(list(pool.frames(captured_only.rig_weights, captured_only.poses)))
+        prd = np.stack(list(pool.frames(predicted_only.rig_weights, predicted_only.poses)))
     return cap.astype(float), prd.astype(float)
 
 
