@@ -1,14 +1,17 @@
 """Scoring and statistics: detection rate (eq. 7), ambiguity (eq. 8), detection theory, equivalence
-tests and mixed models over session logs and the hidden key.
+tests and mixed models over session logs and the hidden key. Imports without torch, pyrender or
+the rig (an analyst's machine needs only numpy, scipy, pandas, statsmodels and matplotlib).
 
-Built so far (the analysis issue is in progress): :mod:`analysis.intervals` (exact interval
-arithmetic), :mod:`analysis.scoring` (eqs. 7-8 for one clip version, marks from session-log
-records), :mod:`analysis.load` (key + logs with the stimulus-set, checksum, duplicate and
-incomplete-session rules), :mod:`analysis.table` (the tidy participant x clip x phase table with
-segment SDT columns, the lag sweep, catch-interval attention checks and an inclusion rule) and
-:mod:`analysis.sdt` (segment hit/false-alarm counts, d', c, beta with the log-linear correction).
-:mod:`analysis.scoring` also has the event view (hits within a tolerance, false alarms per
-minute). Not built yet: statistics, simulated observers, the report; ``python -m analysis`` says
-so. Must import without
-torch, pyrender or the rig.
+Data flow, one module per step:
+
+- :mod:`analysis.load`: the key (``stimuli.bundle``) and session logs (``study_app.log``), checked;
+- :mod:`analysis.intervals`, :mod:`analysis.scoring`, :mod:`analysis.sdt`: exact interval
+  arithmetic, eqs. 7-8, the event view, segment d' and c;
+- :mod:`analysis.table`: tidy participant x clip x phase scores, participant aggregates, lag sweep,
+  catch-interval checks;
+- :mod:`analysis.stats` (paired t, Wilcoxon, TOST, Holm), :mod:`analysis.mixed` (crossed random
+  intercepts), :mod:`analysis.bootstrap` (cluster bootstrap), :mod:`analysis.power`;
+- :mod:`analysis.observers`: simulated observers writing app-format logs;
+- :mod:`analysis.report` (with :mod:`analysis.figures`, :mod:`analysis.apa`): report.html,
+  tables/*.csv, stats.json; ``python -m analysis report|simulate|power``.
 """

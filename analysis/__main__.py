@@ -1,25 +1,160 @@
-"""``python -m analysis``: reports from session logs and the key (not implemented yet)."""
+"""``python -m analysis``: reports from session logs and the key; simulated observers; power."""
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
+from pathlib import Path
 
-COMMANDS = {
-    "report": "score session logs against the key and write the report",
-    "simulate": "generate session logs from simulated observers",
-}
+log = logging.getLogger("analysis")
+
+
+def _model(args):
+    from .observers import ObserverModel, PhaseModel
+
+    return ObserverModel(first=PhaseModel(hit_prob=args.hit_prob, false_alarms_per_min=args.fa_rate,
+                                          lag_median_s=args.lag_median),
+                         repeated=PhaseModel(hit_prob=args.hit_prob_repeated, false_alarms_per_min=args.fa_rate_repeated,
+                                             lag_median_s=args.lag_median_repeated), item_sd=args.item_sd)
+
+
+def _session_settings(bundle: Path | None) -> dict:
+    if bundle is None:
+        return {}
+    from stimuli.bundle import read_manifest
+
+    cfg = read_manifest(bundle).session
+    return {"phases": tuple(cfg.get("phases", ("first", "repeated"))), "break_every": int(cfg.get("break_every", 4))}
+
+
+def _report(args) -> int:
+    from .report import ReportSettings, build_report
+
+    s = ReportSettings(lag_s=args.lag, margin=args.margin, alpha=args.alpha, tolerance_s=args.tolerance,
+                       segment_s=args.segment, exclude_transitions=not args.include_transitions,
+                       exclude_catch=not args.include_catch, min_catch_hit_rate=args.min_catch_hit_rate,
+                       n_boot=args.bootstrap, seed=args.seed)
+    stats = build_report(args.key, args.logs, args.out, s)
+    for line in stats["text"][:3]:
+        log.info("%s", line)
+    log.info("report: %s (tables: %s, numbers: %s)", args.out / "report.html", args.out / "tables",
+             args.out / "stats.json")
+    return 0
+
+
+def _simulate(args) -> int:
+    from stimuli.bundle import read_key
+
+    from .observers import participant_codes, write_logs
+
+    key = read_key(args.key)
+    codes = participant_codes(args.participants, args.first)
+    paths = write_logs(key, args.out, args.participants, _model(args), seed=args.seed, codes=codes,
+                       progress=not args.quiet, **_session_settings(args.bundle))
+    log.info("wrote %d simulated session logs under %s (participants %s-%s, seed %d)", len(paths), args.out,
+             codes[0], codes[-1], args.seed)
+    return 0
+
+
+def _power(args) -> int:
+    import json
+
+    from stimuli.bundle import read_key
+
+    from .power import power_analysis
+
+    key = read_key(args.key)
+    r = power_analysis(key, _model(args), margin=args.margin, phase=args.phase, ns=args.n, pool=args.pool,
+                       alpha=args.alpha, n_sim=args.n_sim, seed=args.seed, target=args.target)
+    log.info("pool of %d simulated observers: detection - ambiguity %.3f (sd %.3f) in the %s viewing", r["pool"],
+             r["pool_mean_difference"], r["pool_sd_difference"], args.phase)
+    for row in r["curve"].itertuples():
+        log.info("n = %3d: power %.2f simulated, %.2f analytic", row.n, row.power, row.analytic)
+    log.info("participants needed for power %.2f (margin %g): %s simulated, %s analytic", args.target, args.margin,
+             r["n_needed_simulated"], r["n_needed_analytic"])
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        doc = {k: v for k, v in r.items() if k != "curve"} | {"curve": r["curve"].to_dict(orient="records")}
+        args.out.write_text(json.dumps(doc, indent=2))
+        log.info("wrote %s", args.out)
+    return 0
+
+
+def _observer_args(p: argparse.ArgumentParser, hit_prob: float, hit_prob_repeated: float) -> None:
+    g = p.add_argument_group("observer model (analysis/observers.py)")
+    g.add_argument("--hit-prob", type=float, default=hit_prob, help="first viewing: probability of noticing a "
+                   f"predicted interval (default {hit_prob:g})")
+    g.add_argument("--hit-prob-repeated", type=float, default=hit_prob_repeated,
+                   help=f"repeated viewing (default {hit_prob_repeated:g})")
+    g.add_argument("--fa-rate", type=float, default=1.5, help="spontaneous marks per minute, first viewing (1.5)")
+    g.add_argument("--fa-rate-repeated", type=float, default=1.0, help="repeated viewing (1.0)")
+    g.add_argument("--lag-median", type=float, default=0.7, help="median reaction lag (s), first viewing (0.7)")
+    g.add_argument("--lag-median-repeated", type=float, default=0.4, help="repeated viewing (0.4)")
+    g.add_argument("--item-sd", type=float, default=0.0, help="logit sd of clip effects on noticing (0)")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m analysis", description="Turn session logs and the hidden key into "
+                                "metric reports (eqs. 7-8, detection theory, equivalence tests, mixed models); "
+                                "simulate observers; plan the number of participants.")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    r = sub.add_parser("report", help="score session logs against the key and write the report")
+    r.add_argument("--key", type=Path, required=True, help="the build's key (OUT/key or OUT/key/key.json)")
+    r.add_argument("--logs", type=Path, required=True, nargs="+", help="folder(s) of session logs (*.jsonl)")
+    r.add_argument("--out", type=Path, required=True, help="report folder (report.html, tables/, stats.json)")
+    r.add_argument("--lag", type=float, default=0.5, help="reaction lag in seconds: marks are moved earlier by it "
+                   "(default 0.5; the report sweeps 0-1.5 s)")
+    r.add_argument("--margin", type=float, default=0.05, help="equivalence margin on detection - ambiguity, in rate "
+                   "units (default 0.05); declare it before looking at the data")
+    r.add_argument("--alpha", type=float, default=0.05, help="alpha (default 0.05; TOST uses the 90%% CI)")
+    r.add_argument("--tolerance", type=float, default=1.5, help="event view and catch checks: seconds after an "
+                   "interval within which a mark counts (1.5)")
+    r.add_argument("--segment", type=float, default=1.0, help="segment length for d' (s, default 1)")
+    r.add_argument("--include-transitions", action="store_true", help="score the crossfades too")
+    r.add_argument("--include-catch", action="store_true", help="score catch intervals as captured time")
+    r.add_argument("--min-catch-hit-rate", type=float, help="exclusion rule: leave out participants who marked "
+                   "fewer than this fraction of catch intervals")
+    r.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    r.add_argument("--seed", type=int, default=0, help="seed of every resampling (default 0)")
+    r.set_defaults(run=_report)
+    s = sub.add_parser("simulate", help="write session logs of simulated observers (for checks and planning)")
+    s.add_argument("--key", type=Path, required=True, help="the build's key")
+    s.add_argument("--bundle", type=Path, help="the bundle, for its session settings (phases, breaks)")
+    s.add_argument("--participants", type=int, default=12, help="how many (default 12)")
+    s.add_argument("--first", type=int, default=1, help="number of the first code (S001, ...; default 1)")
+    s.add_argument("--out", type=Path, required=True, help="log folder (one subfolder per participant)")
+    s.add_argument("--seed", type=int, default=0, help="seed (recorded in every log)")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _observer_args(s, 0.6, 0.75)
+    s.set_defaults(run=_simulate)
+    w = sub.add_parser("power", help="participants needed for the equivalence test, by simulation and analytically")
+    w.add_argument("--key", type=Path, required=True, help="the build's key (its clips and schedules)")
+    w.add_argument("--margin", type=float, default=0.05, help="equivalence margin (default 0.05)")
+    w.add_argument("--phase", choices=("first", "repeated"), default="first")
+    w.add_argument("--n", type=int, nargs="+", default=[6, 8, 12, 16, 24, 32, 48, 64], help="sample sizes")
+    w.add_argument("--pool", type=int, default=400, help="simulated observers in the pool (default 400)")
+    w.add_argument("--n-sim", type=int, default=2000, help="simulated studies per sample size (default 2000)")
+    w.add_argument("--alpha", type=float, default=0.05)
+    w.add_argument("--target", type=float, default=0.8, help="power wanted (default 0.8)")
+    w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--out", type=Path, help="write the result as JSON")
+    _observer_args(w, 0.0, 0.0)  # by default: predicted motion not noticed (equivalence holds)
+    w.set_defaults(run=_power)
+    return p
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m analysis", description="Turn session logs and the hidden "
-                                "key into metric reports (not implemented yet).")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, what in COMMANDS.items():
-        sub.add_parser(name, help=f"(not implemented yet) {what}")
-    args, _ = p.parse_known_args(argv)
-    print(f"python -m analysis {args.command}: not implemented yet ({COMMANDS[args.command]})", file=sys.stderr)
-    return 2
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("matplotlib").setLevel(logging.WARNING)
+    try:
+        return args.run(args)
+    except (OSError, ValueError, KeyError) as exc:  # ReportError, BundleError, LogError are ValueErrors
+        log.error("%s", exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
+        return 1
 
 
 if __name__ == "__main__":

@@ -38,12 +38,20 @@ def _digest(log: LogData) -> str:
     return hashlib.sha256(json.dumps(log.records, sort_keys=True).encode()).hexdigest()
 
 
-def load_sessions(key_path, logs_dir) -> Sessions:
-    """The key and every ``*.jsonl`` log under ``logs_dir``, checked (see the module docstring)."""
+def load_sessions(key_path, logs_dirs) -> Sessions:
+    """The key and every ``*.jsonl`` log under ``logs_dirs`` (one folder or several), checked (see
+    the module docstring)."""
     key = read_key(key_path)
     out = Sessions(key)
     seen: dict[str, Path] = {}
-    for path in sorted(Path(logs_dir).rglob("*.jsonl")):
+    dirs = [logs_dirs] if isinstance(logs_dirs, (str, Path)) else list(logs_dirs)
+    for d in dirs:
+        if not Path(d).is_dir():
+            raise FileNotFoundError(f"{d}: no such folder of session logs")
+    paths = sorted({p for d in dirs for p in Path(d).rglob("*.jsonl")})
+    if not paths:
+        raise FileNotFoundError(f"no session logs (*.jsonl) under {', '.join(map(str, dirs))}")
+    for path in paths:
         log = read_log(path)
         if not log.records:
             continue

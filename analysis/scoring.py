@@ -9,7 +9,7 @@
 Marks come from session logs (:mod:`study_app.log`): in the first viewing a ``mark_press`` /
 ``mark_release`` pair is one interval (media times in microseconds); in the repeated viewing the
 ``intervals_final`` record lists them. A press never released (the session was killed) gives no
-interval. Not finished: the event view, SDT, statistics and the report of the analysis issue.
+interval.
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ class Rates:
     predicted_s: float  # |P|
     captured_s: float  # |C|
     marked_s: float  # |U| within the clip
+    predicted_marked_s: float = 0.0  # |P ∩ U|
+    captured_marked_s: float = 0.0  # |C ∩ U|
 
 
 def rates(marked: list[Interval], predicted: list[Interval], duration: float, *, lag: float = 0.0,
@@ -36,8 +38,8 @@ def rates(marked: list[Interval], predicted: list[Interval], duration: float, *,
     p = subtract(intersect(predicted, [(0.0, duration)]), exclude)
     c = subtract(subtract([(0.0, duration)], predicted), exclude)
     lp, lc = length(p), length(c)
-    return Rates(length(intersect(p, u)) / lp if lp > 0 else math.nan,
-                 length(intersect(c, u)) / lc if lc > 0 else math.nan, lp, lc, length(u))
+    pu, cu = length(intersect(p, u)), length(intersect(c, u))
+    return Rates(pu / lp if lp > 0 else math.nan, cu / lc if lc > 0 else math.nan, lp, lc, length(u), pu, cu)
 
 
 def first_viewing_marks(records, clip: str) -> list[Interval]:
@@ -66,8 +68,9 @@ def repeated_viewing_marks(records, clip: str) -> list[Interval] | None:
 class Events:
     hits: int  # predicted intervals marked within the tolerance
     predicted: int  # predicted intervals
-    false_alarms: int  # marks that overlap no predicted or catch interval (with the tolerance)
-    captured_min: float  # minutes of captured time (excluded zones aside)
+    false_alarms: int  # marks beginning in no predicted or catch interval (with the tolerance)
+    exposure_min: float  # minutes in which a mark counts as a false alarm
+    latencies: tuple[float, ...] = ()  # per hit: onset of its first mark minus the interval's start (s)
 
     @property
     def hit_rate(self) -> float:
@@ -75,18 +78,25 @@ class Events:
 
     @property
     def false_alarms_per_min(self) -> float:
-        return self.false_alarms / self.captured_min if self.captured_min > 0 else math.nan
+        return self.false_alarms / self.exposure_min if self.exposure_min > 0 else math.nan
 
 
 def events(marked: list[Interval], predicted: list[Interval], duration: float, *, tolerance: float = 1.5,
            catch: list[Interval] = (), exclude: list[Interval] = ()) -> Events:
-    """The event view: a predicted interval is hit when a mark overlaps [start, end + tolerance)
-    (the tolerance covers the reaction); a mark overlapping no predicted or catch interval so
-    extended is a false alarm, counted per minute of captured time."""
+    """The event view, by mark onsets: a predicted interval is hit when a mark begins within
+    [start, end + tolerance) (the tolerance covers the reaction); its latency is that onset minus
+    the interval's start. A mark beginning in no predicted or catch interval so extended is a false
+    alarm (also one held on into an interval); the exposure is the time where an onset counts as a
+    false alarm: the clip minus those extended intervals and the excluded zones."""
     marks = normalize(marked)
     windows = [(a, min(duration, b + tolerance)) for a, b in normalize(predicted)]
-    hits = sum(1 for w in windows if intersect(marks, [w]))
-    allowed = windows + [(a, min(duration, b + tolerance)) for a, b in normalize(catch)]
-    fas = sum(1 for m in marks if not intersect([m], allowed))
-    captured = subtract(subtract([(0.0, duration)], predicted), list(exclude) + list(catch))
-    return Events(hits, len(windows), fas, length(captured) / 60.0)
+    hits, latencies = 0, []
+    for a, b in windows:
+        onsets = [m[0] for m in marks if a <= m[0] < b]
+        if onsets:
+            hits += 1
+            latencies.append(onsets[0] - a)
+    allowed = normalize(windows + [(a, min(duration, b + tolerance)) for a, b in normalize(catch)])
+    fas = sum(1 for m in marks if not any(a <= m[0] < b for a, b in allowed))
+    free = subtract(subtract([(0.0, duration)], allowed), exclude)
+    return Events(hits, len(windows), fas, length(free) / 60.0, tuple(latencies))

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .intervals import Interval, intersect, length, shift, subtract
+from .intervals import Interval, intersect, shift, subtract
 
 
 @dataclass(frozen=True)
@@ -26,25 +26,35 @@ class Counts:
     noises: int
 
 
+def coverage(intervals: list[Interval], t) -> "np.ndarray":
+    """Seconds of the normal set ``intervals`` inside [-inf, t) for each time in ``t`` (vectorised)."""
+    import numpy as np
+
+    t = np.asarray(t, float)
+    if not intervals:
+        return np.zeros_like(t)
+    x = np.asarray(intervals, float).ravel()  # s1 e1 s2 e2 ... (strictly increasing for a normal set)
+    steps = np.diff(x)
+    steps[1::2] = 0.0  # flat between intervals
+    y = np.concatenate([[0.0], np.cumsum(steps)])
+    return np.interp(t, x, y, left=0.0, right=y[-1])
+
+
 def segment_counts(marked: list[Interval], predicted: list[Interval], duration: float, *, lag: float = 0.0,
                    exclude: list[Interval] = (), segment_s: float = 1.0) -> Counts:
-    u = shift(marked, -lag, 0.0, duration)
-    hits = signals = fas = noises = 0
+    """Signal/noise segment counts and how many of each are marked (the rule is in the module docstring)."""
+    import numpy as np
+
+    scored = subtract([(0.0, duration)], exclude)
+    u = intersect(shift(marked, -lag, 0.0, duration), scored)
+    p = intersect(predicted, scored)
     n = int(math.ceil(duration / segment_s - 1e-9))
-    for k in range(n):
-        seg = subtract([(k * segment_s, min(duration, (k + 1) * segment_s))], exclude)
-        scored = length(seg)
-        if scored <= 0:
-            continue
-        p = length(intersect(seg, predicted)) / scored
-        marked_seg = length(intersect(seg, u)) > 0
-        if p >= 0.5:
-            signals += 1
-            hits += marked_seg
-        elif p == 0:
-            noises += 1
-            fas += marked_seg
-    return Counts(hits, signals, fas, noises)
+    edges = np.minimum(np.arange(n + 1) * segment_s, duration)
+    seg_scored, seg_p, seg_u = (np.diff(coverage(s, edges)) for s in (scored, p, u))
+    ok = seg_scored > 0
+    frac = np.divide(seg_p, seg_scored, out=np.zeros_like(seg_p), where=ok)
+    signal, noise, hit = ok & (frac >= 0.5), ok & (seg_p == 0), seg_u > 0
+    return Counts(int((signal & hit).sum()), int(signal.sum()), int((noise & hit).sum()), int(noise.sum()))
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,14 @@
-"""The tidy score table: one row per participant x clip x phase (scored with :mod:`analysis.scoring`)."""
+"""Tidy tables: one row per participant x clip x phase (scored with :mod:`analysis.scoring`), the
+participant-level aggregates the statistics use, the lag sweep and the attention checks.
+
+Aggregation rule: a participant's detection rate in a phase is eq. 7 over all their scored clips
+of that phase, ``sum |P ∩ U| / sum |P|`` (time-weighted, so a clip with more predicted time
+counts more), and likewise ambiguity; d' is computed from the pooled segment counts.
+"""
 
 from __future__ import annotations
+
+import math
 
 from .intervals import intersect
 from .load import Sessions
@@ -8,43 +16,66 @@ from .scoring import events, first_viewing_marks, rates, repeated_viewing_marks
 from .sdt import dprime, segment_counts
 
 #: Default reaction lag (s) by which marks are moved earlier. Simple visual reaction times are
-#: about 0.2-0.3 s; judging "unnatural" takes longer, so 0.5 s; the report sweeps it.
+#: about 0.2-0.3 s; judging "unnatural" takes longer, so 0.5 s; the report sweeps it and shows the
+#: measured onset latencies of hits, from which an analyst can set it (``--lag``).
 DEFAULT_LAG_S = 0.5
+PHASES = ("first", "repeated")
 
 
-def _marks_by_participant(sessions: Sessions) -> dict[str, list[dict]]:
-    by_participant: dict[str, list[dict]] = {}
-    for log in sessions.logs:  # a participant's resumed logs are scored together
-        by_participant.setdefault(log.participant, []).extend(log.records)
-    return dict(sorted(by_participant.items()))
+def _records_by_participant(sessions: Sessions) -> dict[str, dict[str | None, list[dict]]]:
+    """participant -> clip -> records (a participant's resumed logs are scored together)."""
+    out: dict[str, dict[str | None, list[dict]]] = {}
+    for log in sessions.logs:
+        by_clip = out.setdefault(log.participant, {})
+        for r in log.records:
+            by_clip.setdefault(r.get("clip"), []).append(r)
+    return dict(sorted(out.items()))
+
+
+def _first_viewing_state(recs: list[dict]) -> str:
+    """"ended", "interrupted" (started, cut short, or recorded as interrupted) or "not started"."""
+    events_ = {(r["event"], r.get("phase")) for r in recs}
+    if any(r["event"] == "clip_interrupted" for r in recs):
+        return "interrupted"
+    if ("clip_end", "first") in events_:
+        return "ended"
+    return "interrupted" if ("clip_start", "first") in events_ else "not started"
+
+
+def _marks(recs: list[dict], sid: str, phase: str):
+    """(marks, reason): the scored marks of one clip and phase, or None and why not."""
+    if phase == "first":
+        state = _first_viewing_state(recs)
+        if state != "ended":
+            return None, "interrupted" if state == "interrupted" else "not completed"
+        return first_viewing_marks(recs, sid), ""
+    marks = repeated_viewing_marks(recs, sid)
+    return marks, "" if marks is not None else "not completed"
 
 
 def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
                 exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5):
-    """A pandas DataFrame: participant, stimulus, item, clip, version, phase, detection, ambiguity,
-    predicted_s, captured_s, marked_s, segment counts (hits, signals, false_alarms, noises), dprime,
-    criterion, the event view (event_hits, event_predicted, event_false_alarms,
-    false_alarms_per_min; marks within ``tolerance_s`` after an interval count), excluded (the
-    reason a row is not scored, or "")."""
+    """A pandas DataFrame, one row per participant x clip x phase: participant, stimulus, item, clip,
+    version, phase, detection, ambiguity (eqs. 7-8), predicted_s, captured_s, marked_s,
+    predicted_marked_s (|P ∩ U|), captured_marked_s (|C ∩ U|), the segment counts (hits, signals,
+    false_alarms, noises), dprime, criterion, the event view (event_hits, event_predicted,
+    event_false_alarms, exposure_min, false_alarms_per_min, latency_median_s; marks within
+    ``tolerance_s`` after an interval count), excluded (the reason a row is not scored, or "")."""
     import pandas as pd
 
     rows = []
-    for participant, recs in _marks_by_participant(sessions).items():
-        interrupted = {r["clip"] for r in recs if r["event"] == "clip_interrupted"} | _started_not_ended(recs)
-        for sid, e in sessions.key.entries.items():
-            if e.practice or not any(r.get("clip") == sid for r in recs):
+    entries = [(sid, e) for sid, e in sessions.key.entries.items() if not e.practice]
+    for participant, by_clip in _records_by_participant(sessions).items():
+        for sid, e in entries:
+            recs = by_clip.get(sid)
+            if not recs:
                 continue
             exclude = [(i.start_s, i.end_s) for i in (e.transitions if exclude_transitions else ())]
             exclude += [(i.start_s, i.end_s) for i in (e.catch if exclude_catch else ())]
             predicted = [(i.start_s, i.end_s) for i in e.predicted]
             base = {"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip, "version": e.version}
-            for phase in ("first", "repeated"):
-                if phase == "first":
-                    ended = any(r["event"] == "clip_end" and r.get("clip") == sid for r in recs)
-                    marks = first_viewing_marks(recs, sid) if ended and sid not in interrupted else None
-                    reason = "interrupted" if sid in interrupted else "not completed"
-                else:
-                    marks, reason = repeated_viewing_marks(recs, sid), "not completed"
+            for phase in PHASES:
+                marks, reason = _marks(recs, sid, phase)
                 if marks is None:
                     rows.append({**base, "phase": phase, "excluded": reason})
                     continue
@@ -56,31 +87,86 @@ def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_trans
                             exclude=[(i.start_s, i.end_s) for i in e.transitions])
                 rows.append({**base, "phase": phase, "detection": r.detection, "ambiguity": r.ambiguity,
                              "predicted_s": r.predicted_s, "captured_s": r.captured_s, "marked_s": r.marked_s,
+                             "predicted_marked_s": r.predicted_marked_s, "captured_marked_s": r.captured_marked_s,
                              "hits": k.hits, "signals": k.signals, "false_alarms": k.false_alarms,
                              "noises": k.noises, "dprime": sdt.d, "criterion": sdt.c, "event_hits": ev.hits,
                              "event_predicted": ev.predicted, "event_false_alarms": ev.false_alarms,
-                             "false_alarms_per_min": ev.false_alarms_per_min, "excluded": ""})
-    return pd.DataFrame(rows)
+                             "exposure_min": ev.exposure_min, "false_alarms_per_min": ev.false_alarms_per_min,
+                             "latency_median_s": _median(ev.latencies), "latencies_s": list(ev.latencies),
+                             "excluded": ""})
+    columns = ["participant", "stimulus", "item", "clip", "version", "phase", "detection", "ambiguity",
+               "predicted_s", "captured_s", "marked_s", "predicted_marked_s", "captured_marked_s", "hits",
+               "signals", "false_alarms", "noises", "dprime", "criterion", "event_hits", "event_predicted",
+               "event_false_alarms", "exposure_min", "false_alarms_per_min", "latency_median_s", "latencies_s",
+               "excluded"]
+    return pd.DataFrame(rows, columns=columns)
 
 
-def _started_not_ended(recs) -> set[str]:
-    started = {r["clip"] for r in recs if r["event"] == "clip_start" and r["phase"] == "first"}
-    ended = {r["clip"] for r in recs if r["event"] == "clip_end" and r["phase"] == "first"}
-    return started - ended
+def _median(x) -> float:
+    import numpy as np
+
+    return float(np.median(x)) if len(x) else math.nan
 
 
-def lag_sweep(sessions: Sessions, lags=(0.0, 0.25, 0.5, 0.75, 1.0, 1.5), **kw):
-    """Mean detection rate and ambiguity over scored rows, per phase, for each reaction lag (s)."""
+def participant_table(scores, exclude_participants=()):
+    """Per participant x phase (scored rows only): n_clips, detection and ambiguity pooled over
+    clips (see the module docstring), difference = detection - ambiguity, d' and c from pooled
+    segment counts, event hit rate, false alarms per minute, median hit latency (s)."""
+    import numpy as np
     import pandas as pd
 
-    parts = []
-    for lag in lags:
-        t = score_table(sessions, lag=lag, **kw)
-        t = t[t["excluded"] == ""]
-        g = t.groupby("phase")[["detection", "ambiguity"]].mean().reset_index()
-        g.insert(0, "lag_s", lag)
-        parts.append(g)
-    return pd.concat(parts, ignore_index=True)
+    t = scores[(scores["excluded"] == "") & ~scores["participant"].isin(list(exclude_participants))]
+    g = t.groupby(["participant", "phase"], sort=True)
+    s = g[["predicted_marked_s", "predicted_s", "captured_marked_s", "captured_s", "hits", "signals",
+           "false_alarms", "noises", "event_hits", "event_predicted", "event_false_alarms", "exposure_min"]].sum()
+    out = pd.DataFrame({"n_clips": g.size()})
+    out["detection"] = s["predicted_marked_s"] / s["predicted_s"].where(s["predicted_s"] > 0)
+    out["ambiguity"] = s["captured_marked_s"] / s["captured_s"].where(s["captured_s"] > 0)
+    out["difference"] = out["detection"] - out["ambiguity"]
+    d = [dprime(int(a), int(b), int(c), int(e)) for a, b, c, e in
+         s[["hits", "signals", "false_alarms", "noises"]].itertuples(index=False)]
+    out["dprime"] = [x.d for x in d]
+    out["criterion"] = [x.c for x in d]
+    out["event_hit_rate"] = s["event_hits"] / s["event_predicted"].where(s["event_predicted"] > 0)
+    out["false_alarms_per_min"] = s["event_false_alarms"] / s["exposure_min"].where(s["exposure_min"] > 0)
+    out["latency_median_s"] = g["latencies_s"].agg(lambda col: _median([x for row in col for x in row]))
+    out = out.reset_index()
+    out["phase"] = pd.Categorical(out["phase"], PHASES)
+    return out.sort_values(["participant", "phase"]).reset_index(drop=True).assign(
+        phase=lambda d: d["phase"].astype(str)).astype({"n_clips": np.int64})
+
+
+def lag_sweep(sessions: Sessions, lags=(0.0, 0.25, 0.5, 0.75, 1.0, 1.5), *, exclude_transitions: bool = True,
+              exclude_catch: bool = True, exclude_participants=()):
+    """Pooled detection rate and ambiguity (mean over participants) per phase for each reaction lag (s)."""
+    import pandas as pd
+
+    rows = []
+    skip = set(exclude_participants)
+    for participant, by_clip in _records_by_participant(sessions).items():
+        if participant in skip:
+            continue
+        for sid, e in sessions.key.entries.items():
+            recs = by_clip.get(sid)
+            if e.practice or not recs:
+                continue
+            exclude = [(i.start_s, i.end_s) for i in (e.transitions if exclude_transitions else ())]
+            exclude += [(i.start_s, i.end_s) for i in (e.catch if exclude_catch else ())]
+            predicted = [(i.start_s, i.end_s) for i in e.predicted]
+            for phase in PHASES:
+                marks, _ = _marks(recs, sid, phase)
+                if marks is None:
+                    continue
+                for lag in lags:
+                    r = rates(marks, predicted, e.duration_s, lag=lag, exclude=exclude)
+                    rows.append((lag, participant, phase, r.predicted_marked_s, r.predicted_s, r.captured_marked_s,
+                                 r.captured_s))
+    t = pd.DataFrame(rows, columns=["lag_s", "participant", "phase", "pm", "p", "cm", "c"])
+    g = t.groupby(["lag_s", "phase", "participant"])[["pm", "p", "cm", "c"]].sum()
+    g["detection"], g["ambiguity"] = g["pm"] / g["p"], g["cm"] / g["c"]
+    out = g.groupby(["lag_s", "phase"])[["detection", "ambiguity"]].mean().reset_index()
+    out["difference"] = out["detection"] - out["ambiguity"]
+    return out
 
 
 def catch_table(sessions: Sessions, *, tolerance_s: float = 1.5):
@@ -89,21 +175,20 @@ def catch_table(sessions: Sessions, *, tolerance_s: float = 1.5):
     import pandas as pd
 
     rows = []
-    for participant, recs in _marks_by_participant(sessions).items():
+    for participant, by_clip in _records_by_participant(sessions).items():
         for sid, e in sessions.key.entries.items():
-            if e.practice or not e.catch:
+            recs = by_clip.get(sid)
+            if e.practice or not e.catch or not recs:
                 continue
-            for phase, marks in (("first", first_viewing_marks(recs, sid)),
-                                 ("repeated", repeated_viewing_marks(recs, sid))):
-                if marks is None or (phase == "first" and not any(
-                        r["event"] == "clip_end" and r.get("clip") == sid for r in recs)):
+            for phase in PHASES:
+                marks, _ = _marks(recs, sid, phase)
+                if marks is None:
                     continue
                 for c in e.catch:
                     hit = bool(intersect(marks, [(c.start_s, min(e.duration_s, c.end_s + tolerance_s))]))
                     rows.append({"participant": participant, "stimulus": sid, "phase": phase, "kind": c.kind,
                                  "start_s": c.start_s, "hit": hit})
-    t = pd.DataFrame(rows, columns=["participant", "stimulus", "phase", "kind", "start_s", "hit"])
-    return t
+    return pd.DataFrame(rows, columns=["participant", "stimulus", "phase", "kind", "start_s", "hit"])
 
 
 def attentive(catches, min_hit_rate: float) -> set[str]:
@@ -112,3 +197,19 @@ def attentive(catches, min_hit_rate: float) -> set[str]:
         return set()
     rate = catches.groupby("participant")["hit"].mean()
     return set(rate[rate >= min_hit_rate].index)
+
+
+def marks_table(sessions: Sessions):
+    """Every scored mark as recorded (no lag shift): participant, stimulus, phase, start_s, end_s."""
+    import pandas as pd
+
+    rows = []
+    for participant, by_clip in _records_by_participant(sessions).items():
+        for sid, recs in by_clip.items():
+            e = sessions.key.entries.get(sid)
+            if e is None or e.practice:
+                continue
+            for phase in PHASES:
+                marks, _ = _marks(recs, sid, phase)
+                rows += [(participant, sid, phase, a, b) for a, b in marks or ()]
+    return pd.DataFrame(rows, columns=["participant", "stimulus", "phase", "start_s", "end_s"])

@@ -73,8 +73,9 @@ def _app_version() -> str:
 class SessionLog:
     """Appends events to a new log file; every record reaches the disk before ``write`` returns."""
 
-    def __init__(self, path: Path, participant: str, session: int, stimulus_set: str):
+    def __init__(self, path: Path, participant: str, session: int, stimulus_set: str, *, durable: bool = True):
         self.path = Path(path)
+        self.durable = durable  # fsync every record (False only for generated logs, e.g. simulations)
         self.participant, self.session, self.stimulus_set = check_participant(participant), int(session), stimulus_set
         self.app_version = _app_version()
         self._seq = 0
@@ -82,13 +83,14 @@ class SessionLog:
         _fsync_dir(self.path.parent)
 
     @classmethod
-    def create(cls, folder, participant: str, session: int, stimulus_set: str) -> "SessionLog":
+    def create(cls, folder, participant: str, session: int, stimulus_set: str, *, durable: bool = True) -> "SessionLog":
         """A new file ``FOLDER/<participant>/<participant>-s<session>-<UTC time>.jsonl``."""
         check_participant(participant)
         folder = Path(folder) / participant
         folder.mkdir(parents=True, exist_ok=True)
         stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%S%fZ")
-        return cls(folder / f"{participant}-s{int(session):02d}-{stamp}.jsonl", participant, session, stimulus_set)
+        return cls(folder / f"{participant}-s{int(session):02d}-{stamp}.jsonl", participant, session, stimulus_set,
+                   durable=durable)
 
     def write(self, event: str, *, clip: str | None = None, clip_sha256: str | None = None, phase: str | None = None,
               media_time_us: int | None = None, monotonic_ns: int | None = None, **data) -> dict:
@@ -105,7 +107,8 @@ class SessionLog:
                "wall_time": now.isoformat(timespec="milliseconds"), "data": data}
         self._file.write(json.dumps(rec, separators=(",", ":")) + "\n")
         self._file.flush()
-        os.fsync(self._file.fileno())
+        if self.durable:
+            os.fsync(self._file.fileno())
         self._seq += 1
         return rec
 

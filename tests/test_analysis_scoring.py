@@ -237,6 +237,37 @@ def test_event_view_by_hand():
     e = events(marked, predicted, 60.0, tolerance=1.5, catch=[(40.0, 40.5)])
     assert (e.hits, e.predicted, e.false_alarms) == (1, 3, 2)
     assert e.hit_rate == pytest.approx(1 / 3)
-    assert e.captured_min == pytest.approx((60.0 - 5.0 - 0.5) / 60)
-    assert e.false_alarms_per_min == pytest.approx(2 / ((60.0 - 5.5) / 60))
+    # exposure: the clip minus the predicted intervals extended by 1.5 s (3.5 + 3.5 + 2.5 s) and
+    # the catch interval so extended (2 s)
+    assert e.exposure_min == pytest.approx((60.0 - 9.5 - 2.0) / 60)
+    assert e.latencies == pytest.approx((4.8 - 2.0,))
+    assert e.false_alarms_per_min == pytest.approx(2 / ((60.0 - 11.5) / 60))
     assert events([], predicted, 60.0).hits == 0 and math.isnan(events([], [], 0.0).hit_rate)
+
+
+def _segment_counts_by_loop(marked, predicted, duration, lag, exclude, segment_s):
+    """A direct loop over segments with the interval functions (the rule in analysis.sdt's docstring)."""
+    u = shift(marked, -lag, 0.0, duration)
+    hits = signals = fas = noises = 0
+    for k in range(int(math.ceil(duration / segment_s - 1e-9))):
+        seg = subtract([(k * segment_s, min(duration, (k + 1) * segment_s))], exclude)
+        scored = length(seg)
+        if scored <= 0:
+            continue
+        p = length(intersect(seg, predicted)) / scored
+        marked_seg = length(intersect(seg, u)) > 0
+        if p >= 0.5:
+            signals, hits = signals + 1, hits + marked_seg
+        elif p == 0:
+            noises, fas = noises + 1, fas + marked_seg
+    return hits, signals, fas, noises
+
+
+@settings(max_examples=200, deadline=None)
+@given(marked=ivs, predicted=ivs, exclude=ivs, lag=st.floats(0, 1.5), segment_s=st.sampled_from([0.5, 1.0, 1.3]))
+def test_vectorised_segment_counts_equal_a_loop(marked, predicted, exclude, lag, segment_s):
+    from analysis.sdt import segment_counts
+
+    c = segment_counts(marked, predicted, 10.0, lag=lag, exclude=exclude, segment_s=segment_s)
+    assert (c.hits, c.signals, c.false_alarms, c.noises) == _segment_counts_by_loop(
+        marked, predicted, 10.0, lag, exclude, segment_s)

@@ -1,4 +1,4 @@
-"""Every package's command line: --help, honest placeholders, and the main job on real data."""
+"""Every package's command line: --help, clear errors, and the main job on real data."""
 
 import json
 import os
@@ -21,10 +21,17 @@ def test_help(package):
     assert out.returncode == 0 and "usage: python -m" in out.stdout
 
 
-@pytest.mark.parametrize("argv", [["analysis", "report"]])
-def test_placeholders_say_so_and_fail(argv):
-    out = run(*argv)
-    assert out.returncode != 0 and "not implemented yet" in out.stderr
+@pytest.mark.parametrize("command", ["report", "simulate", "power"])
+def test_analysis_subcommand_help(command):
+    out = run("analysis", command, "--help")
+    assert out.returncode == 0 and f"usage: python -m analysis {command}" in out.stdout
+
+
+def test_analysis_report_of_missing_logs_fails_clearly(tmp_path):
+    out = run("analysis", "report", "--key", str(tmp_path / "key.json"), "--logs", str(tmp_path / "logs"),
+              "--out", str(tmp_path / "report"))
+    assert out.returncode == 1 and "key.json: stimulus key not found" in out.stderr
+    assert not (tmp_path / "report").exists()
 
 
 @pytest.mark.parametrize("command", ["build", "check", "verify"])

@@ -1,0 +1,171 @@
+"""The report's figures (matplotlib, no pyplot state): each function returns a Figure."""
+
+from __future__ import annotations
+
+import numpy as np
+
+PHASES = ("first", "repeated")
+COLORS = {"predicted": "#c0392b", "captured": "#2c7fb8", "catch": "#f39c12", "first": "#444444",
+          "repeated": "#8e44ad"}
+
+
+def _figure(w: float, h: float):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(w, h), dpi=100, layout="constrained")
+
+
+def paired_points(participants):
+    """Per phase, each participant's ambiguity and detection rate joined by a line."""
+    fig = _figure(7, 3.4)
+    axes = fig.subplots(1, 2, sharey=True)
+    for ax, phase in zip(axes, PHASES):
+        t = participants[participants["phase"] == phase]
+        for _, r in t.iterrows():
+            ax.plot([0, 1], [r["ambiguity"], r["detection"]], color="0.6", lw=0.8, marker="o", ms=3, alpha=0.7)
+        if len(t):
+            ax.plot([0, 1], [t["ambiguity"].mean(), t["detection"].mean()], color="k", lw=2.5, marker="s", ms=6,
+                    label="mean")
+        ax.set_xticks([0, 1], ["captured time\n(ambiguity, eq. 8)", "predicted intervals\n(detection, eq. 7)"])
+        ax.set_xlim(-0.3, 1.3)
+        ax.set_title(f"{phase} viewing (n = {len(t)})")
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylabel("fraction of time marked unnatural")
+    axes[0].legend(loc="upper left", frameon=False)
+    return fig
+
+
+def distributions(participants):
+    """Strip plot with box of detection, ambiguity and their difference, per phase."""
+    fig = _figure(7, 3.4)
+    ax = fig.subplots()
+    rng = np.random.default_rng(0)  # jitter only
+    labels, pos = [], 0
+    for phase in PHASES:
+        t = participants[participants["phase"] == phase]
+        for col, color in (("ambiguity", COLORS["captured"]), ("detection", COLORS["predicted"]),
+                           ("difference", "0.3")):
+            v = t[col].dropna().to_numpy()
+            if len(v):
+                ax.boxplot([v], positions=[pos], widths=0.5, showfliers=False,
+                           medianprops={"color": "k"}, boxprops={"color": "0.5"})
+                ax.scatter(pos + rng.uniform(-0.15, 0.15, len(v)), v, s=10, color=color, alpha=0.7, zorder=3)
+            labels.append(f"{col}\n{phase}")
+            pos += 1
+        pos += 0.5
+    ticks = [k + 0.5 * (k // 3) for k in range(len(labels))]
+    ax.set_xticks(ticks, labels, fontsize=8)
+    ax.axhline(0, color="0.7", lw=0.8)
+    ax.set_ylabel("per participant")
+    ax.grid(axis="y", alpha=0.3)
+    return fig
+
+
+def timeline(entries, marks, participants: list[str]):
+    """One item: per version and phase, the predicted (red), catch (orange) and transition zones,
+    with every participant's marks as a raster row."""
+    rows = [(e, phase) for e in entries for phase in PHASES]
+    fig = _figure(8, 0.5 + 0.9 * len(rows))
+    axes = np.atleast_1d(fig.subplots(len(rows), 1, sharex=True))
+    for ax, (e, phase) in zip(axes, rows):
+        m = marks[(marks["stimulus"] == e.id) & (marks["phase"] == phase)]
+        who = [p for p in participants if p in set(m["participant"])]
+        for iv in e.predicted:
+            ax.axvspan(iv.start_s, iv.end_s, color=COLORS["predicted"], alpha=0.18, lw=0)
+        for iv in e.catch:
+            ax.axvspan(iv.start_s, iv.end_s, color=COLORS["catch"], alpha=0.3, lw=0)
+        for k, pid in enumerate(who):
+            mm = m[m["participant"] == pid]
+            ax.broken_barh(list(zip(mm["start_s"], mm["end_s"] - mm["start_s"])), (k + 0.1, 0.8),
+                           color=COLORS[phase])
+        ax.set_ylim(0, max(len(who), 1))
+        ax.set_yticks([])
+        ax.set_xlim(0, e.duration_s)
+        ax.set_ylabel(f"v{e.version}\n{phase}", rotation=0, ha="right", va="center", fontsize=8)
+    axes[0].set_title(f"{entries[0].clip} ({entries[0].item}): predicted (red), catch (orange); "
+                      "one row per participant")
+    axes[-1].set_xlabel("time in clip (s)")
+    return fig
+
+
+def lag_sweep(sweep, chosen: float):
+    fig = _figure(7, 3)
+    axes = fig.subplots(1, 2, sharey=True)
+    for ax, phase in zip(axes, PHASES):
+        t = sweep[sweep["phase"] == phase]
+        ax.plot(t["lag_s"], t["detection"], marker="o", color=COLORS["predicted"], label="detection")
+        ax.plot(t["lag_s"], t["ambiguity"], marker="o", color=COLORS["captured"], label="ambiguity")
+        ax.axvline(chosen, color="0.5", ls="--", lw=1)
+        ax.set_title(f"{phase} viewing")
+        ax.set_xlabel("reaction lag (s): marks moved earlier by")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("mean over participants")
+    axes[0].legend(frameon=False)
+    return fig
+
+
+def sdt_summary(participants):
+    """d' and criterion c per participant and phase (segment signal detection)."""
+    fig = _figure(7, 3)
+    axes = fig.subplots(1, 2)
+    rng = np.random.default_rng(1)
+    for ax, col in zip(axes, ("dprime", "criterion")):
+        for k, phase in enumerate(PHASES):
+            v = participants.loc[participants["phase"] == phase, col].dropna().to_numpy()
+            ax.scatter(k + rng.uniform(-0.12, 0.12, len(v)), v, s=12, color=COLORS[phase], alpha=0.7)
+            if len(v):
+                ax.hlines(v.mean(), k - 0.25, k + 0.25, color="k", lw=2)
+        ax.set_xticks([0, 1], PHASES)
+        ax.axhline(0, color="0.7", lw=0.8)
+        ax.set_title("d'" if col == "dprime" else "criterion c")
+        ax.grid(axis="y", alpha=0.3)
+    return fig
+
+
+def latencies(scores, lag: float):
+    """Onset latency of hits (mark onset minus interval start), per phase, with the chosen lag."""
+    fig = _figure(7, 2.8)
+    ax = fig.subplots()
+    t = scores[scores["excluded"] == ""]
+    for phase in PHASES:
+        v = [x for row in t.loc[t["phase"] == phase, "latencies_s"] for x in row]
+        if v:
+            ax.hist(v, bins=np.arange(0, max(v) + 0.1, 0.1), alpha=0.5, color=COLORS[phase],
+                    label=f"{phase} (median {np.median(v):.2f} s)")
+    ax.axvline(lag, color="0.3", ls="--", lw=1, label=f"reaction lag used ({lag:g} s)")
+    ax.set_xlabel("mark onset after the predicted interval's start (s)")
+    ax.set_ylabel("hits")
+    ax.legend(frameon=False)
+    return fig
+
+
+def catch_rates(catches, threshold: float | None):
+    fig = _figure(7, 2.8)
+    ax = fig.subplots()
+    if catches.empty:
+        ax.text(0.5, 0.5, "no catch intervals in this study", ha="center", va="center", transform=ax.transAxes)
+        ax.set_axis_off()
+        return fig
+    rate = catches.groupby("participant")["hit"].mean()
+    ax.bar(range(len(rate)), rate.to_numpy(), color=COLORS["catch"])
+    ax.set_xticks(range(len(rate)), rate.index, rotation=90, fontsize=6 if len(rate) > 40 else 8)
+    if threshold is not None:
+        ax.axhline(threshold, color="k", ls="--", lw=1, label=f"inclusion threshold {threshold:g}")
+        ax.legend(frameon=False)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("catch intervals marked")
+    return fig
+
+
+def power_curve(curve, margin: float, target: float):
+    fig = _figure(7, 2.8)
+    ax = fig.subplots()
+    ax.plot(curve["n"], curve["power"], marker="o", label="simulated")
+    ax.plot(curve["n"], curve["analytic"], marker="s", ls="--", label="analytic (bound)")
+    ax.axhline(target, color="0.5", lw=1)
+    ax.set_xlabel("participants")
+    ax.set_ylabel(f"power of TOST (margin {margin:g})")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(frameon=False)
+    return fig

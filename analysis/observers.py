@@ -1,0 +1,259 @@
+"""Simulated observers: session logs in the app's format from a model with known parameters, and
+the estimates of those parameters from scored data (for recovery checks and power analysis).
+
+The observer model, per phase (``first``, ``repeated``):
+
+- each predicted interval is *noticed* with probability ``hit_prob``; participant i's probability
+  is the u_i-quantile of Beta with mean ``hit_prob`` and concentration ``hit_concentration`` (u_i
+  uniform, the same in both phases, so the population mean of each phase is exactly its
+  ``hit_prob`` and a keen observer is keen in both), shifted per clip by a normal logit offset with
+  sd ``item_sd`` (clips differ in how visible their predicted intervals are; 0 keeps means exact);
+- a noticed interval is marked from ``start + lag`` for ``hold`` seconds, lag and hold lognormal
+  with medians ``lag_median_s``, ``hold_median_s`` and log-sds ``lag_sd_log``, ``hold_sd_log``;
+- catch intervals are noticed with probability ``catch_hit_prob`` and marked the same way;
+- spontaneous marks arrive anywhere in the clip as a Poisson process of rate
+  ``false_alarms_per_min`` (times a per-participant gamma factor of mean 1 and shape ``fa_shape``):
+  those beginning outside the predicted and catch intervals (extended by the tolerance) are the
+  false alarms of :func:`analysis.scoring.events`; those beginning inside one make it a hit by
+  chance, which :func:`estimate_parameters` corrects for. With ``hit_prob = 0`` predicted and
+  captured time are marked alike (the null model of a power analysis);
+- overlapping marks merge (a key cannot be pressed twice); a hold running past the clip's end is
+  released there, as in the app.
+
+First-viewing marks are logged as ``mark_press`` / ``mark_release`` at the presentation time of the
+frame on screen (``floor(t * fps) / fps``, as the app logs ``QVideoFrame.startTime``); repeated-
+viewing marks as one ``intervals_final`` record. The session's structure (group, seeded clip order,
+practice, breaks, both phases of a clip in turn) follows the app (:mod:`study_app.session`).
+``session_start`` carries ``simulated_observer`` (the model and the seed), so a simulated log can
+never pass for a real one.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from stimuli.bundle import Key
+from study_app.log import LogData, SessionLog
+from study_app.session import clip_order, default_group
+
+from .intervals import normalize
+
+
+@dataclass(frozen=True)
+class PhaseModel:
+    hit_prob: float = 0.6  # probability of noticing a predicted interval, [0, 1]
+    false_alarms_per_min: float = 1.5  # spontaneous marks per minute of captured time
+    lag_median_s: float = 0.7  # from the interval's start to the press (s)
+    lag_sd_log: float = 0.3
+    hold_median_s: float = 0.9  # how long a mark is held (s)
+    hold_sd_log: float = 0.4
+    catch_hit_prob: float = 0.9
+
+
+@dataclass(frozen=True)
+class ObserverModel:
+    first: PhaseModel = PhaseModel()
+    repeated: PhaseModel = PhaseModel(hit_prob=0.75, false_alarms_per_min=1.0, lag_median_s=0.4)
+    hit_concentration: float = 20.0  # Beta concentration of participants' hit probabilities
+    item_sd: float = 0.0  # logit sd of clip effects on noticing
+    fa_shape: float = 8.0  # gamma shape of participants' false-alarm rate factors
+
+    def phase(self, name: str) -> PhaseModel:
+        return {"first": self.first, "repeated": self.repeated}[name]
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class _Clock:
+    ns: int = field(default_factory=time.monotonic_ns)
+
+    def advance(self, seconds: float) -> int:
+        self.ns += int(seconds * 1e9)
+        return self.ns
+
+
+def _lognormal(rng, median: float, sd_log: float, size=None):
+    return median * np.exp(sd_log * rng.standard_normal(size))
+
+
+def observe(rng, model: ObserverModel, phase: str, entry, p_notice: float, fa_factor: float) -> list[tuple[float, float]]:
+    """One observer's marks (s) on one clip in one phase (see the module docstring)."""
+    m = model.phase(phase)
+    dur = entry.duration_s
+    marks = []
+    for iv in entry.predicted:
+        if rng.random() < p_notice:
+            t = iv.start_s + float(_lognormal(rng, m.lag_median_s, m.lag_sd_log))
+            marks.append((t, t + float(_lognormal(rng, m.hold_median_s, m.hold_sd_log))))
+    for iv in entry.catch:
+        if rng.random() < m.catch_hit_prob:
+            t = iv.start_s + float(_lognormal(rng, m.lag_median_s, m.lag_sd_log))
+            marks.append((t, t + float(_lognormal(rng, m.hold_median_s, m.hold_sd_log))))
+    for t in rng.uniform(0, dur, rng.poisson(m.false_alarms_per_min * fa_factor * dur / 60.0)):
+        marks.append((t, t + float(_lognormal(rng, m.hold_median_s, m.hold_sd_log))))
+    return [(a, min(b, dur)) for a, b in normalize(marks) if a < dur]
+
+
+def _groups(key: Key) -> dict[int, list[str]]:
+    groups = key.raw.get("groups")
+    if not groups:
+        raise ValueError("the key lists no participant groups (built by an older version?)")
+    return {int(g["group"]): list(g["stimuli"]) for g in groups}
+
+
+def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: int, session: int = 1,
+                     phases=("first", "repeated"), break_every: int = 4, group: int | None = None) -> list[dict]:
+    """One simulated session's log records (not yet written), following the app's structure."""
+    groups = _groups(key)
+    group = group or default_group(participant, len(groups))
+    order, order_seed = clip_order(groups[group], key.stimulus_set, participant)
+    rng = np.random.default_rng([seed, int("".join(c for c in participant if c.isdigit()) or 0)])
+    u = float(rng.random())  # the participant's quantile: the same rank among observers in every phase
+    base_p = {ph: _beta_quantile(u, model.phase(ph).hit_prob, model.hit_concentration) for ph in phases}
+    fa_factor = float(rng.gamma(model.fa_shape, 1 / model.fa_shape))
+    practice = [e for e in key.entries.values() if e.practice]
+    clock = _Clock()
+    records: list[dict] = []
+
+    def rec(event, entry=None, phase=None, media_us=None, at_ns=None, **data):
+        records.append({"event": event, "clip": entry.id if entry else None,
+                        "clip_sha256": entry.sha256 if entry else None, "phase": phase, "media_time_us": media_us,
+                        "monotonic_ns": clock.ns if at_ns is None else at_ns, "data": data})
+
+    rec("session_start", group=group, order=order, order_seed=order_seed, phases=list(phases), resumes=[],
+        completed=[], simulated_observer={"model": model.as_dict(), "seed": seed})
+    rec("consent", accepted=True)
+    clock.advance(20)
+    rec("instructions")
+    steps = [(e, True) for e in practice] + [(key.entries[s], False) for s in order]
+    done = 0
+    for entry, is_practice in steps:
+        if not is_practice and done and break_every and done % break_every == 0:
+            rec("break_start")
+            clock.advance(30)
+            rec("break_end")
+        item_shift = float(rng.normal(0, model.item_sd)) if model.item_sd > 0 else 0.0
+        for phase in phases:
+            p = _expit(_logit(base_p[phase]) + item_shift) if item_shift else base_p[phase]
+            marks = observe(rng, model, phase, entry, p, fa_factor)
+            clock.advance(1)
+            rec("clip_start", entry, phase, 0)
+            t0, dur_us = clock.ns, int(round(entry.duration_s * 1e6))
+            if phase == "first":
+                for a_, b_ in marks:
+                    rec("mark_press", entry, phase, _frame_us(a_, entry.fps), at_ns=t0 + int(a_ * 1e9))
+                    if b_ >= entry.duration_s:
+                        rec("mark_release", entry, phase, dur_us, at_ns=t0 + dur_us * 1000, closed_at_clip_end=True)
+                    else:
+                        rec("mark_release", entry, phase, _frame_us(b_, entry.fps), at_ns=t0 + int(b_ * 1e9))
+                clock.advance(entry.duration_s)
+                rec("clip_end", entry, phase, dur_us)
+            else:
+                clock.advance(entry.duration_s * 2)  # replaying and editing takes longer
+                rec("intervals_final", entry, phase, None,
+                    intervals_us=[[int(round(a_ * 1e6)), int(round(b_ * 1e6))] for a_, b_ in marks])
+        done += not is_practice
+    rec("session_end", reason="completed")
+    return records
+
+
+def _frame_us(t: float, fps: float) -> int:
+    """Presentation time (us) of the frame on screen at media time t (s)."""
+    return int(round(math.floor(t * fps + 1e-9) / fps * 1e6))
+
+
+def _beta_quantile(u: float, mean: float, concentration: float) -> float:
+    """The u-quantile of Beta with this mean and concentration (the mean itself when degenerate)."""
+    from scipy.stats import beta
+
+    if not 0 < mean < 1 or not math.isfinite(concentration):
+        return mean
+    return float(beta.ppf(u, mean * concentration, (1 - mean) * concentration))
+
+
+def _logit(p: float) -> float:
+    p = min(max(p, 1e-9), 1 - 1e-9)
+    return math.log(p / (1 - p))
+
+
+def _expit(x: float) -> float:
+    return 1 / (1 + math.exp(-x))
+
+
+def participant_codes(n: int, start: int = 1) -> list[str]:
+    return [f"S{k:03d}" for k in range(start, start + n)]
+
+
+def simulate(key: Key, n_participants: int, model: ObserverModel = ObserverModel(), *, seed: int = 0,
+             codes=None, **kw) -> list[LogData]:
+    """Simulated sessions in memory (as :func:`study_app.log.read_log` returns them)."""
+    codes = list(codes) if codes is not None else participant_codes(n_participants)
+    out = []
+    for pid in codes:
+        records = simulate_session(key, pid, model, seed=seed, **kw)
+        full = [{"schema": "facestudy.session-log", "schema_version": 1, "seq": k, "app_version": "simulated",
+                 "participant": pid, "session": 1, "stimulus_set": key.stimulus_set, "wall_time": None, **r}
+                for k, r in enumerate(records)]
+        out.append(LogData(Path(f"<simulated {pid}>"), tuple(full), False))
+    return out
+
+
+def write_logs(key: Key, folder, n_participants: int, model: ObserverModel = ObserverModel(), *, seed: int = 0,
+               codes=None, progress: bool = False, **kw) -> list[Path]:
+    """Write simulated sessions as session-log files (``study_app.log``) under ``folder``."""
+    from tqdm import tqdm
+
+    codes = list(codes) if codes is not None else participant_codes(n_participants)
+    paths = []
+    for pid in tqdm(codes, desc="simulated sessions", unit="session", disable=not progress):
+        records = simulate_session(key, pid, model, seed=seed, **kw)
+        with SessionLog.create(folder, pid, 1, key.stimulus_set, durable=False) as log:
+            for r in records:
+                log.write(r["event"], clip=r["clip"], clip_sha256=r["clip_sha256"], phase=r["phase"],
+                          media_time_us=r["media_time_us"], monotonic_ns=r["monotonic_ns"], **r["data"])
+            paths.append(log.path)
+    return paths
+
+
+def estimate_parameters(scores, logs, key: Key, *, tolerance_s: float = 1.5):
+    """Per phase, the observer parameters as the data show them: ``false_alarms_per_min`` (pooled
+    event view), ``hit_rate`` (pooled event hit rate) and ``hit_prob``, the hit rate corrected for
+    spontaneous marks that begin inside an interval's window of W seconds by chance,
+    ``1 - (1 - H) / mean(exp(-f W / 60))``; ``lag_median_s`` (median hit latency) and
+    ``hold_median_s`` (median mark duration: press to release in the first viewing, the confirmed
+    intervals in the repeated one; holds closed by the clip's end left out)."""
+    import pandas as pd
+
+    t = scores[scores["excluded"] == ""]
+    holds = {"first": [], "repeated": []}
+    for log in logs:
+        press = {}
+        for r in log.records:
+            if r["event"] == "mark_press":
+                press[r["clip"]] = r["media_time_us"]
+            elif r["event"] == "mark_release" and r["clip"] in press:
+                start = press.pop(r["clip"])
+                if not r["data"].get("closed_at_clip_end"):
+                    holds["first"].append((r["media_time_us"] - start) / 1e6)
+            elif r["event"] == "intervals_final" and not key.entries[r["clip"]].practice:
+                holds["repeated"] += [(b - a) / 1e6 for a, b in r["data"]["intervals_us"]
+                                      if b < key.entries[r["clip"]].duration_s * 1e6]
+    rows = []
+    for phase, g in t.groupby("phase"):
+        lat = [x for row in g["latencies_s"] for x in row]
+        f = g["event_false_alarms"].sum() / g["exposure_min"].sum()
+        h = g["event_hits"].sum() / max(g["event_predicted"].sum(), 1)
+        widths = [min(e.duration_s, i.end_s + tolerance_s) - i.start_s
+                  for sid in g["stimulus"] for e in (key.entries[sid],) for i in e.predicted]
+        q = float(np.mean(np.exp(-f * np.asarray(widths) / 60.0))) if widths else math.nan
+        rows.append({"phase": phase, "hit_rate": h, "hit_prob": 1 - (1 - h) / q, "false_alarms_per_min": f,
+                     "lag_median_s": float(np.median(lat)) if lat else math.nan,
+                     "hold_median_s": float(np.median(holds[phase])) if holds[phase] else math.nan})
+    return pd.DataFrame(rows)

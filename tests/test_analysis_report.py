@@ -1,0 +1,93 @@
+"""``python -m analysis simulate`` and ``report`` end to end on a synthetic key."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from synthetic_key import write_key
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "analysis", *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    write_key(root / "key" / "key.json", n_items=6)
+    out = run("simulate", "--key", root / "key", "--participants", 10, "--out", root / "logs", "--seed", 2, "-q")
+    assert out.returncode == 0, out.stderr
+    return root
+
+
+def test_report_writes_html_tables_and_stats(study, tmp_path):
+    from scipy.stats import ttest_rel
+
+    # one more participant whose session was cut short in the middle of a record
+    out = run("simulate", "--key", study / "key", "--participants", 1, "--first", 11, "--out", tmp_path / "more", "-q")
+    assert out.returncode == 0, out.stderr
+    log = next((tmp_path / "more").rglob("*.jsonl"))
+    text = log.read_text()
+    log.write_text(text[: text.index('"event":"clip_start"', len(text) // 2) + 30])
+    rep = tmp_path / "report"
+    out = run("report", "--key", study / "key", "--logs", study / "logs", tmp_path / "more", "--out", rep,
+              "--bootstrap", 200, "--min-catch-hit-rate", 0.5)
+    assert out.returncode == 0, out.stderr
+    stats = json.loads((rep / "stats.json").read_text())
+    assert stats["format"] == "facestudy.report" and stats["settings"]["margin"] == 0.05
+    import statsmodels
+
+    assert stats["versions"]["statsmodels"] == statsmodels.__version__
+    assert stats["data"]["participants"] == 11 and len(stats["data"]["truncated"]) == 1
+    assert [p.split("/")[-2] for p in stats["data"]["incomplete"]] == ["S011"]
+    scores = pd.read_csv(rep / "tables" / "scores.csv", keep_default_na=False)
+    complete = scores[scores["participant"] != "S011"]
+    assert len(complete) == 10 * 6 * 2 and (complete["excluded"] == "").all()
+    assert set(complete.groupby(["participant", "stimulus", "phase"]).size()) == {1}
+    # the reported first-viewing t test, recomputed from the participant table
+    parts = pd.read_csv(rep / "tables" / "participants.csv")
+    first = parts[parts["phase"] == "first"]
+    ref = ttest_rel(first["detection"], first["ambiguity"])
+    row = next(r for r in stats["tests"] if r["contrast"] == "first")
+    assert row["t_t"] == pytest.approx(ref.statistic) and row["t_p"] == pytest.approx(ref.pvalue)
+    assert row["n"] == len(first)
+    assert re.search(r"t\(\d+\) = \S+, p [<=] \.\d{3}", " ".join(stats["text"]))
+    assert "90% CI" in " ".join(stats["text"])
+    mm = stats["mixed_model"]
+    assert mm["n_participants"] == len(set(first["participant"])) and mm["n_items"] == 6
+    assert {"participant", "item", "residual"} == set(mm["variance"])
+    assert {r["resampled"] for r in stats["bootstrap"]} == {"participants", "participants and clips"}
+    html = (rep / "report.html").read_text()
+    assert html.count('src="data:image/png;base64,') == 6 + 6  # six summary figures + one timeline per clip
+    assert "Holm" in html and "statsmodels" in html
+    for name in ("tests", "participants", "bootstrap", "lag_sweep", "catch", "marks", "mixed_model", "power",
+                 "observer_estimates"):
+        assert (rep / "tables" / f"{name}.csv").is_file(), name
+    # a second report into the same folder replaces the first
+    assert run("report", "--key", study / "key", "--logs", study / "logs", "--out", rep, "--bootstrap", 50
+               ).returncode == 0
+    assert json.loads((rep / "stats.json").read_text())["data"]["participants"] == 10
+
+
+def test_report_refuses_a_folder_that_is_not_a_report(study, tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    out = run("report", "--key", study / "key", "--logs", study / "logs", "--out", tmp_path, "--bootstrap", 50)
+    assert out.returncode == 1 and "holds no earlier report" in out.stderr
+    assert (tmp_path / "notes.txt").read_text() == "mine" and not (tmp_path / "report.html").exists()
+
+
+def test_report_refuses_logs_of_another_build(study, tmp_path):
+    write_key(tmp_path / "other" / "key.json", n_items=6, seed=99)
+    assert run("simulate", "--key", tmp_path / "other", "--participants", 1, "--out", tmp_path / "logs",
+               "-q").returncode == 0
+    out = run("report", "--key", study / "key", "--logs", study / "logs", tmp_path / "logs", "--out",
+              tmp_path / "rep")
+    assert out.returncode == 1 and "another build" in out.stderr and "S001" in out.stderr
+    assert not (tmp_path / "rep").exists()
