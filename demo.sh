@@ -4,7 +4,8 @@
 # Kinect-like capture of 20 s of that take, fitted back to blendshapes (Fig. 8-style figure); the
 # bundled audio-to-face model predicting face tracks for unseen speech (English and Mandarin); a small
 # blinded study (2 clips x 2 versions + practice) rendered headless into a bundle and its key; one
-# session of simulated input through the real participant app, offscreen, writing its log.
+# session of simulated input through the real participant app, offscreen, writing its log; logs of
+# simulated observers with known parameters; the analysis report over all of them.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 OUT=${1:-demo-output}
@@ -33,6 +34,14 @@ stage "build the demo study (renders about 2,900 frames)" "$PY" -m stimuli build
     --out "$OUT/study"
 stage "one simulated session through the participant app (plays the clips in real time)" \
     "$PY" -m study_app "$OUT/study/bundle" --logs "$OUT/sessions" --simulate P001 --seed 1
+if [ -d "$OUT/simulated-sessions" ]; then
+    echo "== simulated observers: reusing $OUT/simulated-sessions"
+else
+    stage "simulated observers (11 participants with known parameters)" "$PY" -m analysis simulate \
+        --key "$OUT/study/key" --bundle "$OUT/study/bundle" --participants 11 --seed 1 --out "$OUT/simulated-sessions"
+fi
+stage "analysis report" "$PY" -m analysis report --key "$OUT/study/key" --bundle "$OUT/study/bundle" \
+    --logs "$OUT/sessions" "$OUT/simulated-sessions" --out "$OUT/report"
 
 echo
 echo "Outputs:"
@@ -45,3 +54,5 @@ echo "  $OUT/predict/*.csv               face tracks predicted from speech (Live
 echo "  $OUT/study/bundle/               blinded bundle for participant machines (manifest.json, clips/*.mp4)"
 echo "  $OUT/study/key/                  the hidden key (key.json), schedules.csv, previews/*.png"
 echo "  $OUT/sessions/P001/*.jsonl       the simulated session's log (format: study_app/log.py)"
+echo "  $OUT/simulated-sessions/         simulated observers' logs (S001-S011; model and seed in each log)"
+echo "  $OUT/report/report.html          the analysis report; tables/*.csv and stats.json beside it"

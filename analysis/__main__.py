@@ -35,7 +35,7 @@ def _report(args) -> int:
                        segment_s=args.segment, exclude_transitions=not args.include_transitions,
                        exclude_catch=not args.include_catch, min_catch_hit_rate=args.min_catch_hit_rate,
                        n_boot=args.bootstrap, seed=args.seed)
-    stats = build_report(args.key, args.logs, args.out, s)
+    stats = build_report(args.key, args.logs, args.out, s, bundle=args.bundle)
     for line in stats["text"][:3]:
         log.info("%s", line)
     log.info("report: %s (tables: %s, numbers: %s)", args.out / "report.html", args.out / "tables",
@@ -104,6 +104,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--key", type=Path, required=True, help="the build's key (OUT/key or OUT/key/key.json)")
     r.add_argument("--logs", type=Path, required=True, nargs="+", help="folder(s) of session logs (*.jsonl)")
     r.add_argument("--out", type=Path, required=True, help="report folder (report.html, tables/, stats.json)")
+    r.add_argument("--bundle", type=Path, help="the bundle (OUT/bundle): checked to belong to the key's build")
     r.add_argument("--lag", type=float, default=0.5, help="reaction lag in seconds: marks are moved earlier by it "
                    "(default 0.5; the report sweeps 0-1.5 s)")
     r.add_argument("--margin", type=float, default=0.05, help="equivalence margin on detection - ambiguity, in rate "

@@ -9,10 +9,10 @@ COLORS = {"predicted": "#c0392b", "captured": "#2c7fb8", "catch": "#f39c12", "fi
           "repeated": "#8e44ad"}
 
 
-def _figure(w: float, h: float):
+def _figure(w: float, h: float, layout: str | None = "constrained"):
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(w, h), dpi=100, layout="constrained")
+    return Figure(figsize=(w, h), dpi=100, layout=layout)
 
 
 def paired_points(participants):
@@ -65,8 +65,12 @@ def timeline(entries, marks, participants: list[str]):
     """One item: per version and phase, the predicted (red), catch (orange) and transition zones,
     with every participant's marks as a raster row."""
     rows = [(e, phase) for e in entries for phase in PHASES]
-    fig = _figure(8, 0.5 + 0.9 * len(rows))
+    height = 0.9 + 0.9 * len(rows)
+    fig = _figure(8, height, layout=None)  # a fixed layout: many of these are drawn
+    fig.subplots_adjust(left=0.1, right=0.98, top=1 - 0.35 / height, bottom=0.5 / height, hspace=0.25)
     axes = np.atleast_1d(fig.subplots(len(rows), 1, sharex=True))
+    ids = {e.id for e in entries}
+    marks = marks[marks["stimulus"].isin(ids)]
     for ax, (e, phase) in zip(axes, rows):
         m = marks[(marks["stimulus"] == e.id) & (marks["phase"] == phase)]
         who = [p for p in participants if p in set(m["participant"])]
@@ -74,10 +78,10 @@ def timeline(entries, marks, participants: list[str]):
             ax.axvspan(iv.start_s, iv.end_s, color=COLORS["predicted"], alpha=0.18, lw=0)
         for iv in e.catch:
             ax.axvspan(iv.start_s, iv.end_s, color=COLORS["catch"], alpha=0.3, lw=0)
-        for k, pid in enumerate(who):
-            mm = m[m["participant"] == pid]
-            ax.broken_barh(list(zip(mm["start_s"], mm["end_s"] - mm["start_s"])), (k + 0.1, 0.8),
-                           color=COLORS[phase])
+        row = {pid: k for k, pid in enumerate(who)}
+        if len(m):  # one collection per panel: a raster row per participant
+            ax.hlines(m["participant"].map(row) + 0.5, m["start_s"], m["end_s"], color=COLORS[phase],
+                      lw=max(0.5, min(6.0, 60 / max(len(who), 1))))
         ax.set_ylim(0, max(len(who), 1))
         ax.set_yticks([])
         ax.set_xlim(0, e.duration_s)

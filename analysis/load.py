@@ -4,7 +4,9 @@ Rules (documented here, applied by :func:`load_sessions`):
 
 - a log whose ``stimulus_set`` differs from the key's, or that names a clip the key lacks or with
   another SHA-256, is refused (:class:`StudyMismatchError`, naming the file);
-- two logs with the same records (a copied file) are duplicates and refused, naming both;
+- two logs with the same records (a copied file) are duplicates and refused, naming both; so are
+  two logs of one participant and session where the later does not resume the earlier (its
+  ``session_start`` lists the logs it resumes): the session was run twice;
 - a session without ``session_end`` (reason ``completed``) is *incomplete*: its completed clips
   are scored, and it is listed in :attr:`Sessions.incomplete`;
 - a clip recorded as ``clip_interrupted`` (its first viewing was cut short) is excluded from the
@@ -76,4 +78,21 @@ def load_sessions(key_path, logs_dirs) -> Sessions:
         if log.truncated:
             out.truncated.append(path)
         out.logs.append(log)
+    _check_resumes(out.logs)
     return out
+
+
+def _check_resumes(logs: list[LogData]) -> None:
+    by_session: dict[tuple, list[LogData]] = {}
+    for log in logs:
+        by_session.setdefault((log.participant, log.records[0]["session"]), []).append(log)
+    for (pid, session), group in by_session.items():
+        group.sort(key=lambda lg: lg.path.name)  # the names carry the UTC start time
+        for k, log in enumerate(group[1:], 1):
+            start = next((r for r in log.records if r["event"] == "session_start"), None)
+            resumed = {Path(p).name for p in (start["data"].get("resumes", []) if start else [])}
+            missing = [lg.path.name for lg in group[:k] if lg.path.name not in resumed]
+            if missing:
+                raise StudyMismatchError(f"{log.path}: participant {pid} session {session} was started afresh "
+                                         f"although {', '.join(missing)} exists (a resumed session names the logs "
+                                         "it resumes); remove the session that should not count")

@@ -10,7 +10,8 @@ fitted by REML, with ``captured`` and ``first`` as reference levels, so the ``ty
 detection - ambiguity in the first viewing and the interaction is its change in the repeated
 viewing. Crossed random intercepts are variance components of a single all-covering group (the
 statsmodels idiom for crossed designs); ``item`` is the clip's content (both versions of a clip
-share its intercept). Sparse design matrices keep 32,000 observations fast.
+share its intercept). Sparse design matrices and a Powell search polished by L-BFGS keep 32,000
+observations fast (L-BFGS alone crawls when a variance is near 0; bench/report_speed.py).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ class MixedResult:
     n_participants: int
     n_items: int
     converged: bool
-    method: str = "REML"
+    method: str = "REML (Powell, then L-BFGS from its optimum)"
     formula: str = FORMULA + " + (1 | participant) + (1 | item)"
     warnings: list[str] = field(default_factory=list)
 
@@ -61,7 +62,8 @@ def fit_crossed(data, formula: str, vc: dict[str, str]):
     model = smf.mixedlm(formula, data, groups="_all", re_formula="0", vc_formula=vc, use_sparse=True)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = model.fit(reml=True)
+        rough = model.fit(reml=True, method="powell")  # robust near a variance of 0, fast
+        result = model.fit(reml=True, start_params=rough.params_object, method="lbfgs")  # polished
     return result, sorted({str(w.message) for w in caught})
 
 

@@ -211,6 +211,10 @@ def write_logs(key: Key, folder, n_participants: int, model: ObserverModel = Obs
     from tqdm import tqdm
 
     codes = list(codes) if codes is not None else participant_codes(n_participants)
+    taken = [pid for pid in codes if any((Path(folder) / pid).glob(f"{pid}-s01-*.jsonl"))]
+    if taken:
+        raise FileExistsError(f"{folder} already holds session logs of {', '.join(taken)}; choose another folder "
+                              "or other participant numbers (nothing was written)")
     paths = []
     for pid in tqdm(codes, desc="simulated sessions", unit="session", disable=not progress):
         records = simulate_session(key, pid, model, seed=seed, **kw)

@@ -10,7 +10,8 @@
     data {participants, excluded_participants {id: reason}, incomplete, truncated, rows_scored,
           rows_excluded {reason: count}},
     tests [rows of analysis.stats.compare], mixed_model {formula, fixed [...], variance, ...},
-    bootstrap [rows], lag_sweep [rows], observer_estimates [rows], power {...}, text [APA sentences]
+    bootstrap [rows], lag_sweep [rows], observer_estimates [rows], power {...}, text [APA sentences],
+    timings_s {stage: seconds}
 
 **tables/**: ``scores.csv`` (participant x clip x phase), ``participants.csv`` (participant x
 phase), ``tests.csv``, ``mixed_model.csv``, ``bootstrap.csv``, ``lag_sweep.csv``, ``catch.csv``,
@@ -105,32 +106,55 @@ def _prepare_out(out: Path) -> None:
     (out / "tables").mkdir(parents=True, exist_ok=True)
 
 
-def _records(df) -> list[dict]:
-    def clean(v):
-        if isinstance(v, float) and not math.isfinite(v):
-            return None
-        if hasattr(v, "item"):
-            v = v.item()
-            return None if isinstance(v, float) and not math.isfinite(v) else v
-        return v
+def _jsonable(obj):
+    """NaN and infinities as null, numpy scalars as Python numbers (JSON has neither)."""
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
-    return [{k: clean(v) for k, v in row.items()} for row in df.to_dict(orient="records")]
+
+def _records(df) -> list[dict]:
+    return _jsonable(df.to_dict(orient="records"))
 
 
 def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSettings(), *,
-                 power_curve=None) -> dict:
-    """Score, test and write the report (module docstring); returns the stats.json content."""
+                 bundle=None, power_curve=None) -> dict:
+    """Score, test and write the report (module docstring); returns the stats.json content. With
+    ``bundle``, its manifest must belong to the key's build."""
+    import time
+
     s = settings
     out = Path(out)
+    timings: dict[str, float] = {}
+    clock = [time.perf_counter()]
+
+    def lap(name: str) -> None:
+        now = time.perf_counter()
+        timings[name] = round(now - clock[0], 3)
+        clock[0] = now
     key_file = Path(key_path) / "key.json" if Path(key_path).is_dir() else Path(key_path)
     sessions = load_sessions(key_file, logs_dirs)
     key = sessions.key
+    if bundle is not None:
+        from stimuli.bundle import read_manifest
+
+        manifest = read_manifest(bundle)
+        if manifest.stimulus_set != key.stimulus_set:
+            raise ReportError(f"{Path(bundle) / 'manifest.json'}: stimulus set {manifest.stimulus_set[:12]}... is not "
+                              f"the key's ({key.stimulus_set[:12]}...): the bundle and the key come from different builds")
     log.info("scoring %d session logs of %d participants", len(sessions.logs),
              len({lg.participant for lg in sessions.logs}))
     kw = {"exclude_transitions": s.exclude_transitions, "exclude_catch": s.exclude_catch}
     scores = score_table(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s, **kw)
     if scores.empty or (scores["excluded"] == "").sum() == 0:
         raise ReportError("no scored clip viewings in these logs (every session incomplete or practice only)")
+    lap("load and score")
     catches = catch_table(sessions, tolerance_s=s.tolerance_s)
     all_participants = sorted(scores["participant"].unique())
     excluded: dict[str, str] = {}
@@ -148,6 +172,7 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
         raise ReportError(f"{participants['participant'].nunique()} participant(s) left to analyse; at least 2 "
                           "are needed (see the exclusion rule)")
     tests = compare(participants, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=s.n_boot)
+    lap("paired tests")
     try:
         mm = mixed_model(kept)
         mixed = {"formula": mm.formula, "method": mm.method, "fixed": _records(mm.fixed), "variance": mm.variance,
@@ -157,6 +182,7 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
     except (ValueError, ArithmeticError) as exc:  # too few participants or clips, or a singular fit
         log.warning("mixed model not fitted: %s", exc)
         mixed, mixed_df = {"not_fitted": str(exc)}, None
+    lap("mixed model")
     boot = [cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed) for by in ("participant", "participant+item")]
     import pandas as pd
 
@@ -166,6 +192,7 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
     kept_logs = [lg for lg in sessions.logs if lg.participant not in excluded]
     estimates = estimate_parameters(kept, kept_logs, key, tolerance_s=s.tolerance_s)
     power = _power(participants, s)
+    lap("bootstrap, lag sweep, estimates")
 
     _prepare_out(out)
     tables = {"scores": scores.assign(latencies_s=scores["latencies_s"].map(
@@ -179,6 +206,7 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
     for name, df in tables.items():
         df.to_csv(out / "tables" / f"{name}.csv", index=False)
 
+    lap("tables")
     text = _text(tests, mixed, boot, s, participants)
     stats = {"format": REPORT_FORMAT, "schema_version": 1,
              "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -194,14 +222,17 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
                       "rows_excluded": {k: int(v) for k, v in scores.loc[scores["excluded"] != "", "excluded"]
                                         .value_counts().items()}},
              "tests": _records(tests), "mixed_model": mixed, "bootstrap": _records(boot), "lag_sweep": _records(sweep),
-             "observer_estimates": _records(estimates), "power": {k: v for k, v in power.items() if k != "rows"} |
-             {"rows": power["rows"]}, "text": text}
+             "observer_estimates": _records(estimates), "power": power, "text": text}
     if power_curve is not None:
         stats["power_simulated"] = {k: v for k, v in power_curve.items() if k != "curve"} | {
             "curve": _records(power_curve["curve"])}
-    (out / "stats.json").write_text(json.dumps(stats, indent=2, allow_nan=False))
+    (out / "stats.json").write_text(json.dumps(_jsonable(stats), indent=2, allow_nan=False))
     figs = _figures(key, scores, participants, sweep, catches, marks, s, power_curve)
     (out / "report.html").write_text(_html(stats, tests, mixed_df, boot, estimates, figs, s), encoding="utf-8")
+    lap("figures and html")
+    stats["timings_s"] = timings
+    (out / "stats.json").write_text(json.dumps(_jsonable(stats), indent=2, allow_nan=False))
+    log.info("stages: %s", ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
     log.info("report written to %s", out / "report.html")
     return stats
 
@@ -226,7 +257,7 @@ def _power(participants, s: ReportSettings) -> dict:
 def _text(tests, mixed, boot, s: ReportSettings, participants) -> list[str]:
     out = []
     for r in tests.to_dict(orient="records"):
-        if "t_t" not in r:
+        if not isinstance(r.get("t_t"), float) or math.isnan(r["t_t"]):
             out.append(f"{r['description'].capitalize()}: fewer than 2 participants.")
             continue
         if r["contrast"] == "repeated - first":

@@ -130,6 +130,17 @@ def _rank_biserial(d: np.ndarray) -> float:
     return float((plus - minus) / (plus + minus))
 
 
+def _rank_biserial_rows(d: np.ndarray) -> np.ndarray:
+    """:func:`_rank_biserial` of every row: zeros are the smallest |d|, so the ranks of the nonzero
+    differences among themselves are their ranks among all minus the number of zeros."""
+    from scipy.stats import rankdata
+
+    ranks = rankdata(np.abs(d), axis=1) - (d == 0).sum(1, keepdims=True)
+    plus, minus = (ranks * (d > 0)).sum(1), (ranks * (d < 0)).sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (plus - minus) / (plus + minus)
+
+
 def wilcoxon(x, y, *, n_boot: int = 2000, seed: int = 0, conf: float = 0.95) -> Wilcoxon:
     """Wilcoxon signed-rank test of x - y, computed as R's ``wilcox.test(x, y, paired = TRUE)``."""
     from scipy.stats import rankdata
@@ -146,8 +157,7 @@ def wilcoxon(x, y, *, n_boot: int = 2000, seed: int = 0, conf: float = 0.95) -> 
     method = "exact" if exact else "normal approximation with continuity correction"
     p = sp_wilcoxon(nz, zero_method="wilcox", correction=not exact, method="exact" if exact else "approx").pvalue
     rng = np.random.default_rng(seed)
-    idx = rng.integers(0, len(d), size=(n_boot, len(d)))
-    boots = np.array([_rank_biserial(d[i]) for i in idx])
+    boots = _rank_biserial_rows(d[rng.integers(0, len(d), size=(n_boot, len(d)))])
     boots = boots[np.isfinite(boots)]
     a = (1 - conf) / 2
     lo, hi = (np.quantile(boots, [a, 1 - a]) if len(boots) else (math.nan, math.nan))

@@ -32,6 +32,12 @@ def _records_by_participant(sessions: Sessions) -> dict[str, dict[str | None, li
     return dict(sorted(out.items()))
 
 
+def _phases(by_clip: dict) -> tuple[str, ...]:
+    """The phases the participant's sessions had (``session_start``'s ``phases``; both if unstated)."""
+    listed = {p for r in by_clip.get(None, []) if r["event"] == "session_start" for p in r["data"].get("phases", PHASES)}
+    return tuple(p for p in PHASES if p in listed) or PHASES
+
+
 def _first_viewing_state(recs: list[dict]) -> str:
     """"ended", "interrupted" (started, cut short, or recorded as interrupted) or "not started"."""
     events_ = {(r["event"], r.get("phase")) for r in recs}
@@ -66,6 +72,7 @@ def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_trans
     rows = []
     entries = [(sid, e) for sid, e in sessions.key.entries.items() if not e.practice]
     for participant, by_clip in _records_by_participant(sessions).items():
+        phases = _phases(by_clip)
         for sid, e in entries:
             recs = by_clip.get(sid)
             if not recs:
@@ -74,7 +81,7 @@ def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_trans
             exclude += [(i.start_s, i.end_s) for i in (e.catch if exclude_catch else ())]
             predicted = [(i.start_s, i.end_s) for i in e.predicted]
             base = {"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip, "version": e.version}
-            for phase in PHASES:
+            for phase in phases:
                 marks, reason = _marks(recs, sid, phase)
                 if marks is None:
                     rows.append({**base, "phase": phase, "excluded": reason})

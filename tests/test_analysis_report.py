@@ -91,3 +91,27 @@ def test_report_refuses_logs_of_another_build(study, tmp_path):
               tmp_path / "rep")
     assert out.returncode == 1 and "another build" in out.stderr and "S001" in out.stderr
     assert not (tmp_path / "rep").exists()
+
+
+def test_a_study_with_only_a_first_viewing_is_reported(tmp_path):
+    from analysis.observers import ObserverModel, write_logs
+    from analysis.report import ReportSettings, build_report
+
+    key = write_key(tmp_path / "key.json", n_items=3)
+    write_logs(key, tmp_path / "logs", 6, ObserverModel(), seed=1, phases=("first",))
+    stats = build_report(tmp_path / "key.json", tmp_path / "logs", tmp_path / "rep", ReportSettings(n_boot=100))
+    assert [r["contrast"] for r in stats["tests"]] == ["first"]
+    assert "needs at least 2 participants, 2 clips and both phases" in stats["mixed_model"]["not_fitted"]
+    scores = pd.read_csv(tmp_path / "rep" / "tables" / "scores.csv", keep_default_na=False)
+    assert set(scores["phase"]) == {"first"} and (scores["excluded"] == "").all()  # no "repeated" rows at all
+    assert json.loads((tmp_path / "rep" / "stats.json").read_text())["bootstrap"][0]["estimate"] is not None
+
+
+def test_a_bundle_of_another_build_is_refused(study, tmp_path):
+    manifest = {"format": "facestudy.manifest", "schema_version": 1, "study_id": "synthetic",
+                "stimulus_set": "0" * 64, "stimuli": [], "groups": [], "practice": None}
+    (tmp_path / "bundle").mkdir()
+    (tmp_path / "bundle" / "manifest.json").write_text(json.dumps(manifest))
+    out = run("report", "--key", study / "key", "--logs", study / "logs", "--bundle", tmp_path / "bundle",
+              "--out", tmp_path / "rep")
+    assert out.returncode == 1 and "different builds" in out.stderr and not (tmp_path / "rep").exists()

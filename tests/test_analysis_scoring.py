@@ -271,3 +271,19 @@ def test_vectorised_segment_counts_equal_a_loop(marked, predicted, exclude, lag,
     c = segment_counts(marked, predicted, 10.0, lag=lag, exclude=exclude, segment_s=segment_s)
     assert (c.hits, c.signals, c.false_alarms, c.noises) == _segment_counts_by_loop(
         marked, predicted, 10.0, lag, exclude, segment_s)
+
+
+def test_a_session_run_twice_is_refused_but_a_resumed_one_is_not(tmp_path):
+    from analysis.load import StudyMismatchError, load_sessions
+    from study_app.log import SessionLog
+
+    key = _key(tmp_path)
+    logs = tmp_path / "logs"
+    first = _session(logs, "P001", [(2.5, 3.5)], [], complete=False)
+    with SessionLog.create(logs, "P001", 1, "set1") as log:  # resumes the first log, as the app does
+        log.write("session_start", group=1, resumes=[str(first)])
+        log.write("session_end", reason="completed")
+    assert len(load_sessions(key, logs).logs) == 2
+    _session(logs, "P001", [(6.0, 7.0)], [])  # started afresh: a second run of session 1
+    with pytest.raises(StudyMismatchError, match="started afresh"):
+        load_sessions(key, logs)

@@ -147,3 +147,14 @@ def test_phase_change_contrast_pairs_participants_with_both_phases():
     assert t.loc["first", "n"] == 3 and t.loc["repeated", "n"] == 2 and t.loc["repeated - first", "n"] == 2
     # P001: 0.6 - 0.4, P002: 0.4 - 0.3
     assert t.loc["repeated - first", "t_mean_diff"] == pytest.approx(np.mean([0.2, 0.1]))
+
+
+def test_vectorised_rank_biserial_equals_the_direct_one():
+    from analysis.stats import _rank_biserial, _rank_biserial_rows
+
+    rng = np.random.default_rng(2)
+    d = np.round(rng.normal(0.1, 1, size=(300, 9)), 1)  # ties and zeros
+    d[::7, :3] = 0
+    fast = _rank_biserial_rows(d)
+    slow = np.array([_rank_biserial(row) for row in d])
+    assert np.allclose(fast, slow, equal_nan=True) and np.isfinite(slow).sum() > 250
