@@ -32,7 +32,8 @@ def _diff(v, pm, p, cm, c):
 
 def cluster_bootstrap(scores, *, by: str = "participant", n_boot: int = 2000, seed: int = 0, conf: float = 0.95):
     """A DataFrame: statistic, estimate, ci_low, ci_high, resampled ("participants" or
-    "participants and clips"), n_boot, seed. ``by`` is "participant" or "participant+item"."""
+    "participants and clips"), n_boot, seed (statistics of phases without data are left out).
+    ``by`` is "participant" or "participant+item"."""
     import pandas as pd
 
     if by not in ("participant", "participant+item"):
@@ -46,17 +47,20 @@ def cluster_bootstrap(scores, *, by: str = "participant", n_boot: int = 2000, se
          else np.ones((n_boot, n_i)))
     ones = np.ones((1, n_i))
     diffs, point = {}, {}
-    for phase in ("first", "repeated"):
+    present = [ph for ph in ("first", "repeated") if (t["phase"] == ph).any()]
+    for phase in present:
         mats = _matrices(scores, phase, participants, items)
         diffs[phase], point[phase] = _diff(v, *mats), _diff(ones, *mats)[0]
-    diffs["repeated - first"] = diffs["repeated"] - diffs["first"]
-    point["repeated - first"] = point["repeated"] - point["first"]
+    if len(present) == 2:
+        diffs["repeated - first"] = diffs["repeated"] - diffs["first"]
+        point["repeated - first"] = point["repeated"] - point["first"]
     a = (1 - conf) / 2
     rows = []
-    for name in STATISTICS:
+    for name in (n for n in STATISTICS if n in diffs):
         d, d0 = diffs[name], point[name]
         ok = np.isfinite(d)
-        stat = (np.where(ok, d, 0) * w).sum(1) / (ok * w).sum(1)
+        with np.errstate(invalid="ignore", divide="ignore"):  # a resample may draw nobody with data
+            stat = (np.where(ok, d, 0) * w).sum(1) / (ok * w).sum(1)
         stat = stat[np.isfinite(stat)]
         est = float(np.nanmean(d0)) if np.isfinite(d0).any() else np.nan
         lo, hi = np.quantile(stat, [a, 1 - a]) if len(stat) else (np.nan, np.nan)
