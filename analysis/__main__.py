@@ -46,12 +46,20 @@ def _report(args) -> int:
 def _simulate(args) -> int:
     from stimuli.bundle import read_key
 
-    from .observers import participant_codes, write_logs
+    from .observers import participant_codes, write_logs, write_plans
 
     key = read_key(args.key)
-    codes = participant_codes(args.participants, args.first)
+    codes = participant_codes(args.participants, args.first, args.prefix)
+    settings = _session_settings(args.bundle)
+    if args.plans:
+        paths = write_plans(key, args.out, codes, _model(args), seed=args.seed,
+                            **({"phases": settings["phases"]} if settings else {}))
+        log.info("wrote %d input plans to %s (participants %s-%s, seed %d); run them through the app with: "
+                 "python -m study_app BUNDLE --simulate %s --plans %s", len(paths), args.out, codes[0], codes[-1],
+                 args.seed, " ".join(codes), args.out)
+        return 0
     paths = write_logs(key, args.out, args.participants, _model(args), seed=args.seed, codes=codes,
-                       progress=not args.quiet, **_session_settings(args.bundle))
+                       progress=not args.quiet, **settings)
     log.info("wrote %d simulated session logs under %s (participants %s-%s, seed %d)", len(paths), args.out,
              codes[0], codes[-1], args.seed)
     return 0
@@ -125,7 +133,11 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--bundle", type=Path, help="the bundle, for its session settings (phases, breaks)")
     s.add_argument("--participants", type=int, default=12, help="how many (default 12)")
     s.add_argument("--first", type=int, default=1, help="number of the first code (S001, ...; default 1)")
-    s.add_argument("--out", type=Path, required=True, help="log folder (one subfolder per participant)")
+    s.add_argument("--prefix", default="S", help="letters of the codes (default S: S001, S002, ...)")
+    s.add_argument("--plans", action="store_true", help="write input plans for simulated participants in the real "
+                   "app (OUT/<code>.json) instead of logs")
+    s.add_argument("--out", type=Path, required=True, help="log folder (one subfolder per participant), or the "
+                   "plan folder with --plans")
     s.add_argument("--seed", type=int, default=0, help="seed (recorded in every log)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _observer_args(s, 0.6, 0.75)

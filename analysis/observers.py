@@ -108,9 +108,21 @@ def _groups(key: Key) -> dict[int, list[str]]:
     return {int(g["group"]): list(g["stimuli"]) for g in groups}
 
 
-def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: int, session: int = 1,
-                     phases=("first", "repeated"), break_every: int = 4, group: int | None = None) -> list[dict]:
-    """One simulated session's log records (not yet written), following the app's structure."""
+@dataclass(frozen=True)
+class ObservedSession:
+    """What one simulated observer marks in one session, before it is written anywhere."""
+
+    participant: str
+    group: int
+    order: list[str]
+    order_seed: int
+    steps: list[tuple[str, bool]]  # (stimulus id, practice) in presentation order
+    marks: dict[str, dict[str, list[tuple[float, float]]]]  # stimulus -> phase -> marks (s)
+
+
+def observe_session(key: Key, participant: str, model: ObserverModel, *, seed: int,
+                    phases=("first", "repeated"), group: int | None = None) -> ObservedSession:
+    """The observer's marks on every clip of its group (and the practice), in the app's order."""
     groups = _groups(key)
     group = group or default_group(participant, len(groups))
     order, order_seed = clip_order(groups[group], key.stimulus_set, participant)
@@ -118,7 +130,21 @@ def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: 
     u = float(rng.random())  # the participant's quantile: the same rank among observers in every phase
     base_p = {ph: _beta_quantile(u, model.phase(ph).hit_prob, model.hit_concentration) for ph in phases}
     fa_factor = float(rng.gamma(model.fa_shape, 1 / model.fa_shape))
-    practice = [e for e in key.entries.values() if e.practice]
+    steps = [(e.id, True) for e in key.entries.values() if e.practice] + [(s, False) for s in order]
+    marks: dict[str, dict[str, list[tuple[float, float]]]] = {}
+    for sid, _ in steps:
+        entry = key.entries[sid]
+        item_shift = float(rng.normal(0, model.item_sd)) if model.item_sd > 0 else 0.0
+        for phase in phases:
+            p = _expit(_logit(base_p[phase]) + item_shift) if item_shift else base_p[phase]
+            marks.setdefault(sid, {})[phase] = observe(rng, model, phase, entry, p, fa_factor)
+    return ObservedSession(participant, group, order, order_seed, steps, marks)
+
+
+def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: int, session: int = 1,
+                     phases=("first", "repeated"), break_every: int = 4, group: int | None = None) -> list[dict]:
+    """One simulated session's log records (not yet written), following the app's structure."""
+    obs = observe_session(key, participant, model, seed=seed, phases=phases, group=group)
     clock = _Clock()
     records: list[dict] = []
 
@@ -127,22 +153,20 @@ def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: 
                         "clip_sha256": entry.sha256 if entry else None, "phase": phase, "media_time_us": media_us,
                         "monotonic_ns": clock.ns if at_ns is None else at_ns, "data": data})
 
-    rec("session_start", group=group, order=order, order_seed=order_seed, phases=list(phases), resumes=[],
-        completed=[], simulated_observer={"model": model.as_dict(), "seed": seed})
+    rec("session_start", group=obs.group, order=obs.order, order_seed=obs.order_seed, phases=list(phases),
+        resumes=[], completed=[], simulated_observer={"model": model.as_dict(), "seed": seed})
     rec("consent", accepted=True)
     clock.advance(20)
     rec("instructions")
-    steps = [(e, True) for e in practice] + [(key.entries[s], False) for s in order]
     done = 0
-    for entry, is_practice in steps:
+    for sid, is_practice in obs.steps:
+        entry = key.entries[sid]
         if not is_practice and done and break_every and done % break_every == 0:
             rec("break_start")
             clock.advance(30)
             rec("break_end")
-        item_shift = float(rng.normal(0, model.item_sd)) if model.item_sd > 0 else 0.0
         for phase in phases:
-            p = _expit(_logit(base_p[phase]) + item_shift) if item_shift else base_p[phase]
-            marks = observe(rng, model, phase, entry, p, fa_factor)
+            marks = obs.marks[sid][phase]
             clock.advance(1)
             rec("clip_start", entry, phase, 0)
             t0, dur_us = clock.ns, int(round(entry.duration_s * 1e6))
@@ -162,6 +186,20 @@ def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: 
         done += not is_practice
     rec("session_end", reason="completed")
     return records
+
+
+def write_plans(key: Key, folder, codes, model: ObserverModel = ObserverModel(), *, seed: int = 0,
+                phases=("first", "repeated")) -> list[Path]:
+    """Input plans (``study_app.simulate``'s format) with these observers' marks, ``FOLDER/<code>.json``,
+    for simulated participants in the real app (``python -m study_app BUNDLE --simulate CODE --plans``)."""
+    from study_app.simulate import write_plan
+
+    paths = []
+    for code in codes:
+        obs = observe_session(key, code, model, seed=seed, phases=phases)
+        source = {"simulated_observer": {"model": model.as_dict(), "seed": seed}, "stimulus_set": key.stimulus_set}
+        paths.append(write_plan(Path(folder) / f"{code}.json", code, obs.marks, source))
+    return paths
 
 
 def _frame_us(t: float, fps: float) -> int:
@@ -187,8 +225,9 @@ def _expit(x: float) -> float:
     return 1 / (1 + math.exp(-x))
 
 
-def participant_codes(n: int, start: int = 1) -> list[str]:
-    return [f"S{k:03d}" for k in range(start, start + n)]
+def participant_codes(n: int, start: int = 1, prefix: str = "S") -> list[str]:
+    """S001, S002, ... (simulated observers' codes; the app's pattern: letters then digits)."""
+    return [f"{prefix}{k:03d}" for k in range(start, start + n)]
 
 
 def simulate(key: Key, n_participants: int, model: ObserverModel = ObserverModel(), *, seed: int = 0,

@@ -16,9 +16,13 @@ def main(argv=None) -> int:
     p.add_argument("bundle", metavar="BUNDLE_DIR", type=Path, help="folder with the bundle's manifest.json and videos")
     p.add_argument("--logs", type=Path, help="folder for session logs (default: BUNDLE_DIR/../logs)")
     p.add_argument("--fullscreen", action="store_true", help="full-screen window")
-    p.add_argument("--simulate", metavar="CODE", help="run one session of simulated input (headless with "
-                   "QT_QPA_PLATFORM=offscreen) for participant CODE, write its log and exit")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated input (default: 0)")
+    p.add_argument("--simulate", metavar="CODE", nargs="+", help="run sessions of simulated input (headless with "
+                   "QT_QPA_PLATFORM=offscreen) for these participant codes, one after another, write their logs "
+                   "and exit")
+    p.add_argument("--plans", type=Path, metavar="DIR", help="with --simulate: input plans DIR/<CODE>.json (format: "
+                   "study_app/simulate.py; python -m analysis simulate --plans writes them)")
+    p.add_argument("--rate", type=float, default=1.0, help="with --simulate: playback rate (default 1: real time)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated input without a plan (default: 0)")
     p.add_argument("--screenshots", type=Path, metavar="DIR", help="with --simulate: save a PNG of every screen")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
@@ -37,10 +41,25 @@ def main(argv=None) -> int:
     app = QApplication(sys.argv[:1])
     logs = args.logs or args.bundle.resolve().parent / "logs"
     if args.simulate:
-        from .simulate import run_session
+        from tqdm import tqdm
 
-        path = run_session(manifest, logs, args.simulate, seed=args.seed, screenshots=args.screenshots)
-        log.info("simulated session written to %s", path)
+        from .log import check_participant
+        from .simulate import completed_session, read_plan, run_session
+
+        try:
+            codes = [check_participant(c) for c in args.simulate]
+            plans = {c: read_plan(args.plans / f"{c}.json") for c in codes} if args.plans else {}
+        except ValueError as exc:
+            log.error("%s", exc)
+            return 1
+        for code in tqdm(codes, desc="simulated sessions", unit="session", disable=len(codes) < 2):
+            done = completed_session(logs, code, 1, manifest.stimulus_set)
+            if done is not None:  # a simulation is not resumed: its completed session is kept as it is
+                log.info("%s: session 1 already completed on this bundle (%s); skipped", code, done)
+                continue
+            path = run_session(manifest, logs, code, seed=args.seed, plan=plans.get(code), rate=args.rate,
+                               screenshots=args.screenshots)
+            log.info("simulated session written to %s", path)
         return 0
     window = StudyWindow(manifest, logs, fullscreen=args.fullscreen)
     if not args.fullscreen:

@@ -194,8 +194,9 @@ class ClipScreen(QWidget):
 class StudyWindow(QMainWindow):
     """One participant session on a verified bundle, logging to ``log_dir``."""
 
-    def __init__(self, manifest: Manifest, log_dir, *, fullscreen: bool = False):
+    def __init__(self, manifest: Manifest, log_dir, *, fullscreen: bool = False, simulated: dict | None = None):
         super().__init__()
+        self.simulated = simulated  # set only by study_app.simulate: recorded in session_start
         self.setWindowTitle(TITLE)
         self.manifest, self.log_dir = manifest, Path(log_dir)
         self.session_cfg = {"phases": ["first", "repeated"], "break_every": 0, "mark_key": "Space",
@@ -293,8 +294,9 @@ class StudyWindow(QMainWindow):
         plan = plan_session(order, tuple(self.session_cfg["phases"]), earlier_logs)
         self.participant, self.group, self.order = participant, group, order
         self.log = SessionLog.create(self.log_dir, participant, session, m.stimulus_set)
+        extra = {"simulated_input": self.simulated} if self.simulated is not None else {}
         self.log.write("session_start", group=group, order=order, order_seed=seed, phases=self.session_cfg["phases"],
-                       resumes=list(plan.resumes), completed=list(plan.completed))
+                       resumes=list(plan.resumes), completed=list(plan.completed), **extra)
         for clip in plan.interrupted:
             if not any(r["event"] == "clip_interrupted" and r["clip"] == clip for lg in earlier_logs for r in lg.records):
                 self.log.write("clip_interrupted", clip=clip, clip_sha256=m.stimulus(clip).sha256, phase="first",
