@@ -62,8 +62,8 @@ def distributions(participants):
 
 
 def timeline(entries, marks, participants: list[str]):
-    """One item: per version and phase, the predicted (red), catch (orange) and transition zones,
-    with every participant's marks as a raster row."""
+    """One item: per version and phase, the predicted (red) and catch (orange) intervals (and in a
+    dialogue the other party's turns, grey), with every participant's marks as a raster row."""
     rows = [(e, phase) for e in entries for phase in PHASES]
     height = 0.9 + 0.9 * len(rows)
     fig = _figure(8, height, layout=None)  # a fixed layout: many of these are drawn
@@ -74,6 +74,9 @@ def timeline(entries, marks, participants: list[str]):
     for ax, (e, phase) in zip(axes, rows):
         m = marks[(marks["stimulus"] == e.id) & (marks["phase"] == phase)]
         who = [p for p in participants if p in set(m["participant"])]
+        for seg in e.raw.get("segments", []):  # a dialogue: the other party's turns (the avatar listens)
+            if seg.get("speaker") == "other":
+                ax.axvspan(seg["start_s"], seg["end_s"], color="0.85", alpha=0.6, lw=0)
         for iv in e.predicted:
             ax.axvspan(iv.start_s, iv.end_s, color=COLORS["predicted"], alpha=0.18, lw=0)
         for iv in e.catch:
@@ -86,8 +89,9 @@ def timeline(entries, marks, participants: list[str]):
         ax.set_yticks([])
         ax.set_xlim(0, e.duration_s)
         ax.set_ylabel(f"v{e.version}\n{phase}", rotation=0, ha="right", va="center", fontsize=8)
-    axes[0].set_title(f"{entries[0].clip} ({entries[0].item}): predicted (red), catch (orange); "
-                      "one row per participant")
+    other = any(seg.get("speaker") == "other" for e in entries for seg in e.raw.get("segments", []))
+    axes[0].set_title(f"{entries[0].clip} ({entries[0].item}): red predicted, orange catch"
+                      + (", grey other speaker" if other else "") + "; a row per participant", fontsize=10)
     axes[-1].set_xlabel("time in clip (s)")
     return fig
 

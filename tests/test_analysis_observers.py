@@ -127,3 +127,35 @@ def test_two_way_bootstrap_is_wider_when_clips_differ(key):
         assert (by_pi.loc[s, "ci_high"] - by_pi.loc[s, "ci_low"]) > (by_p.loc[s, "ci_high"] - by_p.loc[s, "ci_low"])
     with pytest.raises(ValueError, match="by must be"):
         cluster_bootstrap(scores, by="clip")
+
+
+def test_input_plans_match_the_simulated_logs_and_bad_plans_are_refused(tmp_path, key):
+    import json
+
+    import math
+
+    from analysis.intervals import normalize
+    from analysis.observers import ObserverModel, simulate, write_plans
+    from analysis.scoring import first_viewing_marks, repeated_viewing_marks
+    from study_app.simulate import read_plan
+
+    (path,) = write_plans(key, tmp_path, ["P003"], ObserverModel(), seed=4)
+    plan = read_plan(path)
+    (log,) = simulate(key, 1, ObserverModel(), seed=4, codes=["P003"])  # the same observer, as a log
+    for sid, phases in plan["marks"].items():
+        if key.entries[sid].practice:
+            continue
+        fps, dur = key.entries[sid].fps, key.entries[sid].duration_s
+        # the log holds frame times (the frame on screen); marks a frame apart or less merge there
+        quantised = normalize((math.floor(a * fps + 1e-9) / fps, dur if b >= dur else math.floor(b * fps + 1e-9) / fps)
+                              for a, b in phases["first"])
+        assert np.allclose(first_viewing_marks(log.records, sid), quantised, atol=1e-6)
+        assert np.allclose(repeated_viewing_marks(log.records, sid), phases["repeated"], atol=1e-6)
+    doc = json.loads(path.read_text())
+    doc["marks"][next(iter(doc["marks"]))]["first"] = [[3.0, 2.0]]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="start < end"):
+        read_plan(path)
+    path.write_text("{}")
+    with pytest.raises(ValueError, match="not an input plan"):
+        read_plan(path)

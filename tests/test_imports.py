@@ -12,6 +12,8 @@ HEAVY = ["torch", "pyrender", "librosa", "OpenGL", "model.rig", "model.ict", "Py
 @pytest.mark.parametrize("package,allowed", [
     ("study_app", {"PyQt6"}), ("analysis", set()), ("model", {"model.rig", "model.ict"}), ("stimuli", set()),
     ("stimuli.bundle", set()),  # the manifest/key readers the app and the analysis use
+    ("analysis.report", set()), ("analysis.observers", set()), ("analysis.power", set()),
+    ("study_app.simulate", set()),  # the input-plan format, without Qt
 ])
 def test_import_is_light(package, allowed):
     code = (f"import sys, {package}; assert 'numpy' not in sys.modules or {package!r} != 'stimuli.bundle'; "

@@ -1,0 +1,149 @@
+"""The whole chain, reduced: a tiny real study built from FACEGOOD takes and a LibriSpeech voice
+with the bundled model and the ICT rig, simulated observers run through the real app (offscreen,
+clips at 8x speed), and the report, whose numbers are checked against the observers' known
+parameters and against eqs. 7-8 computed directly on what the observers were told to mark."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+STUDY = """
+study_id = "e2e"
+seed = 5
+versions = 2
+rig = "data:ict-facekit/FaceXModel"
+model = "bundled"
+consent = "Consent."
+instructions = "Instructions."
+
+[takes.a]
+facegood = "1114_2_01"
+[takes.b]
+facegood = "1114_2_03"
+
+[schedule]
+count = 1
+min_duration = 1.5
+max_duration = 2.0
+min_gap = 1.0
+margin_start = 1.0
+margin_end = 0.5
+catch = 1
+catch_duration = 0.6
+
+[render]
+width = 160
+height = 120
+supersample = 1.0
+workers = 2
+frame_top = 2.0
+frame_bottom = -12.0
+
+[session]
+phases = ["first", "repeated"]
+break_every = 0
+
+[practice]
+name = "practice"
+take = "a"
+start = 40.0
+end = 44.0
+schedule = { catch = 0 }
+
+[[clips]]
+name = "mono"
+take = "a"
+start = 15.0
+end = 22.0
+
+[[clips]]
+name = "dia"
+take = "b"
+other_audio = "data:librispeech/198-209-0000.ogg"
+turns = [{speaker = "avatar", start = 5.0, end = 8.0}, {speaker = "other", start = 0.0, end = 2.0},
+         {speaker = "avatar", start = 17.0, end = 20.0}]
+"""
+
+CODES = [f"P{k:03d}" for k in range(1, 9)]
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory, data_dir):
+    from analysis.observers import ObserverModel, PhaseModel, write_plans
+    from stimuli.build import build
+    from stimuli.bundle import read_key, read_manifest
+    from study_app.simulate import read_plan, run_session
+
+    root = tmp_path_factory.mktemp("e2e")
+    (root / "study.toml").write_text(STUDY)
+    build(root / "study.toml", root / "out", progress=False, previews=False)
+    key = read_key(root / "out" / "key")
+    manifest = read_manifest(root / "out" / "bundle")
+    # every predicted and catch interval noticed; no spontaneous marks: the report must find exactly that
+    model = ObserverModel(first=PhaseModel(hit_prob=1.0, false_alarms_per_min=0.0, lag_median_s=0.5, lag_sd_log=0.2,
+                                           hold_median_s=0.6, hold_sd_log=0.2, catch_hit_prob=1.0),
+                          repeated=PhaseModel(hit_prob=1.0, false_alarms_per_min=0.0, lag_median_s=0.3,
+                                              lag_sd_log=0.2, hold_median_s=0.6, hold_sd_log=0.2, catch_hit_prob=1.0))
+    write_plans(key, root / "plans", CODES, model, seed=9)
+    for code in CODES:
+        run_session(manifest, root / "logs", code, plan=read_plan(root / "plans" / f"{code}.json"), rate=8.0,
+                    timeout_s=120)
+    from analysis.report import ReportSettings, build_report
+
+    stats = build_report(root / "out" / "key", root / "logs", root / "report", ReportSettings(n_boot=200),
+                         bundle=root / "out" / "bundle")
+    return root, key, model, stats
+
+
+def test_report_recovers_the_observers_parameters(chain):
+    root, key, model, stats = chain
+    assert stats["data"]["participants"] == len(CODES) and not stats["data"]["incomplete"]
+    est = {r["phase"]: r for r in stats["observer_estimates"]}
+    for phase in ("first", "repeated"):
+        m = model.phase(phase)
+        assert est[phase]["hit_rate"] == 1.0 and est[phase]["false_alarms_per_min"] == 0.0, phase
+        # 16 sampled lags per phase (sd_log 0.2): the median within 0.15 s; a first-viewing press
+        # comes on the first frame at or after the planned time (+ up to 1/30 s)
+        assert est[phase]["lag_median_s"] == pytest.approx(m.lag_median_s, abs=0.15), phase
+        assert est[phase]["hold_median_s"] == pytest.approx(m.hold_median_s, abs=0.15), phase
+    first = next(r for r in stats["tests"] if r["contrast"] == "first")
+    assert first["mean_x"] > first["mean_y"] and first["t_p"] < 0.05  # predicted intervals marked more
+
+
+def test_reported_rates_equal_eqs_7_and_8_on_the_planned_marks(chain):
+    """The app's timing and logging, then the scoring, reproduce the rates of the marks the
+    observers were told to make: exactly in the repeated viewing (entered on the timeline), within
+    a frame per mark edge in the first viewing (keys pressed on the first frame at the planned time)."""
+    from analysis.scoring import rates
+    from study_app.simulate import read_plan
+
+    root, key, model, stats = chain
+    scores = pd.read_csv(root / "report" / "tables" / "scores.csv", keep_default_na=False)
+    lag = stats["settings"]["lag_s"]
+    checked = 0
+    for row in scores.itertuples():
+        e = key.entries[row.stimulus]
+        planned = read_plan(root / "plans" / f"{row.participant}.json")["marks"][row.stimulus][row.phase]
+        exclude = [(i.start_s, i.end_s) for i in e.transitions + e.catch]
+        want = rates([tuple(m) for m in planned], [(i.start_s, i.end_s) for i in e.predicted], e.duration_s, lag=lag,
+                     exclude=exclude)
+        tol = 1e-5 if row.phase == "repeated" else 2 / e.fps / min(want.predicted_s, want.captured_s) + 1e-6
+        assert row.detection == pytest.approx(want.detection, abs=tol), (row.participant, row.stimulus, row.phase)
+        assert row.ambiguity == pytest.approx(want.ambiguity, abs=tol), (row.participant, row.stimulus, row.phase)
+        checked += 1
+    assert checked == len(CODES) * 2 * 2
+
+
+def test_report_files_and_logs_say_they_are_simulated(chain):
+    root, key, model, stats = chain
+    html = (root / "report" / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 6 + 2
+    log = next((root / "logs" / CODES[0]).glob("*.jsonl"))
+    start = json.loads(log.read_text().splitlines()[0])
+    assert start["event"] == "session_start" and start["data"]["simulated_input"]["rate"] == 8.0
+    assert start["data"]["simulated_input"]["plan"]["simulated_observer"]["seed"] == 9
+    assert np.isfinite([r["t_t"] for r in stats["tests"] if r["contrast"] != "repeated - first"]).all()
