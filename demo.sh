@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The main job, headless, on the default data: each stage's output goes under OUT (default
-# demo-output/). Stages so far: the rig and one recorded take, summarised and plotted; a simulated
+# demo-output/). Stages: the rig and one recorded take, summarised and plotted; a simulated
 # Kinect-like capture of 20 s of that take, fitted back to blendshapes (Fig. 8-style figure); the
 # bundled audio-to-face model predicting face tracks for unseen speech (English and Mandarin); a small
-# blinded study (2 clips x 2 versions + practice) rendered headless into a bundle and its key; one
-# session of simulated input through the real participant app, offscreen, writing its log; logs of
-# simulated observers with known parameters; the analysis report over all of them.
+# blinded study (3 clips x 2 versions, one a dialogue, + practice) rendered headless into a bundle and
+# its key; 12 simulated observers with known parameters run through the real participant app,
+# offscreen, writing its logs; the analysis report. A second run reuses the rendered clips and the
+# completed sessions.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 OUT=${1:-demo-output}
@@ -30,18 +31,14 @@ stage "predict from unseen speech" "$PY" -m model predict "$DATA/librispeech/198
     --out "$OUT/predict/198-209-0000.csv"
 stage "predict from unseen speech (same speaker)" "$PY" -m model predict "$DATA/facegood/wav/1114_2_06.wav" \
     --out "$OUT/predict/1114_2_06.csv"
-stage "build the demo study (renders about 2,900 frames)" "$PY" -m stimuli build examples/demo-study.toml \
-    --out "$OUT/study"
-stage "one simulated session through the participant app (plays the clips in real time)" \
-    "$PY" -m study_app "$OUT/study/bundle" --logs "$OUT/sessions" --simulate P001 --seed 1
-if [ -d "$OUT/simulated-sessions" ]; then
-    echo "== simulated observers: reusing $OUT/simulated-sessions"
-else
-    stage "simulated observers (11 participants with known parameters)" "$PY" -m analysis simulate \
-        --key "$OUT/study/key" --bundle "$OUT/study/bundle" --participants 11 --seed 1 --out "$OUT/simulated-sessions"
-fi
+stage "build the demo study (3 clips x 2 versions + practice; renders about 4,100 frames)" \
+    "$PY" -m stimuli build examples/demo-study.toml --out "$OUT/study"
+stage "input plans of 12 simulated observers with known parameters" "$PY" -m analysis simulate --plans \
+    --key "$OUT/study/key" --bundle "$OUT/study/bundle" --participants 12 --prefix P --seed 1 --out "$OUT/plans"
+stage "12 simulated participants through the participant app (offscreen, clips at 8x speed)" \
+    "$PY" -m study_app "$OUT/study/bundle" --logs "$OUT/sessions" --simulate P0{01..12} --plans "$OUT/plans" --rate 8
 stage "analysis report" "$PY" -m analysis report --key "$OUT/study/key" --bundle "$OUT/study/bundle" \
-    --logs "$OUT/sessions" "$OUT/simulated-sessions" --out "$OUT/report"
+    --logs "$OUT/sessions" --out "$OUT/report"
 
 echo
 echo "Outputs:"
@@ -53,6 +50,6 @@ echo "  $OUT/fit/fig8.png                captured face, fitted face, per-vertex 
 echo "  $OUT/predict/*.csv               face tracks predicted from speech (Live Link Face CSV, 30 fps)"
 echo "  $OUT/study/bundle/               blinded bundle for participant machines (manifest.json, clips/*.mp4)"
 echo "  $OUT/study/key/                  the hidden key (key.json), schedules.csv, previews/*.png"
-echo "  $OUT/sessions/P001/*.jsonl       the simulated session's log (format: study_app/log.py)"
-echo "  $OUT/simulated-sessions/         simulated observers' logs (S001-S011; model and seed in each log)"
+echo "  $OUT/plans/P0NN.json             what each simulated observer marks (model and seed inside)"
+echo "  $OUT/sessions/P0NN/*.jsonl       the app's session logs (format: study_app/log.py)"
 echo "  $OUT/report/report.html          the analysis report; tables/*.csv and stats.json beside it"
