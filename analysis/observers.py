@@ -141,9 +141,9 @@ def observe_session(key: Key, participant: str, model: ObserverModel, *, seed: i
     return ObservedSession(participant, group, order, order_seed, steps, marks)
 
 
-def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: int, session: int = 1,
+def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: int,
                      phases=("first", "repeated"), break_every: int = 4, group: int | None = None) -> list[dict]:
-    """One simulated session's log records (not yet written), following the app's structure."""
+    """Session 1's log records (not yet written) of one simulated observer, following the app's structure."""
     obs = observe_session(key, participant, model, seed=seed, phases=phases, group=group)
     clock = _Clock()
     records: list[dict] = []

@@ -64,6 +64,21 @@ class ReportSettings:
     power_target: float = 0.8
     multiple_comparisons: str = "Holm (1979) step-down, within each test family over the three contrasts"
 
+    def check(self) -> None:
+        """Raise ReportError naming every setting out of its range."""
+        bad = [f"{name} = {value!r}: {rule}" for name, value, ok, rule in (
+            ("lag_s", self.lag_s, self.lag_s >= 0, "must be >= 0 (marks are moved earlier)"),
+            ("margin", self.margin, 0 < self.margin < 1, "must be in (0, 1) (rate units)"),
+            ("alpha", self.alpha, 0 < self.alpha < 0.5, "must be in (0, 0.5)"),
+            ("tolerance_s", self.tolerance_s, self.tolerance_s >= 0, "must be >= 0"),
+            ("segment_s", self.segment_s, self.segment_s > 0, "must be > 0"),
+            ("min_catch_hit_rate", self.min_catch_hit_rate,
+             self.min_catch_hit_rate is None or 0 <= self.min_catch_hit_rate <= 1, "must be in [0, 1]"),
+            ("n_boot", self.n_boot, self.n_boot >= 100, "must be >= 100"),
+            ("power_target", self.power_target, 0 < self.power_target < 1, "must be in (0, 1)")) if not ok]
+        if bad:
+            raise ReportError("report settings: " + "; ".join(bad))
+
 
 class ReportError(ValueError):
     """Inputs that cannot be reported (e.g. no scored sessions) or an output folder that is not a report."""
@@ -129,7 +144,10 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
     ``bundle``, its manifest must belong to the key's build."""
     import time
 
+    import pandas as pd
+
     s = settings
+    s.check()
     out = Path(out)
     timings: dict[str, float] = {}
     clock = [time.perf_counter()]
@@ -183,10 +201,8 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
         log.warning("mixed model not fitted: %s", exc)
         mixed, mixed_df = {"not_fitted": str(exc)}, None
     lap("mixed model")
-    boot = [cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed) for by in ("participant", "participant+item")]
-    import pandas as pd
-
-    boot = pd.concat(boot, ignore_index=True)
+    boot = pd.concat([cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed)
+                      for by in ("participant", "participant+item")], ignore_index=True)
     sweep = lag_sweep(sessions, exclude_participants=excluded, **kw)
     marks = marks_table(sessions)
     kept_logs = [lg for lg in sessions.logs if lg.participant not in excluded]

@@ -71,14 +71,14 @@ def test_report_writes_html_tables_and_stats(study, tmp_path):
                  "observer_estimates"):
         assert (rep / "tables" / f"{name}.csv").is_file(), name
     # a second report into the same folder replaces the first
-    assert run("report", "--key", study / "key", "--logs", study / "logs", "--out", rep, "--bootstrap", 50
+    assert run("report", "--key", study / "key", "--logs", study / "logs", "--out", rep, "--bootstrap", 100
                ).returncode == 0
     assert json.loads((rep / "stats.json").read_text())["data"]["participants"] == 10
 
 
 def test_report_refuses_a_folder_that_is_not_a_report(study, tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
-    out = run("report", "--key", study / "key", "--logs", study / "logs", "--out", tmp_path, "--bootstrap", 50)
+    out = run("report", "--key", study / "key", "--logs", study / "logs", "--out", tmp_path, "--bootstrap", 100)
     assert out.returncode == 1 and "holds no earlier report" in out.stderr
     assert (tmp_path / "notes.txt").read_text() == "mine" and not (tmp_path / "report.html").exists()
 
@@ -115,3 +115,11 @@ def test_a_bundle_of_another_build_is_refused(study, tmp_path):
     out = run("report", "--key", study / "key", "--logs", study / "logs", "--bundle", tmp_path / "bundle",
               "--out", tmp_path / "rep")
     assert out.returncode == 1 and "different builds" in out.stderr and not (tmp_path / "rep").exists()
+
+
+def test_settings_out_of_range_are_named(study, tmp_path):
+    out = run("report", "--key", study / "key", "--logs", study / "logs", "--out", tmp_path / "rep", "--lag", -0.5,
+              "--margin", 0, "--min-catch-hit-rate", 1.5)
+    assert out.returncode == 1 and not (tmp_path / "rep").exists()
+    for name in ("lag_s = -0.5", "margin = 0.0", "min_catch_hit_rate = 1.5"):
+        assert name in out.stderr, name
