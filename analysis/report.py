@@ -7,8 +7,8 @@
     inputs {key {path, sha256, stimulus_set}, logs [{path, sha256, participant}]},
     settings {lag_s, margin, alpha, tolerance_s, segment_s, exclude_transitions, exclude_catch,
               min_catch_hit_rate, n_boot, seed, multiple_comparisons},
-    data {participants, excluded_participants {id: reason}, incomplete, truncated, rows_scored,
-          rows_excluded {reason: count}},
+    data {participants, excluded_participants {id: reason}, simulated_sessions, simulation_models,
+          incomplete, truncated, rows_scored, rows_excluded {reason: count}},
     tests [rows of analysis.stats.compare], mixed_model {formula, fixed [...], variance, ...},
     bootstrap [rows], lag_sweep [rows], observer_estimates [rows], power {...}, text [APA sentences],
     timings_s {stage: seconds}
@@ -207,6 +207,11 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
     marks = marks_table(sessions)
     kept_logs = [lg for lg in sessions.logs if lg.participant not in excluded]
     estimates = estimate_parameters(kept, kept_logs, key, tolerance_s=s.tolerance_s)
+    simulated = _simulated_models(sessions.logs)
+    if len(simulated["models"]) == 1:  # every simulated session from one model: show the truth beside
+        model = simulated["models"][0]
+        for col in ("hit_prob", "false_alarms_per_min", "lag_median_s", "hold_median_s"):
+            estimates[f"known_{col}"] = [model[ph][col] if ph in model else None for ph in estimates["phase"]]
     power = _power(participants, s)
     lap("bootstrap, lag sweep, estimates")
 
@@ -232,6 +237,7 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
                                  for lg in sessions.logs]},
              "settings": asdict(s),
              "data": {"participants": len(all_participants), "excluded_participants": excluded,
+                      "simulated_sessions": simulated["count"], "simulation_models": simulated["models"],
                       "incomplete": [str(p) for p in sessions.incomplete],
                       "truncated": [str(p) for p in sessions.truncated],
                       "rows_scored": int((scores["excluded"] == "").sum()),
@@ -251,6 +257,21 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
     log.info("stages: %s", ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
     log.info("report written to %s", out / "report.html")
     return stats
+
+
+def _simulated_models(logs) -> dict:
+    """How many logs say they are simulated, and the distinct observer models they name."""
+    count, models = 0, []
+    for lg in logs:
+        start = next((r for r in lg.records if r["event"] == "session_start"), None)
+        data = start["data"] if start else {}
+        sim = data.get("simulated_observer") or (data.get("simulated_input") or {}).get("plan", {}).get(
+            "simulated_observer")
+        if sim is not None or "simulated_input" in data:
+            count += 1
+        if sim is not None and sim.get("model") not in models:
+            models.append(sim.get("model"))
+    return {"count": count, "models": models}
 
 
 def _power(participants, s: ReportSettings) -> dict:
@@ -350,6 +371,7 @@ img{{max-width:100%}} code{{background:#f4f4f4;padding:0 3px}}</style></head><bo
 <p>Stimulus set <code>{e(stats['inputs']['key']['stimulus_set'])}</code>; {d['participants']} participants
 ({len(d['excluded_participants'])} excluded: {e(excluded)}), {d['rows_scored']} scored clip viewings;
 incomplete sessions: {len(d['incomplete'])}; logs with a cut-short last line: {len(d['truncated'])}.
+{f"<strong>{d['simulated_sessions']} of the sessions are simulated</strong> (their logs say so)." if d['simulated_sessions'] else ""}
 Rows not scored: {e(json.dumps(d['rows_excluded']))}.</p>
 <p>Settings: reaction lag {s.lag_s:g} s; equivalence margin &plusmn;{s.margin:g} on detection &minus; ambiguity;
 alpha {s.alpha:g}; transition zones {'excluded' if s.exclude_transitions else 'included'}; catch intervals
@@ -368,7 +390,9 @@ alpha {s.alpha:g}; transition zones {'excluded' if s.exclude_transitions else 'i
     else:
         parts.append(f"<h3>Mixed model</h3><p>Not fitted: {e(stats['mixed_model']['not_fitted'])}</p>")
     parts.append("<h3>Cluster bootstrap</h3>" + _table_html(boot))
-    parts.append("<h3>Observer parameters estimated from the data</h3>" + _table_html(estimates))
+    known = " Columns <code>known_*</code>: the parameters the simulated observers were given." \
+        if any(c.startswith("known_") for c in estimates) else ""
+    parts.append(f"<h3>Observer parameters estimated from the data</h3><p>{known}</p>" + _table_html(estimates))
     if stats["power"]["rows"]:
         import pandas as pd
 

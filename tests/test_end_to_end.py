@@ -102,7 +102,9 @@ def chain(tmp_path_factory, data_dir):
 def test_report_recovers_the_observers_parameters(chain):
     root, key, model, stats = chain
     assert stats["data"]["participants"] == len(CODES) and not stats["data"]["incomplete"]
+    assert stats["data"]["simulated_sessions"] == len(CODES) and stats["data"]["simulation_models"] == [model.as_dict()]
     est = {r["phase"]: r for r in stats["observer_estimates"]}
+    assert est["first"]["known_lag_median_s"] == model.first.lag_median_s  # the truth shown beside
     for phase in ("first", "repeated"):
         m = model.phase(phase)
         assert est[phase]["hit_rate"] == 1.0 and est[phase]["false_alarms_per_min"] == 0.0, phase
