@@ -203,7 +203,7 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
     lap("mixed model")
     boot = pd.concat([cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed)
                       for by in ("participant", "participant+item")], ignore_index=True)
-    sweep = lag_sweep(sessions, exclude_participants=excluded, **kw)
+    sweep = lag_sweep(sessions, exclude_participants=excluded, tolerance_s=s.tolerance_s, **kw)
     marks = marks_table(sessions)
     kept_logs = [lg for lg in sessions.logs if lg.participant not in excluded]
     estimates = estimate_parameters(kept, kept_logs, key, tolerance_s=s.tolerance_s)

@@ -66,7 +66,9 @@ def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_trans
     predicted_marked_s (|P ∩ U|), captured_marked_s (|C ∩ U|), the segment counts (hits, signals,
     false_alarms, noises), dprime, criterion, the event view (event_hits, event_predicted,
     event_false_alarms, exposure_min, false_alarms_per_min, latency_median_s; marks within
-    ``tolerance_s`` after an interval count), excluded (the reason a row is not scored, or "")."""
+    ``tolerance_s`` after an interval count), excluded (the reason a row is not scored, or "").
+    With ``exclude_catch``, a catch interval and the ``tolerance_s`` after it are left out of both
+    P and C (:func:`_catch_zones`)."""
     import pandas as pd
 
     rows = []
@@ -78,7 +80,7 @@ def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_trans
             if not recs:
                 continue
             exclude = [(i.start_s, i.end_s) for i in (e.transitions if exclude_transitions else ())]
-            exclude += [(i.start_s, i.end_s) for i in (e.catch if exclude_catch else ())]
+            exclude += _catch_zones(e, tolerance_s) if exclude_catch else []
             predicted = [(i.start_s, i.end_s) for i in e.predicted]
             base = {"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip, "version": e.version}
             for phase in phases:
@@ -143,8 +145,14 @@ def participant_table(scores, exclude_participants=()):
         phase=lambda d: d["phase"].astype(str)).astype({"n_clips": np.int64})
 
 
+def _catch_zones(e, tolerance_s: float) -> list[tuple[float, float]]:
+    """Catch intervals with the ``tolerance_s`` after them: responses to an attention check (held
+    on past it) belong to neither the predicted nor the captured time."""
+    return [(i.start_s, min(e.duration_s, i.end_s + tolerance_s)) for i in e.catch]
+
+
 def lag_sweep(sessions: Sessions, lags=(0.0, 0.25, 0.5, 0.75, 1.0, 1.5), *, exclude_transitions: bool = True,
-              exclude_catch: bool = True, exclude_participants=()):
+              exclude_catch: bool = True, exclude_participants=(), tolerance_s: float = 1.5):
     """Pooled detection rate and ambiguity (mean over participants) per phase for each reaction lag (s)."""
     import pandas as pd
 
@@ -158,7 +166,7 @@ def lag_sweep(sessions: Sessions, lags=(0.0, 0.25, 0.5, 0.75, 1.0, 1.5), *, excl
             if e.practice or not recs:
                 continue
             exclude = [(i.start_s, i.end_s) for i in (e.transitions if exclude_transitions else ())]
-            exclude += [(i.start_s, i.end_s) for i in (e.catch if exclude_catch else ())]
+            exclude += _catch_zones(e, tolerance_s) if exclude_catch else []
             predicted = [(i.start_s, i.end_s) for i in e.predicted]
             for phase in PHASES:
                 marks, _ = _marks(recs, sid, phase)

@@ -73,7 +73,7 @@ def test_null_observers_mark_predicted_and_captured_time_alike(key):
                          repeated=PhaseModel(hit_prob=0.0, false_alarms_per_min=1.0))
     parts = participant_table(score_table(Sessions(key, simulate(key, 80, null, seed=2))))
     t = compare(parts, margin=0.05).set_index("contrast")
-    assert bool(t.loc["first", "tost_equivalent"]) and abs(t.loc["first", "t_mean_diff"]) < 0.02
+    assert bool(t.loc["first", "tost_equivalent"]) and abs(t.loc["first", "t_mean_diff"]) < 0.01, t.loc["first", "t_mean_diff"]
 
 
 def test_vectorised_tost_equals_the_reports_tost():

@@ -213,10 +213,14 @@ def test_sdt_columns_lag_sweep_and_catch_checks(tmp_path):
     t = score_table(s, lag=0.0).set_index(["participant", "phase"])
     row = t.loc[("P001", "first")]
     # signal segments [2, 3) and [3, 4), both overlapped by the mark at 2.5-3.5 s; the catch
-    # interval's segment [7, 8) is excluded, so the noise segments are 0, 1, 4, 5, 6, 8, 9 and
-    # the mark at 8.2-8.6 s is one false alarm
-    assert (row["signals"], row["hits"], row["noises"], row["false_alarms"]) == (2, 2, 7, 1)
+    # interval and the 1.5 s after it (7-9.5 s) are excluded, so segments 7 and 8 are gone, the
+    # noise segments are 0, 1, 4, 5, 6 and [9.5, 10), and the response to the catch at 8.2-8.6 s
+    # is no false alarm
+    assert (row["signals"], row["hits"], row["noises"], row["false_alarms"]) == (2, 2, 6, 0)
     assert row["dprime"] > 0
+    assert row["captured_s"] == pytest.approx(10.0 - 2.0 - 2.5 - 0.15)  # minus P, the catch zone, transitions outside P
+    wide = score_table(s, lag=0.0, tolerance_s=0.0).set_index(["participant", "phase"]).loc[("P001", "first")]
+    assert (wide["noises"], wide["false_alarms"]) == (7, 1)  # catch zone = the catch interval alone: 8.2 s counts
     assert (row["event_hits"], row["event_predicted"], row["event_false_alarms"]) == (1, 1, 0)  # 8.2 s: catch
     sweep = lag_sweep(s, lags=(0.0, 0.5))
     assert list(sweep["lag_s"]) == [0.0, 0.0, 0.5, 0.5] and set(sweep["phase"]) == {"first", "repeated"}

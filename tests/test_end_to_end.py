@@ -125,12 +125,14 @@ def test_reported_rates_equal_eqs_7_and_8_on_the_planned_marks(chain):
 
     root, key, model, stats = chain
     scores = pd.read_csv(root / "report" / "tables" / "scores.csv", keep_default_na=False)
-    lag = stats["settings"]["lag_s"]
+    lag, tol_s = stats["settings"]["lag_s"], stats["settings"]["tolerance_s"]
     checked = 0
     for row in scores.itertuples():
         e = key.entries[row.stimulus]
         planned = read_plan(root / "plans" / f"{row.participant}.json")["marks"][row.stimulus][row.phase]
-        exclude = [(i.start_s, i.end_s) for i in e.transitions + e.catch]
+        # excluded: the crossfades, and each catch interval with the tolerance after it
+        exclude = [(i.start_s, i.end_s) for i in e.transitions]
+        exclude += [(i.start_s, min(e.duration_s, i.end_s + tol_s)) for i in e.catch]
         want = rates([tuple(m) for m in planned], [(i.start_s, i.end_s) for i in e.predicted], e.duration_s, lag=lag,
                      exclude=exclude)
         tol = 1e-5 if row.phase == "repeated" else 2 / e.fps / min(want.predicted_s, want.captured_s) + 1e-6
