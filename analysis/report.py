@@ -140,7 +140,7 @@ def _records(df) -> list[dict]:
 
 def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSettings(), *,
                  bundle=None, power_curve=None) -> dict:
-    """Score, test and write the report (module docstring); returns the stats.json content. With
+    """Score, test and write the report (module docstring); returns what stats.json holds. With
     ``bundle``, its manifest must belong to the key's build."""
     import time
 
@@ -248,15 +248,14 @@ def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSett
     if power_curve is not None:
         stats["power_simulated"] = {k: v for k, v in power_curve.items() if k != "curve"} | {
             "curve": _records(power_curve["curve"])}
-    (out / "stats.json").write_text(json.dumps(_jsonable(stats), indent=2, allow_nan=False))
     figs = _figures(key, scores, participants, sweep, catches, marks, s, power_curve)
     (out / "report.html").write_text(_html(stats, tests, mixed_df, boot, estimates, figs, s), encoding="utf-8")
     lap("figures and html")
-    stats["timings_s"] = timings
-    (out / "stats.json").write_text(json.dumps(_jsonable(stats), indent=2, allow_nan=False))
+    doc = _jsonable(stats | {"timings_s": timings})
+    (out / "stats.json").write_text(json.dumps(doc, indent=2, allow_nan=False))
     log.info("stages: %s", ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
     log.info("report written to %s", out / "report.html")
-    return stats
+    return doc
 
 
 def _simulated_models(logs) -> dict:

@@ -15,6 +15,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .intervals import Interval, intersect, shift, subtract
 
 
@@ -26,10 +28,8 @@ class Counts:
     noises: int
 
 
-def coverage(intervals: list[Interval], t) -> "np.ndarray":
+def coverage(intervals: list[Interval], t) -> np.ndarray:
     """Seconds of the normal set ``intervals`` inside [-inf, t) for each time in ``t`` (vectorised)."""
-    import numpy as np
-
     t = np.asarray(t, float)
     if not intervals:
         return np.zeros_like(t)
@@ -43,8 +43,6 @@ def coverage(intervals: list[Interval], t) -> "np.ndarray":
 def segment_counts(marked: list[Interval], predicted: list[Interval], duration: float, *, lag: float = 0.0,
                    exclude: list[Interval] = (), segment_s: float = 1.0) -> Counts:
     """Signal/noise segment counts and how many of each are marked (the rule is in the module docstring)."""
-    import numpy as np
-
     scored = subtract([(0.0, duration)], exclude)
     u = intersect(shift(marked, -lag, 0.0, duration), scored)
     p = intersect(predicted, scored)

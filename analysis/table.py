@@ -40,12 +40,12 @@ def _phases(by_clip: dict) -> tuple[str, ...]:
 
 def _first_viewing_state(recs: list[dict]) -> str:
     """"ended", "interrupted" (started, cut short, or recorded as interrupted) or "not started"."""
-    events_ = {(r["event"], r.get("phase")) for r in recs}
-    if any(r["event"] == "clip_interrupted" for r in recs):
+    seen = {(r["event"], r.get("phase")) for r in recs}
+    if any(event == "clip_interrupted" for event, _ in seen):
         return "interrupted"
-    if ("clip_end", "first") in events_:
+    if ("clip_end", "first") in seen:
         return "ended"
-    return "interrupted" if ("clip_start", "first") in events_ else "not started"
+    return "interrupted" if ("clip_start", "first") in seen else "not started"
 
 
 def _marks(recs: list[dict], sid: str, phase: str):
@@ -59,6 +59,31 @@ def _marks(recs: list[dict], sid: str, phase: str):
     return marks, "" if marks is not None else "not completed"
 
 
+def _viewings(sessions: Sessions, skip=()):
+    """(participant, stimulus id, key entry, phase, marks or None, why not) for every non-practice
+    clip each participant saw, in the phases of their sessions."""
+    for participant, by_clip in _records_by_participant(sessions).items():
+        if participant in skip:
+            continue
+        phases = _phases(by_clip)
+        for sid, e in sessions.key.entries.items():
+            recs = by_clip.get(sid)
+            if e.practice or not recs:
+                continue
+            for phase in phases:
+                marks, reason = _marks(recs, sid, phase)
+                yield participant, sid, e, phase, marks, reason
+
+
+def _excluded_zones(e, exclude_transitions: bool, exclude_catch: bool, tolerance_s: float) -> list[tuple]:
+    """The crossfades, and each catch interval with ``tolerance_s`` after it: responses to an
+    attention check (held on past it) belong to neither the predicted nor the captured time."""
+    zones = [(i.start_s, i.end_s) for i in e.transitions] if exclude_transitions else []
+    if exclude_catch:
+        zones += [(i.start_s, min(e.duration_s, i.end_s + tolerance_s)) for i in e.catch]
+    return zones
+
+
 def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
                 exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5):
     """A pandas DataFrame, one row per participant x clip x phase: participant, stimulus, item, clip,
@@ -68,41 +93,32 @@ def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_trans
     event_false_alarms, exposure_min, false_alarms_per_min, latency_median_s; marks within
     ``tolerance_s`` after an interval count), excluded (the reason a row is not scored, or "").
     With ``exclude_catch``, a catch interval and the ``tolerance_s`` after it are left out of both
-    P and C (:func:`_catch_zones`)."""
+    P and C (:func:`_excluded_zones`)."""
     import pandas as pd
 
     rows = []
-    entries = [(sid, e) for sid, e in sessions.key.entries.items() if not e.practice]
-    for participant, by_clip in _records_by_participant(sessions).items():
-        phases = _phases(by_clip)
-        for sid, e in entries:
-            recs = by_clip.get(sid)
-            if not recs:
-                continue
-            exclude = [(i.start_s, i.end_s) for i in (e.transitions if exclude_transitions else ())]
-            exclude += _catch_zones(e, tolerance_s) if exclude_catch else []
-            predicted = [(i.start_s, i.end_s) for i in e.predicted]
-            base = {"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip, "version": e.version}
-            for phase in phases:
-                marks, reason = _marks(recs, sid, phase)
-                if marks is None:
-                    rows.append({**base, "phase": phase, "excluded": reason})
-                    continue
-                r = rates(marks, predicted, e.duration_s, lag=lag, exclude=exclude)
-                k = segment_counts(marks, predicted, e.duration_s, lag=lag, exclude=exclude, segment_s=segment_s)
-                sdt = dprime(k.hits, k.signals, k.false_alarms, k.noises)
-                ev = events(marks, predicted, e.duration_s, tolerance=tolerance_s,
-                            catch=[(i.start_s, i.end_s) for i in e.catch],
-                            exclude=[(i.start_s, i.end_s) for i in e.transitions])
-                rows.append({**base, "phase": phase, "detection": r.detection, "ambiguity": r.ambiguity,
-                             "predicted_s": r.predicted_s, "captured_s": r.captured_s, "marked_s": r.marked_s,
-                             "predicted_marked_s": r.predicted_marked_s, "captured_marked_s": r.captured_marked_s,
-                             "hits": k.hits, "signals": k.signals, "false_alarms": k.false_alarms,
-                             "noises": k.noises, "dprime": sdt.d, "criterion": sdt.c, "event_hits": ev.hits,
-                             "event_predicted": ev.predicted, "event_false_alarms": ev.false_alarms,
-                             "exposure_min": ev.exposure_min, "false_alarms_per_min": ev.false_alarms_per_min,
-                             "latency_median_s": _median(ev.latencies), "latencies_s": list(ev.latencies),
-                             "excluded": ""})
+    for participant, sid, e, phase, marks, reason in _viewings(sessions):
+        row = {"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip, "version": e.version,
+               "phase": phase, "excluded": reason}
+        if marks is None:
+            rows.append(row)
+            continue
+        exclude = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
+        predicted = [(i.start_s, i.end_s) for i in e.predicted]
+        r = rates(marks, predicted, e.duration_s, lag=lag, exclude=exclude)
+        k = segment_counts(marks, predicted, e.duration_s, lag=lag, exclude=exclude, segment_s=segment_s)
+        sdt = dprime(k.hits, k.signals, k.false_alarms, k.noises)
+        ev = events(marks, predicted, e.duration_s, tolerance=tolerance_s,
+                    catch=[(i.start_s, i.end_s) for i in e.catch],
+                    exclude=[(i.start_s, i.end_s) for i in e.transitions])
+        rows.append(row | {"detection": r.detection, "ambiguity": r.ambiguity, "predicted_s": r.predicted_s,
+                           "captured_s": r.captured_s, "marked_s": r.marked_s,
+                           "predicted_marked_s": r.predicted_marked_s, "captured_marked_s": r.captured_marked_s,
+                           "hits": k.hits, "signals": k.signals, "false_alarms": k.false_alarms,
+                           "noises": k.noises, "dprime": sdt.d, "criterion": sdt.c, "event_hits": ev.hits,
+                           "event_predicted": ev.predicted, "event_false_alarms": ev.false_alarms,
+                           "exposure_min": ev.exposure_min, "false_alarms_per_min": ev.false_alarms_per_min,
+                           "latency_median_s": _median(ev.latencies), "latencies_s": list(ev.latencies)})
     columns = ["participant", "stimulus", "item", "clip", "version", "phase", "detection", "ambiguity",
                "predicted_s", "captured_s", "marked_s", "predicted_marked_s", "captured_marked_s", "hits",
                "signals", "false_alarms", "noises", "dprime", "criterion", "event_hits", "event_predicted",
@@ -145,37 +161,21 @@ def participant_table(scores, exclude_participants=()):
         phase=lambda d: d["phase"].astype(str)).astype({"n_clips": np.int64})
 
 
-def _catch_zones(e, tolerance_s: float) -> list[tuple[float, float]]:
-    """Catch intervals with the ``tolerance_s`` after them: responses to an attention check (held
-    on past it) belong to neither the predicted nor the captured time."""
-    return [(i.start_s, min(e.duration_s, i.end_s + tolerance_s)) for i in e.catch]
-
-
 def lag_sweep(sessions: Sessions, lags=(0.0, 0.25, 0.5, 0.75, 1.0, 1.5), *, exclude_transitions: bool = True,
               exclude_catch: bool = True, exclude_participants=(), tolerance_s: float = 1.5):
     """Pooled detection rate and ambiguity (mean over participants) per phase for each reaction lag (s)."""
     import pandas as pd
 
     rows = []
-    skip = set(exclude_participants)
-    for participant, by_clip in _records_by_participant(sessions).items():
-        if participant in skip:
+    for participant, _, e, phase, marks, _ in _viewings(sessions, skip=set(exclude_participants)):
+        if marks is None:
             continue
-        for sid, e in sessions.key.entries.items():
-            recs = by_clip.get(sid)
-            if e.practice or not recs:
-                continue
-            exclude = [(i.start_s, i.end_s) for i in (e.transitions if exclude_transitions else ())]
-            exclude += _catch_zones(e, tolerance_s) if exclude_catch else []
-            predicted = [(i.start_s, i.end_s) for i in e.predicted]
-            for phase in PHASES:
-                marks, _ = _marks(recs, sid, phase)
-                if marks is None:
-                    continue
-                for lag in lags:
-                    r = rates(marks, predicted, e.duration_s, lag=lag, exclude=exclude)
-                    rows.append((lag, participant, phase, r.predicted_marked_s, r.predicted_s, r.captured_marked_s,
-                                 r.captured_s))
+        exclude = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
+        predicted = [(i.start_s, i.end_s) for i in e.predicted]
+        for lag in lags:
+            r = rates(marks, predicted, e.duration_s, lag=lag, exclude=exclude)
+            rows.append((lag, participant, phase, r.predicted_marked_s, r.predicted_s, r.captured_marked_s,
+                         r.captured_s))
     t = pd.DataFrame(rows, columns=["lag_s", "participant", "phase", "pm", "p", "cm", "c"])
     g = t.groupby(["lag_s", "phase", "participant"])[["pm", "p", "cm", "c"]].sum()
     g["detection"], g["ambiguity"] = g["pm"] / g["p"], g["cm"] / g["c"]
@@ -190,19 +190,11 @@ def catch_table(sessions: Sessions, *, tolerance_s: float = 1.5):
     import pandas as pd
 
     rows = []
-    for participant, by_clip in _records_by_participant(sessions).items():
-        for sid, e in sessions.key.entries.items():
-            recs = by_clip.get(sid)
-            if e.practice or not e.catch or not recs:
-                continue
-            for phase in PHASES:
-                marks, _ = _marks(recs, sid, phase)
-                if marks is None:
-                    continue
-                for c in e.catch:
-                    hit = bool(intersect(marks, [(c.start_s, min(e.duration_s, c.end_s + tolerance_s))]))
-                    rows.append({"participant": participant, "stimulus": sid, "phase": phase, "kind": c.kind,
-                                 "start_s": c.start_s, "hit": hit})
+    for participant, sid, e, phase, marks, _ in _viewings(sessions):
+        for c in e.catch if marks is not None else ():
+            hit = bool(intersect(marks, [(c.start_s, min(e.duration_s, c.end_s + tolerance_s))]))
+            rows.append({"participant": participant, "stimulus": sid, "phase": phase, "kind": c.kind,
+                         "start_s": c.start_s, "hit": hit})
     return pd.DataFrame(rows, columns=["participant", "stimulus", "phase", "kind", "start_s", "hit"])
 
 
@@ -218,13 +210,6 @@ def marks_table(sessions: Sessions):
     """Every scored mark as recorded (no lag shift): participant, stimulus, phase, start_s, end_s."""
     import pandas as pd
 
-    rows = []
-    for participant, by_clip in _records_by_participant(sessions).items():
-        for sid, recs in by_clip.items():
-            e = sessions.key.entries.get(sid)
-            if e is None or e.practice:
-                continue
-            for phase in PHASES:
-                marks, _ = _marks(recs, sid, phase)
-                rows += [(participant, sid, phase, a, b) for a, b in marks or ()]
+    rows = [(participant, sid, phase, a, b) for participant, sid, _, phase, marks, _ in _viewings(sessions)
+            for a, b in marks or ()]
     return pd.DataFrame(rows, columns=["participant", "stimulus", "phase", "start_s", "end_s"])

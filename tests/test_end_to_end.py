@@ -10,63 +10,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-
-STUDY = """
-study_id = "e2e"
-seed = 5
-versions = 2
-rig = "data:ict-facekit/FaceXModel"
-model = "bundled"
-consent = "Consent."
-instructions = "Instructions."
-
-[takes.a]
-facegood = "1114_2_01"
-[takes.b]
-facegood = "1114_2_03"
-
-[schedule]
-count = 1
-min_duration = 1.5
-max_duration = 2.0
-min_gap = 1.0
-margin_start = 1.0
-margin_end = 0.5
-catch = 1
-catch_duration = 0.6
-
-[render]
-width = 160
-height = 120
-supersample = 1.0
-workers = 2
-frame_top = 2.0
-frame_bottom = -12.0
-
-[session]
-phases = ["first", "repeated"]
-break_every = 0
-
-[practice]
-name = "practice"
-take = "a"
-start = 40.0
-end = 44.0
-schedule = { catch = 0 }
-
-[[clips]]
-name = "mono"
-take = "a"
-start = 15.0
-end = 22.0
-
-[[clips]]
-name = "dia"
-take = "b"
-other_audio = "data:librispeech/198-209-0000.ogg"
-turns = [{speaker = "avatar", start = 5.0, end = 8.0}, {speaker = "other", start = 0.0, end = 2.0},
-         {speaker = "avatar", start = 17.0, end = 20.0}]
-"""
+from tiny_study import write_study
 
 CODES = [f"P{k:03d}" for k in range(1, 9)]
 
@@ -79,8 +23,7 @@ def chain(tmp_path_factory, data_dir):
     from study_app.simulate import read_plan, run_session
 
     root = tmp_path_factory.mktemp("e2e")
-    (root / "study.toml").write_text(STUDY)
-    build(root / "study.toml", root / "out", progress=False, previews=False)
+    build(write_study(root), root / "out", progress=False, previews=False)
     key = read_key(root / "out" / "key")
     manifest = read_manifest(root / "out" / "bundle")
     # every predicted and catch interval noticed; no spontaneous marks: the report must find exactly that

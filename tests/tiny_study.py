@@ -1,0 +1,70 @@
+"""A tiny real study (FACEGOOD takes, a LibriSpeech voice as the other party, the bundled model,
+the ICT rig at 160 x 120): two clips of 7 and 8.5 s, one a dialogue, two versions, a practice clip.
+Shared by the build tests and the end-to-end test."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+STUDY = """
+study_id = "test-study"
+seed = 11
+versions = 2
+rig = "data:ict-facekit/FaceXModel"
+model = "bundled"
+consent = "Consent text."
+instructions = "Instructions text."
+
+[takes.a]
+facegood = "1114_2_01"
+[takes.b]
+facegood = "1114_2_03"
+
+[schedule]
+count = 1
+min_duration = 1.5
+max_duration = 2.0
+min_gap = 1.0
+margin_start = 1.0
+margin_end = 0.5
+catch = 1
+catch_duration = 0.6
+
+[render]
+width = 160
+height = 120
+supersample = 1.0
+workers = 2
+frame_top = 2.0
+frame_bottom = -12.0
+
+[encode]
+crf = 12
+
+[practice]
+name = "practice"
+take = "a"
+start = 40.0
+end = 44.0
+schedule = { catch = 0 }
+
+[[clips]]
+name = "mono"
+take = "a"
+start = 15.0
+end = 22.0
+
+[[clips]]
+name = "dia"
+take = "b"
+other_audio = "data:librispeech/198-209-0000.ogg"
+turns = [{speaker = "avatar", start = 5.0, end = 8.0}, {speaker = "other", start = 0.0, end = 2.5},
+         {speaker = "avatar", start = 17.0, end = 20.0}]
+"""
+
+
+def write_study(folder: Path, text: str = STUDY) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "study.toml"
+    path.write_text(text)
+    return path
