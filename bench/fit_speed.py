@@ -95,6 +95,19 @@ def _write_large(path: Path, ctx, frames: int):
     del out
 
 
+def peak_rss_mb() -> float:
+    """This process's peak resident memory. VmHWM belongs to the process image (ru_maxrss keeps
+    the parent's peak across fork + exec, so a parent that has just written the large file would
+    be counted)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def child_large(path: str, mode: str) -> None:
     """Run in a fresh process: fit the file, print wall time and peak RSS as JSON."""
     from model import load_rig
@@ -108,13 +121,12 @@ def child_large(path: str, mode: str) -> None:
     fitter = CaptureFitter(rig, SHAPE_SETS["paper22"], obs, filter=chain, align=chain)
     warm = np.load(path, mmap_mode="r")[:64].copy()  # compile the solver outside the timing
     list(fitter.fit_chunks([warm], 30.0))
-    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    rss0 = peak_rss_mb()
     t = time.perf_counter()
     result = fit_npy_file(fitter, path, 30.0)
     wall = time.perf_counter() - t
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"frames": result.track.frames, "seconds": wall, "peak_rss_mb": rss / 1024,
-                      "rss_before_mb": rss0 / 1024}))
+    print(json.dumps({"frames": result.track.frames, "seconds": wall, "peak_rss_mb": peak_rss_mb(),
+                      "rss_before_mb": rss0}))
 
 
 def part_large(args, ctx):
@@ -164,7 +176,8 @@ def part_exactness(args, ctx):
                                    method="bvls").x
         f_bvls = problem.objective(frames, w_bvls)
         rel = (f_ours - f_bvls) / f_bvls
-        kkt = kkt_violation(problem.hessian, problem.linear_terms(frames), ours)
+        # the KKT check's linear terms from numpy's float64 product, not the solver's own kernel
+        kkt = kkt_violation(problem.hessian, problem.residual_targets(frames) @ problem.basis, ours)
         print(f"  {name:11s}: objective excess over BVLS max {rel.max():+.2e} (min {rel.min():+.2e}), "
               f"KKT violation max {kkt.max():.1e}, max |w - w_bvls| {np.abs(ours - w_bvls).max():.1e}")
         row = {"rel_excess_max": float(rel.max()), "kkt_max": float(kkt.max())}

@@ -1,38 +1,57 @@
 """Benchmark: the exact fitter's linear terms c = D^T (v - b0), float64 sums from float32 vertices
-(K = 4038 coordinates, 22 shapes padded to 24, 16,384 frames): the shipped numba kernel
-(model._kernels.linear_terms, four frames per row of D, with the norms) against other loop
-blockings, a transposed dot product and numpy's float64 GEMM after a float64 copy. Frames per
-second, median of 7 runs, side by side in one process (issue 3: where the solver's time goes).
+(K = 4038 coordinates, 22 shapes padded to 24, 16,384 frames). Candidate: the shipped numba kernel
+(``model._kernels.linear_terms``: sixteen dot products over K at a time, four frames times four
+shapes, with the norms). Baselines, side by side in one process: the previously shipped kernel
+(each row of D broadcast against four frames, accumulators in memory), one dot product over K at
+a time (transposed layout), and numpy's float64 GEMM on 1024-frame float64 copies. Frames per
+second, median of 7 runs each, and the candidate's ratio to each (issue 3: where the exact
+solver's time goes).
 
     .venv/bin/python bench/linear_terms_kernels.py
 """
 
-import numba, numpy as np, time, statistics
+import os
+import platform
+import statistics
+import time
+
+import numba
+import numpy as np
+
 from model._kernels import linear_terms
 
+
 @numba.njit(cache=False, parallel=True, fastmath=True)
-def lt_block(v, offset, basis, out, nb):
+def rows_broadcast(v, offset, basis, out):
+    """The kernel shipped before: for each row k of D (K, mp), four frames' x_k times the row,
+    accumulated in a (4, mp) array."""
     t_count, k_count = v.shape
     mp = basis.shape[1]
-    for b in numba.prange((t_count + nb - 1) // nb):
-        t0 = nb * b
-        n = min(nb, t_count - t0)
-        acc = np.zeros((nb, mp))
+    for b in numba.prange(t_count // 4):
+        t0 = 4 * b
+        acc = np.zeros((4, mp))
         for k in range(k_count):
             o = offset[k]
-            for i in range(n):
-                x = np.float64(v[t0 + i, k]) - o
-                for j in range(mp):
-                    acc[i, j] += x * basis[k, j]
-        for i in range(n):
+            x0 = np.float64(v[t0, k]) - o
+            x1 = np.float64(v[t0 + 1, k]) - o
+            x2 = np.float64(v[t0 + 2, k]) - o
+            x3 = np.float64(v[t0 + 3, k]) - o
+            for j in range(mp):
+                d = basis[k, j]
+                acc[0, j] += x0 * d
+                acc[1, j] += x1 * d
+                acc[2, j] += x2 * d
+                acc[3, j] += x3 * d
+        for i in range(4):
             for j in range(mp):
                 out[t0 + i, j] = acc[i, j]
 
+
 @numba.njit(cache=False, parallel=True, fastmath=True)
-def lt_T(v, offset, basisT, out):
-    # basisT (mp, K): per frame, 24 dot products over K, vectorised along K
+def one_dot_at_a_time(v, offset, basis_t, out):
+    """Per frame, x = v - b0 in float64, then mp dot products over K."""
     t_count, k_count = v.shape
-    mp = basisT.shape[0]
+    mp = basis_t.shape[0]
     for t in numba.prange(t_count):
         x = np.empty(k_count)
         for k in range(k_count):
@@ -40,27 +59,57 @@ def lt_T(v, offset, basisT, out):
         for j in range(mp):
             s = 0.0
             for k in range(k_count):
-                s += x[k] * basisT[j, k]
+                s += x[k] * basis_t[j, k]
             out[t, j] = s
 
-rng = np.random.default_rng(0)
-T, K, m = 16384, 4038, 22
-v = rng.normal(size=(T, K)).astype(np.float32)
-off = rng.normal(size=K)
-basis = np.zeros((K, 24)); basis[:, :m] = rng.normal(size=(K, m))
-out = np.empty((T, 24)); sq = np.empty(T)
-def bench(name, fn, runs=7):
-    fn()
-    ts = []
-    for _ in range(runs):
-        t = time.perf_counter(); fn(); ts.append(time.perf_counter() - t)
-    print(f"{name}: {T / statistics.median(ts):,.0f} frames/s")
-bench("shipped kernel (4 frames, with norms)", lambda: linear_terms(v, off, basis, out, sq))
-ref = out.copy()
-for nb in (1, 2, 4, 8):
-    bench(f"block {nb}", lambda: lt_block(v, off, basis, out, nb))
-    assert np.allclose(out, ref)
-bT = np.ascontiguousarray(basis.T)
-bench("transposed dot", lambda: lt_T(v, off, bT, out)); assert np.allclose(out, ref)
-b22 = np.ascontiguousarray(basis[:, :m])
-bench("numpy float64 gemm", lambda: (v.astype(np.float64) - off) @ b22)
+
+def numpy_gemm(v, offset, basis, chunk=1024):
+    out = np.empty((len(v), basis.shape[1]))
+    buf = np.empty((chunk, v.shape[1]))
+    for s in range(0, len(v), chunk):
+        n = min(chunk, len(v) - s)
+        np.subtract(v[s:s + n], offset, out=buf[:n])
+        np.matmul(buf[:n], basis, out=out[s:s + n])
+    return out
+
+
+def main():
+    rng = np.random.default_rng(0)
+    t_count, k_count, m = 16384, 4038, 22
+    v = rng.normal(size=(t_count, k_count)).astype(np.float32)
+    off = rng.normal(size=k_count)
+    basis = np.zeros((k_count, 24))
+    basis[:, :m] = rng.normal(size=(k_count, m))
+    basis_t = np.ascontiguousarray(basis.T)
+    want = (v.astype(np.float64) - off) @ basis
+    out, sq = np.empty((t_count, 24)), np.empty(t_count)
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {numba.get_num_threads()} threads, "
+          f"date {time.strftime('%Y-%m-%d')}; {t_count} frames, K = {k_count}, 24 columns")
+
+    def fps(fn, runs=7):
+        fn()
+        ts = []
+        for _ in range(runs):
+            t = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t)
+        return t_count / statistics.median(ts)
+
+    variants = {
+        "shipped (4 frames x 4 shapes in registers)": lambda: linear_terms(v, off, basis_t, out, sq),
+        "previous (rows of D broadcast, 4 frames)": lambda: rows_broadcast(v, off, basis, out),
+        "one dot product at a time": lambda: one_dot_at_a_time(v, off, basis_t, out),
+        "numpy float64 GEMM, 1024-frame copies": lambda: out.__setitem__(slice(None), numpy_gemm(v, off, basis)),
+    }
+    rates = {}
+    for name, fn in variants.items():
+        rates[name] = fps(fn)
+        err = np.abs(out - want).max() / np.abs(want).max()
+        assert err < 1e-12, (name, err)
+    first = next(iter(rates.values()))
+    for name, r in rates.items():
+        print(f"  {name:44s} {r:10,.0f} frames/s   shipped / this {first / r:5.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -4,8 +4,8 @@ Kept apart so that importing :mod:`model` does not import numba; compiled on fir
 on disk by numba.
 
 - :func:`linear_terms`: c = D^T (v - b0) and ||v - b0||^2 per frame, accumulated in float64 from
-  float32 vertices without a float64 copy of them, four frames at a time so that each row of D is
-  loaded once per four frames.
+  float32 vertices without a float64 copy of them, as sixteen dot products at a time (four
+  frames times four shapes) held in vector registers.
 - :func:`solve_blocks`: box-constrained QPs, min 1/2 e^T H e - c^T e on [0, 1]^m, one per frame,
   by block principal pivoting (Judice & Pires, "A block principal pivoting algorithm for
   large-scale strictly monotone linear complementarity problems", Computers & OR 21(5), 1994),
@@ -24,46 +24,71 @@ _PRIMAL_TOL = 1e-14  # a free weight this far outside [0, 1] counts as infeasibl
 
 
 @numba.njit(cache=True, parallel=True, fastmath=True)
-def linear_terms(v, offset, basis, out, norms):
-    """out[t, :m] = basis^T (v[t] - offset), norms[t] = ||v[t] - offset||^2 (float64 sums).
+def linear_terms(v, offset, basis_t, out, norms):
+    """out[t, j] = sum_k basis_t[j, k] (v[t, k] - offset[k]), norms[t] = ||v[t] - offset||^2, in
+    float64 from float32 or float64 vertices ``v`` (T, K).
 
-    ``basis`` (K, mp) may be zero-padded to a multiple of 8 columns (faster); ``out`` is (T, mp).
-    """
+    ``basis_t`` is D^T (mp, K) with zero rows up to a multiple of 4 (mp); ``out`` is (T, mp).
+    Four frames times four shapes at a time: sixteen float64 dot products over K, which the
+    compiler keeps in vector registers (see ``bench/linear_terms_kernels.py``)."""
     t_count, k_count = v.shape
-    mp = basis.shape[1]
+    mp = basis_t.shape[0]
     for b in numba.prange((t_count + 3) // 4):
         t0 = 4 * b
-        n = min(4, t_count - t0)
-        acc = np.zeros((4, mp))
-        sq = np.zeros(4)
-        if n == 4:
+        if t0 + 4 > t_count:  # the last frames, one at a time
+            for t in range(t0, t_count):
+                sq = 0.0
+                for k in range(k_count):
+                    x = np.float64(v[t, k]) - offset[k]
+                    sq += x * x
+                norms[t] = sq
+                for j in range(mp):
+                    s = 0.0
+                    for k in range(k_count):
+                        s += (np.float64(v[t, k]) - offset[k]) * basis_t[j, k]
+                    out[t, j] = s
+            continue
+        for i in range(4):
+            sq = 0.0
+            for k in range(k_count):
+                x = np.float64(v[t0 + i, k]) - offset[k]
+                sq += x * x
+            norms[t0 + i] = sq
+        for j in range(0, mp, 4):
+            a00 = a01 = a02 = a03 = 0.0
+            a10 = a11 = a12 = a13 = 0.0
+            a20 = a21 = a22 = a23 = 0.0
+            a30 = a31 = a32 = a33 = 0.0
             for k in range(k_count):
                 o = offset[k]
                 x0 = np.float64(v[t0, k]) - o
                 x1 = np.float64(v[t0 + 1, k]) - o
                 x2 = np.float64(v[t0 + 2, k]) - o
                 x3 = np.float64(v[t0 + 3, k]) - o
-                sq[0] += x0 * x0
-                sq[1] += x1 * x1
-                sq[2] += x2 * x2
-                sq[3] += x3 * x3
-                for j in range(mp):
-                    d = basis[k, j]
-                    acc[0, j] += x0 * d
-                    acc[1, j] += x1 * d
-                    acc[2, j] += x2 * d
-                    acc[3, j] += x3 * d
-        else:
-            for i in range(n):
-                for k in range(k_count):
-                    x = np.float64(v[t0 + i, k]) - offset[k]
-                    sq[i] += x * x
-                    for j in range(mp):
-                        acc[i, j] += x * basis[k, j]
-        for i in range(n):
-            for j in range(mp):
-                out[t0 + i, j] = acc[i, j]
-            norms[t0 + i] = sq[i]
+                d0 = basis_t[j, k]
+                d1 = basis_t[j + 1, k]
+                d2 = basis_t[j + 2, k]
+                d3 = basis_t[j + 3, k]
+                a00 += x0 * d0
+                a01 += x0 * d1
+                a02 += x0 * d2
+                a03 += x0 * d3
+                a10 += x1 * d0
+                a11 += x1 * d1
+                a12 += x1 * d2
+                a13 += x1 * d3
+                a20 += x2 * d0
+                a21 += x2 * d1
+                a22 += x2 * d2
+                a23 += x2 * d3
+                a30 += x3 * d0
+                a31 += x3 * d1
+                a32 += x3 * d2
+                a33 += x3 * d3
+            out[t0, j], out[t0, j + 1], out[t0, j + 2], out[t0, j + 3] = a00, a01, a02, a03
+            out[t0 + 1, j], out[t0 + 1, j + 1], out[t0 + 1, j + 2], out[t0 + 1, j + 3] = a10, a11, a12, a13
+            out[t0 + 2, j], out[t0 + 2, j + 1], out[t0 + 2, j + 2], out[t0 + 2, j + 3] = a20, a21, a22, a23
+            out[t0 + 3, j], out[t0 + 3, j + 1], out[t0 + 3, j + 2], out[t0 + 3, j + 3] = a30, a31, a32, a33
 
 
 @numba.njit(cache=True)

@@ -89,11 +89,10 @@ class FitProblem:
         return np.asarray(frames, dtype=np.float64).reshape(len(frames), -1) - self.offset
 
     @cached_property
-    def _padded_basis(self) -> np.ndarray:
-        """D with zero columns up to a multiple of 8 (the kernel's vector width)."""
-        mp = -(-self.m // 8) * 8
-        out = np.zeros((self.basis.shape[0], mp))
-        out[:, : self.m] = self.basis
+    def _padded_basis_t(self) -> np.ndarray:
+        """D^T with zero rows up to a multiple of 4 (the kernel's block of shapes)."""
+        out = np.zeros((-(-self.m // 4) * 4, self.basis.shape[0]))
+        out[: self.m] = self.basis.T
         return out
 
     def linear_terms(self, frames: np.ndarray, *, norms: bool = False):
@@ -107,9 +106,9 @@ class FitProblem:
             flat = flat.astype(np.float64)
         if flat.shape[1] != self.basis.shape[0]:
             raise ValueError(f"frames have {flat.shape[1] // 3} vertices, the problem {self.basis.shape[0] // 3}")
-        out = np.empty((len(flat), self._padded_basis.shape[1]))
+        out = np.empty((len(flat), self._padded_basis_t.shape[0]))
         sq = np.empty(len(flat))
-        kernel(flat, self.offset, self._padded_basis, out, sq)
+        kernel(flat, self.offset, self._padded_basis_t, out, sq)
         c = np.ascontiguousarray(out[:, : self.m])
         return (c, sq) if norms else c
 

@@ -36,7 +36,7 @@ def test_kkt_bounds_and_bvls(problem):
     frames = synthetic(problem, truth) + rng.normal(scale=0.3, size=(300, problem.basis.shape[0] // 3, 3))
     got = fit_frames(problem, frames)
     assert got.min() >= 0 and got.max() <= 1
-    assert kkt_violation(problem.hessian, problem.linear_terms(frames), got).max() < 1e-8
+    assert kkt_violation(problem.hessian, problem.residual_targets(frames) @ problem.basis, got).max() < 1e-8
     ours = problem.objective(frames, got)
     for i in range(0, 300, 10):
         ref = lsq_linear(problem.basis, problem.residual_targets(frames[i:i + 1])[0], bounds=(0, 1), method="bvls")
@@ -101,3 +101,17 @@ def test_dependent_shapes_are_refused(ict_rig):
     with pytest.raises(ValueError, match="linearly dependent"):
         FitProblem.from_rig(ict_rig, ["jawOpen", "mouthClose", "mouthFunnel", "mouthPucker"],
                             observed_vertices(ict_rig, 1, "face"))  # 3 equations, 4 unknowns
+
+
+@pytest.mark.parametrize("frames, dtype", [(1, np.float32), (3, np.float64), (4, np.float32), (37, np.float32)])
+@pytest.mark.parametrize("shapes", [PAPER22, PAPER22[:5]])  # 22 and 5 shapes: padded to 24 and 8
+def test_linear_terms_match_a_float64_product(ict_rig, frames, dtype, shapes):
+    problem = FitProblem.from_rig(ict_rig, shapes, observed_vertices(ict_rig))
+    rng = np.random.default_rng(frames)
+    v = (problem.offset + rng.normal(scale=0.5, size=(frames, problem.basis.shape[0]))).astype(dtype)
+    c, norms = problem.linear_terms(v.reshape(frames, -1, 3), norms=True)
+    r = v.astype(np.float64) - problem.offset
+    want = r @ problem.basis
+    assert c.shape == (frames, len(shapes))
+    assert np.abs(c - want).max() <= 1e-13 * (np.abs(r) @ np.abs(problem.basis)).max()
+    np.testing.assert_allclose(norms, np.einsum("ij,ij->i", r, r), rtol=1e-13)
