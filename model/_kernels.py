@@ -232,32 +232,38 @@ def solve_blocks(h, cs, e_out, starts, state0, e0, mu, tol, max_iter):
 @numba.njit(cache=True, parallel=True, fastmath=True)
 def adaptive_filter(x, hist, k, h, out):
     """The adaptive moving average of :mod:`model.filtering` over flattened frames ``x`` (T, K),
-    with ``hist`` (H, K) the raw frames before them (H <= k); float64 sums, written to ``out``."""
+    with ``hist`` (H, K) the raw frames before them (H <= k); float64 sums (a float64 row of
+    work space per thread), written to ``out``. Parallel over blocks of 64 frames."""
     t_count, k_count = x.shape
     n_hist = hist.shape[0]
-    for i in numba.prange(t_count):
-        avail = min(k, i + n_hist)  # predecessors that exist
-        d = 0.0
-        for lag in range(1, avail + 1):
-            prev = x[i - lag] if i - lag >= 0 else hist[n_hist + i - lag]
-            s = 0.0
+    for b in numba.prange((t_count + 63) // 64):
+        acc = np.empty(k_count)
+        w = np.empty(k + 1)
+        for i in range(64 * b, min(64 * b + 64, t_count)):
+            avail = min(k, i + n_hist)  # predecessors that exist
+            d = 0.0
+            for lag in range(1, avail + 1):
+                prev = x[i - lag] if i - lag >= 0 else hist[n_hist + i - lag]
+                s = 0.0
+                for q in range(k_count):
+                    diff = np.float64(x[i, q]) - np.float64(prev[q])
+                    s += diff * diff
+                d = max(d, np.sqrt(s))
+            den = 0.0
+            for j in range(avail + 1):
+                w[j] = np.exp(-j * h * d)
+                den += w[j]
+            w0 = w[0]
             for q in range(k_count):
-                diff = np.float64(x[i, q]) - np.float64(prev[q])
-                s += diff * diff
-            d = max(d, np.sqrt(s))
-        w = np.empty(avail + 1)
-        den = 0.0
-        for j in range(avail + 1):
-            w[j] = np.exp(-j * h * d)
-            den += w[j]
-        for q in range(k_count):
-            out[i, q] = w[0] * np.float64(x[i, q])
-        for j in range(1, avail + 1):
-            prev = x[i - j] if i - j >= 0 else hist[n_hist + i - j]
+                acc[q] = w0 * np.float64(x[i, q])
+            for j in range(1, avail + 1):
+                prev = x[i - j] if i - j >= 0 else hist[n_hist + i - j]
+                wj = w[j]
+                for q in range(k_count):
+                    acc[q] += wj * np.float64(prev[q])
+            inv = 1.0 / den
             for q in range(k_count):
-                out[i, q] += w[j] * np.float64(prev[q])
-        for q in range(k_count):
-            out[i, q] /= den
+                out[i, q] = acc[q] * inv
 
 
 @numba.njit(cache=True, parallel=True)

@@ -33,22 +33,26 @@ def kabsch(source: np.ndarray, target: np.ndarray):
     src = np.asarray(source, dtype=np.float64)
     tgt = np.asarray(target, dtype=np.float64)
     cs = src.mean(axis=1)
-    ct = tgt.mean(axis=0)
-    h = np.einsum("ni,fnj->fij", tgt - ct, src - cs[:, None])  # covariance, target -> source
+    a = tgt - tgt.mean(axis=0)
+    # covariance target -> source, A^T (src - cs); A's columns sum to 0 up to rounding, so
+    # A^T src - (A^T 1) cs^T spares centring every frame
+    h = np.matmul(a.T, src) - a.sum(axis=0)[None, :, None] * cs[:, None, :]
     u, _, vt = np.linalg.svd(h)
     d = np.sign(np.linalg.det(np.einsum("fij,fjk->fik", vt.transpose(0, 2, 1), u.transpose(0, 2, 1))))
     fix = np.ones((len(src), 3))
     fix[:, 2] = d
     r = np.einsum("fji,fj,fkj->fik", vt, fix, u)  # V diag(1,1,d) U^T
-    t = cs - np.einsum("fij,j->fi", r, ct)
+    t = cs - np.einsum("fij,j->fi", r, tgt.mean(axis=0))
     return r, t
 
 
-def align_to_rig(vertices: np.ndarray, reference: np.ndarray, rigid: np.ndarray, fps: float):
+def align_to_rig(vertices: np.ndarray, reference: np.ndarray, rigid: np.ndarray, fps: float, *,
+                 out: np.ndarray | None = None):
     """Remove per-frame rigid motion: (aligned vertices, HeadPose).
 
     ``vertices`` (frames, n, 3) captured; ``reference`` (n, 3) the rig's neutral at the same
-    vertices; ``rigid`` positions into n of the vertices used to estimate the motion.
+    vertices; ``rigid`` positions into n of the vertices used to estimate the motion. ``out``: a
+    float32 array of the vertices' shape to write the aligned vertices into (default: a new one).
     """
     if len(rigid) < 3:
         raise CaptureError("rigid alignment needs at least 3 rigid vertices")
@@ -58,6 +62,9 @@ def align_to_rig(vertices: np.ndarray, reference: np.ndarray, rigid: np.ndarray,
     v = np.ascontiguousarray(vertices)
     if v.dtype not in (np.float32, np.float64):
         v = v.astype(np.float64)
-    aligned = np.empty(v.shape, np.float32)
-    remove_rigid(v, r, t, aligned)  # R^T (v - t), float64 arithmetic
-    return aligned, HeadPose(r, t, fps)
+    if out is None:
+        out = np.empty(v.shape, np.float32)
+    elif out.shape != v.shape or out.dtype != np.float32 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous float32 array of shape {v.shape}")
+    remove_rigid(v, r, t, out)  # R^T (v - t), float64 arithmetic
+    return out, HeadPose(r, t, fps)

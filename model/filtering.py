@@ -18,28 +18,35 @@ from __future__ import annotations
 import numpy as np
 
 
-def adaptive_moving_average(frames: np.ndarray, k: int = 5, h: float = 0.01, *, history: np.ndarray | None = None) -> np.ndarray:
+def adaptive_moving_average(frames: np.ndarray, k: int = 5, h: float = 0.01, *, history: np.ndarray | None = None,
+                            out: np.ndarray | None = None) -> np.ndarray:
     """Filter (frames, ...) vertex data along axis 0 (see the module docstring).
 
     ``history``: up to k raw frames that precede ``frames`` (for filtering a stream in chunks:
     pass the last k raw frames of the previous chunk). NaN is not allowed: fill missing vertices
     first (:func:`model.capture.fill_missing`). Sums are in float64 (a numba kernel, parallel over
-    frames); the result has the input's float dtype (float64 for integer input).
+    frames); the result has the input's float dtype (float64 for integer input). ``out``: a
+    C-contiguous array of the result's shape and dtype to write it into (not the input itself).
     """
     from ._kernels import adaptive_filter
+    from .capture import all_finite
 
     if k < 0 or h < 0:
         raise ValueError(f"k and H must be >= 0, got k={k}, H={h}")
     x = np.asarray(frames)
     dtype = x.dtype if x.dtype in (np.float32, np.float64) else np.float64
     flat = np.ascontiguousarray(x.reshape(len(x), -1), dtype=dtype)
-    if np.isnan(flat).any():
+    if not all_finite(flat) and np.isnan(flat).any():  # the fast pass first: no temporary array
         raise ValueError("the filter got NaN coordinates; fill missing vertices first (model.capture.fill_missing)")
     n_hist = 0 if history is None else min(len(history), k)
     hist = np.ascontiguousarray(np.asarray(history, dtype=dtype)[len(history) - n_hist:].reshape(n_hist, -1)) \
         if n_hist else np.zeros((0, flat.shape[1]), dtype)
     if hist.shape[1] != flat.shape[1]:
         raise ValueError(f"history frames have {hist.shape[1] // 3} vertices, the frames {flat.shape[1] // 3}")
-    out = np.empty_like(flat)
-    adaptive_filter(flat, hist, int(k), float(h), out)
-    return out.reshape(x.shape)
+    if out is None:
+        out = np.empty(x.shape, dtype)
+    elif out.shape != x.shape or out.dtype != dtype or not out.flags.c_contiguous or np.shares_memory(out, flat):
+        raise ValueError(f"out must be a C-contiguous {np.dtype(dtype).name} array of shape {x.shape}, "
+                         "apart from the frames")
+    adaptive_filter(flat, hist, int(k), float(h), out.reshape(flat.shape))
+    return out

@@ -15,6 +15,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 from tqdm.auto import tqdm
 
 from .align import align_to_rig, rigid_subset
@@ -133,24 +134,44 @@ class CaptureFitter:
         """(weights, pose, objective, filled counts) for each (frames, filled counts) chunk."""
         solver = ExactSolver(self.problem) if self.method == "exact" else None
         history = None
+        work: dict[str, np.ndarray] = {}  # filter and alignment outputs, reused from chunk to chunk
+
+        def space(name: str, like: np.ndarray) -> np.ndarray:
+            dtype = like.dtype if name == "filtered" else np.float32
+            buf = work.get(name)
+            if buf is None or len(buf) < len(like) or buf.dtype != dtype or buf.shape[1:] != like.shape[1:]:
+                buf = work[name] = np.empty(like.shape, dtype)
+            return buf[:len(like)]
+
         bar = tqdm(total=total, unit="frame", desc=f"fitting ({self.method})", disable=not progress)
-        for raw, counts in chunks:
-            frames = raw
-            if self.filter:
-                frames = adaptive_moving_average(raw, self.k, self.h, history=history)
-                tail = raw[-self.k:] if self.k else raw[:0]  # copied: the chunk's buffer may be reused
-                history = tail.copy() if history is None else np.concatenate([history, tail])[-self.k:].copy()
-            pose = None
-            if self.align:
-                frames, pose = align_to_rig(frames, self.reference, self.rigid, fps)
-            linear, norms = self.problem.linear_terms(frames, norms=True)
-            if solver is not None:
-                weights = solver.solve(linear)
-            else:
-                weights = solve_scipy(self.problem, frames, self.method)
-            weights = np.clip(weights, 0, 1)
+        blas = ThreadpoolController()
+        stream = iter(chunks)
+        while True:
+            # one BLAS thread while the numba kernels use every core: BLAS threads left spinning
+            # beside them (after all_finite's dot product, say) halved the chain's speed
+            with blas.limit(limits=1, user_api="blas"):
+                part = next(stream, None)  # reading and filling the next chunk included
+                if part is None:
+                    break
+                raw, counts = part
+                frames = raw
+                if self.filter:
+                    x = raw if raw.dtype in (np.float32, np.float64) else raw.astype(np.float64)
+                    frames = adaptive_moving_average(x, self.k, self.h, history=history, out=space("filtered", x))
+                    tail = raw[-self.k:] if self.k else raw[:0]  # copied: the chunk's buffer may be reused
+                    history = tail.copy() if history is None else np.concatenate([history, tail])[-self.k:].copy()
+                pose = None
+                if self.align:
+                    frames, pose = align_to_rig(frames, self.reference, self.rigid, fps, out=space("aligned", frames))
+                linear, norms = self.problem.linear_terms(frames, norms=True)
+                if solver is not None:
+                    weights = solver.solve(linear)
+                else:
+                    weights = solve_scipy(self.problem, frames, self.method)
+                weights = np.clip(weights, 0, 1)
+                objective = self.problem.objective_from_terms(linear, norms, weights)
             bar.update(len(raw))
-            yield weights, pose, self.problem.objective_from_terms(linear, norms, weights), counts
+            yield weights, pose, objective, counts
         bar.close()
 
 

@@ -57,6 +57,17 @@ def test_chunks_with_history_equal_one_pass():
     assert np.allclose(np.concatenate(parts), whole, atol=1e-6)
 
 
+def test_out_buffer():
+    t = np.random.default_rng(4).normal(size=(20, 5, 3)).astype(np.float32)
+    buf = np.full_like(t, np.nan)
+    got = adaptive_moving_average(t, 5, 0.3, out=buf)
+    assert got is buf and np.array_equal(buf, adaptive_moving_average(t, 5, 0.3))
+    with pytest.raises(ValueError, match="apart from the frames"):
+        adaptive_moving_average(t, 5, 0.3, out=t)  # in place would read filtered frames as raw ones
+    with pytest.raises(ValueError, match="float32 array of shape"):
+        adaptive_moving_average(t, 5, 0.3, out=np.empty((20, 5, 3)))
+
+
 def test_nan_is_refused():
     t = np.zeros((5, 2, 3))
     t[2, 1, 0] = np.nan
