@@ -1,13 +1,17 @@
 """Benchmark: the exact fitter's linear terms c = D^T (v - b0), float64 sums from float32 vertices
-(K = 4038 coordinates, 22 shapes padded to 24, 16,384 frames). Candidate: the shipped numba kernel
-(``model._kernels.linear_terms``: sixteen dot products over K at a time, four frames times four
-shapes, with the norms). Baselines, side by side in one process: the previously shipped kernel
-(each row of D broadcast against four frames, accumulators in memory), one dot product over K at
-a time (transposed layout), and numpy's float64 GEMM on 1024-frame float64 copies. Frames per
-second, median of 7 runs each, and the candidate's ratio to each (issue 3: where the exact
-solver's time goes).
+(K = 4038 coordinates, 22 shapes padded to 24, 16,384 frames). Candidate: the kernel that
+``model._kernels.linear_terms`` picks for this host (tiles of 4 frames x 4 shapes where numba
+compiles for 32 vector registers, 3 x 3 where for 16), with the norms; the other tile is timed
+too. Baselines, side by side in one process: the previously shipped kernel (each row of D
+broadcast against four frames, accumulators in memory), one dot product over K at a time
+(transposed layout), and numpy's float64 GEMM on 1024-frame float64 copies. Frames per second,
+median of 7 runs each, and the candidate's ratio to each (issue 3: where the exact solver's time
+goes).
 
     .venv/bin/python bench/linear_terms_kernels.py
+    # code for an AVX2 machine (16 vector registers), run on this one:
+    NUMBA_CPU_NAME=haswell NUMBA_CPU_FEATURES=+avx,+avx2,+fma,+f16c,+bmi,+bmi2,+lzcnt,+movbe,+popcnt \
+        NUMBA_CACHE_DIR=/tmp/nb-haswell .venv/bin/python bench/linear_terms_kernels.py
 """
 
 import os
@@ -18,7 +22,7 @@ import time
 import numba
 import numpy as np
 
-from model._kernels import linear_terms
+from model._kernels import SHAPE_TILE, _terms_3x3, _terms_4x4
 
 
 @numba.njit(cache=False, parallel=True, fastmath=True)
@@ -84,7 +88,8 @@ def main():
     want = (v.astype(np.float64) - off) @ basis
     out, sq = np.empty((t_count, 24)), np.empty(t_count)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {numba.get_num_threads()} threads, "
-          f"date {time.strftime('%Y-%m-%d')}; {t_count} frames, K = {k_count}, 24 columns")
+          f"numba target {os.environ.get('NUMBA_CPU_NAME', 'host')}, date {time.strftime('%Y-%m-%d')}; "
+          f"{t_count} frames, K = {k_count}, 24 columns")
 
     def fps(fn, runs=7):
         fn()
@@ -95,8 +100,11 @@ def main():
             ts.append(time.perf_counter() - t)
         return t_count / statistics.median(ts)
 
+    tiles = {4: _terms_4x4, 3: _terms_3x3}
+    other = 7 - SHAPE_TILE
     variants = {
-        "shipped (4 frames x 4 shapes in registers)": lambda: linear_terms(v, off, basis_t, out, sq),
+        f"shipped, picked here: {SHAPE_TILE} x {SHAPE_TILE} tiles": lambda: tiles[SHAPE_TILE](v, off, basis_t, out, sq),
+        f"shipped, the other: {other} x {other} tiles": lambda: tiles[other](v, off, basis_t, out, sq),
         "previous (rows of D broadcast, 4 frames)": lambda: rows_broadcast(v, off, basis, out),
         "one dot product at a time": lambda: one_dot_at_a_time(v, off, basis_t, out),
         "numpy float64 GEMM, 1024-frame copies": lambda: out.__setitem__(slice(None), numpy_gemm(v, off, basis)),
@@ -108,7 +116,7 @@ def main():
         assert err < 1e-12, (name, err)
     first = next(iter(rates.values()))
     for name, r in rates.items():
-        print(f"  {name:44s} {r:10,.0f} frames/s   shipped / this {first / r:5.2f}x")
+        print(f"  {name:44s} {r:10,.0f} frames/s   picked / this {first / r:5.2f}x")
 
 
 if __name__ == "__main__":

@@ -4,8 +4,8 @@ Kept apart so that importing :mod:`model` does not import numba; compiled on fir
 on disk by numba.
 
 - :func:`linear_terms`: c = D^T (v - b0) and ||v - b0||^2 per frame, accumulated in float64 from
-  float32 vertices without a float64 copy of them, as sixteen dot products at a time (four
-  frames times four shapes) held in vector registers.
+  float32 vertices without a float64 copy of them, as tiles of dot products held in vector
+  registers (four frames x four shapes, or three x three where the host has 16 registers).
 - :func:`solve_blocks`: box-constrained QPs, min 1/2 e^T H e - c^T e on [0, 1]^m, one per frame,
   by block principal pivoting (Judice & Pires, "A block principal pivoting algorithm for
   large-scale strictly monotone linear complementarity problems", Computers & OR 21(5), 1994),
@@ -23,38 +23,64 @@ import numpy as np
 _PRIMAL_TOL = 1e-14  # a free weight this far outside [0, 1] counts as infeasible
 
 
-@numba.njit(cache=True, parallel=True, fastmath=True)
+def _wide_registers() -> bool:
+    """Whether numba compiles for 32 vector registers (x86 with AVX-512, or not x86 at all)."""
+    import platform
+
+    import llvmlite.binding as llvm
+
+    if platform.machine().lower() not in ("x86_64", "amd64", "i386", "i686"):
+        return True
+    features = numba.config.CPU_FEATURES or llvm.get_host_cpu_features().flatten()
+    return "+avx512f" in features.split(",")
+
+
 def linear_terms(v, offset, basis_t, out, norms):
     """out[t, j] = sum_k basis_t[j, k] (v[t, k] - offset[k]), norms[t] = ||v[t] - offset||^2, in
     float64 from float32 or float64 vertices ``v`` (T, K).
 
-    ``basis_t`` is D^T (mp, K) with zero rows up to a multiple of 4 (mp); ``out`` is (T, mp).
-    Four frames times four shapes at a time: sixteen float64 dot products over K, which the
-    compiler keeps in vector registers (see ``bench/linear_terms_kernels.py``)."""
+    ``basis_t`` is D^T (mp, K) with zero rows up to a multiple of :data:`SHAPE_TILE` (mp); ``out``
+    is (T, mp). Tiles of dot products over K, as many as the host's vector registers hold: four
+    frames x four shapes with 32 registers, three x three with 16 (x86 without AVX-512)."""
+    (_terms_4x4 if SHAPE_TILE == 4 else _terms_3x3)(v, offset, basis_t, out, norms)
+
+
+SHAPE_TILE = 4 if _wide_registers() else 3  # shapes (and frames) per tile of linear_terms
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _norm(v, t, offset):
+    sq = 0.0
+    for k in range(v.shape[1]):
+        x = np.float64(v[t, k]) - offset[k]
+        sq += x * x
+    return sq
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _frame_terms(v, t, offset, basis_t, out, norms):
+    """One frame's linear terms and norm, one dot product at a time (the frames after the tiles)."""
+    norms[t] = _norm(v, t, offset)
+    for j in range(basis_t.shape[0]):
+        s = 0.0
+        for k in range(v.shape[1]):
+            s += (np.float64(v[t, k]) - offset[k]) * basis_t[j, k]
+        out[t, j] = s
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _terms_4x4(v, offset, basis_t, out, norms):
+    """:func:`linear_terms` by sixteen dot products at a time (mp a multiple of 4)."""
     t_count, k_count = v.shape
-    mp = basis_t.shape[0]
     for b in numba.prange((t_count + 3) // 4):
         t0 = 4 * b
-        if t0 + 4 > t_count:  # the last frames, one at a time
+        if t0 + 4 > t_count:
             for t in range(t0, t_count):
-                sq = 0.0
-                for k in range(k_count):
-                    x = np.float64(v[t, k]) - offset[k]
-                    sq += x * x
-                norms[t] = sq
-                for j in range(mp):
-                    s = 0.0
-                    for k in range(k_count):
-                        s += (np.float64(v[t, k]) - offset[k]) * basis_t[j, k]
-                    out[t, j] = s
+                _frame_terms(v, t, offset, basis_t, out, norms)
             continue
         for i in range(4):
-            sq = 0.0
-            for k in range(k_count):
-                x = np.float64(v[t0 + i, k]) - offset[k]
-                sq += x * x
-            norms[t0 + i] = sq
-        for j in range(0, mp, 4):
+            norms[t0 + i] = _norm(v, t0 + i, offset)
+        for j in range(0, basis_t.shape[0], 4):
             a00 = a01 = a02 = a03 = 0.0
             a10 = a11 = a12 = a13 = 0.0
             a20 = a21 = a22 = a23 = 0.0
@@ -89,6 +115,44 @@ def linear_terms(v, offset, basis_t, out, norms):
             out[t0 + 1, j], out[t0 + 1, j + 1], out[t0 + 1, j + 2], out[t0 + 1, j + 3] = a10, a11, a12, a13
             out[t0 + 2, j], out[t0 + 2, j + 1], out[t0 + 2, j + 2], out[t0 + 2, j + 3] = a20, a21, a22, a23
             out[t0 + 3, j], out[t0 + 3, j + 1], out[t0 + 3, j + 2], out[t0 + 3, j + 3] = a30, a31, a32, a33
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _terms_3x3(v, offset, basis_t, out, norms):
+    """:func:`linear_terms` by nine dot products at a time (mp a multiple of 3)."""
+    t_count, k_count = v.shape
+    for b in numba.prange((t_count + 2) // 3):
+        t0 = 3 * b
+        if t0 + 3 > t_count:
+            for t in range(t0, t_count):
+                _frame_terms(v, t, offset, basis_t, out, norms)
+            continue
+        for i in range(3):
+            norms[t0 + i] = _norm(v, t0 + i, offset)
+        for j in range(0, basis_t.shape[0], 3):
+            a00 = a01 = a02 = 0.0
+            a10 = a11 = a12 = 0.0
+            a20 = a21 = a22 = 0.0
+            for k in range(k_count):
+                o = offset[k]
+                x0 = np.float64(v[t0, k]) - o
+                x1 = np.float64(v[t0 + 1, k]) - o
+                x2 = np.float64(v[t0 + 2, k]) - o
+                d0 = basis_t[j, k]
+                d1 = basis_t[j + 1, k]
+                d2 = basis_t[j + 2, k]
+                a00 += x0 * d0
+                a01 += x0 * d1
+                a02 += x0 * d2
+                a10 += x1 * d0
+                a11 += x1 * d1
+                a12 += x1 * d2
+                a20 += x2 * d0
+                a21 += x2 * d1
+                a22 += x2 * d2
+            out[t0, j], out[t0, j + 1], out[t0, j + 2] = a00, a01, a02
+            out[t0 + 1, j], out[t0 + 1, j + 1], out[t0 + 1, j + 2] = a10, a11, a12
+            out[t0 + 2, j], out[t0 + 2, j + 1], out[t0 + 2, j + 2] = a20, a21, a22
 
 
 @numba.njit(cache=True)

@@ -90,8 +90,10 @@ class FitProblem:
 
     @cached_property
     def _padded_basis_t(self) -> np.ndarray:
-        """D^T with zero rows up to a multiple of 4 (the kernel's block of shapes)."""
-        out = np.zeros((-(-self.m // 4) * 4, self.basis.shape[0]))
+        """D^T with zero rows up to a whole number of the kernel's tiles of shapes."""
+        from ._kernels import SHAPE_TILE
+
+        out = np.zeros((-(-self.m // SHAPE_TILE) * SHAPE_TILE, self.basis.shape[0]))
         out[: self.m] = self.basis.T
         return out
 

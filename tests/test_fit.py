@@ -115,3 +115,20 @@ def test_linear_terms_match_a_float64_product(ict_rig, frames, dtype, shapes):
     assert c.shape == (frames, len(shapes))
     assert np.abs(c - want).max() <= 1e-13 * (np.abs(r) @ np.abs(problem.basis)).max()
     np.testing.assert_allclose(norms, np.einsum("ij,ij->i", r, r), rtol=1e-13)
+
+
+@pytest.mark.parametrize("tile", [3, 4])
+def test_both_linear_terms_tiles(tile):
+    """Whichever tile this host uses, the other is checked too (the host picks by its registers)."""
+    from model import _kernels
+
+    kernel = {3: _kernels._terms_3x3, 4: _kernels._terms_4x4}[tile]
+    rng = np.random.default_rng(tile)
+    frames, k, m = 4 * tile + 1, 303, 2 * tile  # whole tiles of shapes; frames with a remainder
+    v = rng.normal(size=(frames, k)).astype(np.float32)
+    offset, basis_t = rng.normal(size=k), rng.normal(size=(m, k))
+    out, norms = np.full((frames, m), np.nan), np.full(frames, np.nan)
+    kernel(v, offset, basis_t, out, norms)
+    r = v.astype(np.float64) - offset
+    np.testing.assert_allclose(out, r @ basis_t.T, rtol=1e-12, atol=1e-12 * np.abs(r).sum())
+    np.testing.assert_allclose(norms, (r * r).sum(axis=1), rtol=1e-13)
