@@ -32,8 +32,8 @@ def kabsch(source: np.ndarray, target: np.ndarray):
     sum ||R @ target_i + t - source_i||^2, for source (frames, n, 3) and target (n, 3)."""
     src = np.asarray(source, dtype=np.float64)
     tgt = np.asarray(target, dtype=np.float64)
-    cs = src.mean(axis=1)
-    a = tgt - tgt.mean(axis=0)
+    cs, ct = src.mean(axis=1), tgt.mean(axis=0)
+    a = tgt - ct
     # covariance target -> source, A^T (src - cs); A's columns sum to 0 up to rounding, so
     # A^T src - (A^T 1) cs^T spares centring every frame
     h = np.matmul(a.T, src) - a.sum(axis=0)[None, :, None] * cs[:, None, :]
@@ -42,7 +42,7 @@ def kabsch(source: np.ndarray, target: np.ndarray):
     fix = np.ones((len(src), 3))
     fix[:, 2] = d
     r = np.einsum("fji,fj,fkj->fik", vt, fix, u)  # V diag(1,1,d) U^T
-    t = cs - np.einsum("fij,j->fi", r, tgt.mean(axis=0))
+    t = cs - np.einsum("fij,j->fi", r, ct)
     return r, t
 
 

@@ -137,10 +137,10 @@ class CaptureFitter:
         work: dict[str, np.ndarray] = {}  # filter and alignment outputs, reused from chunk to chunk
 
         def space(name: str, like: np.ndarray) -> np.ndarray:
-            dtype = like.dtype if name == "filtered" else np.float32
+            """float32 work space shaped like a chunk (chunks are float32: filled or held)."""
             buf = work.get(name)
-            if buf is None or len(buf) < len(like) or buf.dtype != dtype or buf.shape[1:] != like.shape[1:]:
-                buf = work[name] = np.empty(like.shape, dtype)
+            if buf is None or len(buf) < len(like) or buf.shape[1:] != like.shape[1:]:
+                buf = work[name] = np.empty(like.shape, np.float32)
             return buf[:len(like)]
 
         bar = tqdm(total=total, unit="frame", desc=f"fitting ({self.method})", disable=not progress)
@@ -156,8 +156,7 @@ class CaptureFitter:
                 raw, counts = part
                 frames = raw
                 if self.filter:
-                    x = raw if raw.dtype in (np.float32, np.float64) else raw.astype(np.float64)
-                    frames = adaptive_moving_average(x, self.k, self.h, history=history, out=space("filtered", x))
+                    frames = adaptive_moving_average(raw, self.k, self.h, history=history, out=space("filtered", raw))
                     tail = raw[-self.k:] if self.k else raw[:0]  # copied: the chunk's buffer may be reused
                     history = tail.copy() if history is None else np.concatenate([history, tail])[-self.k:].copy()
                 pose = None
