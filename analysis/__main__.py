@@ -7,25 +7,32 @@ import logging
 import sys
 from pathlib import Path
 
+from conventions import cli
+
 log = logging.getLogger("analysis")
 
 
 def _model(args):
-    from .observers import ObserverModel, PhaseModel
+    from dataclasses import replace
 
-    return ObserverModel(first=PhaseModel(hit_prob=args.hit_prob, false_alarms_per_min=args.fa_rate,
-                                          lag_median_s=args.lag_median),
-                         repeated=PhaseModel(hit_prob=args.hit_prob_repeated, false_alarms_per_min=args.fa_rate_repeated,
-                                             lag_median_s=args.lag_median_repeated), item_sd=args.item_sd)
+    from .observers import ObserverModel
+
+    m = ObserverModel()
+    return replace(m, first=replace(m.first, hit_prob=args.hit_prob, false_alarms_per_min=args.fa_rate,
+                                    lag_median_s=args.lag_median),
+                   repeated=replace(m.repeated, hit_prob=args.hit_prob_repeated,
+                                    false_alarms_per_min=args.fa_rate_repeated, lag_median_s=args.lag_median_repeated),
+                   item_sd=args.item_sd)
 
 
 def _session_settings(bundle: Path | None) -> dict:
+    """The bundle's session settings that shape a simulated session (phases, breaks)."""
     if bundle is None:
         return {}
     from stimuli.bundle import read_manifest
 
-    cfg = read_manifest(bundle).session
-    return {"phases": tuple(cfg.get("phases", ("first", "repeated"))), "break_every": int(cfg.get("break_every", 4))}
+    session = read_manifest(bundle).session
+    return {"phases": tuple(session.phases), "break_every": session.break_every}
 
 
 def _report(args) -> int:
@@ -66,7 +73,6 @@ def _simulate(args) -> int:
 
 
 def _power(args) -> int:
-    import json
 
     from stimuli.bundle import read_key
 
@@ -82,51 +88,65 @@ def _power(args) -> int:
     log.info("participants needed for power %.2f (margin %g): %s simulated, %s analytic", args.target, args.margin,
              r["n_needed_simulated"], r["n_needed_analytic"])
     if args.out:
+        from conventions.files import write_json_atomic
+
         args.out.parent.mkdir(parents=True, exist_ok=True)
         doc = {k: v for k, v in r.items() if k != "curve"} | {"curve": r["curve"].to_dict(orient="records")}
-        args.out.write_text(json.dumps(doc, indent=2))
+        write_json_atomic(args.out, doc, allow_nan=True)
         log.info("wrote %s", args.out)
     return 0
 
 
-def _observer_args(p: argparse.ArgumentParser, hit_prob: float, hit_prob_repeated: float) -> None:
+def _observer_args(p: argparse.ArgumentParser, *, null: bool = False) -> None:
+    """The observer model's options, defaults from :class:`analysis.observers.ObserverModel`;
+    ``null``: predicted motion not noticed by default (hit probabilities 0, for power analysis)."""
+    from .observers import ObserverModel
+
+    m = ObserverModel()
+    hit, hit_r = (0.0, 0.0) if null else (m.first.hit_prob, m.repeated.hit_prob)
     g = p.add_argument_group("observer model (analysis/observers.py)")
-    g.add_argument("--hit-prob", type=float, default=hit_prob, help="first viewing: probability of noticing a "
-                   f"predicted interval (default {hit_prob:g})")
-    g.add_argument("--hit-prob-repeated", type=float, default=hit_prob_repeated,
-                   help=f"repeated viewing (default {hit_prob_repeated:g})")
-    g.add_argument("--fa-rate", type=float, default=1.5, help="spontaneous marks per minute, first viewing (1.5)")
-    g.add_argument("--fa-rate-repeated", type=float, default=1.0, help="repeated viewing (1.0)")
-    g.add_argument("--lag-median", type=float, default=0.7, help="median reaction lag (s), first viewing (0.7)")
-    g.add_argument("--lag-median-repeated", type=float, default=0.4, help="repeated viewing (0.4)")
-    g.add_argument("--item-sd", type=float, default=0.0, help="logit sd of clip effects on noticing (0)")
+    g.add_argument("--hit-prob", type=float, default=hit, help="first viewing: probability of noticing a "
+                   "predicted interval (default %(default)g)")
+    g.add_argument("--hit-prob-repeated", type=float, default=hit_r, help="repeated viewing (default %(default)g)")
+    g.add_argument("--fa-rate", type=float, default=m.first.false_alarms_per_min,
+                   help="spontaneous marks per minute, first viewing (default %(default)g)")
+    g.add_argument("--fa-rate-repeated", type=float, default=m.repeated.false_alarms_per_min,
+                   help="repeated viewing (default %(default)g)")
+    g.add_argument("--lag-median", type=float, default=m.first.lag_median_s,
+                   help="median reaction lag (s), first viewing (default %(default)g)")
+    g.add_argument("--lag-median-repeated", type=float, default=m.repeated.lag_median_s,
+                   help="repeated viewing (default %(default)g)")
+    g.add_argument("--item-sd", type=float, default=m.item_sd,
+                   help="logit sd of clip effects on noticing (default %(default)g)")
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m analysis", description="Turn session logs and the hidden key into "
+    from .results import ReportSettings
+
+    p = cli.parser("python -m analysis", "Turn session logs and the hidden key into "
                                 "metric reports (eqs. 7-8, detection theory, equivalence tests, mixed models); "
                                 "simulate observers; plan the number of participants.")
-    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("report", help="score session logs against the key and write the report")
     r.add_argument("--key", type=Path, required=True, help="the build's key (OUT/key or OUT/key/key.json)")
     r.add_argument("--logs", type=Path, required=True, nargs="+", help="folder(s) of session logs (*.jsonl)")
     r.add_argument("--out", type=Path, required=True, help="report folder (report.html, tables/, stats.json)")
     r.add_argument("--bundle", type=Path, help="the bundle (OUT/bundle): checked to belong to the key's build")
-    r.add_argument("--lag", type=float, default=0.5, help="reaction lag in seconds: marks are moved earlier by it "
-                   "(default 0.5; the report sweeps 0-1.5 s)")
-    r.add_argument("--margin", type=float, default=0.05, help="equivalence margin on detection - ambiguity, in rate "
-                   "units (default 0.05); declare it before looking at the data")
-    r.add_argument("--alpha", type=float, default=0.05, help="alpha (default 0.05; TOST uses the 90%% CI)")
-    r.add_argument("--tolerance", type=float, default=1.5, help="event view and catch checks: seconds after an "
-                   "interval within which a mark counts (1.5)")
-    r.add_argument("--segment", type=float, default=1.0, help="segment length for d' (s, default 1)")
+    d = ReportSettings()
+    r.add_argument("--lag", type=float, default=d.lag_s, help="reaction lag in seconds: marks are moved earlier by "
+                   "it (default %(default)g; the report sweeps 0-1.5 s)")
+    r.add_argument("--margin", type=float, default=d.margin, help="equivalence margin on detection - ambiguity, in "
+                   "rate units (default %(default)g); declare it before looking at the data")
+    r.add_argument("--alpha", type=float, default=d.alpha, help="alpha (default %(default)g; TOST uses the 90%% CI)")
+    r.add_argument("--tolerance", type=float, default=d.tolerance_s, help="event view and catch checks: seconds after "
+                   "an interval within which a mark counts (default %(default)g)")
+    r.add_argument("--segment", type=float, default=d.segment_s, help="segment length for d' (s, default %(default)g)")
     r.add_argument("--include-transitions", action="store_true", help="score the crossfades too")
     r.add_argument("--include-catch", action="store_true", help="score catch intervals as captured time")
-    r.add_argument("--min-catch-hit-rate", type=float, help="exclusion rule: leave out participants who marked "
-                   "fewer than this fraction of catch intervals")
-    r.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
-    r.add_argument("--seed", type=int, default=0, help="seed of every resampling (default 0)")
+    r.add_argument("--min-catch-hit-rate", type=float, default=d.min_catch_hit_rate, help="exclusion rule: leave out "
+                   "participants who marked fewer than this fraction of catch intervals")
+    r.add_argument("--bootstrap", type=int, default=d.n_boot, help="bootstrap resamples (default %(default)d)")
+    r.add_argument("--seed", type=int, default=d.seed, help="seed of every resampling (default %(default)d)")
     r.set_defaults(run=_report)
     s = sub.add_parser("simulate", help="write session logs of simulated observers (for checks and planning)")
     s.add_argument("--key", type=Path, required=True, help="the build's key")
@@ -140,7 +160,7 @@ def parser() -> argparse.ArgumentParser:
                    "plan folder with --plans")
     s.add_argument("--seed", type=int, default=0, help="seed (recorded in every log)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    _observer_args(s, 0.6, 0.75)
+    _observer_args(s)
     s.set_defaults(run=_simulate)
     w = sub.add_parser("power", help="participants needed for the equivalence test, by simulation and analytically")
     w.add_argument("--key", type=Path, required=True, help="the build's key (its clips and schedules)")
@@ -153,21 +173,13 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--target", type=float, default=0.8, help="power wanted (default 0.8)")
     w.add_argument("--seed", type=int, default=0)
     w.add_argument("--out", type=Path, help="write the result as JSON")
-    _observer_args(w, 0.0, 0.0)  # by default: predicted motion not noticed (equivalence holds)
+    _observer_args(w, null=True)  # by default: predicted motion not noticed (equivalence holds)
     w.set_defaults(run=_power)
     return p
 
 
 def main(argv=None) -> int:
-    args = parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(levelname)s %(name)s: %(message)s")
-    logging.getLogger("matplotlib").setLevel(logging.WARNING)
-    try:
-        return args.run(args)
-    except (OSError, ValueError, KeyError) as exc:  # ReportError, BundleError, LogError are ValueErrors
-        log.error("%s", exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
-        return 1
+    return cli.main(parser(), argv, "analysis")
 
 
 if __name__ == "__main__":

@@ -44,3 +44,34 @@ def tost(r: dict) -> str:
             f"90% CI [{num(r['tost_ci90_low'], 3)}, {num(r['tost_ci90_high'], 3)}] ({verdict}; Holm: "
             f"{p(r['tost_p_holm'])}). Non-inferiority (H0: difference >= {num(m, 3)}): {p(r['tost_p_upper'])} "
             f"(Holm: {p(r['noninferiority_p_holm'])}), {'rejected' if r['tost_noninferior'] else 'not rejected'}")
+
+
+def sentences(tests, bootstrap, mixed=None) -> list[str]:
+    """The report's results in sentences: per contrast the paired t, Wilcoxon and TOST results
+    (rows of :func:`analysis.stats.compare`), per bootstrap row its CI, per fixed effect of the
+    mixed model (an :class:`analysis.mixed.MixedResult`, or None) its estimate."""
+    out = []
+    for r in tests.to_dict(orient="records"):
+        if not isinstance(r.get("t_t"), float) or math.isnan(r["t_t"]):
+            out.append(f"{r['description'].capitalize()}: fewer than 2 participants.")
+            continue
+        if r["contrast"] == "repeated - first":
+            what = (f"From the first to the repeated viewing, detection - ambiguity changed by "
+                    f"M = {num(r['t_mean_diff'], 3)} (n = {r['n']})")
+        else:
+            what = (f"In the {r['contrast']} viewing, detection (M = {num(r['mean_x'], 3)}) vs ambiguity "
+                    f"(M = {num(r['mean_y'], 3)}), n = {r['n']}")
+        out.append(f"{what}: paired t test, {t_test(r)}; Wilcoxon signed-rank test, {wilcoxon(r)}; {tost(r)}.")
+    for r in bootstrap.to_dict(orient="records"):
+        out.append(f"Cluster bootstrap ({r['resampled']}, {r['n_boot']} resamples, seed {r['seed']}): "
+                   f"detection - ambiguity, {r['statistic']}: {num(r['estimate'], 3)}, "
+                   f"{ci(r['ci_low'], r['ci_high'], digits=3)}.")
+    if mixed is not None:
+        for f in mixed.fixed.to_dict(orient="records"):
+            if f["term"].startswith("intercept"):
+                continue
+            out.append(f"Mixed model ({mixed.method}, crossed random intercepts for participant and clip, "
+                       f"{mixed.n_obs} observations): {f['term']}, b = {num(f['coef'], 3)}, SE = "
+                       f"{num(f['se'], 3)}, z = {num(f['z'])}, {p(f['p'])}, "
+                       f"{ci(f['ci_low'], f['ci_high'], digits=3)}.")
+    return out

@@ -19,7 +19,7 @@ def paired_points(participants):
     """Per phase, each participant's ambiguity and detection rate joined by a line."""
     fig = _figure(7, 3.4)
     axes = fig.subplots(1, 2, sharey=True)
-    for ax, phase in zip(axes, PHASES):
+    for ax, phase in zip(axes, PHASES, strict=True):
         t = participants[participants["phase"] == phase]
         for _, r in t.iterrows():
             ax.plot([0, 1], [r["ambiguity"], r["detection"]], color="0.6", lw=0.8, marker="o", ms=3, alpha=0.7)
@@ -71,7 +71,7 @@ def timeline(entries, marks, participants: list[str]):
     axes = np.atleast_1d(fig.subplots(len(rows), 1, sharex=True))
     ids = {e.id for e in entries}
     marks = marks[marks["stimulus"].isin(ids)]
-    for ax, (e, phase) in zip(axes, rows):
+    for ax, (e, phase) in zip(axes, rows, strict=True):
         m = marks[(marks["stimulus"] == e.id) & (marks["phase"] == phase)]
         who = [p for p in participants if p in set(m["participant"])]
         for seg in e.raw.get("segments", []):  # a dialogue: the other party's turns (the avatar listens)
@@ -99,7 +99,7 @@ def timeline(entries, marks, participants: list[str]):
 def lag_sweep(sweep, chosen: float):
     fig = _figure(7, 3)
     axes = fig.subplots(1, 2, sharey=True)
-    for ax, phase in zip(axes, PHASES):
+    for ax, phase in zip(axes, PHASES, strict=True):
         t = sweep[sweep["phase"] == phase]
         ax.plot(t["lag_s"], t["detection"], marker="o", color=COLORS["predicted"], label="detection")
         ax.plot(t["lag_s"], t["ambiguity"], marker="o", color=COLORS["captured"], label="ambiguity")
@@ -117,7 +117,7 @@ def sdt_summary(participants):
     fig = _figure(7, 3)
     axes = fig.subplots(1, 2)
     rng = np.random.default_rng(1)
-    for ax, col in zip(axes, ("dprime", "criterion")):
+    for ax, col in zip(axes, ("dprime", "criterion"), strict=True):
         for k, phase in enumerate(PHASES):
             v = participants.loc[participants["phase"] == phase, col].dropna().to_numpy()
             ax.scatter(k + rng.uniform(-0.12, 0.12, len(v)), v, s=12, color=COLORS[phase], alpha=0.7)

@@ -20,11 +20,12 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from conventions.errors import InputError
 from stimuli.bundle import Key, read_key
 from study_app.log import LogData, read_log
 
 
-class StudyMismatchError(ValueError):
+class StudyMismatchError(InputError):
     """A log that does not belong to the key's stimulus set, or a duplicate log."""
 
 

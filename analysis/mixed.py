@@ -31,7 +31,7 @@ TERMS = {  # statsmodels' term names -> readable ones
 
 @dataclass
 class MixedResult:
-    fixed: "object"  # DataFrame: term, coef, se, z, p, ci_low, ci_high
+    fixed: object  # DataFrame: term, coef, se, z, p, ci_low, ci_high
     variance: dict[str, float]  # participant, item, residual
     n_obs: int
     n_participants: int
@@ -83,6 +83,6 @@ def mixed_model(scores) -> MixedResult:
                           "se": r.bse_fe.to_numpy(), "z": (r.fe_params / r.bse_fe).to_numpy(),
                           "p": r.pvalues[fe].to_numpy(), "ci_low": ci.loc[fe, 0].to_numpy(),
                           "ci_high": ci.loc[fe, 1].to_numpy()})
-    variance = dict(zip(r.model.exog_vc.names, map(float, r.vcomp))) | {"residual": float(r.scale)}
+    variance = dict(zip(r.model.exog_vc.names, map(float, r.vcomp), strict=True)) | {"residual": float(r.scale)}
     return MixedResult(fixed, variance, int(r.nobs), int(data["participant"].nunique()),
                        int(data["item"].nunique()), bool(r.converged), warnings=caught)

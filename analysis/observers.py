@@ -37,9 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
-from stimuli.bundle import Key
-from study_app.log import LogData, SessionLog
-from study_app.session import clip_order, default_group
+from conventions.errors import InputError
+from stimuli.bundle import Key, SessionSettings
+from study_app.log import LogData, SessionLog, make_record
+from study_app.session import clip_order, default_group, session_steps
 
 from .intervals import normalize
 
@@ -83,7 +84,8 @@ def _lognormal(rng, median: float, sd_log: float, size=None):
     return median * np.exp(sd_log * rng.standard_normal(size))
 
 
-def observe(rng, model: ObserverModel, phase: str, entry, p_notice: float, fa_factor: float) -> list[tuple[float, float]]:
+def observe(rng, model: ObserverModel, phase: str, entry, p_notice: float,
+            fa_factor: float) -> list[tuple[float, float]]:
     """One observer's marks (s) on one clip in one phase (see the module docstring)."""
     m = model.phase(phase)
     dur = entry.duration_s
@@ -104,7 +106,7 @@ def observe(rng, model: ObserverModel, phase: str, entry, p_notice: float, fa_fa
 def _groups(key: Key) -> dict[int, list[str]]:
     groups = key.raw.get("groups")
     if not groups:
-        raise ValueError("the key lists no participant groups (built by an older version?)")
+        raise InputError("the key lists no participant groups (built by an older version?)")
     return {int(g["group"]): list(g["stimuli"]) for g in groups}
 
 
@@ -121,7 +123,7 @@ class ObservedSession:
 
 
 def observe_session(key: Key, participant: str, model: ObserverModel, *, seed: int,
-                    phases=("first", "repeated"), group: int | None = None) -> ObservedSession:
+                    phases=SessionSettings.phases, group: int | None = None) -> ObservedSession:
     """The observer's marks on every clip of its group (and the practice), in the app's order."""
     groups = _groups(key)
     group = group or default_group(participant, len(groups))
@@ -142,9 +144,13 @@ def observe_session(key: Key, participant: str, model: ObserverModel, *, seed: i
 
 
 def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: int,
-                     phases=("first", "repeated"), break_every: int = 4, group: int | None = None) -> list[dict]:
-    """Session 1's log records (not yet written) of one simulated observer, following the app's structure."""
+                     phases=SessionSettings.phases, break_every: int = SessionSettings.break_every,
+                     group: int | None = None) -> list[dict]:
+    """Session 1's log records (not yet written; the fields :func:`study_app.log.make_record` takes)
+    of one simulated observer, following the app's session plan (:func:`study_app.session.session_steps`)."""
     obs = observe_session(key, participant, model, seed=seed, phases=phases, group=group)
+    practice = next((sid for sid, is_practice in obs.steps if is_practice), None)
+    steps, _ = session_steps(obs.order, tuple(phases), break_every, practice=practice)
     clock = _Clock()
     records: list[dict] = []
 
@@ -155,41 +161,46 @@ def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: 
 
     rec("session_start", group=obs.group, order=obs.order, order_seed=obs.order_seed, phases=list(phases),
         resumes=[], completed=[], simulated_observer={"model": model.as_dict(), "seed": seed})
-    rec("consent", accepted=True)
-    clock.advance(20)
-    rec("instructions")
-    done = 0
-    for sid, is_practice in obs.steps:
-        entry = key.entries[sid]
-        if not is_practice and done and break_every and done % break_every == 0:
+    for step in steps:
+        if step.kind == "consent":
+            rec("consent", accepted=True)
+            clock.advance(20)
+        elif step.kind == "instructions":
+            rec("instructions")
+        elif step.kind == "break":
             rec("break_start")
             clock.advance(30)
             rec("break_end")
-        for phase in phases:
-            marks = obs.marks[sid][phase]
+        elif step.kind == "first":
+            _first_viewing(rec, clock, key.entries[step.clip], obs.marks[step.clip]["first"])
+        elif step.kind == "repeated":
+            entry, marks = key.entries[step.clip], obs.marks[step.clip]["repeated"]
             clock.advance(1)
-            rec("clip_start", entry, phase, 0)
-            t0, dur_us = clock.ns, int(round(entry.duration_s * 1e6))
-            if phase == "first":
-                for a_, b_ in marks:
-                    rec("mark_press", entry, phase, _frame_us(a_, entry.fps), at_ns=t0 + int(a_ * 1e9))
-                    if b_ >= entry.duration_s:
-                        rec("mark_release", entry, phase, dur_us, at_ns=t0 + dur_us * 1000, closed_at_clip_end=True)
-                    else:
-                        rec("mark_release", entry, phase, _frame_us(b_, entry.fps), at_ns=t0 + int(b_ * 1e9))
-                clock.advance(entry.duration_s)
-                rec("clip_end", entry, phase, dur_us)
-            else:
-                clock.advance(entry.duration_s * 2)  # replaying and editing takes longer
-                rec("intervals_final", entry, phase, None,
-                    intervals_us=[[int(round(a_ * 1e6)), int(round(b_ * 1e6))] for a_, b_ in marks])
-        done += not is_practice
+            rec("clip_start", entry, "repeated", 0)
+            clock.advance(entry.duration_s * 2)  # replaying and editing takes longer
+            rec("intervals_final", entry, "repeated", None,
+                intervals_us=[[int(round(a_ * 1e6)), int(round(b_ * 1e6))] for a_, b_ in marks])
     rec("session_end", reason="completed")
     return records
 
 
+def _first_viewing(rec, clock: _Clock, entry, marks) -> None:
+    """A first viewing's records: press and release at the frames on screen, the clip's end."""
+    clock.advance(1)
+    rec("clip_start", entry, "first", 0)
+    t0, dur_us = clock.ns, int(round(entry.duration_s * 1e6))
+    for a_, b_ in marks:
+        rec("mark_press", entry, "first", _frame_us(a_, entry.fps), at_ns=t0 + int(a_ * 1e9))
+        if b_ >= entry.duration_s:
+            rec("mark_release", entry, "first", dur_us, at_ns=t0 + dur_us * 1000, closed_at_clip_end=True)
+        else:
+            rec("mark_release", entry, "first", _frame_us(b_, entry.fps), at_ns=t0 + int(b_ * 1e9))
+    clock.advance(entry.duration_s)
+    rec("clip_end", entry, "first", dur_us)
+
+
 def write_plans(key: Key, folder, codes, model: ObserverModel = ObserverModel(), *, seed: int = 0,
-                phases=("first", "repeated")) -> list[Path]:
+                phases=SessionSettings.phases) -> list[Path]:
     """Input plans (``study_app.simulate``'s format) with these observers' marks, ``FOLDER/<code>.json``,
     for simulated participants in the real app (``python -m study_app BUNDLE --simulate CODE --plans``)."""
     from study_app.simulate import write_plan
@@ -237,9 +248,10 @@ def simulate(key: Key, n_participants: int, model: ObserverModel = ObserverModel
     out = []
     for pid in codes:
         records = simulate_session(key, pid, model, seed=seed, **kw)
-        full = [{"schema": "facestudy.session-log", "schema_version": 1, "seq": k, "app_version": "simulated",
-                 "participant": pid, "session": 1, "stimulus_set": key.stimulus_set, "wall_time": None, **r}
-                for k, r in enumerate(records)]
+        full = [make_record(k, r["event"], participant=pid, session=1, stimulus_set=key.stimulus_set,
+                            app_version="simulated", clip=r["clip"], clip_sha256=r["clip_sha256"], phase=r["phase"],
+                            media_time_us=r["media_time_us"], monotonic_ns=r["monotonic_ns"], wall_time=None,
+                            data=r["data"]) for k, r in enumerate(records)]
         out.append(LogData(Path(f"<simulated {pid}>"), tuple(full), False))
     return out
 

@@ -1,12 +1,16 @@
-"""The analysis report: ``OUT/report.html`` (self-contained, figures embedded), ``OUT/tables/*.csv``
-(tidy) and ``OUT/stats.json`` (every number, the settings and the library versions).
+"""The analysis report: writers of a :class:`~analysis.results.StudyResults` as ``OUT/report.html``
+(self-contained, figures embedded), ``OUT/tables/*.csv`` (tidy) and ``OUT/stats.json`` (every
+number, the settings and the library versions). :func:`build_report` is
+:func:`analysis.results.analyse` followed by :func:`write_report`.
 
 **stats.json** (``format = "facestudy.report"``, ``schema_version = 1``)::
 
     created, versions {python, facestudy, numpy, scipy, pandas, statsmodels, matplotlib},
     inputs {key {path, sha256, stimulus_set}, logs [{path, sha256, participant}]},
     settings {lag_s, margin, alpha, tolerance_s, segment_s, exclude_transitions, exclude_catch,
-              min_catch_hit_rate, n_boot, seed, multiple_comparisons},
+              min_catch_hit_rate, n_boot, seed, power_target},
+    multiple_comparisons (the method: Holm within each test family; reports before it was moved
+              out of the settings carry it in settings),
     data {participants, excluded_participants {id: reason}, simulated_sessions, simulation_models,
           incomplete, truncated, rows_scored, rows_excluded {reason: count}},
     tests [rows of analysis.stats.compare], mixed_model {formula, fixed [...], variance, ...},
@@ -18,14 +22,13 @@ phase), ``tests.csv``, ``mixed_model.csv``, ``bootstrap.csv``, ``lag_sweep.csv``
 ``marks.csv``, ``observer_estimates.csv``, ``power.csv``.
 
 A report folder is rewritten as a whole; a non-empty folder that holds no earlier report is
-refused, so a mistyped ``--out`` cannot overwrite other files.
+refused, so a mistyped ``--out`` cannot overwrite other files. Every file is written atomically.
 """
 
 from __future__ import annotations
 
 import base64
 import datetime
-import hashlib
 import html
 import io
 import json
@@ -33,55 +36,48 @@ import logging
 import math
 import platform
 import shutil
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
+from conventions.files import atomic_path, sha256_file, write_json_atomic, write_text_atomic
+
 from . import apa, figures
-from .bootstrap import cluster_bootstrap
-from .load import load_sessions
-from .mixed import mixed_model
-from .observers import estimate_parameters
-from .power import participants_needed
-from .stats import compare
-from .table import DEFAULT_LAG_S, attentive, catch_table, lag_sweep, marks_table, participant_table, score_table
+from .results import MULTIPLE_COMPARISONS, ReportError, ReportSettings, StudyResults, analyse
 
 log = logging.getLogger(__name__)
 REPORT_FORMAT = "facestudy.report"
+REPORT_VERSION = 1
+
+__all__ = ["ReportError", "ReportSettings", "build_report", "write_report", "REPORT_FORMAT"]
 
 
-@dataclass(frozen=True)
-class ReportSettings:
-    lag_s: float = DEFAULT_LAG_S  # marks moved earlier by this reaction lag (s)
-    margin: float = 0.05  # equivalence margin on detection - ambiguity (rate units, [0, 1])
-    alpha: float = 0.05
-    tolerance_s: float = 1.5  # event view and catch checks: marks up to this long after an interval
-    segment_s: float = 1.0
-    exclude_transitions: bool = True
-    exclude_catch: bool = True
-    min_catch_hit_rate: float | None = None  # exclusion rule: participants below this are left out
-    n_boot: int = 2000
-    seed: int = 0
-    power_target: float = 0.8
-    multiple_comparisons: str = "Holm (1979) step-down, within each test family over the three contrasts"
-
-    def check(self) -> None:
-        """Raise ReportError naming every setting out of its range."""
-        bad = [f"{name} = {value!r}: {rule}" for name, value, ok, rule in (
-            ("lag_s", self.lag_s, self.lag_s >= 0, "must be >= 0 (marks are moved earlier)"),
-            ("margin", self.margin, 0 < self.margin < 1, "must be in (0, 1) (rate units)"),
-            ("alpha", self.alpha, 0 < self.alpha < 0.5, "must be in (0, 0.5)"),
-            ("tolerance_s", self.tolerance_s, self.tolerance_s >= 0, "must be >= 0"),
-            ("segment_s", self.segment_s, self.segment_s > 0, "must be > 0"),
-            ("min_catch_hit_rate", self.min_catch_hit_rate,
-             self.min_catch_hit_rate is None or 0 <= self.min_catch_hit_rate <= 1, "must be in [0, 1]"),
-            ("n_boot", self.n_boot, self.n_boot >= 100, "must be >= 100"),
-            ("power_target", self.power_target, 0 < self.power_target < 1, "must be in (0, 1)")) if not ok]
-        if bad:
-            raise ReportError("report settings: " + "; ".join(bad))
+def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSettings(), *,
+                 bundle=None, power_curve=None) -> dict:
+    """Analyse and write the report (module docstring); returns what stats.json holds. With
+    ``bundle``, its manifest must belong to the key's build."""
+    return write_report(analyse(key_path, logs_dirs, settings, bundle=bundle, power_curve=power_curve), out)
 
 
-class ReportError(ValueError):
-    """Inputs that cannot be reported (e.g. no scored sessions) or an output folder that is not a report."""
+def write_report(results: StudyResults, out) -> dict:
+    """Write ``out/report.html``, ``out/tables/*.csv`` and ``out/stats.json``; return the stats document."""
+    import time
+
+    out = Path(out)
+    timings = dict(results.timings)
+    t = time.perf_counter()
+    _prepare_out(out)
+    write_tables(results, out / "tables")
+    timings["tables"] = round(time.perf_counter() - t, 3)
+    t = time.perf_counter()
+    stats = stats_document(results)
+    figs = _figures(results)
+    write_text_atomic(out / "report.html", _html(stats, results, figs))
+    timings["figures and html"] = round(time.perf_counter() - t, 3)
+    doc = _jsonable(stats | {"timings_s": timings})
+    write_json_atomic(out / "stats.json", doc)
+    log.info("stages: %s", ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
+    log.info("report written to %s", out / "report.html")
+    return doc
 
 
 def _versions() -> dict:
@@ -96,13 +92,12 @@ def _versions() -> dict:
     return out
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def _png(fig) -> str:
+    import matplotlib.pyplot as plt
+
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode()
 
 
@@ -138,214 +133,93 @@ def _records(df) -> list[dict]:
     return _jsonable(df.to_dict(orient="records"))
 
 
-def build_report(key_path, logs_dirs, out, settings: ReportSettings = ReportSettings(), *,
-                 bundle=None, power_curve=None) -> dict:
-    """Score, test and write the report (module docstring); returns what stats.json holds. With
-    ``bundle``, its manifest must belong to the key's build."""
-    import time
-
+def tables(r: StudyResults) -> dict:
+    """The tidy tables (module docstring), name -> DataFrame."""
     import pandas as pd
 
-    s = settings
-    s.check()
-    out = Path(out)
-    timings: dict[str, float] = {}
-    clock = [time.perf_counter()]
-
-    def lap(name: str) -> None:
-        now = time.perf_counter()
-        timings[name] = round(now - clock[0], 3)
-        clock[0] = now
-    key_file = Path(key_path) / "key.json" if Path(key_path).is_dir() else Path(key_path)
-    sessions = load_sessions(key_file, logs_dirs)
-    key = sessions.key
-    if bundle is not None:
-        from stimuli.bundle import read_manifest
-
-        manifest = read_manifest(bundle)
-        if manifest.stimulus_set != key.stimulus_set:
-            raise ReportError(f"{Path(bundle) / 'manifest.json'}: stimulus set {manifest.stimulus_set[:12]}... is not "
-                              f"the key's ({key.stimulus_set[:12]}...): the bundle and the key come from different builds")
-    log.info("scoring %d session logs of %d participants", len(sessions.logs),
-             len({lg.participant for lg in sessions.logs}))
-    kw = {"exclude_transitions": s.exclude_transitions, "exclude_catch": s.exclude_catch}
-    scores = score_table(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s, **kw)
-    if scores.empty or (scores["excluded"] == "").sum() == 0:
-        raise ReportError("no scored clip viewings in these logs (every session incomplete or practice only)")
-    lap("load and score")
-    catches = catch_table(sessions, tolerance_s=s.tolerance_s)
-    all_participants = sorted(scores["participant"].unique())
-    excluded: dict[str, str] = {}
-    if s.min_catch_hit_rate is not None:
-        if catches.empty:
-            log.warning("the exclusion rule needs catch intervals; this study has none, nobody is excluded")
-        else:
-            keep = attentive(catches, s.min_catch_hit_rate)
-            rate = catches.groupby("participant")["hit"].mean()
-            excluded = {p: f"catch hit rate {rate.get(p, 0):.2f} < {s.min_catch_hit_rate:g}"
-                        for p in all_participants if p not in keep}
-    kept = scores[~scores["participant"].isin(list(excluded))]
-    participants = participant_table(scores, excluded)
-    if participants["participant"].nunique() < 2:
-        raise ReportError(f"{participants['participant'].nunique()} participant(s) left to analyse; at least 2 "
-                          "are needed (see the exclusion rule)")
-    tests = compare(participants, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=s.n_boot)
-    lap("paired tests")
-    try:
-        mm = mixed_model(kept)
-        mixed = {"formula": mm.formula, "method": mm.method, "fixed": _records(mm.fixed), "variance": mm.variance,
-                 "n_obs": mm.n_obs, "n_participants": mm.n_participants, "n_items": mm.n_items,
-                 "converged": mm.converged, "warnings": mm.warnings}
-        mixed_df = mm.fixed
-    except (ValueError, ArithmeticError) as exc:  # too few participants or clips, or a singular fit
-        log.warning("mixed model not fitted: %s", exc)
-        mixed, mixed_df = {"not_fitted": str(exc)}, None
-    lap("mixed model")
-    boot = pd.concat([cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed)
-                      for by in ("participant", "participant+item")], ignore_index=True)
-    sweep = lag_sweep(sessions, exclude_participants=excluded, tolerance_s=s.tolerance_s, **kw)
-    marks = marks_table(sessions)
-    kept_logs = [lg for lg in sessions.logs if lg.participant not in excluded]
-    estimates = estimate_parameters(kept, kept_logs, key, tolerance_s=s.tolerance_s)
-    simulated = _simulated_models(sessions.logs)
-    if len(simulated["models"]) == 1:  # every simulated session from one model: show the truth beside
-        model = simulated["models"][0]
-        for col in ("hit_prob", "false_alarms_per_min", "lag_median_s", "hold_median_s"):
-            estimates[f"known_{col}"] = [model[ph][col] if ph in model else None for ph in estimates["phase"]]
-    power = _power(participants, s)
-    lap("bootstrap, lag sweep, estimates")
-
-    _prepare_out(out)
-    tables = {"scores": scores.assign(latencies_s=scores["latencies_s"].map(
+    out = {"scores": r.scores.assign(latencies_s=r.scores["latencies_s"].map(
         lambda v: " ".join(f"{x:.3f}" for x in v) if isinstance(v, list) else "")),
-        "participants": participants, "tests": tests, "bootstrap": boot, "lag_sweep": sweep, "catch": catches,
-        "marks": marks, "observer_estimates": estimates, "power": pd.DataFrame(power["rows"])}
-    if mixed_df is not None:
-        tables["mixed_model"] = mixed_df
-    if power_curve is not None:
-        tables["power_simulated"] = power_curve["curve"]
-    for name, df in tables.items():
-        df.to_csv(out / "tables" / f"{name}.csv", index=False)
+        "participants": r.participants, "tests": r.tests, "bootstrap": r.bootstrap, "lag_sweep": r.lag_sweep,
+        "catch": r.catches, "marks": r.marks, "observer_estimates": r.estimates,
+        "power": pd.DataFrame(r.power["rows"])}
+    if r.mixed is not None:
+        out["mixed_model"] = r.mixed.fixed
+    if r.power_curve is not None:
+        out["power_simulated"] = r.power_curve["curve"]
+    return out
 
-    lap("tables")
-    text = _text(tests, mixed, boot, s, participants)
-    stats = {"format": REPORT_FORMAT, "schema_version": 1,
-             "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+
+def write_tables(r: StudyResults, folder: Path) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, df in tables(r).items():
+        with atomic_path(folder / f"{name}.csv") as tmp:
+            df.to_csv(tmp, index=False)
+
+
+def _mixed_summary(r: StudyResults) -> dict:
+    mm = r.mixed
+    if mm is None:
+        return {"not_fitted": r.mixed_not_fitted}
+    return {"formula": mm.formula, "method": mm.method, "fixed": _records(mm.fixed), "variance": mm.variance,
+            "n_obs": mm.n_obs, "n_participants": mm.n_participants, "n_items": mm.n_items,
+            "converged": mm.converged, "warnings": mm.warnings}
+
+
+def stats_document(r: StudyResults) -> dict:
+    """What stats.json holds (module docstring), before the timings."""
+    scores, sessions = r.scores, r.sessions
+    stats = {"format": REPORT_FORMAT, "schema_version": REPORT_VERSION,
+             "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
              "versions": _versions(),
-             "inputs": {"key": {"path": str(key_file), "sha256": _sha256(key_file), "stimulus_set": key.stimulus_set},
-                        "logs": [{"path": str(lg.path), "sha256": _sha256(lg.path), "participant": lg.participant}
+             "inputs": {"key": {"path": str(r.key_file), "sha256": sha256_file(r.key_file),
+                                "stimulus_set": r.key.stimulus_set},
+                        "logs": [{"path": str(lg.path), "sha256": sha256_file(lg.path), "participant": lg.participant}
                                  for lg in sessions.logs]},
-             "settings": asdict(s),
-             "data": {"participants": len(all_participants), "excluded_participants": excluded,
-                      "simulated_sessions": simulated["count"], "simulation_models": simulated["models"],
+             "settings": asdict(r.settings), "multiple_comparisons": MULTIPLE_COMPARISONS,
+             "data": {"participants": len(r.all_participants), "excluded_participants": r.excluded,
+                      "simulated_sessions": r.simulated["count"], "simulation_models": r.simulated["models"],
                       "incomplete": [str(p) for p in sessions.incomplete],
                       "truncated": [str(p) for p in sessions.truncated],
                       "rows_scored": int((scores["excluded"] == "").sum()),
                       "rows_excluded": {k: int(v) for k, v in scores.loc[scores["excluded"] != "", "excluded"]
                                         .value_counts().items()}},
-             "tests": _records(tests), "mixed_model": mixed, "bootstrap": _records(boot), "lag_sweep": _records(sweep),
-             "observer_estimates": _records(estimates), "power": power, "text": text}
-    if power_curve is not None:
-        stats["power_simulated"] = {k: v for k, v in power_curve.items() if k != "curve"} | {
-            "curve": _records(power_curve["curve"])}
-    figs = _figures(key, scores, participants, sweep, catches, marks, s, power_curve)
-    (out / "report.html").write_text(_html(stats, tests, mixed_df, boot, estimates, figs, s), encoding="utf-8")
-    lap("figures and html")
-    doc = _jsonable(stats | {"timings_s": timings})
-    (out / "stats.json").write_text(json.dumps(doc, indent=2, allow_nan=False))
-    log.info("stages: %s", ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()))
-    log.info("report written to %s", out / "report.html")
-    return doc
+             "tests": _records(r.tests), "mixed_model": _mixed_summary(r), "bootstrap": _records(r.bootstrap),
+             "lag_sweep": _records(r.lag_sweep), "observer_estimates": _records(r.estimates), "power": r.power,
+             "text": apa.sentences(r.tests, r.bootstrap, r.mixed)}
+    if r.power_curve is not None:
+        stats["power_simulated"] = {k: v for k, v in r.power_curve.items() if k != "curve"} | {
+            "curve": _records(r.power_curve["curve"])}
+    return stats
 
 
-def _simulated_models(logs) -> dict:
-    """How many logs say they are simulated, and the distinct observer models they name."""
-    count, models = 0, []
-    for lg in logs:
-        start = next((r for r in lg.records if r["event"] == "session_start"), None)
-        data = start["data"] if start else {}
-        sim = data.get("simulated_observer") or (data.get("simulated_input") or {}).get("plan", {}).get(
-            "simulated_observer")
-        if sim is not None or "simulated_input" in data:
-            count += 1
-        if sim is not None and sim.get("model") not in models:
-            models.append(sim.get("model"))
-    return {"count": count, "models": models}
-
-
-def _power(participants, s: ReportSettings) -> dict:
-    """Participants needed for the TOST to show equivalence within the margin (analytic), with the
-    sd of differences this study observed, assuming a true difference of 0 and the observed one."""
-    rows = []
-    for phase in ("first", "repeated"):
-        d = participants.loc[participants["phase"] == phase, "difference"].dropna()
-        if len(d) < 2:
-            continue
-        sd, mean = float(d.std(ddof=1)), float(d.mean())
-        for assumed, true in (("zero", 0.0), ("observed", mean)):
-            rows.append({"phase": phase, "sd_difference": sd, "assumed_true_difference": assumed,
-                         "true_difference": true, "margin": s.margin, "alpha": s.alpha, "power": s.power_target,
-                         "n_needed": participants_needed(sd, s.margin, true_diff=true, alpha=s.alpha,
-                                                         power=s.power_target)})
-    return {"method": "analytic TOST power (statsmodels TTestPower, one-sided tests combined)", "rows": rows}
-
-
-def _text(tests, mixed, boot, s: ReportSettings, participants) -> list[str]:
-    out = []
-    for r in tests.to_dict(orient="records"):
-        if not isinstance(r.get("t_t"), float) or math.isnan(r["t_t"]):
-            out.append(f"{r['description'].capitalize()}: fewer than 2 participants.")
-            continue
-        if r["contrast"] == "repeated - first":
-            what = (f"From the first to the repeated viewing, detection - ambiguity changed by "
-                    f"M = {apa.num(r['t_mean_diff'], 3)} (n = {r['n']})")
-        else:
-            what = (f"In the {r['contrast']} viewing, detection (M = {apa.num(r['mean_x'], 3)}) vs ambiguity "
-                    f"(M = {apa.num(r['mean_y'], 3)}), n = {r['n']}")
-        out.append(f"{what}: paired t test, {apa.t_test(r)}; Wilcoxon signed-rank test, {apa.wilcoxon(r)}; "
-                   f"{apa.tost(r)}.")
-    for r in boot.to_dict(orient="records"):
-        out.append(f"Cluster bootstrap ({r['resampled']}, {r['n_boot']} resamples, seed {r['seed']}): "
-                   f"detection - ambiguity, {r['statistic']}: {apa.num(r['estimate'], 3)}, "
-                   f"{apa.ci(r['ci_low'], r['ci_high'], digits=3)}.")
-    if "fixed" in mixed:
-        fx = {f["term"]: f for f in mixed["fixed"]}
-        for term, f in fx.items():
-            if term.startswith("intercept"):
-                continue
-            out.append(f"Mixed model ({mixed['method']}, crossed random intercepts for participant and clip, "
-                       f"{mixed['n_obs']} observations): {term}, b = {apa.num(f['coef'], 3)}, SE = "
-                       f"{apa.num(f['se'], 3)}, z = {apa.num(f['z'])}, {apa.p(f['p'])}, "
-                       f"{apa.ci(f['ci_low'], f['ci_high'], digits=3)}.")
-    return out
-
-
-def _figures(key, scores, participants, sweep, catches, marks, s, power_curve) -> list[tuple[str, str, str]]:
+def _figures(r: StudyResults) -> list[tuple[str, str, str]]:
     """(id, caption, base64 PNG) for the report."""
+    s, participants, scores = r.settings, r.participants, r.scores
     figs = [("paired", "Per participant: fraction of captured time (ambiguity) and of predicted intervals "
              "(detection) marked unnatural; lines join one participant's values.", figures.paired_points(participants)),
             ("distributions", "Distributions over participants (box: quartiles; points: participants).",
              figures.distributions(participants)),
             ("lag", f"Lag sweep: rates for reaction lags 0-1.5 s; dashed: the lag used ({s.lag_s:g} s).",
-             figures.lag_sweep(sweep, s.lag_s)),
+             figures.lag_sweep(r.lag_sweep, s.lag_s)),
             ("latency", "Onset latency of hits: when participants began marking after a predicted interval "
              "started (guides the choice of lag).", figures.latencies(scores, s.lag_s)),
             ("sdt", f"Segment signal detection ({s.segment_s:g} s segments, log-linear correction): d' and "
              "criterion c per participant.", figures.sdt_summary(participants)),
             ("catch", "Attention checks: fraction of catch intervals marked per participant.",
-             figures.catch_rates(catches, s.min_catch_hit_rate))]
-    if power_curve is not None:
+             figures.catch_rates(r.catches, s.min_catch_hit_rate))]
+    if r.power_curve is not None:
+        pc = r.power_curve
         figs.append(("power", "Power of the TOST by number of participants (simulated observers).",
-                     figures.power_curve(power_curve["curve"], power_curve["margin"], power_curve["target_power"])))
+                     figures.power_curve(pc["curve"], pc["margin"], pc["target_power"])))
     participants_ = sorted(scores["participant"].unique())
     items: dict[str, list] = {}
-    for e in key.entries.values():
+    for e in r.key.entries.values():
         if not e.practice:
             items.setdefault(e.item, []).append(e)
     for item, entries in sorted(items.items()):
         entries.sort(key=lambda e: e.version)
         figs.append((f"timeline-{item}", f"Clip {entries[0].clip}: predicted intervals and every participant's "
-                     "marks, per version and phase.", figures.timeline(entries, marks, participants_)))
+                     "marks, per version and phase.", figures.timeline(entries, r.marks, participants_)))
     return [(i, c, _png(f)) for i, c, f in figs]
 
 
@@ -353,13 +227,17 @@ def _table_html(df, floatfmt="{:.3f}") -> str:
     return df.to_html(index=False, float_format=lambda x: floatfmt.format(x), border=0, classes="t", na_rep="")
 
 
-def _html(stats, tests, mixed_df, boot, estimates, figs, s: ReportSettings) -> str:
+def _html(stats: dict, r: StudyResults, figs) -> str:
     e = html.escape
+    s, tests, boot, estimates = r.settings, r.tests, r.bootstrap, r.estimates
+    mixed_df = r.mixed.fixed if r.mixed is not None else None
     d = stats["data"]
     versions = ", ".join(f"{k} {v}" for k, v in stats["versions"].items())
     excluded = "; ".join(f"{p} ({why})" for p, why in d["excluded_participants"].items()) or "none"
     cols = ["contrast", "n", "mean_x", "mean_y", "t_t", "t_df", "t_p", "t_p_holm", "t_dz", "w_V", "w_p",
             "w_p_holm", "tost_ci90_low", "tost_ci90_high", "tost_p", "tost_p_holm", "tost_p_upper"]
+    simulated = (f"<strong>{d['simulated_sessions']} of the sessions are simulated</strong> (their logs say so)."
+                 if d["simulated_sessions"] else "")
     parts = [f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
 <title>Report: {e(stats['inputs']['key']['stimulus_set'][:12])}</title>
 <style>body{{font-family:system-ui,sans-serif;max-width:980px;margin:2em auto;color:#222;line-height:1.45}}
@@ -370,11 +248,11 @@ img{{max-width:100%}} code{{background:#f4f4f4;padding:0 3px}}</style></head><bo
 <p>Stimulus set <code>{e(stats['inputs']['key']['stimulus_set'])}</code>; {d['participants']} participants
 ({len(d['excluded_participants'])} excluded: {e(excluded)}), {d['rows_scored']} scored clip viewings;
 incomplete sessions: {len(d['incomplete'])}; logs with a cut-short last line: {len(d['truncated'])}.
-{f"<strong>{d['simulated_sessions']} of the sessions are simulated</strong> (their logs say so)." if d['simulated_sessions'] else ""}
+{simulated}
 Rows not scored: {e(json.dumps(d['rows_excluded']))}.</p>
 <p>Settings: reaction lag {s.lag_s:g} s; equivalence margin &plusmn;{s.margin:g} on detection &minus; ambiguity;
 alpha {s.alpha:g}; transition zones {'excluded' if s.exclude_transitions else 'included'}; catch intervals
-{'excluded' if s.exclude_catch else 'included'}; multiple comparisons: {e(s.multiple_comparisons)}; bootstrap
+{'excluded' if s.exclude_catch else 'included'}; multiple comparisons: {e(MULTIPLE_COMPARISONS)}; bootstrap
 {s.n_boot} resamples, seed {s.seed}.</p>
 <h2>Results</h2>"""]
     parts += [f"<p>{e(t)}</p>" for t in stats["text"]]

@@ -34,7 +34,8 @@ def _records_by_participant(sessions: Sessions) -> dict[str, dict[str | None, li
 
 def _phases(by_clip: dict) -> tuple[str, ...]:
     """The phases the participant's sessions had (``session_start``'s ``phases``; both if unstated)."""
-    listed = {p for r in by_clip.get(None, []) if r["event"] == "session_start" for p in r["data"].get("phases", PHASES)}
+    listed = {p for r in by_clip.get(None, []) if r["event"] == "session_start"
+              for p in r["data"].get("phases", PHASES)}
     return tuple(p for p in PHASES if p in listed) or PHASES
 
 

@@ -11,7 +11,7 @@ Parts (all by default; choose with --part):
 - ``chain``: weight error against the truth on the capture simulator: raw fit, filter + fit,
   filter + align + fit (and align + fit).
 
-    .venv/bin/python bench/fit_speed.py [--part methods] [--workdir /tmp]
+    .venv/bin/python -m bench.fit_speed [--part methods] [--workdir /tmp]
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from timing import timings
+
+from bench.timing import timings
 
 PAPER_FRAMES = 186_142
 
@@ -73,7 +74,7 @@ def part_methods(args, ctx):
     rows = [("exact", len(frames), len(frames) / exact)]
     for method in ("tnc", "lbfgsb", "slsqp"):
         n = args.baseline_frames
-        t = median_time(lambda: fit_frames(problem, frames[:n], method), max(1, args.runs // 2))
+        t = median_time(lambda n=n, method=method: fit_frames(problem, frames[:n], method), max(1, args.runs // 2))
         rows.append((method, n, n / t))
     tnc = rows[1][2]
     for name, n, fps in rows:
@@ -140,8 +141,8 @@ def part_large(args, ctx):
     for mode in ("solver", "chain"):
         runs = []
         for _ in range(args.large_runs):
-            out = subprocess.run([sys.executable, __file__, "--child", str(path), mode], capture_output=True,
-                                 text=True, check=True)
+            out = subprocess.run([sys.executable, "-m", "bench.fit_speed", "--child", str(path), mode],
+                                 capture_output=True, text=True, check=True, cwd=Path(__file__).resolve().parents[1])
             runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
         secs = statistics.median(r["seconds"] for r in runs)
         rss = max(r["peak_rss_mb"] for r in runs)
@@ -162,7 +163,8 @@ def part_exactness(args, ctx):
     rig, shapes, obs, problem, tracks = ctx
     rng = np.random.default_rng(1)
     truth = np.clip(rng.uniform(-0.5, 1.5, (1000, problem.m)), 0, 1)
-    random = (problem.offset + truth @ problem.basis.T).reshape(1000, -1, 3) + rng.normal(scale=0.3, size=(1000, len(obs), 3))
+    random = ((problem.offset + truth @ problem.basis.T).reshape(1000, -1, 3)
+              + rng.normal(scale=0.3, size=(1000, len(obs), 3)))
     real = real_frames(rig, shapes, obs, tracks[4], 1000, seed=2)
     print("\n## exactness against scipy lsq_linear(method='bvls')")
     out = {}

@@ -8,10 +8,10 @@ broadcast against four frames, accumulators in memory), one dot product over K a
 median of 7 runs each, and the candidate's ratio to each (issue 3: where the exact solver's time
 goes).
 
-    .venv/bin/python bench/linear_terms_kernels.py
+    .venv/bin/python -m bench.linear_terms_kernels
     # code for an AVX2 machine (16 vector registers), run on this one:
     NUMBA_CPU_NAME=haswell NUMBA_CPU_FEATURES=+avx,+avx2,+fma,+f16c,+bmi,+bmi2,+lzcnt,+movbe,+popcnt \
-        NUMBA_CACHE_DIR=/tmp/nb-haswell .venv/bin/python bench/linear_terms_kernels.py
+        NUMBA_CACHE_DIR=/tmp/nb-haswell .venv/bin/python -m bench.linear_terms_kernels
 """
 
 import os

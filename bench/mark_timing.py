@@ -2,7 +2,7 @@
 marks posted through the event queue while a clip plays offscreen in the real app
 (``study_app.timing.measure``). Prints the distribution over several runs.
 
-    QT_QPA_PLATFORM=offscreen .venv/bin/python bench/mark_timing.py [--runs 5]
+    QT_QPA_PLATFORM=offscreen .venv/bin/python -m bench.mark_timing [--runs 5]
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@
 - ``training``: seconds per epoch and total wall time of a training run, read from its folder
   (``metrics.jsonl``, ``model.json``).
 
-    .venv/bin/python bench/model_speed.py [--part features] [--run runs/bundled]
+    .venv/bin/python -m bench.model_speed [--part features] [--run runs/bundled]
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from timing import timings
+
+from bench.timing import timings
 
 
 def part_features(args):
@@ -93,12 +94,13 @@ def part_streaming(args):
 
 def part_training(args):
     run = Path(args.run)
-    rows = [json.loads(l) for l in (run / "metrics.jsonl").read_text().splitlines()]
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     meta = json.loads((run / "model.json").read_text())
     secs = [r["seconds"] for r in rows]
     print(f"\n## training run {run}")
     print(f"  epochs {len(rows)} (best {meta['training']['best_epoch']}, stopped by {meta['training']['stopped_by']}), "
-          f"median {statistics.median(secs):.1f} s/epoch, total wall time {meta['training']['wall_seconds'] / 60:.1f} min")
+          f"median {statistics.median(secs):.1f} s/epoch, "
+          f"total wall time {meta['training']['wall_seconds'] / 60:.1f} min")
 
 
 def main() -> None:

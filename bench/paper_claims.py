@@ -11,7 +11,7 @@ changed, the same budget (``--epochs`` epochs, the best epoch on the validation 
 Writes ``OUT/runs.csv`` (one row per run) and ``OUT/summary.csv`` (mean and standard deviation
 per condition), and prints a Markdown table.
 
-    .venv/bin/python bench/paper_claims.py --epochs 10 --seeds 0 1 2 --out runs/claims
+    .venv/bin/python -m bench.paper_claims --epochs 10 --seeds 0 1 2 --out runs/claims
 """
 
 from __future__ import annotations
@@ -88,7 +88,8 @@ def main() -> None:
         if cond not in summary.index:
             continue
         s = summary.loc[cond]
-        print(f"| {cond} | {int(s[('rel_mse', 'count')])} | {s[('rel_mse', 'mean')]:.3f} +- {s[('rel_mse', 'std')]:.3f} "
+        print(f"| {cond} | {int(s[('rel_mse', 'count')])} | "
+              f"{s[('rel_mse', 'mean')]:.3f} +- {s[('rel_mse', 'std')]:.3f} "
               f"| {s[('jaw_r', 'mean')]:.3f} +- {s[('jaw_r', 'std')]:.3f} "
               f"| {s[('jitter_silence', 'mean')]:.5f} +- {s[('jitter_silence', 'std')]:.5f} "
               f"| {s[('jitter_speech', 'mean')]:.5f} +- {s[('jitter_speech', 'std')]:.5f} |")

@@ -11,7 +11,7 @@ side by side in one process, at 640x480 and 1280x720; and peak memory against cl
 Target: candidate >= 2x the baseline and >= 20 frames/s at 640x480 on 2 cores. Memory: the
 candidate's peak RSS (main process + workers) for clips of 150 and 600 frames.
 
-    .venv/bin/python bench/render_speed.py [--frames 90] [--runs 3]
+    .venv/bin/python -m bench.render_speed [--frames 90] [--runs 3]
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 def weights_for(rig, frames: int) -> tuple[np.ndarray, np.ndarray]:
     """A real FACEGOOD weight track (take 1114_2_01) on the rig, and small head motion."""
     from model import FacegoodCorpus
-    from stimuli.build import rig_weights
+    from stimuli.compose import rig_weights
     from stimuli.idle import IdleParams, synthetic_head_motion
 
     take = FacegoodCorpus().load("1114_2_01")
@@ -72,7 +72,7 @@ def baseline(rig, w, poses, settings, out: Path) -> float:
     r = pyrender.OffscreenRenderer(settings.width, settings.height)
     material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(0.7, 0.48, 0.38, 1.0), roughnessFactor=0.6)
     with tempfile.TemporaryDirectory() as tmp:
-        for i, (wi, pose) in enumerate(zip(w, poses)):
+        for i, (wi, pose) in enumerate(zip(w, poses, strict=True)):
             v = rig.evaluate(wi)[rig.render.vertex]
             import trimesh
 
@@ -94,9 +94,9 @@ def baseline(rig, w, poses, settings, out: Path) -> float:
 
 def peak_rss_mb(frames: int) -> float:
     """Peak RSS (MB) of a fresh process rendering ``frames`` frames at 640x480, workers included."""
-    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import render_speed as b; "
-            f"b._memory_child({frames})")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    code = f"from bench.render_speed import _memory_child; _memory_child({frames})"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1])
     return float(out.stdout.strip().splitlines()[-1])
 
 
@@ -133,7 +133,8 @@ def main() -> None:
             res = {"candidate (2 workers)": [], "candidate (1 worker)": [], "baseline (naive)": []}
             for _ in range(args.runs):
                 res["candidate (2 workers)"].append(candidate(rig, w, poses, st, Path(tmp) / "a.mp4"))
-                res["candidate (1 worker)"].append(candidate(rig, w, poses, replace(st, workers=1), Path(tmp) / "b.mp4"))
+                res["candidate (1 worker)"].append(candidate(rig, w, poses, replace(st, workers=1),
+                                                             Path(tmp) / "b.mp4"))
                 res["baseline (naive)"].append(baseline(rig, w, poses, st, Path(tmp) / "c.mp4"))
             fps = {k: args.frames / statistics.median(v) for k, v in res.items()}
             for k, v in fps.items():

@@ -3,7 +3,7 @@
 L-BFGS: analysis.mixed.fit_crossed) vs statsmodels' default fit (dense design, L-BFGS), side by
 side in one process on the same data.
 
-    .venv/bin/python bench/report_speed.py [--participants 200] [--clips 40] [--runs 3]
+    .venv/bin/python -m bench.report_speed [--participants 200] [--clips 40] [--runs 3]
 """
 
 from __future__ import annotations
@@ -12,12 +12,9 @@ import argparse
 import logging
 import resource
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
 def main() -> None:
@@ -29,10 +26,9 @@ def main() -> None:
     p.add_argument("--no-baseline", action="store_true")
     a = p.parse_args()
     logging.basicConfig(level=logging.WARNING)
-    from synthetic_key import write_key
-
     from analysis.observers import ObserverModel, write_logs
     from analysis.report import ReportSettings, build_report
+    from stimuli.synthetic import write_key
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

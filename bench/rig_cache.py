@@ -2,7 +2,7 @@
 .npz cache, side by side in one process. Prints medians of several runs and the ratio (target:
 the cached load >= 20x faster).
 
-    .venv/bin/python bench/rig_cache.py [--runs 7] [--data-dir DIR]
+    .venv/bin/python -m bench.rig_cache [--runs 7] [--data-dir DIR]
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from timing import timings
+from bench.timing import timings
 
 
 def main() -> None:
@@ -35,7 +35,8 @@ def main() -> None:
         parse = timings(lambda: load_ict_facekit(folder, cache=False), args.runs)
         cached = timings(lambda: load_ict_facekit(folder, cache=cache), args.runs)
     med = {k: statistics.median(v) for k, v in {"hash": hashing, "parse": parse, "cached": cached}.items()}
-    print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}")
     print(f"runs: {args.runs}")
     print(f"SHA-256 of the 60 source files (no memo): median {med['hash'] * 1e3:8.1f} ms")
     print(f"parse 58 OBJs (baseline):                 median {med['parse'] * 1e3:8.1f} ms  "

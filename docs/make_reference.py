@@ -13,12 +13,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = {  # page -> (title, owning modules)
+    "conventions": ("Conventions every format follows (format marker, atomic writes)",
+                    ["conventions/formats.py", "conventions/files.py"]),
     "study-file": ("Study definition (TOML)", ["stimuli/study.py"]),
     "bundle-and-key": ("Bundle manifest and hidden key", ["stimuli/bundle.py"]),
+    "build": ("Build cache and build log", ["stimuli/cache.py", "stimuli/build.py"]),
     "session-log": ("Session log (JSON Lines)", ["study_app/log.py", "study_app/session.py"]),
     "input-plan": ("Input plan of a simulated participant", ["study_app/simulate.py"]),
     "tracks": ("Weight tracks: Live Link Face CSV and .npz", ["model/tracks.py", "model/livelink.py"]),
     "captures": ("Vertex captures and head pose", ["model/capture.py"]),
+    "fit-outputs": ("Fit outputs and the fit report TRACK.fit.json", ["model/fit_files.py"]),
+    "simulated-capture": ("Simulated capture folder", ["model/simulate.py"]),
     "checkpoint": ("Audio-to-face checkpoint metadata", ["model/checkpoint.py"]),
     "report": ("Analysis report (report.html, stats.json, tables)", ["analysis/report.py", "analysis/table.py"]),
 }

@@ -7,6 +7,8 @@ import logging
 import sys
 from pathlib import Path
 
+from conventions import cli
+
 log = logging.getLogger("model")
 
 def _summary(args) -> int:
@@ -36,98 +38,32 @@ def _rig(args):
     return load_rig(args.rig) if args.rig else load_rig_default(args.data_dir)
 
 
-def _write_json(path: Path, data: dict) -> Path:
-    import json
-
-    from .files import write_text_atomic
-
-    return write_text_atomic(path, json.dumps(data, indent=2))
-
-
 def _simulate(args) -> int:
-    import numpy as np
-
     from . import FacegoodCorpus
-    from .livelink import write_livelink_csv
     from .shapes import shape_set
-    from .simulate import KinectNoise, simulate_capture
+    from .simulate import KinectNoise, simulate_take, write_simulation
 
     rig = _rig(args)
     take = FacegoodCorpus(args.data_dir).load(args.take)
     track = take.track.select([n for n in shape_set(args.shapes) if n in take.track.names])
-    first = int(round(args.start * track.fps))
-    last = track.frames if args.seconds is None else min(track.frames, first + int(round(args.seconds * track.fps)))
-    if first >= last:
-        raise ValueError(f"--start {args.start} s is past the end of take {take.name} ({take.duration:.1f} s)")
-    sim = simulate_capture(rig, track.slice_frames(first, last), noise=KinectNoise(seed=args.seed))
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    np.save(out / "capture.npy", sim.capture.vertices)
-    np.savetxt(out / "index_map.txt", sim.capture.rig_index, fmt="%d")
-    write_livelink_csv(sim.truth, out / "truth.csv")
-    sim.head_pose.save(out / "truth.headpose.npz")
-    _write_json(out / "simulation.json", {"take": take.name, "start_s": args.start, "frames": sim.capture.frames,
-                                          "rig": rig.fingerprint.as_dict(), **sim.record()})
+    sim = simulate_take(rig, track, start_s=args.start, seconds=args.seconds, noise=KinectNoise(seed=args.seed))
+    out = write_simulation(sim, args.out, take=take.name, start_s=args.start, rig=rig)
     log.info("simulated %d frames of %d vertices from take %s into %s", sim.capture.frames,
              sim.capture.vertices.shape[1], take.name, out)
     return 0
 
 
 def _fit(args) -> int:
-    import numpy as np
+    from .fit_files import FitOptions, fit_file
 
-    from .capture import VertexCapture, load_capture_vertices, read_index_map
-    from .fit_capture import CaptureFitter, fit_npy_file, processed_frame, weight_errors
-    from .provenance import fingerprint_files
-    from .fit_figure import fit_figure
-    from .livelink import read_livelink_csv, write_livelink_csv
-    from .shapes import shape_set
-
-    rig = _rig(args)
-    options = dict(method=args.method, filter=not args.no_filter, k=args.k, h=args.h, align=not args.no_align,
-                   damping=args.damping, smoothness=args.smoothness, symmetry=args.symmetry)
-    shapes = shape_set(args.shapes)
-    if args.missing == "hold" and args.capture.suffix.lower() == ".npy":
-        # causal: stream the capture from disk in chunks, in bounded memory
-        vertices = np.load(args.capture, mmap_mode="r")
-        index = read_index_map(args.index_map) if args.index_map else None
-        probe = VertexCapture(np.zeros((1, vertices.shape[1], 3)), args.fps, index, str(args.capture))
-        fitter = CaptureFitter.for_capture(rig, shapes, probe, **options)
-        result = fit_npy_file(fitter, args.capture, args.fps, progress=True)
-        fingerprint = fingerprint_files([args.capture] + ([args.index_map] if args.index_map else []))
-    else:
-        capture = load_capture_vertices(args.capture, args.fps, index_map=args.index_map)
-        fitter = CaptureFitter.for_capture(rig, shapes, capture, **options)
-        result = fitter.fit(capture, missing=args.missing, progress=True)
-        vertices, fingerprint = capture.vertices, capture.fingerprint
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_livelink_csv(result.track, args.out)
-    report = {"capture": fingerprint.as_dict(), "rig": rig.fingerprint.as_dict(), "settings": result.settings,
-              "frames": result.track.frames, "fps": result.track.fps,
-              "frames_with_filled_vertices": result.flagged_frames.tolist(),
-              "objective": {"median": float(np.median(result.objective)), "max": float(result.objective.max()),
-                            "units": f"{rig.units}^2"}}
-    stem = args.out.with_suffix("")
-    if result.head_pose is not None:
-        report["head_pose_file"] = result.head_pose.save(Path(f"{stem}.headpose.npz")).name
-    if args.truth:
-        report["error_vs_truth"] = weight_errors(result.track, read_livelink_csv(args.truth, fps=args.fps))
-        log.info("mean absolute weight error against %s: %.4f", args.truth, report["error_vs_truth"]["mean_abs"])
-    if args.figure:
-        frame = args.figure_frame
-        if frame is None:
-            frame = int(np.argmax(result.track.weights.sum(axis=1)))  # the most expressive frame
-        captured = processed_frame(fitter, vertices, result, frame, args.missing)
-        fit_figure(rig, result.track.names, result.track.weights[frame], captured, fitter.observed, args.figure,
-                   title=f"{Path(args.capture).name}, frame {frame} ({frame / args.fps:.2f} s)")
-        report["figure"] = {"path": str(args.figure), "frame": frame}
-        log.info("wrote the figure: %s", args.figure)
-    _write_json(Path(f"{stem}.fit.json"), report)
-    log.info("wrote %s (%d frames, %d shapes) and %s.fit.json", args.out, result.track.frames,
-             len(result.track.names), stem.name)
-    if len(result.flagged_frames):
-        log.warning("%d frame(s) had missing vertices, filled by %r (listed in the report)",
-                    len(result.flagged_frames), args.missing)
+    options = FitOptions(shapes=args.shapes, fps=args.fps, method=args.method, filter=not args.no_filter, k=args.k,
+                         h=args.h, align=not args.no_align, missing=args.missing, damping=args.damping,
+                         smoothness=args.smoothness, symmetry=args.symmetry)
+    outputs = fit_file(_rig(args), args.capture, args.out, options, index_map=args.index_map, truth=args.truth,
+                       figure=args.figure, figure_frame=args.figure_frame)
+    track = outputs.result.track
+    log.info("wrote %s (%d frames, %d shapes) and %s", outputs.track, track.frames, len(track.names),
+             outputs.report.name)
     return 0
 
 
@@ -223,20 +159,28 @@ def _data_dir(args) -> int:
     return 0
 
 
+def data_opt(sp) -> None:
+    sp.add_argument("--data-dir", type=Path, help="data directory (default: $FACESTUDY_DATA_DIR, "
+                    "the config file, ../shared/data beside the checkout, or the user cache)")
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m model", description="The experimenter's tools: rigs, "
+    p = cli.parser("python -m model", "The experimenter's tools: rigs, "
                                 "takes, capture fitting and the audio-to-face model.")
-    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _data_commands(sub)
+    _capture_commands(sub)
+    _model_commands(sub)
+    return p
 
-    def data_opt(sp):
-        sp.add_argument("--data-dir", type=Path, help="data directory (default: $FACESTUDY_DATA_DIR, "
-                        "the config file, ../shared/data beside the checkout, or the user cache)")
 
+def _data_commands(sub) -> None:
+    """summary, fetch-data, verify-data, data-dir."""
     s = sub.add_parser("summary", help="load the rig and one take; write a summary and a plot of its weights")
     data_opt(s)
     s.add_argument("--take", default="1114_2_01", help="FACEGOOD take (default: %(default)s)")
-    s.add_argument("--rig", type=Path, help="FaceXModel folder or .gltf/.glb (default: the data directory's ICT-FaceKit)")
+    s.add_argument("--rig", type=Path,
+                   help="FaceXModel folder or .gltf/.glb (default: the data directory's ICT-FaceKit)")
     s.add_argument("--out", type=Path, required=True, help="output folder")
     s.set_defaults(run=_summary)
 
@@ -256,6 +200,11 @@ def parser() -> argparse.ArgumentParser:
     data_opt(d)
     d.set_defaults(run=_data_dir)
 
+
+def _capture_commands(sub) -> None:
+    """simulate-capture, fit."""
+    from .fit_files import FitOptions
+
     sim = sub.add_parser("simulate-capture", help="simulate a Kinect-like vertex capture of a FACEGOOD take on the rig")
     data_opt(sim)
     sim.add_argument("--take", default="1114_2_01", help="FACEGOOD take (default: %(default)s)")
@@ -264,35 +213,42 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--shapes", default="paper22", help="shapes to drive: a set (paper22, facegood27) or a list")
     sim.add_argument("--rig", type=Path, help="FaceXModel folder or .gltf/.glb (default: ICT-FaceKit)")
     sim.add_argument("--seed", type=int, default=0, help="seed of every random draw (default: 0)")
-    sim.add_argument("--out", type=Path, required=True, help="output folder (capture.npy, index_map.txt, truth.csv, ...)")
+    sim.add_argument("--out", type=Path, required=True,
+                     help="output folder (capture.npy, index_map.txt, truth.csv, ...)")
     sim.set_defaults(run=_simulate)
 
     fit = sub.add_parser("fit", help="fit blendshape weights to a vertex capture; write a Live Link Face CSV")
     data_opt(fit)
     fit.add_argument("capture", type=Path, help="vertex capture: .npy (frames, n, 3) or .csv (x0,y0,z0,x1,...)")
     fit.add_argument("--rig", type=Path, help="FaceXModel folder or .gltf/.glb (default: ICT-FaceKit)")
-    fit.add_argument("--shapes", default="paper22", help="a set (paper22, facegood27, arkit52) or comma-separated "
+    fo = FitOptions()
+    fit.add_argument("--shapes", default=fo.shapes, help="a set (paper22, facegood27, arkit52) or comma-separated "
                      "ARKit names (default: %(default)s)")
     fit.add_argument("--out", type=Path, required=True, help="output Live Link Face CSV")
-    fit.add_argument("--fps", type=float, default=30.0, help="the capture's frame rate (default: %(default)s)")
+    fit.add_argument("--fps", type=float, default=fo.fps, help="the capture's frame rate (default: %(default)s)")
     fit.add_argument("--index-map", type=Path, help="rig vertex of each capture vertex (.npy/.txt/.csv/.json); "
                      "not needed when the capture has all of the rig's vertices")
-    fit.add_argument("--method", default="exact", choices=["exact", "tnc", "lbfgsb", "slsqp"],
+    fit.add_argument("--method", default=fo.method, choices=["exact", "tnc", "lbfgsb", "slsqp"],
                      help="solver (default: exact; the others are the paper's scipy baselines)")
     fit.add_argument("--no-filter", action="store_true", help="skip the adaptive moving-average filter")
-    fit.add_argument("--k", type=int, default=5, help="filter length k in frames (default: %(default)s)")
-    fit.add_argument("--h", type=float, default=0.01, help="filter H per capture unit (default: %(default)s)")
+    fit.add_argument("--k", type=int, default=fo.k, help="filter length k in frames (default: %(default)s)")
+    fit.add_argument("--h", type=float, default=fo.h, help="filter H per capture unit (default: %(default)s)")
     fit.add_argument("--no-align", action="store_true", help="skip removing rigid head motion")
-    fit.add_argument("--missing", default="interpolate", choices=["interpolate", "hold"],
+    fit.add_argument("--missing", default=fo.missing, choices=["interpolate", "hold"],
                      help="how untracked (NaN) vertices are filled (default: %(default)s)")
-    fit.add_argument("--damping", type=float, default=0.0, help="L2 damping weight (default: 0)")
-    fit.add_argument("--smoothness", type=float, default=0.0, help="temporal smoothness weight (default: 0)")
-    fit.add_argument("--symmetry", type=float, default=0.0, help="left/right symmetry weight (default: 0)")
+    fit.add_argument("--damping", type=float, default=fo.damping, help="L2 damping weight (default: %(default)g)")
+    fit.add_argument("--smoothness", type=float, default=fo.smoothness,
+                     help="temporal smoothness weight (default: %(default)g)")
+    fit.add_argument("--symmetry", type=float, default=fo.symmetry,
+                     help="left/right symmetry weight (default: %(default)g)")
     fit.add_argument("--truth", type=Path, help="Live Link Face CSV of the true weights, to report the error")
     fit.add_argument("--figure", type=Path, help="write a Fig. 8-style PNG (captured, fitted, error heat map)")
     fit.add_argument("--figure-frame", type=int, help="frame for the figure (default: the most expressive)")
     fit.set_defaults(run=_fit)
 
+
+def _model_commands(sub) -> None:
+    """train, evaluate, predict, export."""
     tr = sub.add_parser("train", help="train the audio-to-face model from a TOML configuration")
     data_opt(tr)
     tr.add_argument("--config", type=Path, required=True, help="training configuration (see configs/bundled.toml)")
@@ -323,18 +279,10 @@ def parser() -> argparse.ArgumentParser:
     ex.add_argument("--half", action="store_true", help="store float16 tensors")
     ex.add_argument("--evaluation", type=Path, help="an evaluate summary.csv to record in the metadata")
     ex.set_defaults(run=_export)
-    return p
 
 
 def main(argv=None) -> int:
-    args = parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(levelname)s %(name)s: %(message)s")
-    try:
-        return args.run(args)
-    except (OSError, ValueError, KeyError) as exc:  # CheckpointError, CaptureError, ... are ValueErrors
-        log.error("%s", exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
-        return 1
+    return cli.main(parser(), argv, "model")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,8 @@ def rigid_subset(rig: Rig, observed: np.ndarray, fraction: float = 0.1, minimum:
     motion = np.linalg.norm(rig.deltas[:, observed], axis=2).max(axis=0)
     count = max(minimum, int(round(fraction * len(observed))))
     if count > len(observed):
-        raise CaptureError(f"rigid alignment needs at least {minimum} observed vertices, the capture has {len(observed)}")
+        raise CaptureError(f"rigid alignment needs at least {minimum} observed vertices, "
+                           f"the capture has {len(observed)}")
     return np.sort(np.argsort(motion, kind="stable")[:count])
 
 

@@ -13,10 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from conventions.errors import InputError
+
 from .provenance import Fingerprint, fingerprint_files
 
 
-class AudioError(ValueError):
+class AudioError(InputError):
     """An audio file that cannot be read, or is truncated."""
 
 
@@ -34,7 +36,7 @@ class Audio:
         """Seconds."""
         return len(self.samples) / self.sr
 
-    def resample(self, sr: int) -> "Audio":
+    def resample(self, sr: int) -> Audio:
         """The audio at another sample rate (soxr, high quality)."""
         if sr == self.sr:
             return self

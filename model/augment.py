@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from conventions.errors import InputError
+
 from .audio import Audio
 
 PATTERNS = ("raw", "denoised", "mixed")
@@ -45,4 +47,4 @@ def pattern_copies(audio: Audio, pattern: str, *, snr_db: float = 20.0, seed: in
     if pattern == "mixed":
         clean = denoise(audio)
         return [audio, clean, add_white_noise(clean, snr_db, np.random.default_rng(seed))]
-    raise ValueError(f"unknown input pattern {pattern!r}; choose from {', '.join(PATTERNS)}")
+    raise InputError(f"unknown input pattern {pattern!r}; choose from {', '.join(PATTERNS)}")

@@ -20,7 +20,8 @@ observations, holding the first / last observation at the ends; ``"hold"`` keeps
 observation (causal, as in streaming), the first observation before it. A vertex never observed
 is an error.
 
-Head pose (:class:`HeadPose`, written as ``.npz`` with ``format = "facestudy.headpose"``):
+Head pose (:class:`HeadPose`, written as ``.npz`` with ``format = "facestudy.headpose"``,
+``schema_version = 1``; files written before the marker was unified say ``version = 1``):
 per-frame rotation as quaternions ``(x, y, z, w)`` (frames x 4) and translation (frames x 3, in the
 capture's units) of the transform that carries the rig's neutral head into the captured head:
 captured ~= R @ rig + t.
@@ -35,12 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
+from conventions.errors import InputError
+
 from .provenance import Fingerprint, fingerprint_files
 
 HEADPOSE_FORMAT = "facestudy.headpose"
 
 
-class CaptureError(ValueError):
+class CaptureError(InputError):
     """A capture file or index map that is malformed or does not fit the rig."""
 
 
@@ -101,7 +104,7 @@ class VertexCapture:
                                f"outside 0..{n_rig_vertices - 1}")
         return self.rig_index
 
-    def with_vertices(self, vertices: np.ndarray) -> "VertexCapture":
+    def with_vertices(self, vertices: np.ndarray) -> VertexCapture:
         return replace(self, vertices=vertices)
 
 
@@ -139,7 +142,8 @@ def _read_csv(path: Path) -> np.ndarray:
         raise CaptureError(f"{path}: every cell after the header must be a number or empty ({exc})") from exc
     values = table.to_numpy(dtype=np.float64)
     if values.shape[1] % 3:
-        raise CaptureError(f"{path}: {values.shape[1]} columns per row; expected x,y,z for each vertex (a multiple of 3)")
+        raise CaptureError(f"{path}: {values.shape[1]} columns per row; "
+                           "expected x,y,z for each vertex (a multiple of 3)")
     return values.reshape(len(values), -1, 3)
 
 
@@ -200,7 +204,7 @@ def fill_missing(vertices: np.ndarray, policy: str = "interpolate", *, where: st
             first = int(np.argmax(ok))
             v[:, j] = v[np.where(last < 0, first, last), j]
         else:
-            raise ValueError(f"missing-vertex policy must be 'interpolate' or 'hold', not {policy!r}")
+            raise CaptureError(f"missing-vertex policy must be 'interpolate' or 'hold', not {policy!r}")
     return v, per_frame
 
 
@@ -229,20 +233,24 @@ class HeadPose:
         return Rotation.from_matrix(self.rotation).as_euler("YXZ", degrees=True)
 
     def save(self, path: str | os.PathLike) -> Path:
-        from .files import atomic_path
+        from conventions.files import atomic_path
+        from conventions.formats import header
 
         with atomic_path(path) as tmp, open(tmp, "wb") as f:
-            np.savez_compressed(f, format=HEADPOSE_FORMAT, version=1, quaternion_xyzw=self.quaternions(),
+            np.savez_compressed(f, **header(HEADPOSE_FORMAT, 1), quaternion_xyzw=self.quaternions(),
                                 translation=self.translation, fps=np.float64(self.fps))
         return Path(path)
 
     @staticmethod
-    def load(path: str | os.PathLike) -> "HeadPose":
+    def load(path: str | os.PathLike) -> HeadPose:
         from scipy.spatial.transform import Rotation
 
+        from conventions.formats import check_header
+
+        from .tracks import npz_header
+
         with np.load(path, allow_pickle=False) as z:
-            if str(z["format"]) != HEADPOSE_FORMAT:
-                raise ValueError(f"{path}: not a head pose file")
+            check_header(npz_header(z), HEADPOSE_FORMAT, 1, str(path), "head pose file", CaptureError)
             return HeadPose(Rotation.from_quat(z["quaternion_xyzw"]).as_matrix(), z["translation"], float(z["fps"]))
 
 

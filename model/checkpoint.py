@@ -1,7 +1,8 @@
 """Checkpoints of the audio-to-face model: ``NAME.pt`` (a torch ``state_dict``) beside
 ``NAME.json`` (metadata).
 
-Metadata (``format = "facestudy.audio2face"``, ``version = 1``):
+Metadata (``format = "facestudy.audio2face"``, ``schema_version = 1``; the bundled checkpoint and
+others written before the marker was unified say ``version = 1``, and are read alike):
 
 - ``features``: the :class:`~model.features.FeatureConfig` (feature set, fps, sample rate, window,
   FFT size, look-ahead, all times in seconds);
@@ -29,8 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
+from conventions.errors import InputError
+from conventions.files import atomic_path, write_text_atomic
+from conventions.formats import check_header, header
+
 from .features import FeatureConfig, Normalizer
-from .files import atomic_path, write_text_atomic
 from .shapes import canonical_names
 
 FORMAT = "facestudy.audio2face"
@@ -38,7 +42,7 @@ VERSION = 1
 BUNDLED = "audio2face"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint that is missing, malformed, or does not fit the request."""
 
 
@@ -76,7 +80,7 @@ def save_checkpoint(path: str | os.PathLike, network, features: FeatureConfig, n
     state = {k: (v.half() if half and v.is_floating_point() else v).detach().cpu().clone()
              for k, v in network.state_dict().items()}
     meta = {
-        "format": FORMAT, "version": VERSION, "dtype": "float16" if half else "float32",
+        **header(FORMAT, VERSION), "dtype": "float16" if half else "float32",
         "features": features.as_dict(), "normalization": normalizer.as_dict(),
         "network": {"n_in": features.dim, "hidden": network.lstm.hidden_size, "layers": network.lstm.num_layers,
                     "dropout": network.dropout.p},
@@ -109,10 +113,7 @@ def load_checkpoint(path: str | os.PathLike | None = None, *, feature_set: str |
         meta = json.loads(js.read_text())
     except ValueError as exc:
         raise CheckpointError(f"{js}: not valid JSON ({exc})") from exc
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(f"{js}: not an audio-to-face checkpoint (format {meta.get('format')!r})")
-    if meta.get("version", 0) > VERSION:
-        raise CheckpointError(f"{js}: checkpoint version {meta['version']} is newer than this code ({VERSION})")
+    check_header(meta, FORMAT, VERSION, str(js), "audio-to-face checkpoint", CheckpointError)
     features = FeatureConfig(**meta["features"])
     names = canonical_names(meta["shapes"], where=str(js))
     if feature_set is not None and feature_set != features.feature_set:

@@ -12,6 +12,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from conventions.errors import InputError, NotFoundError
+
 from . import facegood
 from .audio import Audio, load_audio
 from .datadir import data_dir as resolve_data_dir
@@ -20,7 +22,7 @@ from .provenance import Fingerprint, fingerprint_files
 from .tracks import WeightTrack, load_npz
 
 
-class LengthMismatchError(ValueError):
+class LengthMismatchError(InputError):
     """Audio and capture of a take disagree in length by more than the tolerance."""
 
 
@@ -69,7 +71,7 @@ def load_capture(path: str | os.PathLike, fps: float | None = None) -> WeightTra
         return read_livelink_csv(path, fps=fps)
     if suffix == ".npz":
         return load_npz(path)
-    raise ValueError(f"{path}: unknown capture format {suffix!r}; expected a Live Link Face .csv or a track .npz")
+    raise InputError(f"{path}: unknown capture format {suffix!r}; expected a Live Link Face .csv or a track .npz")
 
 
 def load_take(audio_path: str | os.PathLike, capture_path: str | os.PathLike, *, name: str | None = None,
@@ -105,7 +107,8 @@ class FacegoodCorpus:
         f = self.files
         if name not in self.take_names():
             extra = " (it has audio only)" if name in self.audio_only_names() else ""
-            raise KeyError(f"no FACEGOOD take {name!r} with animation{extra}; takes: {', '.join(self.take_names())}")
+            raise NotFoundError(f"no FACEGOOD take {name!r} with animation{extra}; "
+                                f"takes: {', '.join(self.take_names())}")
         sources = [f.wav(name), f.bs_value(name), f.channel_names, f.mapping]
         for p in sources:
             require(p, f"FACEGOOD file {p.name}")

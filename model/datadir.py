@@ -24,6 +24,8 @@ from pathlib import Path
 
 import platformdirs
 
+from conventions.errors import InputError
+
 APP = "facestudy"
 ENV_DATA = "FACESTUDY_DATA_DIR"
 ENV_CACHE = "FACESTUDY_CACHE_DIR"
@@ -47,11 +49,11 @@ def _config_data_dir() -> Path | None:
     try:
         value = tomllib.loads(path.read_text()).get("data_dir")
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"cannot parse the config file {path}: {exc}") from exc
+        raise InputError(f"cannot parse the config file {path}: {exc}") from exc
     if value is None:
         return None
     if not isinstance(value, str):
-        raise ValueError(f"{path}: data_dir must be a string path, got {value!r}")
+        raise InputError(f"{path}: data_dir must be a string path, got {value!r}")
     return Path(value).expanduser()
 
 

@@ -25,6 +25,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from conventions.errors import InputError
+from conventions.files import save_figure, write_csv_atomic
+
 from .audio import frame_rms
 from .checkpoint import Checkpoint
 from .features import compute_features
@@ -98,7 +101,7 @@ class RidgeBaseline:
     def __init__(self, context: int = 5):
         self.context = context
 
-    def fit(self, features: list[np.ndarray], targets: list[np.ndarray]) -> "RidgeBaseline":
+    def fit(self, features: list[np.ndarray], targets: list[np.ndarray]) -> RidgeBaseline:
         from sklearn.linear_model import Ridge
 
         xs = [stack_context(f, self.context) for f in features]
@@ -129,7 +132,7 @@ def evaluate(checkpoint: Checkpoint, corpus, takes, *, train_takes=None, context
     """
     train_takes = list(train_takes or checkpoint.metadata.get("training", {}).get("train_takes", {}))
     if not train_takes:
-        raise ValueError("the baselines need training takes; pass train_takes")
+        raise InputError("the baselines need training takes; pass train_takes")
     overlap = set(train_takes) & set(takes)
     if overlap:
         log.warning("evaluating on training take(s) %s: the scores are not held out", ", ".join(sorted(overlap)))
@@ -162,8 +165,8 @@ def evaluate(checkpoint: Checkpoint, corpus, takes, *, train_takes=None, context
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        summary_df.to_csv(out / "summary.csv", index=False)
-        shape_df.to_csv(out / "per_shape.csv", index=False)
+        write_csv_atomic(summary_df, out / "summary.csv")
+        write_csv_atomic(shape_df, out / "per_shape.csv")
     return summary_df, shape_df
 
 
@@ -178,7 +181,7 @@ def plot_take(name, true, preds, names, fps, path, seconds: float = 20.0):
     n = min(len(true), int(seconds * fps))
     t = np.arange(n) / fps
     fig, axes = plt.subplots(len(shown), 1, figsize=(12, 1.8 * len(shown)), sharex=True, constrained_layout=True)
-    for ax, shape in zip(np.atleast_1d(axes), shown):
+    for ax, shape in zip(np.atleast_1d(axes), shown, strict=True):
         j = list(names).index(shape)
         ax.plot(t, true[:n, j], color="black", lw=1.0, label="captured")
         ax.plot(t, preds["model"][:n, j], color="tab:red", lw=0.9, label="model")
@@ -188,8 +191,6 @@ def plot_take(name, true, preds, names, fps, path, seconds: float = 20.0):
     np.atleast_1d(axes)[0].legend(loc="upper right", ncol=3, fontsize=8)
     np.atleast_1d(axes)[0].set_title(f"take {name}: predicted vs captured")
     np.atleast_1d(axes)[-1].set_xlabel("time (s)")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path

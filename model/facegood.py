@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from conventions.errors import InputError
+
 from .provenance import fingerprint_files
 from .shapes import canonical_name
 from .tracks import WeightTrack
@@ -52,7 +54,7 @@ class MappingRow:
 def read_channel_names(path: str | os.PathLike) -> tuple[str, ...]:
     names = tuple(line.strip() for line in Path(path).read_text().splitlines() if line.strip())
     if len(set(names)) != len(names):
-        raise ValueError(f"{path}: channel names repeat")
+        raise InputError(f"{path}: channel names repeat")
     return names
 
 
@@ -67,11 +69,11 @@ def read_mapping(path: str | os.PathLike) -> list[MappingRow]:
                 name = canonical_name(rec["arkit_name"], where=f"{path} line {i}")
                 animated = rec["animated_in_corpus"].strip() == "yes"
             except KeyError as exc:
-                raise ValueError(f"{path}: missing column {exc} (line {i})") from None
+                raise InputError(f"{path}: missing column {exc} (line {i})") from None
             if combine not in ("copy", "max", "none"):
-                raise ValueError(f"{path} line {i}: combine must be copy, max or none, not {combine!r}")
+                raise InputError(f"{path} line {i}: combine must be copy, max or none, not {combine!r}")
             if (combine == "none") != (not channels) or (combine == "copy" and len(channels) != 1):
-                raise ValueError(f"{path} line {i}: combine {combine!r} does not fit channels {channels}")
+                raise InputError(f"{path} line {i}: combine {combine!r} does not fit channels {channels}")
             rows.append(MappingRow(name, channels, combine, animated))
     return rows
 
@@ -84,7 +86,7 @@ def to_arkit(values: np.ndarray, channel_names, mapping: list[MappingRow], *,
     """
     values = np.asarray(values)
     if values.ndim != 2 or values.shape[1] != len(channel_names):
-        raise ValueError(f"{where}: expected (frames, {len(channel_names)}) channel values, got {values.shape}")
+        raise InputError(f"{where}: expected (frames, {len(channel_names)}) channel values, got {values.shape}")
     index = {n: j for j, n in enumerate(channel_names)}
     cols, names = [], []
     for row in mapping:
@@ -92,7 +94,7 @@ def to_arkit(values: np.ndarray, channel_names, mapping: list[MappingRow], *,
             continue
         missing = [c for c in row.channels if c not in index]
         if missing:
-            raise ValueError(f"{where}: mapping for {row.arkit_name} names unknown channel(s) {', '.join(missing)}")
+            raise InputError(f"{where}: mapping for {row.arkit_name} names unknown channel(s) {', '.join(missing)}")
         cols.append(values[:, [index[c] for c in row.channels]].max(axis=1))
         names.append(row.arkit_name)
     return np.stack(cols, axis=1), tuple(names)
@@ -177,6 +179,6 @@ def mapping_csv_from_xlsx(xlsx: str | os.PathLike, channel_names) -> str:
         channels = [_XLSX_CORRECTIONS.get(c.strip(), c.strip()) for c in channels]
         unknown = [c for c in channels if c not in known]
         if unknown:
-            raise ValueError(f"{xlsx}: {name} refers to unknown channel(s) {', '.join(unknown)}")
+            raise InputError(f"{xlsx}: {name} refers to unknown channel(s) {', '.join(unknown)}")
         writer.writerow([name, " ".join(channels), combine, "yes" if status.strip().lower() == "valid" else "no"])
     return out.getvalue()

@@ -32,6 +32,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from conventions.errors import InputError
+
 from .audio import Audio
 
 BLOCKS = ("spectrogram", "aweight", "cepstrum", "mfcc", "chroma")
@@ -57,11 +59,11 @@ class FeatureConfig:
 
     def __post_init__(self) -> None:
         if self.feature_set not in FEATURE_SETS:
-            raise ValueError(f"unknown feature set {self.feature_set!r}; choose from {', '.join(FEATURE_SETS)}")
+            raise InputError(f"unknown feature set {self.feature_set!r}; choose from {', '.join(FEATURE_SETS)}")
         if self.fps <= 0 or self.sr <= 0 or self.window_s <= 0:
-            raise ValueError("fps, sr and window_s must be positive")
+            raise InputError("fps, sr and window_s must be positive")
         if int(round(self.window_s * self.sr)) > self.n_fft:
-            raise ValueError(f"a {self.window_s} s window is {int(round(self.window_s * self.sr))} samples, "
+            raise InputError(f"a {self.window_s} s window is {int(round(self.window_s * self.sr))} samples, "
                              f"more than n_fft = {self.n_fft}")
 
     @property
@@ -121,7 +123,7 @@ def compute_features(audio: Audio, cfg: FeatureConfig, frames: int | None = None
     """
     y = audio.resample(cfg.sr).samples if audio.sr != cfg.sr else audio.samples
     if not np.all(np.isfinite(y)):
-        raise ValueError(f"{audio.source or 'audio'}: samples contain NaN or infinity")
+        raise InputError(f"{audio.source or 'audio'}: samples contain NaN or infinity")
     n = frame_count(len(y) / cfg.sr, cfg.fps) if frames is None else int(frames)
     n = max(n, 1)
     return features_from_power(_framed_power(y, cfg, n), cfg)
@@ -165,7 +167,7 @@ class Normalizer:
     std: np.ndarray = field(default_factory=lambda: np.ones(0, np.float32))
 
     @classmethod
-    def fit(cls, feature_arrays) -> "Normalizer":
+    def fit(cls, feature_arrays) -> Normalizer:
         x = np.concatenate([np.asarray(a, np.float64) for a in feature_arrays])
         std = x.std(axis=0)
         return cls(x.mean(axis=0).astype(np.float32), np.where(std > 1e-6, std, 1.0).astype(np.float32))
@@ -177,5 +179,5 @@ class Normalizer:
         return {"mean": self.mean.tolist(), "std": self.std.tolist()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Normalizer":
+    def from_dict(cls, d: dict) -> Normalizer:
         return cls(np.asarray(d["mean"], np.float32), np.asarray(d["std"], np.float32))

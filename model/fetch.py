@@ -21,9 +21,11 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from conventions.errors import InputError
+from conventions.files import atomic_path
+
 from . import facegood
 from .datadir import default_download_dir
-from .files import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +34,7 @@ CHANNELS = "facegood/channel_names.txt"
 MAPPING = "facegood/arkit_mapping.csv"
 
 
-class ChecksumError(ValueError):
+class ChecksumError(InputError):
     """A file whose SHA-256 differs from the registry's."""
 
 

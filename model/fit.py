@@ -33,6 +33,8 @@ from functools import cached_property
 
 import numpy as np
 
+from conventions.errors import InputError
+
 from .rig import Rig
 from .shapes import mirror_name
 
@@ -57,7 +59,7 @@ class FitProblem:
 
     @classmethod
     def from_rig(cls, rig: Rig, shapes, observed: np.ndarray, *, damping: float = 0.0,
-                 smoothness: float = 0.0, symmetry: float = 0.0) -> "FitProblem":
+                 smoothness: float = 0.0, symmetry: float = 0.0) -> FitProblem:
         """``observed``: the rig vertex of each capture vertex."""
         sub = rig.select(shapes)
         observed = np.asarray(observed)
@@ -65,7 +67,7 @@ class FitProblem:
         gram = d.T @ d
         hess = gram.copy()
         if damping < 0 or smoothness < 0 or symmetry < 0:
-            raise ValueError("damping, smoothness and symmetry must be >= 0")
+            raise InputError("damping, smoothness and symmetry must be >= 0")
         hess = hess + damping * np.eye(len(sub.shape_names))
         if symmetry:
             for i, n in enumerate(sub.shape_names):
@@ -75,7 +77,7 @@ class FitProblem:
                     s[i], s[j] = 1.0, -1.0
                     hess = hess + symmetry * np.outer(s, s)
         if np.linalg.eigvalsh(hess + smoothness * np.eye(len(hess)))[0] <= 1e-12 * np.abs(hess).max():
-            raise ValueError("the shapes' deltas are linearly dependent on the observed vertices, so the fit "
+            raise InputError("the shapes' deltas are linearly dependent on the observed vertices, so the fit "
                              "has no unique answer; observe more vertices, drop shapes or add damping")
         return cls(sub.shape_names, d, sub.neutral[observed].reshape(-1).astype(np.float64), gram, hess,
                    damping, smoothness, symmetry)
@@ -184,7 +186,7 @@ def solve_scipy(problem: FitProblem, frames: np.ndarray, method: str) -> np.ndar
     from scipy.optimize import minimize
 
     if problem.damping or problem.smoothness or problem.symmetry:
-        raise ValueError(f"method {method!r} fits the paper's objective only; use method='exact' for optional terms")
+        raise InputError(f"method {method!r} fits the paper's objective only; use method='exact' for optional terms")
     d = problem.basis
     targets = problem.residual_targets(frames)
     out = np.empty((len(targets), problem.m))
@@ -204,4 +206,4 @@ def fit_frames(problem: FitProblem, frames: np.ndarray, method: str = "exact") -
         return ExactSolver(problem).solve(problem.linear_terms(frames))
     if method in _SCIPY:
         return solve_scipy(problem, frames, method)
-    raise ValueError(f"unknown fitting method {method!r}; choose from {', '.join(METHODS)}")
+    raise InputError(f"unknown fitting method {method!r}; choose from {', '.join(METHODS)}")

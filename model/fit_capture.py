@@ -18,6 +18,8 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 from tqdm.auto import tqdm
 
+from conventions.errors import InputError
+
 from .align import align_to_rig, rigid_subset
 from .capture import CaptureError, HeadPose, VertexCapture, all_finite, fill_missing
 from .filtering import adaptive_moving_average
@@ -55,7 +57,7 @@ class CaptureFitter:
                  k: int = 5, h: float = 0.01, align: bool = True, rigid: np.ndarray | None = None,
                  damping: float = 0.0, smoothness: float = 0.0, symmetry: float = 0.0, chunk: int = 4096):
         if method not in METHODS:
-            raise ValueError(f"unknown fitting method {method!r}; choose from {', '.join(METHODS)}")
+            raise InputError(f"unknown fitting method {method!r}; choose from {', '.join(METHODS)}")
         self.rig, self.method, self.chunk = rig, method, int(chunk)
         self.observed = np.asarray(observed)
         self.problem = FitProblem.from_rig(rig, shapes, self.observed, damping=damping,
@@ -75,7 +77,7 @@ class CaptureFitter:
                          "smoothness": smoothness, "symmetry": symmetry, "observed_vertices": int(len(self.observed))}
 
     @classmethod
-    def for_capture(cls, rig: Rig, shapes, capture: VertexCapture, **kw) -> "CaptureFitter":
+    def for_capture(cls, rig: Rig, shapes, capture: VertexCapture, **kw) -> CaptureFitter:
         return cls(rig, shapes, capture.rig_vertices(rig.n_vertices), **kw)
 
     def fit(self, capture: VertexCapture, *, missing: str = "interpolate", progress: bool = False) -> FitResult:
@@ -195,12 +197,12 @@ def weight_errors(fitted: WeightTrack, truth: WeightTrack) -> dict:
     """Mean absolute weight error per shape (and overall) of a fit against the true track."""
     common = [n for n in fitted.names if n in truth.names]
     if not common:
-        raise ValueError("the fitted and true tracks share no shapes")
+        raise InputError("the fitted and true tracks share no shapes")
     n = min(fitted.frames, truth.frames)
     a, b = fitted.select(common).weights[:n], truth.select(common).weights[:n]
     per = np.abs(a - b).mean(axis=0)
     return {"mean_abs": float(per.mean()), "max_abs": float(np.abs(a - b).max()),
-            "per_shape": {k: float(v) for k, v in zip(common, per)}}
+            "per_shape": {k: float(v) for k, v in zip(common, per, strict=True)}}
 
 
 def fit_npy_file(fitter: CaptureFitter, path, fps: float, *, progress: bool = False) -> FitResult:

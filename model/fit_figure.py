@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from conventions.files import save_figure
+
 from .rig import Rig
 
 _TO_MM = {"cm": 10.0, "m": 1000.0, "mm": 1.0}
@@ -70,8 +72,6 @@ def fit_figure(rig: Rig, shapes, weights: np.ndarray, captured: np.ndarray, obse
         ax.set_yticks([])
     if title:
         fig.suptitle(title)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    path = save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path

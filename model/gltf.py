@@ -148,11 +148,34 @@ def load_gltf(path: str | os.PathLike, *, cache=True) -> Rig:
 
 def _parse(path: Path, fingerprint) -> Rig:
     r = _Reader(path)
-    gltf = r.gltf
-    nodes = _mesh_nodes(gltf)
+    nodes = _mesh_nodes(r.gltf)
     if not nodes:
         raise RigError(f"{path}: the scene has no meshes")
-    # Shape order: first appearance across meshes.
+    shape_names, source_names, per_mesh_names = _shape_names(r.gltf, nodes, path)
+    g = _Geometry(len(shape_names))
+    for mesh_index, world in nodes:
+        mesh = r.gltf.meshes[mesh_index]
+        start = g.offset
+        for prim in mesh.primitives:
+            g.add(r, prim, mesh, mesh_index, world, per_mesh_names[mesh_index], shape_names, path)
+        g.parts[mesh.name or f"mesh{mesh_index}"] = np.arange(start, g.offset, dtype=np.int32)
+    if not g.positions:
+        raise RigError(f"{path}: no triangle primitives")
+    faces_arr = np.concatenate(g.faces).astype(np.int32)
+    uv, nrm = np.concatenate(g.uvs), np.concatenate(g.normals)
+    render = RenderMesh(np.arange(g.offset, dtype=np.int32), faces_arr,
+                        None if np.isnan(uv).all() else np.nan_to_num(uv),
+                        None if np.isnan(nrm).all() else np.nan_to_num(nrm))
+    return Rig(name=path.stem, neutral=np.concatenate(g.positions).astype(np.float32),
+               deltas=np.concatenate(g.deltas, axis=1).astype(np.float32), shape_names=tuple(shape_names),
+               source_names=tuple(source_names), faces=faces_arr, render=render,
+               face_groups=np.zeros(len(faces_arr), np.int16), materials=(), parts=g.parts, units="m",
+               fingerprint=fingerprint)
+
+
+def _shape_names(gltf, nodes, path: Path) -> tuple[list[str], list[str], dict[int, list[str | None]]]:
+    """(canonical shape names in order of first appearance, their source names, per mesh the
+    canonical name of each morph target or None where it is not an ARKit shape)."""
     shape_names: list[str] = []
     source_names: list[str] = []
     per_mesh_names: dict[int, list[str | None]] = {}
@@ -181,69 +204,48 @@ def _parse(path: Path, fingerprint) -> Rig:
         log.info("%s: skipped morph targets that are not ARKit shapes: %s", path, ", ".join(sorted(skipped)))
     if not shape_names:
         raise RigError(f"{path}: no morph target has an ARKit name (targetNames: {sorted(skipped)})")
+    return shape_names, source_names, per_mesh_names
 
-    positions, deltas, faces, uvs, normals, parts = [], [], [], [], [], {}
-    offset = 0
-    for mesh_index, world in nodes:
-        mesh = gltf.meshes[mesh_index]
-        lin = world[:3, :3]
-        start = offset
-        for prim in mesh.primitives:
-            if prim.mode not in (None, _TRIANGLES):
-                log.info("%s: skipping a non-triangle primitive (mode %s) of mesh %s", path, prim.mode, mesh.name)
+
+class _Geometry:
+    """Primitives concatenated in node order: positions and deltas in world space, faces, uvs, normals."""
+
+    def __init__(self, n_shapes: int):
+        self.n_shapes = n_shapes
+        self.positions, self.deltas, self.faces, self.uvs, self.normals = [], [], [], [], []
+        self.parts: dict[str, np.ndarray] = {}
+        self.offset = 0
+
+    def add(self, r: _Reader, prim, mesh, mesh_index: int, world: np.ndarray, target_names, shape_names,
+            path: Path) -> None:
+        if prim.mode not in (None, _TRIANGLES):
+            log.info("%s: skipping a non-triangle primitive (mode %s) of mesh %s", path, prim.mode, mesh.name)
+            return
+        attrs, lin, label = prim.attributes, world[:3, :3], mesh.name or mesh_index
+        if attrs.POSITION is None:
+            raise RigError(f"{path}: a primitive of mesh {label} has no POSITION")
+        p = r.accessor(attrs.POSITION).astype(np.float64)
+        n = len(p)
+        self.positions.append(p @ lin.T + world[:3, 3])
+        d = np.zeros((self.n_shapes, n, 3), np.float64)
+        for k, target in enumerate(prim.targets or []):
+            name = target_names[k]
+            pos_acc = target.get("POSITION") if isinstance(target, dict) else getattr(target, "POSITION", None)
+            if name is None or pos_acc is None:
                 continue
-            attrs = prim.attributes
-            if attrs.POSITION is None:
-                raise RigError(f"{path}: a primitive of mesh {mesh.name or mesh_index} has no POSITION")
-            p = r.accessor(attrs.POSITION).astype(np.float64)
-            n = len(p)
-            positions.append(p @ lin.T + world[:3, 3])
-            d = np.zeros((len(shape_names), n, 3), np.float64)
-            for k, target in enumerate(prim.targets or []):
-                name = per_mesh_names[mesh_index][k]
-                pos_acc = target.get("POSITION") if isinstance(target, dict) else getattr(target, "POSITION", None)
-                if name is None or pos_acc is None:
-                    continue
-                d[shape_names.index(name)] = r.accessor(pos_acc) @ lin.T
-            deltas.append(d)
-            idx = r.accessor(prim.indices)[:, 0].astype(np.int64) if prim.indices is not None else np.arange(n)
-            if len(idx) % 3:
-                raise RigError(f"{path}: a triangle primitive of mesh {mesh.name or mesh_index} has "
-                               f"{len(idx)} indices, not a multiple of 3")
-            if idx.size and idx.max() >= n:
-                raise RigError(f"{path}: a primitive of mesh {mesh.name or mesh_index} indexes vertex "
-                               f"{idx.max()} of {n}")
-            faces.append(idx.reshape(-1, 3) + offset)
-            uvs.append(r.accessor(attrs.TEXCOORD_0).astype(np.float32) if attrs.TEXCOORD_0 is not None
-                       else np.full((n, 2), np.nan, np.float32))
-            if attrs.NORMAL is not None:
-                nrm = r.accessor(attrs.NORMAL) @ np.linalg.inv(lin).T
-                normals.append((nrm / np.linalg.norm(nrm, axis=1, keepdims=True)).astype(np.float32))
-            else:
-                normals.append(np.full((n, 3), np.nan, np.float32))
-            offset += n
-        part = mesh.name or f"mesh{mesh_index}"
-        parts[part] = np.arange(start, offset, dtype=np.int32)
-    if not positions:
-        raise RigError(f"{path}: no triangle primitives")
-    faces_arr = np.concatenate(faces).astype(np.int32)
-    uv = np.concatenate(uvs)
-    nrm = np.concatenate(normals)
-    count = offset
-    render = RenderMesh(np.arange(count, dtype=np.int32), faces_arr,
-                        None if np.isnan(uv).all() else np.nan_to_num(uv),
-                        None if np.isnan(nrm).all() else np.nan_to_num(nrm))
-    return Rig(
-        name=path.stem,
-        neutral=np.concatenate(positions).astype(np.float32),
-        deltas=np.concatenate(deltas, axis=1).astype(np.float32),
-        shape_names=tuple(shape_names),
-        source_names=tuple(source_names),
-        faces=faces_arr,
-        render=render,
-        face_groups=np.zeros(len(faces_arr), np.int16),
-        materials=(),
-        parts=parts,
-        units="m",
-        fingerprint=fingerprint,
-    )
+            d[shape_names.index(name)] = r.accessor(pos_acc) @ lin.T
+        self.deltas.append(d)
+        idx = r.accessor(prim.indices)[:, 0].astype(np.int64) if prim.indices is not None else np.arange(n)
+        if len(idx) % 3:
+            raise RigError(f"{path}: a triangle primitive of mesh {label} has {len(idx)} indices, not a multiple of 3")
+        if idx.size and idx.max() >= n:
+            raise RigError(f"{path}: a primitive of mesh {label} indexes vertex {idx.max()} of {n}")
+        self.faces.append(idx.reshape(-1, 3) + self.offset)
+        self.uvs.append(r.accessor(attrs.TEXCOORD_0).astype(np.float32) if attrs.TEXCOORD_0 is not None
+                        else np.full((n, 2), np.nan, np.float32))
+        if attrs.NORMAL is not None:
+            nrm = r.accessor(attrs.NORMAL) @ np.linalg.inv(lin).T
+            self.normals.append((nrm / np.linalg.norm(nrm, axis=1, keepdims=True)).astype(np.float32))
+        else:
+            self.normals.append(np.full((n, 3), np.nan, np.float32))
+        self.offset += n

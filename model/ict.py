@@ -72,7 +72,7 @@ def _floats(lines: list[bytes], width: int, path: Path, what: str) -> np.ndarray
     if len(tokens) == width * len(lines):
         return np.array(tokens, dtype=np.float64).reshape(-1, width)
     try:  # some records carry extra values (w, colours): keep the first `width`
-        return np.array([l.split()[:width] for l in lines], dtype=np.float64)
+        return np.array([line.split()[:width] for line in lines], dtype=np.float64)
     except ValueError as exc:
         raise RigError(f"{path}: malformed {what} record ({exc})") from None
 
@@ -80,8 +80,8 @@ def _floats(lines: list[bytes], width: int, path: Path, what: str) -> np.ndarray
 def read_obj_positions(path: Path) -> tuple[np.ndarray, list[bytes]]:
     """The ``v`` positions (V, 3) of an OBJ and its raw face lines."""
     lines = path.read_bytes().splitlines()
-    v = [l[2:] for l in lines if l.startswith(b"v ")]
-    faces = [l for l in lines if l.startswith(b"f ")]
+    v = [line[2:] for line in lines if line.startswith(b"v ")]
+    faces = [line for line in lines if line.startswith(b"f ")]
     if not v:
         raise RigError(f"{path}: no vertex ('v') records; is this an OBJ file?")
     return _floats(v, 3, path, "vertex"), faces
@@ -90,8 +90,8 @@ def read_obj_positions(path: Path) -> tuple[np.ndarray, list[bytes]]:
 def read_obj_mesh(path: Path):
     """Positions, UVs, triangles (position and UV indices), per-triangle material, materials."""
     lines = path.read_bytes().splitlines()
-    v = [l[2:] for l in lines if l.startswith(b"v ")]
-    vt = [l[3:] for l in lines if l.startswith(b"vt ")]
+    v = [line[2:] for line in lines if line.startswith(b"v ")]
+    vt = [line[3:] for line in lines if line.startswith(b"vt ")]
     if not v:
         raise RigError(f"{path}: no vertex ('v') records; is this an OBJ file?")
     positions = _floats(v, 3, path, "vertex")
@@ -172,9 +172,9 @@ def load_ict_facekit(folder: str | os.PathLike | None = None, *, cache=True, pro
 def _parse(folder: Path, expressions, indices: Path, fingerprint, progress: bool) -> Rig:
     neutral_path = folder / NEUTRAL
     positions, uvs, tv, tt, groups, materials = read_obj_mesh(neutral_path)
-    neutral_faces = [l for l in neutral_path.read_bytes().splitlines() if l.startswith(b"f ")]
+    neutral_faces = [line for line in neutral_path.read_bytes().splitlines() if line.startswith(b"f ")]
     deltas = np.empty((len(expressions), len(positions), 3), np.float32)
-    for i, (name, path) in enumerate(tqdm(expressions, desc="parsing ICT expression OBJs", disable=not progress)):
+    for i, (_name, path) in enumerate(tqdm(expressions, desc="parsing ICT expression OBJs", disable=not progress)):
         pos, faces = read_obj_positions(path)
         if pos.shape != positions.shape:
             raise RigError(f"{path}: {len(pos)} vertices, but {NEUTRAL} has {len(positions)}; "

@@ -33,10 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import atomic_path
+from conventions.files import atomic_path
+
 from .provenance import fingerprint_files
 from .shapes import ARKIT_NAMES, UnknownShapeError, canonical_name, livelink_name
-from .tracks import WeightTrack
+from .tracks import TrackError, WeightTrack
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +67,7 @@ def parse_timecode(text: str, fps: float, *, where: str = "") -> float:
     """Seconds of a ``HH:MM:SS:FF[.fff]`` timecode at ``fps``."""
     m = _TIMECODE.match(text.strip())
     if not m:
-        raise ValueError(f"{where}: bad timecode {text!r}, expected HH:MM:SS:FF.fff")
+        raise TrackError(f"{where}: bad timecode {text!r}, expected HH:MM:SS:FF.fff")
     h, mi, s, ff, sub = m.groups()
     frac = int(sub) / 10 ** len(sub) if sub else 0.0
     return int(h) * 3600 + int(mi) * 60 + int(s) + (int(ff) + frac) / fps
@@ -78,7 +79,7 @@ def _infer_fps(timecodes: list[str], where: str) -> float:
     for tc in timecodes:
         m = _TIMECODE.match(tc.strip())
         if not m:
-            raise ValueError(f"{where}: bad timecode {tc!r}, expected HH:MM:SS:FF.fff")
+            raise TrackError(f"{where}: bad timecode {tc!r}, expected HH:MM:SS:FF.fff")
         h, mi, s, ff, _ = m.groups()
         seconds.append(int(h) * 3600 + int(mi) * 60 + int(s))
         frames.append(int(ff))
@@ -99,14 +100,14 @@ def read_livelink_csv(path: str | os.PathLike, fps: float | None = None, *, keep
     with open(path, newline="", encoding="utf-8-sig") as f:
         rows = list(csv.reader(f))
     if not rows:
-        raise ValueError(f"{path}: empty file, expected a Live Link Face CSV header")
+        raise TrackError(f"{path}: empty file, expected a Live Link Face CSV header")
     header = [h.strip() for h in rows[0]]
     if header[:2] != ["Timecode", "BlendShapeCount"]:
-        raise ValueError(f"{path}: not a Live Link Face CSV: the header must start with "
+        raise TrackError(f"{path}: not a Live Link Face CSV: the header must start with "
                          f"'Timecode,BlendShapeCount', found {','.join(header[:2])!r}")
     body = [r for r in rows[1:] if any(cell.strip() for cell in r)]
     if not body:
-        raise ValueError(f"{path}: the CSV has a header but no frames")
+        raise TrackError(f"{path}: the CSV has a header but no frames")
     shape_cols, aux_cols = [], []
     names = []
     for j, col in enumerate(header[2:], start=2):
@@ -122,12 +123,12 @@ def read_livelink_csv(path: str | os.PathLike, fps: float | None = None, *, keep
     values = np.empty((len(body), len(header)), dtype=np.float64)
     for i, row in enumerate(body):
         if len(row) != len(header):
-            raise ValueError(f"{path}: row {i + 2} has {len(row)} cells, the header has {len(header)}")
+            raise TrackError(f"{path}: row {i + 2} has {len(row)} cells, the header has {len(header)}")
         try:
             values[i, 1:] = [float(c) for c in row[1:]]
         except ValueError:
             bad = next(j for j, c in enumerate(row[1:], 1) if not _is_float(c))
-            raise ValueError(f"{path}: row {i + 2}, column {header[bad]!r}: {row[bad]!r} is not a number") from None
+            raise TrackError(f"{path}: row {i + 2}, column {header[bad]!r}: {row[bad]!r} is not a number") from None
     timecodes = [r[0] for r in body]
     if fps is None:
         fps = _infer_fps(timecodes, str(path))
@@ -140,7 +141,7 @@ def read_livelink_csv(path: str | os.PathLike, fps: float | None = None, *, keep
     if len(body) != n or np.abs(frame_pos - np.arange(len(body))).max() > 1e-3:
         if np.any(np.diff(times) <= 0):
             k = int(np.argmax(np.diff(times) <= 0))
-            raise ValueError(f"{path}: timecodes go backwards or repeat at row {k + 3} ({timecodes[k + 1]})")
+            raise TrackError(f"{path}: timecodes go backwards or repeat at row {k + 3} ({timecodes[k + 1]})")
         log.warning("%s: %d rows span %d frames at %g fps; interpolating the missing frames",
                     path, len(body), n, fps)
         grid = np.arange(n)

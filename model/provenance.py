@@ -19,6 +19,8 @@ import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import conventions.files
+
 from .datadir import cache_dir
 
 log = logging.getLogger(__name__)
@@ -53,7 +55,7 @@ def _save_memo(memo: dict[str, list]) -> None:
 
 
 def sha256_file(path: str | os.PathLike, *, memo: bool = True) -> str:
-    """Hex SHA-256 of a file's bytes."""
+    """Hex SHA-256 of a file's bytes (:func:`conventions.files.sha256_file`, memoised: module docstring)."""
     path = Path(path)
     st = path.stat()
     key = str(path.resolve())
@@ -62,11 +64,7 @@ def sha256_file(path: str | os.PathLike, *, memo: bool = True) -> str:
             hit = _load_memo().get(key)
         if hit and hit[0] == st.st_size and hit[1] == st.st_mtime_ns:
             return hit[2]
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    hexdigest = digest.hexdigest()
+    hexdigest = conventions.files.sha256_file(path)
     if memo:
         with _MEMO_LOCK:
             table = _load_memo()
@@ -90,7 +88,7 @@ class Fingerprint:
     def as_dict(self) -> dict:
         return {"sha256": self.sha256, "files": dict(sorted(self.files.items()))}
 
-    def __or__(self, other: "Fingerprint") -> "Fingerprint":
+    def __or__(self, other: Fingerprint) -> Fingerprint:
         return Fingerprint({**self.files, **other.files})
 
 

@@ -27,8 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
+from conventions.errors import InputError, NotFoundError
+from conventions.files import atomic_path
+
 from .datadir import cache_dir
-from .files import atomic_path
 from .provenance import Fingerprint
 from .shapes import SPLIT_SHAPES, canonical_names
 from .tracks import validate_weights
@@ -39,7 +41,7 @@ log = logging.getLogger(__name__)
 CACHE_VERSION = 3
 
 
-class RigError(ValueError):
+class RigError(InputError):
     """A rig source that is inconsistent (vertex counts, names) or a request it cannot meet."""
 
 
@@ -107,7 +109,7 @@ class Rig:
             m[i, list(self.resolve(n))] = 1.0
         return m
 
-    def select(self, names: Sequence[str]) -> "Rig":
+    def select(self, names: Sequence[str]) -> Rig:
         """A rig with exactly ``names`` as its shapes (an ARKit shape the source splits becomes
         the sum of its halves), e.g. the paper's 22 for fitting."""
         names = canonical_names(names, where="selected shapes")
@@ -144,7 +146,8 @@ class Rig:
         try:
             return self.parts[name]
         except KeyError:
-            raise KeyError(f"rig {self.name} has no part {name!r}; parts: {', '.join(sorted(self.parts))}") from None
+            raise NotFoundError(f"rig {self.name} has no part {name!r}; "
+                                f"parts: {', '.join(sorted(self.parts))}") from None
 
 
 # --- cache ---
@@ -197,7 +200,8 @@ def _savez_compressed(path: Path, arrays: dict[str, np.ndarray]) -> None:
                 np.lib.format.write_array(f, np.asanyarray(array), allow_pickle=False)
 
 
-def cached(kind: str, fingerprint: Fingerprint, build: Callable[[], Rig], cache: bool | str | os.PathLike = True) -> Rig:
+def cached(kind: str, fingerprint: Fingerprint, build: Callable[[], Rig],
+           cache: bool | str | os.PathLike = True) -> Rig:
     """``build()``'s rig, or the copy cached under the fingerprint's SHA-256.
 
     ``cache``: True for the user cache directory, a folder to use instead, or False to parse.

@@ -13,6 +13,8 @@ import difflib
 import re
 from collections.abc import Iterable
 
+from conventions.errors import InputError
+
 #: ARKit's 52 blendshapes in ``ARFaceAnchor.BlendShapeLocation`` order, which is also the column
 #: order of a Live Link Face CSV.
 ARKIT_NAMES: tuple[str, ...] = (
@@ -52,7 +54,7 @@ _BY_LOWER = {name.lower(): name for name in KNOWN_NAMES}
 _SIDE_SUFFIX = re.compile(r"_(L|R)$")
 
 
-class UnknownShapeError(ValueError):
+class UnknownShapeError(InputError):
     """A blendshape name that is neither ARKit's nor a known extension."""
 
 
@@ -80,10 +82,10 @@ def canonical_names(names: Iterable[str], *, where: str = "") -> tuple[str, ...]
     raw_names = list(names)
     out = tuple(canonical_name(n, where=where) for n in raw_names)
     seen: set[str] = set()
-    for raw, name in zip(raw_names, out):
+    for raw, name in zip(raw_names, out, strict=True):
         if name in seen:
             place = f" in {where}" if where else ""
-            raise ValueError(f"blendshape {name!r} appears twice{place} (as {raw!r})")
+            raise InputError(f"blendshape {name!r} appears twice{place} (as {raw!r})")
         seen.add(name)
     return out
 
@@ -120,7 +122,7 @@ def shape_set(spec: str) -> tuple[str, ...]:
         return SHAPE_SETS[spec]
     names = [s for s in (p.strip() for p in spec.split(",")) if s]
     if not names:
-        raise ValueError(f"no shapes in {spec!r}; give a set ({', '.join(SHAPE_SETS)}) or comma-separated names")
+        raise InputError(f"no shapes in {spec!r}; give a set ({', '.join(SHAPE_SETS)}) or comma-separated names")
     return canonical_names(names, where="the shape list")
 
 

@@ -15,20 +15,35 @@ corrupts them the way a depth-camera face tracker does:
 
 Every random draw comes from ``numpy.random.default_rng(seed)``; the parameters and the seed are
 recorded with the result.
+
+**Simulated capture folder** (:func:`write_simulation`; ``python -m model simulate-capture``)::
+
+    capture.npy          (frames, n, 3) float32 observed vertices, NaN where lost (model.capture)
+    index_map.txt        the rig vertex of each observed vertex, one integer per line
+    truth.csv            the true weights (Live Link Face CSV, model.livelink)
+    truth.headpose.npz   the true head motion (model.capture.HeadPose)
+    simulation.json      format = "facestudy.simulated-capture", schema_version = 1 (folders written
+                         before it had a marker lack both); take, start_s, frames, rig (fingerprint),
+                         noise (KinectNoise fields, seed included), dropped_frames, observed_vertices,
+                         fps, truth_shapes, truth_fingerprint
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+from conventions.errors import InputError
 
 from .capture import HeadPose, VertexCapture
 from .rig import Rig
 from .tracks import WeightTrack
 
 KINECT_HDFACE_VERTICES = 1346
+SIMULATION_FORMAT = "facestudy.simulated-capture"
 
 
 @dataclass(frozen=True)
@@ -46,7 +61,7 @@ class KinectNoise:
     seed: int = 0
 
     @classmethod
-    def none(cls) -> "KinectNoise":
+    def none(cls) -> KinectNoise:
         """No corruption at all (noise-free observation)."""
         return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0)
 
@@ -70,7 +85,7 @@ def observed_vertices(rig: Rig, n: int = KINECT_HDFACE_VERTICES, part: str = "na
     """``n`` rig vertices spread evenly (by index) over a part of the rig."""
     pool = np.sort(rig.part(part)) if part in rig.parts else np.arange(rig.n_vertices)
     if n > len(pool):
-        raise ValueError(f"cannot observe {n} vertices of a part with {len(pool)}")
+        raise InputError(f"cannot observe {n} vertices of a part with {len(pool)}")
     return pool[np.unique(np.round(np.linspace(0, len(pool) - 1, n)).astype(np.int64))]
 
 
@@ -111,3 +126,35 @@ def simulate_capture(rig: Rig, track: WeightTrack, *, observed: np.ndarray | Non
     capture = VertexCapture(v.astype(np.float32), truth.fps, observed, source=f"simulated capture of {track.source}",
                             fingerprint=truth.fingerprint)
     return SimulatedCapture(capture, truth, pose, noise, dropped)
+
+
+def simulate_take(rig: Rig, track: WeightTrack, *, start_s: float = 0.0, seconds: float | None = None,
+                  noise: KinectNoise = KinectNoise()) -> SimulatedCapture:
+    """A simulated capture of ``seconds`` (default: to the end) of ``track`` from ``start_s``."""
+    first = int(round(start_s * track.fps))
+    last = track.frames if seconds is None else min(track.frames, first + int(round(seconds * track.fps)))
+    if first >= last:
+        raise InputError(f"start {start_s} s is past the end of {track.source or 'the track'} "
+                         f"({track.duration:.1f} s)")
+    return simulate_capture(rig, track.slice_frames(first, last), noise=noise)
+
+
+def write_simulation(sim: SimulatedCapture, out, *, take: str, start_s: float, rig: Rig) -> Path:
+    """Write the simulated capture folder (module docstring) to ``out``; returns ``out``."""
+    from conventions.files import atomic_path, write_json_atomic
+    from conventions.formats import header
+
+    from .livelink import write_livelink_csv
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "capture.npy") as tmp, open(tmp, "wb") as f:
+        np.save(f, sim.capture.vertices)
+    with atomic_path(out / "index_map.txt") as tmp:
+        np.savetxt(tmp, sim.capture.rig_index, fmt="%d")
+    write_livelink_csv(sim.truth, out / "truth.csv")
+    sim.head_pose.save(out / "truth.headpose.npz")
+    write_json_atomic(out / "simulation.json", {**header(SIMULATION_FORMAT, 1), "take": take, "start_s": start_s,
+                                                "frames": sim.capture.frames, "rig": rig.fingerprint.as_dict(),
+                                                **sim.record()})
+    return out

@@ -2,9 +2,10 @@
 
 Writes into an output folder:
 
-- ``summary.json``: the rig (vertices, shapes, which of ARKit's 52 it drives) and the take
-  (duration, frames, fps, sample rate, per-shape mean / max / fraction of frames above 0.05,
-  the correlation of ``jawOpen`` with the audio's frame RMS), with both fingerprints;
+- ``summary.json`` (``format = "facestudy.take-summary"``, ``schema_version = 1``): the rig
+  (vertices, shapes, which of ARKit's 52 it drives) and the take (duration, frames, fps, sample
+  rate, per-shape mean / max / fraction of frames above 0.05, the correlation of ``jawOpen`` with
+  the audio's frame RMS), with both fingerprints;
 - ``weights.png``: audio RMS, the main mouth shapes, and a heat map of every shape over time.
 """
 
@@ -17,9 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from conventions.files import save_figure, write_text_atomic
+from conventions.formats import header
+
 from .audio import frame_rms
 from .corpus import Take
-from .files import write_text_atomic
 from .rig import Rig
 from .shapes import ARKIT_NAMES
 
@@ -36,6 +39,7 @@ def summarize(rig: Rig, take: Take) -> dict:
     jaw_r = float(np.corrcoef(tr.column("jawOpen"), rms)[0, 1]) if "jawOpen" in tr.names else None
     covered = [n for n in ARKIT_NAMES if rig.supports(n)]
     return {
+        **header("facestudy.take-summary", 1),
         "rig": {
             "name": rig.name, "vertices": rig.n_vertices, "triangles": int(len(rig.faces)),
             "render_vertices": int(len(rig.render.vertex)), "shapes": rig.n_shapes, "units": rig.units,
@@ -85,8 +89,7 @@ def plot_weights(take: Take, path: str | os.PathLike) -> Path:
     axes[2].set_yticks(range(len(moving)), [tr.names[j] for j in moving], fontsize=6)
     axes[2].set_xlabel("time (s)")
     fig.colorbar(img, ax=axes[2], label="weight", fraction=0.02)
-    path = Path(path)
-    fig.savefig(path, dpi=120)
+    path = save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 

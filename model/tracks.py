@@ -7,7 +7,8 @@ Optional per-frame auxiliary channels (``aux``, e.g. Live Link Face's ``HeadYaw`
 File formats (owned here and in :mod:`model.livelink`):
 
 - **Track .npz** (:func:`save_npz` / :func:`load_npz`), a compressed NumPy archive with
-  ``format = "facestudy.track"``, ``version = 1``, ``weights`` (frames x shapes, float32),
+  ``format = "facestudy.track"``, ``schema_version = 1`` (files written before the marker was
+  unified say ``version = 1``; both are read), ``weights`` (frames x shapes, float32),
   ``names`` (shapes, str), ``fps`` (float64 scalar), ``aux_names`` (str) and ``aux``
   (frames x len(aux_names), float32).
 - **Live Link Face CSV**: see :mod:`model.livelink`.
@@ -23,7 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import atomic_path
+from conventions.errors import InputError, NotFoundError
+from conventions.files import atomic_path
+from conventions.formats import check_header, header
+
 from .provenance import Fingerprint, fingerprint_files
 from .shapes import canonical_names
 
@@ -31,7 +35,15 @@ NPZ_FORMAT = "facestudy.track"
 NPZ_VERSION = 1
 
 
-class WeightError(ValueError):
+class TrackError(InputError):
+    """A track file that cannot be read, or a track whose arrays do not fit together."""
+
+
+class MissingShapeError(NotFoundError):
+    """A shape a track does not have."""
+
+
+class WeightError(TrackError):
     """Weights that are NaN, infinite or outside [0, 1]."""
 
 
@@ -69,18 +81,18 @@ class WeightTrack:
         where = self.source or "track"
         w = np.ascontiguousarray(self.weights, dtype=np.float32)
         if w.ndim != 2:
-            raise ValueError(f"{where}: weights must be (frames, shapes), got shape {w.shape}")
+            raise TrackError(f"{where}: weights must be (frames, shapes), got shape {w.shape}")
         names = canonical_names(self.names, where=where)
         if len(names) != w.shape[1]:
-            raise ValueError(f"{where}: {w.shape[1]} weight columns but {len(names)} names")
+            raise TrackError(f"{where}: {w.shape[1]} weight columns but {len(names)} names")
         if not (np.isfinite(self.fps) and self.fps > 0):
-            raise ValueError(f"{where}: fps must be positive, got {self.fps!r}")
+            raise TrackError(f"{where}: fps must be positive, got {self.fps!r}")
         validate_weights(w, names, where=where)
         aux = {}
         for key, values in self.aux.items():
             a = np.ascontiguousarray(values, dtype=np.float32)
             if a.shape != (w.shape[0],):
-                raise ValueError(f"{where}: aux channel {key!r} has shape {a.shape}, expected ({w.shape[0]},)")
+                raise TrackError(f"{where}: aux channel {key!r} has shape {a.shape}, expected ({w.shape[0]},)")
             aux[str(key)] = a
         object.__setattr__(self, "weights", w)
         object.__setattr__(self, "names", names)
@@ -105,22 +117,22 @@ class WeightTrack:
         try:
             return self.weights[:, self.names.index(name)]
         except ValueError:
-            raise KeyError(f"{self.source or 'track'} has no shape {name!r}") from None
+            raise MissingShapeError(f"{self.source or 'track'} has no shape {name!r}") from None
 
-    def select(self, names) -> "WeightTrack":
+    def select(self, names) -> WeightTrack:
         """The track restricted to ``names`` (in that order)."""
         names = canonical_names(names)
         missing = [n for n in names if n not in self.names]
         if missing:
-            raise KeyError(f"{self.source or 'track'} has no shape(s) {', '.join(missing)}")
+            raise MissingShapeError(f"{self.source or 'track'} has no shape(s) {', '.join(missing)}")
         idx = [self.names.index(n) for n in names]
         return replace(self, weights=self.weights[:, idx], names=names)
 
-    def slice_frames(self, start: int, stop: int) -> "WeightTrack":
+    def slice_frames(self, start: int, stop: int) -> WeightTrack:
         aux = {k: v[start:stop] for k, v in self.aux.items()}
         return replace(self, weights=self.weights[start:stop], aux=aux)
 
-    def resample(self, fps: float) -> "WeightTrack":
+    def resample(self, fps: float) -> WeightTrack:
         """The track at another frame rate, by linear interpolation between frames.
 
         The duration is kept: the new track has ``round(duration * fps)`` frames; times past the
@@ -146,11 +158,21 @@ def save_npz(track: WeightTrack, path: str | os.PathLike) -> Path:
     aux = np.stack([track.aux[k] for k in aux_names], axis=1) if aux_names else np.zeros((track.frames, 0), np.float32)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(
-            f, format=NPZ_FORMAT, version=NPZ_VERSION, weights=track.weights,
+            f, **header(NPZ_FORMAT, NPZ_VERSION), weights=track.weights,
             names=np.array(track.names), fps=np.float64(track.fps),
             aux_names=np.array(aux_names, dtype=str), aux=aux,
         )
     return path
+
+
+def npz_header(z) -> dict:
+    """The format marker fields of an open ``.npz`` as a dict (for :func:`conventions.formats.check_header`)."""
+    out = {}
+    for k in ("format", "schema", "schema_version", "version"):
+        if k in z.files and z[k].ndim == 0:
+            v = z[k].item()
+            out[k] = int(v) if k.endswith("version") and isinstance(v, (int, float)) else str(v)
+    return out
 
 
 def load_npz(path: str | os.PathLike) -> WeightTrack:
@@ -159,14 +181,11 @@ def load_npz(path: str | os.PathLike) -> WeightTrack:
     try:
         z = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"{path}: cannot read a track .npz ({exc})") from exc
+        raise TrackError(f"{path}: cannot read a track .npz ({exc})") from exc
     if not isinstance(z, np.lib.npyio.NpzFile):
-        raise ValueError(f"{path}: cannot read a track .npz (it holds a single array)")
+        raise TrackError(f"{path}: cannot read a track .npz (it holds a single array)")
     with z:
-        if "format" not in z.files or str(z["format"]) != NPZ_FORMAT:
-            raise ValueError(f"{path}: not a facestudy track file (no format = {NPZ_FORMAT!r})")
-        if int(z["version"]) > NPZ_VERSION:
-            raise ValueError(f"{path}: track format version {int(z['version'])} is newer than this reader ({NPZ_VERSION})")
+        check_header(npz_header(z), NPZ_FORMAT, NPZ_VERSION, str(path), "facestudy track file", TrackError)
         aux_names = [str(a) for a in z["aux_names"]]
         aux = {k: z["aux"][:, i] for i, k in enumerate(aux_names)}
         return WeightTrack(z["weights"], tuple(str(n) for n in z["names"]), float(z["fps"]), aux, str(path),

@@ -28,10 +28,12 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from conventions.errors import InputError
+from conventions.files import atomic_path, write_json_atomic
+
 from .augment import PATTERNS, pattern_copies
 from .checkpoint import save_checkpoint
 from .features import FeatureConfig, Normalizer, compute_features
-from .files import atomic_path
 from .shapes import shape_set
 
 log = logging.getLogger(__name__)
@@ -66,28 +68,28 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         if self.pattern not in PATTERNS:
-            raise ValueError(f"pattern must be one of {', '.join(PATTERNS)}, not {self.pattern!r}")
+            raise InputError(f"pattern must be one of {', '.join(PATTERNS)}, not {self.pattern!r}")
         both = set(self.train_takes) & set(self.val_takes)
         if both:
-            raise ValueError(f"take(s) {', '.join(sorted(both))} are in both training and validation; "
+            raise InputError(f"take(s) {', '.join(sorted(both))} are in both training and validation; "
                              f"takes are split whole")
         if not self.train_takes or not self.val_takes:
-            raise ValueError("training and validation need at least one take each")
+            raise InputError("training and validation need at least one take each")
 
     def feature_config(self) -> FeatureConfig:
         return FeatureConfig(self.feature_set, fps=self.fps, lookahead_s=self.lookahead_s)
 
     @classmethod
-    def from_toml(cls, path: str | os.PathLike, **overrides) -> "TrainConfig":
+    def from_toml(cls, path: str | os.PathLike, **overrides) -> TrainConfig:
         path = Path(path)
         try:
             table = tomllib.loads(path.read_text())
         except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ValueError(f"cannot read the training configuration {path}: {exc}") from exc
+            raise InputError(f"cannot read the training configuration {path}: {exc}") from exc
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(table) - known)
         if unknown:
-            raise ValueError(f"{path}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+            raise InputError(f"{path}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         for key in ("train_takes", "val_takes"):
             if key in table:
                 table[key] = tuple(table[key])
@@ -145,12 +147,105 @@ def _val_loss(net, val, torch, device) -> float:
     return total / count
 
 
+class _Run:
+    """One training run's state: network, optimiser, learning-rate schedule, averaged weights,
+    progress (epoch, best loss, patience used) and the random generators; saved as ``state.pt``."""
+
+    PROGRESS = ("epoch", "best", "best_epoch", "stale", "elapsed")
+
+    def __init__(self, cfg: TrainConfig, n_in: int, n_out: int, device: str):
+        import torch
+        from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+        from .network import AudioToFace
+
+        self.cfg, self.device, self.torch = cfg, device, torch
+        self.rng = np.random.default_rng(cfg.seed)
+        self.net = AudioToFace(n_in, n_out, cfg.hidden, cfg.layers, cfg.dropout).to(device)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.sched = torch.optim.lr_scheduler.ReduceLROnPlateau(self.opt, factor=0.5, patience=cfg.lr_patience)
+        self.averaged = AveragedModel(self.net, multi_avg_fn=get_ema_multi_avg_fn(cfg.ema)) if cfg.ema else None
+        self.evaluated = self.averaged.module if self.averaged is not None else self.net
+        self.epoch, self.best, self.best_epoch, self.stale, self.elapsed = 0, float("inf"), 0, 0, 0.0
+        self.best_state = None
+
+    def restore(self, state_path: Path) -> None:
+        """Continue from ``state.pt`` (refused if the configuration differs beyond the budget)."""
+        saved = self.torch.load(state_path, map_location=self.device, weights_only=False)
+        budget = {"max_epochs", "patience", "max_minutes"}  # a resumed run may be given more time
+        changed = sorted(k for k, v in asdict(self.cfg).items() if k not in budget and saved["config"].get(k) != v)
+        if changed:
+            raise InputError(f"{state_path} was made with another configuration ({', '.join(changed)} differ); "
+                             f"resume may change only {', '.join(sorted(budget))}")
+        self.net.load_state_dict(saved["net"])
+        self.opt.load_state_dict(saved["opt"])
+        self.sched.load_state_dict(saved["sched"])
+        if self.averaged is not None:
+            self.averaged.load_state_dict(saved["averaged"])
+        self.epoch, self.best, self.best_epoch, self.stale, self.elapsed = (saved[k] for k in self.PROGRESS)
+        self.best_state = saved["best_state"]
+        self.rng.bit_generator.state = saved["rng"]
+        self.torch.set_rng_state(saved["torch_rng"])
+
+    def train_epoch(self, seqs: list[Sequence], progress: bool) -> float:
+        """One epoch over shuffled windows of the training copies; returns the mean training loss."""
+        torch, cfg, n = self.torch, self.cfg, self.cfg.window_frames
+        self.net.train()
+        windows = _windows(seqs, n, self.rng)
+        losses = []
+        bar = tqdm(range(0, len(windows), cfg.batch), desc=f"epoch {self.epoch + 1}", unit="batch",
+                   disable=not progress, leave=False)
+        for b in bar:
+            chunk = windows[b:b + cfg.batch]
+            x = torch.from_numpy(np.stack([seqs[i].features[s:s + n] for i, s in chunk])).to(self.device)
+            y = torch.from_numpy(np.stack([seqs[i].targets[s:s + n] for i, s in chunk])).to(self.device)
+            pred, _ = self.net(x)
+            loss = ((pred - y) ** 2).mean()
+            self.opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(self.net.parameters(), 1.0)
+            self.opt.step()
+            if self.averaged is not None:
+                self.averaged.update_parameters(self.net)
+            losses.append(loss.item())
+        self.epoch += 1
+        return float(np.mean(losses))
+
+    def validate(self, seqs: list[Sequence]) -> float:
+        """Validation loss; steps the schedule and keeps the best weights."""
+        val = _val_loss(self.evaluated, seqs, self.torch, self.device)
+        self.sched.step(val)
+        if val < self.best - 1e-7:
+            self.best, self.best_epoch, self.stale = val, self.epoch, 0
+            self.best_state = {k: v.detach().cpu().clone() for k, v in self.evaluated.state_dict().items()}
+        else:
+            self.stale += 1
+        return val
+
+    def save(self, state_path: Path, elapsed: float) -> None:
+        state = {"config": asdict(self.cfg), "net": self.net.state_dict(), "opt": self.opt.state_dict(),
+                 "sched": self.sched.state_dict(),
+                 "averaged": self.averaged.state_dict() if self.averaged is not None else None,
+                 "epoch": self.epoch, "best": self.best, "best_epoch": self.best_epoch, "stale": self.stale,
+                 "best_state": self.best_state, "elapsed": elapsed, "rng": self.rng.bit_generator.state,
+                 "torch_rng": self.torch.get_rng_state()}
+        with atomic_path(state_path) as tmp:
+            self.torch.save(state, tmp)
+
+    def stop_reason(self, started: float) -> str | None:
+        if self.epoch >= self.cfg.max_epochs:
+            return "max_epochs"
+        if self.stale >= self.cfg.patience:
+            return "early stopping"
+        if self.cfg.max_minutes and (time.perf_counter() - started) / 60 >= self.cfg.max_minutes:
+            return "time budget"
+        return None
+
+
 def train(cfg: TrainConfig, corpus, out_dir: str | os.PathLike, *, resume: bool = False,
           command: str = "", progress: bool = True) -> Path:
     """Train and write the output folder (see the module docstring); returns ``model.pt``."""
     import torch
-
-    from .network import AudioToFace
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -160,90 +255,31 @@ def train(cfg: TrainConfig, corpus, out_dir: str | os.PathLike, *, resume: bool 
                               f"choose another --out (nothing is overwritten)")
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
     device = "cuda" if torch.cuda.is_available() else "cpu"
     train_seqs, val_seqs, normalizer, names, prints = prepare(cfg, corpus)
     fc = cfg.feature_config()
-    net = AudioToFace(fc.dim, len(names), cfg.hidden, cfg.layers, cfg.dropout).to(device)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=cfg.lr_patience)
-    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
-
-    averaged = AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(cfg.ema)) if cfg.ema else None
-    evaluated = averaged.module if averaged is not None else net
-    epoch, best, best_epoch, stale, elapsed = 0, float("inf"), 0, 0, 0.0
-    best_state = None
+    run = _Run(cfg, fc.dim, len(names), device)
     if resume and state_path.exists():
-        saved = torch.load(state_path, map_location=device, weights_only=False)
-        budget = {"max_epochs", "patience", "max_minutes"}  # a resumed run may be given more time
-        changed = sorted(k for k, v in asdict(cfg).items() if k not in budget and saved["config"].get(k) != v)
-        if changed:
-            raise ValueError(f"{state_path} was made with another configuration ({', '.join(changed)} differ); "
-                             f"resume may change only {', '.join(sorted(budget))}")
-        net.load_state_dict(saved["net"])
-        opt.load_state_dict(saved["opt"])
-        sched.load_state_dict(saved["sched"])
-        if averaged is not None:
-            averaged.load_state_dict(saved["averaged"])
-        epoch, best, best_epoch, stale, elapsed = (saved[k] for k in ("epoch", "best", "best_epoch", "stale", "elapsed"))
-        best_state = saved["best_state"]
-        rng.bit_generator.state = saved["rng"]
-        torch.set_rng_state(saved["torch_rng"])
-        log.info("resuming %s after epoch %d (best validation loss %.5f at epoch %d)", out, epoch, best, best_epoch)
-    (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
-    started = time.perf_counter() - elapsed
-    stop_reason = "max_epochs"
-    while epoch < cfg.max_epochs:
-        if stale >= cfg.patience:
-            stop_reason = "early stopping"
-            break
-        if cfg.max_minutes and (time.perf_counter() - started) / 60 >= cfg.max_minutes:
-            stop_reason = "time budget"
-            break
+        run.restore(state_path)
+        log.info("resuming %s after epoch %d (best validation loss %.5f at epoch %d)", out, run.epoch, run.best,
+                 run.best_epoch)
+    write_json_atomic(out / "config.json", asdict(cfg), indent=1)
+    started = time.perf_counter() - run.elapsed
+    while (stop_reason := run.stop_reason(started)) is None:
         t0 = time.perf_counter()
-        net.train()
-        windows = _windows(train_seqs, cfg.window_frames, rng)
-        losses = []
-        bar = tqdm(range(0, len(windows), cfg.batch), desc=f"epoch {epoch + 1}", unit="batch", disable=not progress,
-                   leave=False)
-        for b in bar:
-            chunk = windows[b:b + cfg.batch]
-            x = torch.from_numpy(np.stack([train_seqs[i].features[s:s + cfg.window_frames] for i, s in chunk])).to(device)
-            y = torch.from_numpy(np.stack([train_seqs[i].targets[s:s + cfg.window_frames] for i, s in chunk])).to(device)
-            pred, _ = net(x)
-            loss = ((pred - y) ** 2).mean()
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
-            opt.step()
-            if averaged is not None:
-                averaged.update_parameters(net)
-            losses.append(loss.item())
-        epoch += 1
-        val = _val_loss(evaluated, val_seqs, torch, device)
-        sched.step(val)
-        if val < best - 1e-7:
-            best, best_epoch, stale = val, epoch, 0
-            best_state = {k: v.detach().cpu().clone() for k, v in evaluated.state_dict().items()}
-        else:
-            stale += 1
-        record = {"epoch": epoch, "train_loss": float(np.mean(losses)), "val_loss": val,
-                  "seconds": time.perf_counter() - t0, "best_epoch": best_epoch}
+        train_loss = run.train_epoch(train_seqs, progress)
+        val = run.validate(val_seqs)
+        record = {"epoch": run.epoch, "train_loss": train_loss, "val_loss": val,
+                  "seconds": time.perf_counter() - t0, "best_epoch": run.best_epoch}
         with open(metrics_path, "a") as f:
             f.write(json.dumps(record) + "\n")
-        log.info("epoch %d: train %.5f, validation %.5f%s (%.1f s)", epoch, record["train_loss"], val,
-                 " (best)" if best_epoch == epoch else "", record["seconds"])
-        resume_state = {"config": asdict(cfg), "net": net.state_dict(), "opt": opt.state_dict(),
-                        "sched": sched.state_dict(), "averaged": averaged.state_dict() if averaged is not None else None,
-                        "epoch": epoch, "best": best, "best_epoch": best_epoch, "stale": stale,
-                        "best_state": best_state, "elapsed": time.perf_counter() - started,
-                        "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
-        with atomic_path(state_path) as tmp:
-            torch.save(resume_state, tmp)
-    net.load_state_dict(best_state)
+        log.info("epoch %d: train %.5f, validation %.5f%s (%.1f s)", run.epoch, train_loss, val,
+                 " (best)" if run.best_epoch == run.epoch else "", record["seconds"])
+        run.save(state_path, time.perf_counter() - started)
+    run.net.load_state_dict(run.best_state)
     training = {"config": asdict(cfg), "train_takes": {t: prints[t] for t in cfg.train_takes},
                 "val_takes": {t: prints[t] for t in cfg.val_takes}, "seed": cfg.seed, "pattern": cfg.pattern,
-                "epochs_run": epoch, "best_epoch": best_epoch, "stopped_by": stop_reason,
+                "epochs_run": run.epoch, "best_epoch": run.best_epoch, "stopped_by": stop_reason,
                 "wall_seconds": time.perf_counter() - started, "command": command, "device": device}
-    metrics = {"val_mse": best}
-    return save_checkpoint(out / "model.pt", net.cpu(), fc, normalizer, names, training=training, metrics=metrics)
+    return save_checkpoint(out / "model.pt", run.net.cpu(), fc, normalizer, names, training=training,
+                           metrics={"val_mse": run.best})

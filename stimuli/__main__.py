@@ -7,6 +7,8 @@ import logging
 import sys
 from pathlib import Path
 
+from conventions import cli
+
 log = logging.getLogger("stimuli")
 
 
@@ -24,7 +26,7 @@ def _build(args) -> int:
 
 
 def _check(args) -> int:
-    from .build import plan
+    from .plan import plan
     from .schedule import predicted_coverage
 
     p = plan(args.study)
@@ -53,9 +55,8 @@ def _verify(args) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m stimuli", description="Build blinded stimulus bundles (videos + "
+    p = cli.parser("python -m stimuli", "Build blinded stimulus bundles (videos + "
                                 "manifest for participants, a hidden key for the analyst) from a study TOML.")
-    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     b = sub.add_parser("build", help="validate, render and write OUT/bundle and OUT/key")
     b.add_argument("study", type=Path, help="study definition (.toml; see examples/demo-study.toml)")
@@ -76,14 +77,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(levelname)s %(name)s: %(message)s")
-    try:
-        return args.run(args)
-    except (OSError, ValueError, KeyError) as exc:  # StudyError, BundleError, ScheduleError are ValueErrors
-        log.error("%s", exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
-        return 1
+    return cli.main(parser(), argv, "stimuli")
 
 
 if __name__ == "__main__":

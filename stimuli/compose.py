@@ -17,7 +17,7 @@ Frame ``i`` shows time ``i / fps``; a frame belongs to an interval [a, b) when a
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -99,3 +99,40 @@ def overlay(track: WeightTrack, layer: WeightTrack) -> WeightTrack:
         k = names.index(n)
         w[:, k] = np.clip(w[:, k] + layer.weights[:, j], 0, 1)
     return replace(track, weights=w, names=tuple(names))
+
+
+# --- one planned stimulus ---
+
+@dataclass(frozen=True, eq=False)
+class Composed:
+    """What one stimulus shows: weights (all shapes), predicted track, head poses and sound."""
+
+    planned: object  # stimuli.plan.Planned
+    captured: WeightTrack
+    predicted: WeightTrack
+    shown: WeightTrack
+    poses: np.ndarray  # (frames, 4, 4) head poses
+    mix: np.ndarray  # float32 mono at stimuli.sources.MIX_RATE
+    rig_weights: np.ndarray  # (frames, rig shapes): what is rendered, computed once
+
+
+def compose_stimulus(plan_, p, predicted: WeightTrack) -> Composed:
+    """The composed track of planned stimulus ``p`` (a :class:`stimuli.plan.Planned` of ``plan_``),
+    with the idle layer (the same blinks and head motion in every version of the clip)."""
+    from .idle import blink_track, synthetic_head_motion
+
+    m = p.material
+    sched = p.clip.schedule
+    shown = compose(m.captured, predicted, plan_.driven, p.schedule.predicted, sched.crossfade, p.schedule.catch,
+                    shift=sched.catch_shift)
+    idle_rng = np.random.default_rng(np.random.SeedSequence((*p.seed, 1)))  # same for every version
+    blinks = blink_track(m.frames, m.fps, plan_.study.idle, idle_rng)
+    shown = overlay(shown, blinks)
+    poses = m.head if m.head is not None else synthetic_head_motion(m.frames, m.fps, plan_.study.idle, idle_rng)
+    return Composed(p, m.captured, predicted, shown, poses, m.mix, rig_weights(plan_.rig, shown))
+
+
+def rig_weights(rig, track: WeightTrack) -> np.ndarray:
+    """(frames, rig shapes) weights for a track; shapes the rig lacks are dropped (checked to be 0)."""
+    names = [n for n in track.names if rig.supports(n)]
+    return (track.select(names).weights @ rig.shape_matrix(names)).astype(np.float32)

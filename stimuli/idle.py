@@ -16,6 +16,7 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
+from conventions.errors import InputError
 from model.tracks import WeightTrack
 
 BLINK_SHAPES = ("eyeBlinkLeft", "eyeBlinkRight")
@@ -34,13 +35,13 @@ class IdleParams:
 
     def check(self, where: str = "idle") -> None:
         if not (0 <= self.blink_rate_per_min <= 60):
-            raise ValueError(f"{where}.blink_rate_per_min = {self.blink_rate_per_min!r}: must be in 0..60")
+            raise InputError(f"{where}.blink_rate_per_min = {self.blink_rate_per_min!r}: must be in 0..60")
         if not (0.05 <= self.blink_min_s <= self.blink_max_s <= 1.0):
-            raise ValueError(f"{where}: blink durations must satisfy 0.05 <= blink_min_s <= blink_max_s <= 1 s")
+            raise InputError(f"{where}: blink durations must satisfy 0.05 <= blink_min_s <= blink_max_s <= 1 s")
         if not (0 <= self.head_motion_deg <= 10):
-            raise ValueError(f"{where}.head_motion_deg = {self.head_motion_deg!r}: must be in 0..10")
+            raise InputError(f"{where}.head_motion_deg = {self.head_motion_deg!r}: must be in 0..10")
         if not (0 < self.head_motion_hz <= 5):
-            raise ValueError(f"{where}.head_motion_hz = {self.head_motion_hz!r}: must be in (0, 5]")
+            raise InputError(f"{where}.head_motion_hz = {self.head_motion_hz!r}: must be in (0, 5]")
 
 
 def blink_times(duration: float, params: IdleParams, rng: np.random.Generator) -> list[tuple[float, float]]:

@@ -9,11 +9,12 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
 
-from model.files import atomic_path
+from conventions.files import atomic_path
 
 from .compose import frame_range, transition_zones
 
@@ -45,7 +46,7 @@ def timeline_figure(composed, path: Path) -> Path:
     cols = _main_shapes(driven, cap)
     t = composed.captured.times()
     fig, axes = plt.subplots(len(cols), 1, figsize=(11, 1.8 * len(cols) + 0.8), sharex=True, squeeze=False)
-    for ax, j in zip(axes[:, 0], cols):
+    for ax, j in zip(axes[:, 0], cols, strict=True):
         for a, b in sched.predicted:
             ax.axvspan(a, b, color=COLORS["predicted"], alpha=0.12, lw=0)
         for a, b in transition_zones(sched.predicted, p.clip.schedule.crossfade):
@@ -80,7 +81,7 @@ def contact_sheet(composed, video: Path, path: Path, n: int = 8) -> Path:
     p = composed.planned
     fps, frames = p.material.fps, p.material.frames
     bounds = [0.0] + [x for a, b in p.schedule.predicted for x in (a, b)] + [frames / fps]
-    mids = [0.5 * (a + b) for a, b in zip(bounds[:-1], bounds[1:])][:n]
+    mids = [0.5 * (a + b) for a, b in pairwise(bounds)][:n]
     idx = sorted({min(frames - 1, int(m * fps)) for m in mids})
     images = decode_frames(video, idx)
     cols = min(4, len(idx))
@@ -88,7 +89,7 @@ def contact_sheet(composed, video: Path, path: Path, n: int = 8) -> Path:
     fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.2 * rows), squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
-    for ax, i in zip(axes.ravel(), idx):
+    for ax, i in zip(axes.ravel(), idx, strict=False):  # the grid may have spare cells
         inside = any(frame_range(iv, fps)[0] <= i < frame_range(iv, fps)[1] for iv in p.schedule.predicted)
         ax.imshow(images[i])
         ax.set_title(f"{i / fps:.2f} s - {'predicted' if inside else 'captured'}", fontsize=8,

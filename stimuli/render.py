@@ -1,14 +1,16 @@
 """Offscreen rendering of a blendshape rig with pyrender (EGL or OSMesa, no display needed).
 
-:class:`FaceRenderer` owns one OpenGL context and one scene: the rig's render mesh split by
-material into primitives (skin, teeth, gums, eyes, lashes), a perspective camera framing head and
-neck, soft three-point lighting (key, fill, rim) over a neutral background, a plain skin shader
-(``stimuli/shaders``: wrapped Lambert plus a broad highlight, cheaper than pyrender's PBR shader on
-a CPU rasteriser), and anti-aliasing by supersampling (render ``supersample`` times larger, box-filter
-down) and/or MSAA. pyrender always asks for 4x MSAA, which Mesa's llvmpipe runs 3x slower than
-no MSAA; ``msaa`` sets the sample count it gets. Per frame it evaluates the rig, recomputes
-smooth vertex normals on the welded mesh and writes positions and normals into the primitives'
-existing GPU vertex buffer (``glBufferData`` on its buffer id): pyrender itself uploads a mesh only once.
+:class:`FaceRenderer` owns one OpenGL context and one scene: the rig's render mesh as one
+primitive (one draw call) whose per-vertex colours give each material (skin, teeth, gums, eyes,
+lashes) its look, a perspective camera framing head and neck, soft three-point lighting (key,
+fill, rim) over a neutral background, a plain skin shader (``stimuli/shaders``: wrapped Lambert
+plus a broad highlight, cheaper than pyrender's PBR shader on a CPU rasteriser), and
+anti-aliasing by supersampling (render ``supersample`` times larger, box-filter down) and/or
+MSAA. pyrender always asks for 4x MSAA, which Mesa's llvmpipe runs 3x slower than no MSAA;
+``msaa`` sets the sample count it gets. Per frame it evaluates the rig, recomputes
+smooth vertex normals on the welded mesh and writes positions and normals into the primitive's
+existing GPU vertex buffer: pyrender itself uploads a mesh only once. Every use of pyrender's
+private names is in :mod:`stimuli.pyrender_adapter`.
 
 :func:`render_frames` renders a whole clip in worker processes (one context each) and yields the
 frames in order with a bounded number in flight, so memory does not grow with the clip's length.
@@ -21,7 +23,6 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import os
-import types
 from collections import deque
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -29,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+
+from conventions.errors import InputError
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
@@ -77,18 +80,18 @@ class RenderSettings:
         for name in ("width", "height"):
             v = getattr(self, name)
             if not (isinstance(v, int) and 16 <= v <= 7680 and v % 2 == 0):
-                raise ValueError(f"{where}.{name} = {v!r}: must be an even number of pixels in 16..7680 "
+                raise InputError(f"{where}.{name} = {v!r}: must be an even number of pixels in 16..7680 "
                                  "(H.264 yuv420p needs even sizes)")
         if not (0 < self.fps <= 240):
-            raise ValueError(f"{where}.fps = {self.fps!r}: must be in (0, 240]")
+            raise InputError(f"{where}.fps = {self.fps!r}: must be in (0, 240]")
         if not (1 <= self.supersample <= 4):
-            raise ValueError(f"{where}.supersample = {self.supersample!r}: must be in 1..4")
+            raise InputError(f"{where}.supersample = {self.supersample!r}: must be in 1..4")
         if self.msaa not in (0, 2, 4, 8):
-            raise ValueError(f"{where}.msaa = {self.msaa!r}: must be 0, 2, 4 or 8")
+            raise InputError(f"{where}.msaa = {self.msaa!r}: must be 0, 2, 4 or 8")
         if not (1 <= self.workers <= 64):
-            raise ValueError(f"{where}.workers = {self.workers!r}: must be in 1..64")
+            raise InputError(f"{where}.workers = {self.workers!r}: must be in 1..64")
         if not (5 <= self.yfov_deg <= 90):
-            raise ValueError(f"{where}.yfov_deg = {self.yfov_deg!r}: must be in 5..90")
+            raise InputError(f"{where}.yfov_deg = {self.yfov_deg!r}: must be in 5..90")
 
 
 def vertex_normal_operator(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
@@ -116,16 +119,15 @@ def rotation_about(pose: np.ndarray, pivot: np.ndarray = PIVOT) -> np.ndarray:
     return out
 
 
-_RETIRED_PLATFORMS: list = []
-
-
 class FaceRenderer:
     """One offscreen OpenGL context rendering the rig's face with given weights and head pose."""
 
     def __init__(self, rig, settings: RenderSettings = RenderSettings()):
         import pyrender
-        import pyrender.shader_program
 
+        from . import pyrender_adapter as adapter
+
+        adapter.check()
         settings.validate()
         self.rig, self.settings = rig, settings
         self._normal_op = vertex_normal_operator(rig.faces, rig.n_vertices)
@@ -169,10 +171,11 @@ class FaceRenderer:
                                         indices=local.astype(np.uint32))
         self.scene.add(pyrender.Mesh([self._prim], name="head"), parent_node=self._head)
         self._add_camera_and_lights(pyrender)
-        self._size = (int(round(settings.width * settings.supersample)), int(round(settings.height * settings.supersample)))
+        self._size = (int(round(settings.width * settings.supersample)),
+                      int(round(settings.height * settings.supersample)))
         self.renderer = pyrender.OffscreenRenderer(*self._size)
-        self.renderer._renderer._program_cache = pyrender.shader_program.ShaderProgramCache(shader_dir=SHADER_DIR)
-        self.renderer._renderer._read_main_framebuffer = types.MethodType(_read_color, self.renderer._renderer)
+        adapter.use_shaders(self.renderer, SHADER_DIR)
+        adapter.read_color_only(self.renderer)
         self._framebuffer_ready = False
 
     def _add_camera_and_lights(self, pyrender) -> None:
@@ -202,20 +205,15 @@ class FaceRenderer:
 
     def render(self, rig_weights: np.ndarray, pose: np.ndarray | None = None) -> np.ndarray:
         """One frame, (height, width, 3) uint8 RGB, for rig weights (S,) and a 4x4 head pose."""
-        from OpenGL.GL import GL_ARRAY_BUFFER, GL_DYNAMIC_DRAW, glBindBuffer, glBufferData
+        from . import pyrender_adapter as adapter
 
         v = self.vertices(rig_weights)
         n = vertex_normals(v, self.rig.faces, self._normal_op)
-        data, prim = self._data, self._prim
+        data = self._data
         data[:, :3] = v[self._vertex_ids]
         data[:, 3:6] = n[self._vertex_ids]
-        self.renderer._platform.make_current()
-        if prim._vaid is None:  # first frame: pyrender uploads the buffers itself
-            prim.positions, prim.normals = data[:, :3].copy(), data[:, 3:6].copy()
-        else:  # later frames: give the interleaved vertex buffer new storage holding this frame's data
-            glBindBuffer(GL_ARRAY_BUFFER, prim._buffers[0])
-            glBufferData(GL_ARRAY_BUFFER, data.nbytes, data, GL_DYNAMIC_DRAW)
-            glBindBuffer(GL_ARRAY_BUFFER, 0)
+        adapter.make_current(self.renderer)
+        adapter.upload_vertices(self._prim, data)
         self.scene.set_pose(self._head, rotation_about(pose) if pose is not None else np.eye(4))
         color = self._render_scene()
         if self._size != (self.settings.width, self.settings.height):
@@ -226,38 +224,19 @@ class FaceRenderer:
         return color
 
     def _render_scene(self) -> np.ndarray:
+        from . import pyrender_adapter as adapter
+
         if self._framebuffer_ready:
             return self.renderer.render(self.scene)[0]
-        # pyrender creates its framebuffer on the first render with 4 MSAA samples hard-coded;
-        # give it the configured count instead (only while this call runs)
-        import pyrender.renderer as pr
-
-        original = pr.glRenderbufferStorageMultisample
-        pr.glRenderbufferStorageMultisample = lambda target, _samples, *rest: original(target, self.settings.msaa,
-                                                                                         *rest)
-        try:
-            color = self.renderer.render(self.scene)[0]
-        finally:
-            pr.glRenderbufferStorageMultisample = original
+        color = adapter.render_with_msaa(self.renderer, self.scene, self.settings.msaa)
         self._framebuffer_ready = True
         return color
 
     def close(self) -> None:
-        """Free this renderer's GL objects. The (empty) EGL context itself is left to process exit:
-        pyrender's ``delete`` calls ``eglTerminate`` on the process-wide EGL display, which breaks
-        every other renderer in the process."""
-        r = self.renderer
-        platform = getattr(r, "_platform", None)
-        if platform is None:
-            return
-        if type(platform).__name__ != "EGLPlatform":
-            r.delete()
-            return
-        platform.make_current()
-        r._renderer.delete()
-        # keep the platform object alive: its __del__ (and OffscreenRenderer's) would terminate the display
-        _RETIRED_PLATFORMS.append(platform)
-        r._platform = None
+        """Free this renderer's GL objects (:func:`stimuli.pyrender_adapter.release`)."""
+        from . import pyrender_adapter as adapter
+
+        adapter.release(self.renderer)
 
     def __enter__(self):
         return self
@@ -268,22 +247,6 @@ class FaceRenderer:
 
 def _name(rig, group: int) -> str:
     return rig.materials[group] if group < len(rig.materials) else ""
-
-
-def _read_color(renderer, scene, flags):
-    """Stands in for pyrender's ``Renderer._read_main_framebuffer``: resolves and reads the colour
-    buffer only (pyrender also reads back and linearises the depth buffer, which costs several ms
-    per frame on a CPU rasteriser and is not needed here). Returns (color, None)."""
-    from OpenGL.GL import (GL_COLOR_BUFFER_BIT, GL_DRAW_FRAMEBUFFER, GL_LINEAR, GL_READ_FRAMEBUFFER, GL_RGB,
-                           GL_UNSIGNED_BYTE, glBindFramebuffer, glBlitFramebuffer, glReadPixels)
-
-    width, height = renderer._main_fb_dims
-    glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
-    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, renderer._main_fb)
-    glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_LINEAR)
-    glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb)
-    buf = glReadPixels(0, 0, width, height, GL_RGB, GL_UNSIGNED_BYTE)
-    return np.flip(np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3), axis=0), None
 
 
 def _without_cornea(sclera: np.ndarray, vertices: np.ndarray, iris: np.ndarray | None) -> np.ndarray:
@@ -327,7 +290,7 @@ def _init_worker(rig, settings: RenderSettings) -> None:
 
 
 def _render_chunk(weights: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    return np.stack([_WORKER.render(w, p) for w, p in zip(weights, poses)])
+    return np.stack([_WORKER.render(w, p) for w, p in zip(weights, poses, strict=True)])
 
 
 class RenderPool:
@@ -348,7 +311,7 @@ class RenderPool:
         self._pool = ProcessPoolExecutor(self.settings.workers, mp_context=ctx, initializer=_init_worker,
                                          initargs=(self.rig, self.settings))
 
-    def __enter__(self) -> "RenderPool":
+    def __enter__(self) -> RenderPool:
         if self.settings.workers > 1:
             self._start()
         return self
@@ -370,7 +333,7 @@ class RenderPool:
         if self._pool is None:
             if self._local is None:
                 self._local = FaceRenderer(self.rig, self.settings)
-            for w, p in zip(rig_weights, poses):
+            for w, p in zip(rig_weights, poses, strict=True):
                 yield self._local.render(w, p)
             return
         starts = list(range(0, n, chunk))
@@ -411,7 +374,3 @@ def render_frames(rig, rig_weights: np.ndarray, poses: np.ndarray, settings: Ren
     """Render one clip's frames with a :class:`RenderPool` of its own (see there)."""
     with RenderPool(rig, settings) as pool:
         yield from pool.frames(rig_weights, poses, chunk=chunk)
-
-
-def _die(*_args):  # used by the tests: a worker that crashes like a segfaulting driver
-    os._exit(1)

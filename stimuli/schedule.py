@@ -17,15 +17,18 @@ checks) are placed afterwards in a version's captured time.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from itertools import pairwise
 
 import numpy as np
+
+from conventions.errors import InputError
 
 Interval = tuple[float, float]
 
 CATCH_KINDS = ("freeze", "av_shift")
 
 
-class ScheduleError(ValueError):
+class ScheduleError(InputError):
     """Schedule constraints that cannot be met, or a schedule that breaks them."""
 
 
@@ -176,7 +179,7 @@ def draw_versions(duration: float, params: ScheduleParams, versions: int, seed,
     spaces = rng.dirichlet(np.ones(len(slot_d) + 1)) * max(free, 0.0)
     predicted: list[list[Interval]] = [[] for _ in range(versions)]
     t = lo_t
-    for k, (v, d) in enumerate(zip(owner, slot_d)):
+    for k, (v, d) in enumerate(zip(owner, slot_d, strict=True)):
         t += spaces[k] + g / 2
         predicted[v].append((float(t), float(t + d)))
         t += d + g / 2
@@ -200,7 +203,7 @@ def _draw_catches(rng, predicted: list[Interval], lo_t: float, hi_t: float, para
         # free stretches where a catch may start
         starts = []
         edges = [(lo_t - params.min_gap, lo_t - params.min_gap)] + sorted(taken) + [(hi_t + params.min_gap,) * 2]
-        for (_, a_end), (b_start, _) in zip(edges[:-1], edges[1:]):
+        for (_, a_end), (b_start, _) in pairwise(edges):
             s0, s1 = a_end + params.min_gap, b_start - params.min_gap - params.catch_duration
             for w0, w1 in within:  # the catch must lie inside an allowed stretch
                 c0, c1 = max(s0, w0), min(s1, w1 - params.catch_duration)
@@ -229,7 +232,7 @@ def validate_schedule(s: VersionSchedule, duration: float, params: ScheduleParam
     for a, b in everything:
         if a < params.margin_start - eps or b > duration - params.margin_end + eps:
             raise ScheduleError(f"version {s.version}: interval {a:.3f}-{b:.3f} s is inside a margin")
-    for (_, e0), (s1, _) in zip(everything[:-1], everything[1:]):
+    for (_, e0), (s1, _) in pairwise(everything):
         if s1 - e0 < params.min_gap - 1e-6:
             raise ScheduleError(f"version {s.version}: gap {e0:.3f}-{s1:.3f} s is shorter than {params.min_gap:g} s")
 

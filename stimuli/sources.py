@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from conventions.errors import InputError
 from model.audio import Audio, load_audio
 from model.provenance import Fingerprint, fingerprint_files
 from model.tracks import WeightTrack
@@ -27,7 +28,7 @@ MIX_RATE = 48000
 EDGE_FADE_S = 0.01
 
 
-class SourceError(ValueError):
+class SourceError(InputError):
     """A take or clip whose material is missing, mismatched or out of range."""
 
 
@@ -115,61 +116,75 @@ def clip_material(clip: ClipSpec, take: LoadedTake, other: Audio | None, fps: fl
     if abs(track.fps - fps) > 1e-6:
         raise SourceError(f"{where}: take {take.name!r} is captured at {track.fps:g} fps but the study renders "
                           f"at {fps:g} fps; resample the capture or set render.fps = {track.fps:g}")
-    sr = take.audio.sr
     voice, mix, weights, heads, segments = [], [], [], [], []
-    rest = np.zeros(track.weights.shape[1], np.float32)
     other48 = other.resample(MIX_RATE) if other is not None else None
-    avatar48 = take.audio_mix_rate
-    level = _rms(avatar48.samples)
+    level = _rms(take.audio_mix_rate.samples)
     t_clip = 0.0
     for k, turn in enumerate(clip.turns):
         n = int(round(turn.duration * fps))
-        first = int(round(turn.start * fps))
-        seconds = n / fps
-        segments.append((turn.speaker, t_clip, t_clip + seconds))
-        t_clip += seconds
-        if turn.speaker == "avatar":
-            if first + n > track.frames:
-                raise SourceError(f"{where}.turns[{k}]: {turn.start:g}-{turn.end:g} s runs past the end of take "
-                                  f"{take.name!r} ({track.duration:.2f} s)")
-            a0 = int(round(first / fps * sr))
-            v = take.audio.samples[a0:a0 + int(round(seconds * sr))]
-            voice.append(_fade_edges(np.pad(v, (0, int(round(seconds * sr)) - len(v))), sr))
-            m0 = int(round(first / fps * MIX_RATE))
-            m = avatar48.samples[m0:m0 + int(round(seconds * MIX_RATE))]
-            mix.append(_fade_edges(np.pad(m, (0, int(round(seconds * MIX_RATE)) - len(m))), MIX_RATE))
-            weights.append(track.weights[first:first + n])
-            heads.append(take.head[first:first + n] if take.head is not None else None)
-        else:
-            if other48 is None:
-                raise SourceError(f"{where}.turns[{k}]: an other-party turn needs other_audio")
-            m0, m1 = int(round(turn.start * MIX_RATE)), int(round(turn.start * MIX_RATE)) + int(round(seconds * MIX_RATE))
-            if m1 > len(other48.samples) + MIX_RATE // fps:
-                raise SourceError(f"{where}.turns[{k}]: {turn.start:g}-{turn.end:g} s runs past the end of "
-                                  f"other_audio ({other48.duration:.2f} s)")
-            m = other48.samples[m0:m1]
-            m = np.pad(m, (0, m1 - m0 - len(m)))
-            gain = level / max(_rms(m), 1e-9) if level > 0 else 1.0
-            mix.append(_fade_edges((m * gain).astype(np.float32), MIX_RATE))
-            voice.append(np.zeros(int(round(seconds * sr)), np.float32))
-            weights.append(np.repeat(rest[None], n, axis=0))
-            heads.append(None)
+        segments.append((turn.speaker, t_clip, t_clip + n / fps))
+        t_clip += n / fps
+        cut = (_avatar_turn(take, turn, n, fps, f"{where}.turns[{k}]") if turn.speaker == "avatar"
+               else _other_turn(take, other48, turn, n, fps, level, f"{where}.turns[{k}]"))
+        for parts, part in zip((voice, mix, weights, heads), cut, strict=True):
+            parts.append(part)
     w = np.concatenate(weights).astype(np.float32)
-    # mouth at rest while listening, blended over the crossfade at each turn edge
-    t = np.arange(len(w)) / fps
-    speaking = np.zeros(len(w))
-    for speaker, a, b in segments:
-        if speaker == "avatar":
-            ramp_in = raised_cosine((t - a) / crossfade) if crossfade > 0 and a > 0 else (t >= a).astype(float)
-            ramp_out = raised_cosine((b - t) / crossfade) if crossfade > 0 and b < t_clip - 1e-9 else (t < b).astype(float)
-            speaking = np.maximum(speaking, np.minimum(ramp_in, ramp_out) * ((t >= a - 1e-9) & (t < b)))
     if any(s != "avatar" for s, _, _ in segments):
-        w = (w * speaking[:, None]).astype(np.float32)
+        w = (w * _speaking(segments, len(w), fps, crossfade, t_clip)[:, None]).astype(np.float32)
     head = None
     if take.head is not None:
         head = np.concatenate([h if h is not None else np.repeat(np.eye(4)[None], int(round((b - a) * fps)), 0)
-                               for h, (_, a, b) in zip(heads, segments)])
+                               for h, (_, a, b) in zip(heads, segments, strict=True)])
     captured = replace(track, weights=w, aux={}, source=f"{take.name} {where}")
     fp = take.fingerprint | (fingerprint_files([clip.other_audio]) if clip.other_audio else Fingerprint())
-    return ClipMaterial(clip.name, fps, len(w), Audio(np.concatenate(voice), sr, f"{where} voice"),
+    return ClipMaterial(clip.name, fps, len(w), Audio(np.concatenate(voice), take.audio.sr, f"{where} voice"),
                         np.concatenate(mix).astype(np.float32), captured, head, tuple(segments), fp)
+
+
+def _avatar_turn(take: LoadedTake, turn, n: int, fps: float, where: str):
+    """(voice, mix, weights, head) of a stretch of the take: ``n`` frames from ``turn.start``."""
+    track, sr, seconds = take.track, take.audio.sr, n / fps
+    first = int(round(turn.start * fps))
+    if first + n > track.frames:
+        raise SourceError(f"{where}: {turn.start:g}-{turn.end:g} s runs past the end of take "
+                          f"{take.name!r} ({track.duration:.2f} s)")
+    a0 = int(round(first / fps * sr))
+    v = take.audio.samples[a0:a0 + int(round(seconds * sr))]
+    m0 = int(round(first / fps * MIX_RATE))
+    m = take.audio_mix_rate.samples[m0:m0 + int(round(seconds * MIX_RATE))]
+    return (_fade_edges(np.pad(v, (0, int(round(seconds * sr)) - len(v))), sr),
+            _fade_edges(np.pad(m, (0, int(round(seconds * MIX_RATE)) - len(m))), MIX_RATE),
+            track.weights[first:first + n], take.head[first:first + n] if take.head is not None else None)
+
+
+def _other_turn(take: LoadedTake, other48: Audio | None, turn, n: int, fps: float, level: float, where: str):
+    """(voice, mix, weights, head) of an other-party turn: silent avatar voice, mouth at rest, the
+    other voice scaled to the avatar's level."""
+    if other48 is None:
+        raise SourceError(f"{where}: an other-party turn needs other_audio")
+    seconds = n / fps
+    m0 = int(round(turn.start * MIX_RATE))
+    m1 = m0 + int(round(seconds * MIX_RATE))
+    if m1 > len(other48.samples) + MIX_RATE // fps:
+        raise SourceError(f"{where}: {turn.start:g}-{turn.end:g} s runs past the end of "
+                          f"other_audio ({other48.duration:.2f} s)")
+    m = other48.samples[m0:m1]
+    m = np.pad(m, (0, m1 - m0 - len(m)))
+    gain = level / max(_rms(m), 1e-9) if level > 0 else 1.0
+    rest = np.zeros(take.track.weights.shape[1], np.float32)
+    return (np.zeros(int(round(seconds * take.audio.sr)), np.float32),
+            _fade_edges((m * gain).astype(np.float32), MIX_RATE), np.repeat(rest[None], n, axis=0), None)
+
+
+def _speaking(segments, frames: int, fps: float, crossfade: float, t_clip: float) -> np.ndarray:
+    """Per frame, how much the avatar is speaking (1) or listening with its mouth at rest (0),
+    blended over the crossfade at each turn edge."""
+    t = np.arange(frames) / fps
+    speaking = np.zeros(frames)
+    for speaker, a, b in segments:
+        if speaker == "avatar":
+            ramp_in = raised_cosine((t - a) / crossfade) if crossfade > 0 and a > 0 else (t >= a).astype(float)
+            ramp_out = (raised_cosine((b - t) / crossfade) if crossfade > 0 and b < t_clip - 1e-9
+                        else (t < b).astype(float))
+            speaking = np.maximum(speaking, np.minimum(ramp_in, ramp_out) * ((t >= a - 1e-9) & (t < b)))
+    return speaking

@@ -59,16 +59,18 @@ import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from conventions.errors import InputError
+
+from .bundle import PHASES, SessionSettings
 from .encode import EncodeSettings
 from .idle import IdleParams
 from .render import RenderSettings
-from .schedule import ScheduleParams, ScheduleError
+from .schedule import ScheduleError, ScheduleParams
 
 ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
-PHASES = ("first", "repeated")
 
 
-class StudyError(ValueError):
+class StudyError(InputError):
     """A study definition that is malformed or names inputs that cannot be used; lists every problem."""
 
     def __init__(self, path, problems: list[str]):
@@ -127,15 +129,6 @@ class TakeSpec:
 
 
 @dataclass(frozen=True)
-class SessionSpec:
-    """What the participant app does (written into the manifest)."""
-
-    phases: tuple[str, ...] = PHASES
-    break_every: int = 4  # clips between breaks (0: none)
-    mark_key: str = "Space"
-
-
-@dataclass(frozen=True)
 class Study:
     path: Path
     study_id: str
@@ -150,7 +143,7 @@ class Study:
     render: RenderSettings = RenderSettings()
     encode: EncodeSettings = EncodeSettings()
     idle: IdleParams = IdleParams()
-    session: SessionSpec = SessionSpec()
+    session: SessionSettings = SessionSettings()
     instructions: str = ""
     consent: str = ""
     data_dir: Path | None = None
@@ -273,6 +266,11 @@ def _clip(table: dict, where: str, default: ScheduleParams, resolve: _Resolver, 
                     other, sched, where)
 
 
+TOP_KEYS = {"study_id", "seed", "versions", "rig", "model", "driven_shapes", "instructions", "consent", "takes",
+            "schedule", "render", "encode", "idle", "session", "practice", "clips"}
+TAKE_KEYS = ("facegood", "audio", "capture", "index_map", "fit_shapes", "fps")
+
+
 def load_study(path, *, data_dir=None) -> Study:
     """Parse and check a study TOML (files named must exist); raises :class:`StudyError`."""
     path = Path(path)
@@ -284,11 +282,26 @@ def load_study(path, *, data_dir=None) -> Study:
         raise StudyError(path, [f"not valid TOML: {exc}"]) from None
     problems: list[str] = []
     resolve = _Resolver(path.parent.resolve(), Path(data_dir) if data_dir else None)
-    top = {"study_id", "seed", "versions", "rig", "model", "driven_shapes", "instructions", "consent", "takes",
-           "schedule", "render", "encode", "idle", "session", "practice", "clips"}
     for key in doc:
-        if key not in top:
-            problems.append(f"{key}: unknown key (known: {', '.join(sorted(top))})")
+        if key not in TOP_KEYS:
+            problems.append(f"{key}: unknown key (known: {', '.join(sorted(TOP_KEYS))})")
+    top = _top(doc, resolve, problems)
+    takes = _takes(doc.get("takes") or {}, resolve, problems)
+    schedule = _dataclass_from(ScheduleParams, doc.get("schedule", {}), "schedule", problems, base=ScheduleParams())
+    clips, practice = _clips(doc, schedule, resolve, takes, problems)
+    settings = _settings(doc, problems)
+    for key in ("instructions", "consent"):
+        if not isinstance(doc.get(key, ""), str):
+            problems.append(f"{key}: must be text")
+    if problems:
+        raise StudyError(path, problems)
+    return Study(path=path, **top, takes=takes, clips=tuple(clips), practice=practice, **settings,
+                 instructions=doc.get("instructions", ""), consent=doc.get("consent", ""), data_dir=resolve.data,
+                 schedule=schedule)
+
+
+def _top(doc: dict, resolve: _Resolver, problems: list[str]) -> dict:
+    """study_id, seed, versions, rig, model and driven_shapes."""
     study_id = doc.get("study_id")
     if not isinstance(study_id, str) or not ID_PATTERN.match(study_id):
         problems.append(f"study_id = {study_id!r}: use letters, digits, - and _ (up to 64)")
@@ -307,15 +320,19 @@ def load_study(path, *, data_dir=None) -> Study:
             model_path = p
     driven = doc.get("driven_shapes", "model")
     driven = tuple(driven) if isinstance(driven, list) else driven
+    return {"study_id": study_id, "seed": seed, "versions": versions, "rig": rig, "model": model_path,
+            "driven_shapes": driven}
+
+
+def _takes(tables: dict, resolve: _Resolver, problems: list[str]) -> dict[str, TakeSpec]:
     takes = {}
-    for name, t in (doc.get("takes") or {}).items():
+    for name, t in tables.items():
         where = f"takes.{name}"
         if not isinstance(t, dict):
             problems.append(f"{where}: must be a table")
             continue
-        unknown = set(t) - {"facegood", "audio", "capture", "index_map", "fit_shapes", "fps"}
-        for key in sorted(unknown):
-            problems.append(f"{where}.{key}: unknown key (known: facegood, audio, capture, index_map, fit_shapes, fps)")
+        for key in sorted(set(t) - set(TAKE_KEYS)):
+            problems.append(f"{where}.{key}: unknown key (known: {', '.join(TAKE_KEYS)})")
         if "facegood" in t:
             if "audio" in t or "capture" in t:
                 problems.append(f"{where}: give facegood or audio + capture, not both")
@@ -330,15 +347,16 @@ def load_study(path, *, data_dir=None) -> Study:
                                    fps=float(t.get("fps", 30.0)))
         else:
             problems.append(f"{where}: needs facegood = \"TAKE\" or both audio and capture")
-    schedule = _dataclass_from(ScheduleParams, doc.get("schedule", {}), "schedule", problems, base=ScheduleParams())
-    clips = []
+    return takes
+
+
+def _clips(doc: dict, schedule: ScheduleParams, resolve: _Resolver, takes: dict,
+           problems: list[str]) -> tuple[list[ClipSpec], ClipSpec | None]:
     raw_clips = doc.get("clips", [])
     if not isinstance(raw_clips, list) or not raw_clips:
         problems.append("clips: no [[clips]] tables")
         raw_clips = []
-    for k, c in enumerate(raw_clips):
-        clip = _clip(c, f"clips[{k}]", schedule, resolve, problems)
-        clips.append(clip)
+    clips = [_clip(c, f"clips[{k}]", schedule, resolve, problems) for k, c in enumerate(raw_clips)]
     practice = _clip(doc["practice"], "practice", schedule, resolve, problems) if "practice" in doc else None
     names = [c.name for c in clips]
     for n in sorted({n for n in names if names.count(n) > 1}):
@@ -346,6 +364,11 @@ def load_study(path, *, data_dir=None) -> Study:
     for c in clips + ([practice] if practice else []):
         if c.take and c.take not in takes:
             problems.append(f"{c.where}.take = {c.take!r}: no such take (takes: {', '.join(takes) or 'none'})")
+    return clips, practice
+
+
+def _settings(doc: dict, problems: list[str]) -> dict:
+    """The [render], [idle], [session] and [encode] tables, checked."""
     render = _dataclass_from(RenderSettings, doc.get("render", {}), "render", problems)
     try:
         render.validate()
@@ -356,17 +379,9 @@ def load_study(path, *, data_dir=None) -> Study:
         idle.check()
     except (ValueError, TypeError) as exc:
         problems.append(f"idle: {exc}")
-    session = _dataclass_from(SessionSpec, doc.get("session", {}), "session", problems)
+    session = _dataclass_from(SessionSettings, doc.get("session", {}), "session", problems)
     bad_phases = [p for p in session.phases if p not in PHASES]
     if bad_phases or not session.phases:
         problems.append(f"session.phases = {list(session.phases)!r}: each must be one of {', '.join(PHASES)}")
     encode = _dataclass_from(EncodeSettings, doc.get("encode", {}), "encode", problems)
-    for key in ("instructions", "consent"):
-        if not isinstance(doc.get(key, ""), str):
-            problems.append(f"{key}: must be text")
-    if problems:
-        raise StudyError(path, problems)
-    return Study(path=path, study_id=study_id, seed=seed, versions=versions, rig=rig, model=model_path,
-                 driven_shapes=driven, takes=takes, clips=tuple(clips), practice=practice, render=render,
-                 encode=encode, idle=idle, session=session, instructions=doc.get("instructions", ""),
-                 consent=doc.get("consent", ""), data_dir=resolve.data, schedule=schedule)
+    return {"render": render, "idle": idle, "session": session, "encode": encode}

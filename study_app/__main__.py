@@ -7,12 +7,53 @@ import logging
 import sys
 from pathlib import Path
 
+from conventions import cli
+
 log = logging.getLogger("study_app")
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m study_app", description="Run a participant session on a "
-                                "blinded stimulus bundle; every event is logged to LOGS as it happens.")
+def _simulate(args, manifest, logs: Path) -> int:
+    from tqdm import tqdm
+
+    from .log import check_participant
+    from .simulate import completed_session, read_plan, run_session
+
+    codes = [check_participant(c) for c in args.simulate]
+    plans = {c: read_plan(args.plans / f"{c}.json") for c in codes} if args.plans else {}
+    for code in tqdm(codes, desc="simulated sessions", unit="session", disable=len(codes) < 2):
+        done = completed_session(logs, code, 1, manifest.stimulus_set)
+        if done is not None:  # a simulation is not resumed: its completed session is kept as it is
+            log.info("%s: session 1 already completed on this bundle (%s); skipped", code, done)
+            continue
+        path = run_session(manifest, logs, code, seed=args.seed, plan=plans.get(code), rate=args.rate,
+                           screenshots=args.screenshots)
+        log.info("simulated session written to %s", path)
+    return 0
+
+
+def _run(args) -> int:
+    from stimuli.bundle import read_manifest, verify_bundle
+
+    manifest = read_manifest(args.bundle)
+    verify_bundle(manifest)  # every clip's SHA-256, before anything is shown
+    from PyQt6.QtWidgets import QApplication
+
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    logs = args.logs or args.bundle.resolve().parent / "logs"
+    if args.simulate:
+        return _simulate(args, manifest, logs)
+    from .app import StudyWindow
+
+    window = StudyWindow(manifest, logs, fullscreen=args.fullscreen)
+    if not args.fullscreen:
+        window.resize(1280, 800)
+        window.show()
+    return app.exec()
+
+
+def parser() -> argparse.ArgumentParser:
+    p = cli.parser("python -m study_app", "Run a participant session on a blinded stimulus bundle; every event is "
+                   "logged to LOGS as it happens.")
     p.add_argument("bundle", metavar="BUNDLE_DIR", type=Path, help="folder with the bundle's manifest.json and videos")
     p.add_argument("--logs", type=Path, help="folder for session logs (default: BUNDLE_DIR/../logs)")
     p.add_argument("--fullscreen", action="store_true", help="full-screen window")
@@ -24,48 +65,12 @@ def main(argv=None) -> int:
     p.add_argument("--rate", type=float, default=1.0, help="with --simulate: playback rate (default 1: real time)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated input without a plan (default: 0)")
     p.add_argument("--screenshots", type=Path, metavar="DIR", help="with --simulate: save a PNG of every screen")
-    args = p.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    from stimuli.bundle import BundleError, read_manifest, verify_bundle
+    p.set_defaults(run=_run)
+    return p
 
-    try:
-        manifest = read_manifest(args.bundle)
-        verify_bundle(manifest)  # every clip's SHA-256, before anything is shown
-    except BundleError as exc:
-        log.error("%s", exc)
-        return 1
-    from PyQt6.QtWidgets import QApplication
 
-    from .app import StudyWindow
-
-    app = QApplication(sys.argv[:1])
-    logs = args.logs or args.bundle.resolve().parent / "logs"
-    if args.simulate:
-        from tqdm import tqdm
-
-        from .log import check_participant
-        from .simulate import completed_session, read_plan, run_session
-
-        try:
-            codes = [check_participant(c) for c in args.simulate]
-            plans = {c: read_plan(args.plans / f"{c}.json") for c in codes} if args.plans else {}
-        except ValueError as exc:
-            log.error("%s", exc)
-            return 1
-        for code in tqdm(codes, desc="simulated sessions", unit="session", disable=len(codes) < 2):
-            done = completed_session(logs, code, 1, manifest.stimulus_set)
-            if done is not None:  # a simulation is not resumed: its completed session is kept as it is
-                log.info("%s: session 1 already completed on this bundle (%s); skipped", code, done)
-                continue
-            path = run_session(manifest, logs, code, seed=args.seed, plan=plans.get(code), rate=args.rate,
-                               screenshots=args.screenshots)
-            log.info("simulated session written to %s", path)
-        return 0
-    window = StudyWindow(manifest, logs, fullscreen=args.fullscreen)
-    if not args.fullscreen:
-        window.resize(1280, 800)
-        window.show()
-    return app.exec()
+def main(argv=None) -> int:
+    return cli.main(parser(), argv, "study_app")
 
 
 if __name__ == "__main__":

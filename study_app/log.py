@@ -5,12 +5,15 @@ so a crash or a forced quit loses at most the event being written. A file is nev
 overwritten: each start of the app creates a new file (``open(..., "x")``); a resumed session is a
 new file that names the one it resumes. :func:`read_log` is the reader ``analysis`` uses.
 
-Record fields (``schema = "facestudy.session-log"``, ``schema_version = 1``)::
+Every record is made by :func:`make_record` (the app's :class:`SessionLog`, the browser
+server and the simulated observers of ``analysis`` all use it). Record fields
+(``format = "facestudy.session-log"``, ``schema_version = 1``; logs written before the format
+marker was unified say ``schema = "facestudy.session-log"``, and are read alike)::
 
     seq           0, 1, 2, ... within the file
-    event         session_start | consent | instructions | practice_start | clip_start |
-                  mark_press | mark_release | clip_end | clip_interrupted | intervals_final |
-                  break_start | break_end | session_end
+    event         session_start | consent | instructions | clip_start | mark_press |
+                  mark_release | clip_end | clip_interrupted | intervals_final | break_start |
+                  break_end | session_end
     app_version   the facestudy version that wrote it
     participant   pseudonymous id (validated by the app; never a name)
     session       session number (1, 2, ...)
@@ -39,29 +42,48 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-SCHEMA = "facestudy.session-log"
+from conventions.errors import InputError
+from conventions.files import fsync_dir
+from conventions.formats import check_header, header
+
+FORMAT = "facestudy.session-log"
 SCHEMA_VERSION = 1
-EVENTS = ("session_start", "consent", "instructions", "practice_start", "clip_start", "mark_press",
-          "mark_release", "clip_end", "clip_interrupted", "intervals_final", "break_start", "break_end",
-          "session_end")
+EVENTS = ("session_start", "consent", "instructions", "clip_start", "mark_press", "mark_release", "clip_end",
+          "clip_interrupted", "intervals_final", "break_start", "break_end", "session_end")
 PHASES = ("first", "repeated")
-REQUIRED = ("schema", "schema_version", "seq", "event", "app_version", "participant", "session", "stimulus_set",
-            "clip", "clip_sha256", "phase", "media_time_us", "monotonic_ns", "wall_time", "data")
+REQUIRED = ("seq", "event", "app_version", "participant", "session", "stimulus_set", "clip", "clip_sha256", "phase",
+            "media_time_us", "monotonic_ns", "wall_time", "data")
 PARTICIPANT_PATTERN = re.compile(r"^[A-Za-z]{1,4}[0-9]{1,6}$")  # e.g. P017: a code, not a name
 
 
-class LogError(ValueError):
+class LogError(InputError):
     """A session log that is malformed, from another schema version, or inconsistent."""
 
 
 def check_participant(pid: str) -> str:
     """Return ``pid`` if it is a pseudonymous code (letters then digits, e.g. ``P017``)."""
     if not isinstance(pid, str) or not PARTICIPANT_PATTERN.match(pid):
-        raise ValueError(f"participant id {pid!r}: use a code of 1-4 letters and 1-6 digits (e.g. P017), not a name")
+        raise InputError(f"participant id {pid!r}: use a code of 1-4 letters and 1-6 digits (e.g. P017), not a name")
     return pid
 
 
-def _app_version() -> str:
+def make_record(seq: int, event: str, *, participant: str, session: int, stimulus_set: str,
+                app_version: str, clip: str | None = None, clip_sha256: str | None = None, phase: str | None = None,
+                media_time_us: int | None = None, monotonic_ns: int, wall_time: str | None, data: dict) -> dict:
+    """One session-log record (module docstring), checked: a known event and phase, a pseudonymous
+    participant code."""
+    if event not in EVENTS:
+        raise LogError(f"unknown event {event!r}")
+    if phase is not None and phase not in PHASES:
+        raise LogError(f"unknown phase {phase!r}")
+    return {**header(FORMAT, SCHEMA_VERSION), "seq": int(seq), "event": event, "app_version": app_version,
+            "participant": check_participant(participant), "session": int(session), "stimulus_set": stimulus_set,
+            "clip": clip, "clip_sha256": clip_sha256, "phase": phase,
+            "media_time_us": None if media_time_us is None else int(media_time_us), "monotonic_ns": int(monotonic_ns),
+            "wall_time": wall_time, "data": dict(data)}
+
+
+def app_version() -> str:
     try:
         from importlib.metadata import version
 
@@ -77,34 +99,29 @@ class SessionLog:
         self.path = Path(path)
         self.durable = durable  # fsync every record (False only for generated logs, e.g. simulations)
         self.participant, self.session, self.stimulus_set = check_participant(participant), int(session), stimulus_set
-        self.app_version = _app_version()
+        self.app_version = app_version()
         self._seq = 0
         self._file = open(self.path, "x", encoding="utf-8")  # never overwrite
-        _fsync_dir(self.path.parent)
+        fsync_dir(self.path.parent)
 
     @classmethod
-    def create(cls, folder, participant: str, session: int, stimulus_set: str, *, durable: bool = True) -> "SessionLog":
+    def create(cls, folder, participant: str, session: int, stimulus_set: str, *, durable: bool = True) -> SessionLog:
         """A new file ``FOLDER/<participant>/<participant>-s<session>-<UTC time>.jsonl``."""
         check_participant(participant)
         folder = Path(folder) / participant
         folder.mkdir(parents=True, exist_ok=True)
-        stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%S%fZ")
+        stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S%fZ")
         return cls(folder / f"{participant}-s{int(session):02d}-{stamp}.jsonl", participant, session, stimulus_set,
                    durable=durable)
 
     def write(self, event: str, *, clip: str | None = None, clip_sha256: str | None = None, phase: str | None = None,
               media_time_us: int | None = None, monotonic_ns: int | None = None, **data) -> dict:
-        if event not in EVENTS:
-            raise ValueError(f"unknown event {event!r}")
-        if phase is not None and phase not in PHASES:
-            raise ValueError(f"unknown phase {phase!r}")
-        now = datetime.datetime.now(datetime.timezone.utc)
-        rec = {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "seq": self._seq, "event": event,
-               "app_version": self.app_version, "participant": self.participant, "session": self.session,
-               "stimulus_set": self.stimulus_set, "clip": clip, "clip_sha256": clip_sha256, "phase": phase,
-               "media_time_us": None if media_time_us is None else int(media_time_us),
-               "monotonic_ns": time.monotonic_ns() if monotonic_ns is None else int(monotonic_ns),
-               "wall_time": now.isoformat(timespec="milliseconds"), "data": data}
+        now = datetime.datetime.now(datetime.UTC).isoformat(timespec="milliseconds")
+        rec = make_record(self._seq, event, participant=self.participant, session=self.session,
+                          stimulus_set=self.stimulus_set, app_version=self.app_version, clip=clip,
+                          clip_sha256=clip_sha256, phase=phase, media_time_us=media_time_us,
+                          monotonic_ns=time.monotonic_ns() if monotonic_ns is None else monotonic_ns, wall_time=now,
+                          data=data)
         self._file.write(json.dumps(rec, separators=(",", ":")) + "\n")
         self._file.flush()
         if self.durable:
@@ -120,20 +137,6 @@ class SessionLog:
 
     def __exit__(self, *exc):
         self.close()
-
-
-def _fsync_dir(folder: Path) -> None:
-    """Make the new file's directory entry durable too (POSIX)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 @dataclass(frozen=True)
@@ -169,9 +172,7 @@ def read_log(path) -> LogData:
         missing = [f for f in REQUIRED if f not in rec]
         if missing:
             raise LogError(f"{path}:{k + 1}: missing field(s) {', '.join(missing)}")
-        if rec["schema"] != SCHEMA or rec["schema_version"] != SCHEMA_VERSION:
-            raise LogError(f"{path}:{k + 1}: schema {rec['schema']!r} version {rec['schema_version']!r}; this reader "
-                           f"reads {SCHEMA!r} version {SCHEMA_VERSION}")
+        check_header(rec, FORMAT, SCHEMA_VERSION, f"{path}:{k + 1}", "session-log record", LogError)
         if rec["seq"] != len(records):
             raise LogError(f"{path}:{k + 1}: record number {rec['seq']} where {len(records)} was expected "
                            "(lines missing or reordered)")

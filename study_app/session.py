@@ -1,4 +1,6 @@
-"""Session planning without Qt: participant groups, the clip order, and where to resume.
+"""Session planning without Qt: participant groups, the clip order, where to resume, and the
+sequence of screens (steps) a session shows. The desktop app (:mod:`study_app.app`), the
+simulated observers (``analysis.observers``) and any other front end follow this one plan.
 
 - Group: the manifest's participant groups are numbered 1..G; by default participant ``P017`` is
   in group ``(17 - 1) mod G + 1`` (the experimenter may choose another on the first screen).
@@ -12,6 +14,11 @@
   never shown again as a first viewing; the new log records ``clip_interrupted`` for it (with the
   log and the marks that were made), analysis excludes it from first-viewing scores, and the
   session continues with that clip's repeated viewing (if configured), then the remaining clips.
+- Steps (:func:`session_steps`): a new session shows consent, instructions, the practice clip
+  (every configured phase), then each clip of the order in every configured phase, then the end;
+  a resumed one shows a "continues" screen, then what is left, then the end. **Breaks**: before
+  the (n+1)-th clip shown in this start of the app, when n > 0 and n is a multiple of
+  ``break_every`` (the practice clip does not count; 0: no breaks).
 """
 
 from __future__ import annotations
@@ -40,10 +47,22 @@ def clip_order(stimuli: list[str], stimulus_set: str, participant: str) -> tuple
     return order, seed
 
 
+STEP_KINDS = ("consent", "continue", "instructions", "first", "repeated", "break", "end")
+
+
 @dataclass(frozen=True)
 class Step:
-    clip: str
-    phase: str  # "first" or "repeated"
+    """One screen of a session: a viewing (``kind`` = its phase, ``clip`` = the stimulus id) or a
+    text screen (consent, continue, instructions, break, end)."""
+
+    kind: str
+    clip: str | None = None
+    practice: bool = False
+    position: int = 0  # the clip's 1-based place in the order (0: practice or no clip)
+
+    @property
+    def phase(self) -> str | None:
+        return self.kind if self.kind in ("first", "repeated") else None
 
 
 @dataclass(frozen=True)
@@ -78,8 +97,36 @@ def plan_session(order: list[str], phases: tuple[str, ...], earlier: list = ()) 
     for clip in order:
         todo = [p for p in phases if p not in done[clip] and not (p == "first" and clip in interrupted)]
         if todo:
-            steps.extend(Step(clip, p) for p in todo)
+            steps.extend(Step(p, clip) for p in todo)
         else:
             completed.append(clip)
     return ResumePlan(tuple(steps), tuple(completed), tuple(c for c in order if c in interrupted),
                       tuple(str(log.path) for log in earlier))
+
+
+def break_before(clips_shown: int, break_every: int) -> bool:
+    """Whether a break comes before the next clip, ``clips_shown`` clips into this start of the app."""
+    return bool(break_every) and clips_shown > 0 and clips_shown % break_every == 0
+
+
+def session_steps(order: list[str], phases: tuple[str, ...], break_every: int, *, practice: str | None = None,
+                  earlier: list = ()) -> tuple[list[Step], ResumePlan]:
+    """Every screen of a session, in order (module docstring), and the resume plan it follows."""
+    resume = plan_session(order, phases, earlier)
+    position = {clip: k + 1 for k, clip in enumerate(order)}
+    steps: list[Step] = []
+    if earlier:
+        steps.append(Step("continue"))
+    else:
+        steps += [Step("consent"), Step("instructions")]
+        if practice is not None:
+            steps += [Step(p, practice, practice=True) for p in phases]
+    shown, last = 0, None
+    for s in resume.steps:
+        if s.clip != last:
+            if break_before(shown, break_every):
+                steps.append(Step("break"))
+            shown, last = shown + 1, s.clip
+        steps.append(Step(s.kind, s.clip, position=position[s.clip]))
+    steps.append(Step("end"))
+    return steps, resume

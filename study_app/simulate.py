@@ -26,18 +26,22 @@ import json
 import random
 from pathlib import Path
 
+from conventions.errors import InputError
+from conventions.files import write_json_atomic
+from conventions.formats import check_header, header
+
 PLAN_FORMAT = "facestudy.input-plan"
+PLAN_VERSION = 1
 
 
 def write_plan(path, participant: str, marks: dict, source: dict) -> Path:
-    """Write an input plan (module docstring); ``marks[stimulus][phase]`` lists (start, end) in s."""
+    """Write an input plan (module docstring; atomically); ``marks[stimulus][phase]`` lists (start, end) in s."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    doc = {"format": PLAN_FORMAT, "schema_version": 1, "participant": participant,
+    doc = {**header(PLAN_FORMAT, PLAN_VERSION), "participant": participant,
            "marks": {sid: {ph: [[round(float(a), 6), round(float(b), 6)] for a, b in ivs] for ph, ivs in phases.items()}
                      for sid, phases in marks.items()}, "source": source}
-    path.write_text(json.dumps(doc, indent=1))
-    return path
+    return write_json_atomic(path, doc, indent=1)
 
 
 def read_plan(path) -> dict:
@@ -46,13 +50,12 @@ def read_plan(path) -> dict:
     try:
         doc = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: not a readable input plan ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != PLAN_FORMAT or doc.get("schema_version") != 1:
-        raise ValueError(f"{path}: not an input plan (format {PLAN_FORMAT!r}, schema_version 1)")
+        raise InputError(f"{path}: not a readable input plan ({exc})") from None
+    check_header(doc, PLAN_FORMAT, PLAN_VERSION, str(path), "input plan")
     for sid, phases in doc.get("marks", {}).items():
         for ph, ivs in phases.items():
             if ph not in ("first", "repeated") or any(len(iv) != 2 or not iv[0] < iv[1] for iv in ivs):
-                raise ValueError(f"{path}: marks[{sid!r}][{ph!r}] must be a phase's [[start, end], ...] with "
+                raise InputError(f"{path}: marks[{sid!r}][{ph!r}] must be a phase's [[start, end], ...] with "
                                  "start < end")
     return doc
 
@@ -69,114 +72,125 @@ def completed_session(log_dir, participant: str, session: int, stimulus_set: str
     return None
 
 
+class _Participant:
+    """What the simulated participant does at each tick and each frame (module docstring)."""
+
+    TICK_S = 0.05
+
+    def __init__(self, driver, plan: dict | None, seed: int, screenshots: Path | None, mean_gap_s: float,
+                 mean_hold_s: float):
+        self.d, self.plan = driver, plan
+        self.planned = (plan or {}).get("marks", {})
+        self.rng = random.Random(seed)
+        self.screenshots, self.shots = screenshots, set()
+        self.mean_gap_s, self.mean_hold_s = mean_gap_s, mean_hold_s
+        self.marks: dict[str, list[list[float]]] = {}  # without a plan: what was held, per clip
+        self.cursor = (None, 0)  # (clip, index of the next planned mark)
+        self.reviewed = None
+
+    def shoot(self, name: str) -> None:
+        if self.screenshots is not None and name not in self.shots:
+            self.shots.add(name)
+            self.d.screenshot(self.screenshots / f"app-{name}.png")
+
+    def on_frame(self, frame) -> None:
+        """With a plan: press and release on the first frame at or after the planned times."""
+        if self.plan is None or self.d.state != "first" or not frame.isValid():
+            return
+        sid = self.d.clip.id
+        if self.cursor[0] != sid:
+            self.cursor = (sid, 0)
+        todo = self.planned.get(sid, {}).get("first", [])
+        t, k = frame.startTime() / 1e6, self.cursor[1]
+        if k < len(todo):
+            a, b = todo[k]
+            if not self.d.held and t >= a:
+                self.d.press()
+                self.shoot("first-viewing")
+            if self.d.held and t >= b:
+                self.d.release()
+                self.cursor = (sid, k + 1)
+
+    def tick(self) -> bool:
+        """Act on the screen shown; False once the session has ended."""
+        from PyQt6.QtCore import Qt
+
+        s = self.d.state
+        if s in ("consent", "instructions", "continue", "break"):
+            self.shoot(s)
+            self.d.key(Qt.Key.Key_Y if s == "consent" else Qt.Key.Key_Return)
+        elif s == "first" and self.plan is None:
+            self._random_marks()
+        elif s == "repeated" and self.reviewed != self.d.step_key:
+            self.reviewed = self.d.step_key
+            self._review()
+        elif s == "end":
+            self.shoot("end")
+            return False
+        return True
+
+    def _random_marks(self) -> None:
+        t = (self.d.frame_us or 0) / 1e6
+        if t <= 0:
+            return
+        spans = self.marks.setdefault(self.d.clip.id, [])
+        if not self.d.held and self.rng.random() < self.TICK_S / self.mean_gap_s:
+            self.d.press()
+            spans.append([t, t])
+            self.shoot("first-viewing")
+        elif self.d.held and self.rng.random() < self.TICK_S / self.mean_hold_s:
+            self.d.release()
+            spans[-1][1] = t
+
+    def _review(self) -> None:
+        """The repeated viewing: the planned (or held) stretches entered on the timeline, then Enter."""
+        from PyQt6.QtCore import Qt, QTimer
+
+        self.d.pause()
+        sid = self.d.clip.id
+        stretches = self.planned.get(sid, {}).get("repeated", []) if self.plan is not None else self.marks.get(sid, [])
+        for a, b in stretches:
+            if b > a:
+                self.d.drag_interval(a, b)
+        self.shoot("repeated-viewing")
+        QTimer.singleShot(200, lambda: self.d.key(Qt.Key.Key_Return))
+
+
 def run_session(manifest, log_dir, participant: str = "P001", session: int = 1, *, seed: int = 0,
                 plan: dict | None = None, rate: float = 1.0, screenshots: Path | None = None,
                 timeout_s: float = 600.0, mean_gap_s: float = 6.0, mean_hold_s: float = 0.8) -> Path:
     """Run one session of simulated input; return the log's path. ``plan``: an input plan (see
     :func:`read_plan`) for this participant. With ``screenshots``, save a PNG of every screen (the
     first time it appears) there."""
-    from PyQt6.QtCore import QEvent, QEventLoop, Qt, QTimer
-    from PyQt6.QtGui import QKeyEvent
+    from PyQt6.QtCore import QEventLoop, Qt, QTimer
     from PyQt6.QtWidgets import QApplication
 
     from .app import StudyWindow
+    from .driver import Driver
 
-    app = QApplication.instance() or QApplication([])
-    rng = random.Random(seed)
+    app = QApplication.instance() or QApplication([])  # noqa: F841 - kept alive while the window exists
     if plan is not None and plan.get("participant") != participant:
-        raise ValueError(f"the input plan is for {plan.get('participant')!r}, not {participant!r}")
+        raise InputError(f"the input plan is for {plan.get('participant')!r}, not {participant!r}")
     simulated = {"rate": rate, **({"plan": plan.get("source", {})} if plan is not None else {"seed": seed})}
     w = StudyWindow(manifest, log_dir, simulated=simulated)
     w.resize(1280, 800)
     w.show()
-    w.player.setPlaybackRate(rate)
-    shots: set[str] = set()
-    marks: dict[str, list[list[float]]] = {}
-    planned = (plan or {}).get("marks", {})
-    cursor = {"clip": None, "k": 0}
-
-    def on_frame(frame) -> None:  # planned presses, on the first frame at or after the planned time
-        if plan is None or w.state != "first" or not frame.isValid():
-            return
-        sid = w.current.id
-        if cursor["clip"] != sid:
-            cursor.update(clip=sid, k=0)
-        todo = planned.get(sid, {}).get("first", [])
-        t = frame.startTime() / 1e6
-        if cursor["k"] < len(todo):
-            a, b = todo[cursor["k"]]
-            if not w.held and t >= a:
-                send(QEvent.Type.KeyPress, Qt.Key.Key_Space)
-                shoot("first-viewing")
-            if w.held and t >= b:
-                send(QEvent.Type.KeyRelease, Qt.Key.Key_Space)
-                cursor["k"] += 1
-
-    w.clip.video.videoSink().videoFrameChanged.connect(on_frame)
-
-    def send(kind, k):
-        QApplication.sendEvent(w, QKeyEvent(kind, k, Qt.KeyboardModifier.NoModifier))
-
-    def key(k):  # press and release
-        send(QEvent.Type.KeyPress, k)
-        send(QEvent.Type.KeyRelease, k)
-
-    def shoot(name: str) -> None:
-        if screenshots is not None and name not in shots:
-            shots.add(name)
-            screenshots.mkdir(parents=True, exist_ok=True)
-            w.grab().save(str(screenshots / f"app-{name}.png"))
-
-    shoot("setup-empty")
-    w.setup.participant.setText(participant)
-    w.setup.session.setValue(session)
-    shoot("setup")
-    key(Qt.Key.Key_Return)
-    tick_s = 0.05
-    state = {"review": None}
-
-    def tick():
-        s = w.state
-        if s in ("consent", "instructions", "continue", "break"):
-            shoot(s)
-            key(Qt.Key.Key_Y if s == "consent" else Qt.Key.Key_Return)
-        elif s == "first" and plan is None:
-            t = (w.frame_us or 0) / 1e6
-            if t <= 0:
-                return
-            spans = marks.setdefault(w.current.id, [])
-            if not w.held and rng.random() < tick_s / mean_gap_s:
-                send(QEvent.Type.KeyPress, Qt.Key.Key_Space)
-                spans.append([t, t])
-                shoot("first-viewing")
-            elif w.held and rng.random() < tick_s / mean_hold_s:
-                send(QEvent.Type.KeyRelease, Qt.Key.Key_Space)
-                spans[-1][1] = t
-        elif s == "repeated":
-            if state["review"] != (w.current.id, w.step_index):
-                state["review"] = (w.current.id, w.step_index)
-                w.player.pause()
-                stretches = (planned.get(w.current.id, {}).get("repeated", []) if plan is not None
-                             else marks.get(w.current.id, []))
-                for a, b in stretches:  # entered on the timeline
-                    if b > a:
-                        w.clip.timeline.press(a)
-                        w.clip.timeline.release(b)
-                shoot("repeated-viewing")
-                QTimer.singleShot(200, lambda: key(Qt.Key.Key_Return))
-        elif s == "end":
-            shoot("end")
-            loop.quit()
-
+    d = Driver(w)
+    d.set_rate(rate)
+    sim = _Participant(d, plan, seed, screenshots, mean_gap_s, mean_hold_s)
+    d.on_frame(sim.on_frame)
+    sim.shoot("setup-empty")
+    d.fill_setup(participant, session)
+    sim.shoot("setup")
+    d.key(Qt.Key.Key_Return)
     loop = QEventLoop()
     timer = QTimer()
-    timer.timeout.connect(tick)
-    timer.start(int(tick_s * 1000))
+    timer.timeout.connect(lambda: None if sim.tick() else loop.quit())
+    timer.start(int(sim.TICK_S * 1000))
     QTimer.singleShot(int(timeout_s * 1000), loop.quit)
     loop.exec()
     timer.stop()
-    path = w.log.path
-    finished = w.state == "end"
+    path, finished = d.log_path, d.state == "end"
     w.close()
     if not finished:
         raise TimeoutError(f"the simulated session did not finish within {timeout_s:g} s (log: {path})")

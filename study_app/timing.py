@@ -2,10 +2,11 @@
 
 :func:`index_frames` makes frames that show their own index as a row of black and white squares
 (robust to video coding); :func:`read_index` reads it back from a decoded or displayed image.
-:func:`measure` plays such a clip in a :class:`~study_app.app.StudyWindow`'s first viewing,
-posts key events when chosen frames arrive (as a participant's key would arrive, through the event
-queue), and returns, per mark, the frame index the logged ``media_time_us`` names minus the index
-shown by the frame on screen when the event was handled. Used by the tests and
+:func:`measure` plays such a clip in a :class:`~study_app.app.StudyWindow`'s first viewing
+through the app's driver (:mod:`study_app.driver`), posts key events when chosen frames arrive
+(as a participant's key would arrive, through the event queue), and returns, per mark, the frame
+index the logged ``media_time_us`` names minus the index shown by the frame on screen when the
+event was handled. Used by the tests and
 ``bench/mark_timing.py``.
 """
 
@@ -40,23 +41,19 @@ FPS = 30.0
 
 
 def write_timing_bundle(root, n: int = 300, fps: float = FPS):
-    """A one-clip bundle (manifest format of stimuli/bundle.py) of ``n`` index frames."""
-    import json
+    """A one-clip bundle of ``n`` index frames (written with :mod:`stimuli.bundle`'s writers)."""
     from pathlib import Path
 
-    from stimuli.bundle import read_manifest, sha256_path
+    from stimuli.bundle import SessionSettings, Stimulus, manifest_document, read_manifest, write_manifest
     from stimuli.encode import write_mp4
 
     root = Path(root)
     (root / "clips").mkdir(parents=True, exist_ok=True)
     path = root / "clips" / "sidx.mp4"
     write_mp4(path, iter(index_frames(n)), n, fps, np.zeros(int(16000 * n / fps), np.float32), 16000)
-    rec = {"id": "sidx", "item": "c01", "file": "clips/sidx.mp4", "duration_s": n / fps, "frames": n, "fps": fps,
-           "sha256": sha256_path(path), "bytes": path.stat().st_size}
-    (root / "manifest.json").write_text(json.dumps({
-        "format": "facestudy.manifest", "schema_version": 1, "study_id": "timing", "stimulus_set": "timing",
-        "stimuli": [rec], "groups": [{"group": 1, "stimuli": ["sidx"]}], "practice": None, "instructions": "",
-        "consent": "", "session": {"phases": ["first"], "break_every": 0, "mark_key": "Space"}}))
+    clip = Stimulus.from_file("sidx", "c01", path, "clips/sidx.mp4", n / fps, n, fps)
+    write_manifest(root, manifest_document("timing", [clip], [{"group": 1, "stimuli": ["sidx"]}],
+                                           session=SessionSettings(phases=("first",), break_every=0)))
     return read_manifest(root)
 
 
@@ -77,53 +74,49 @@ def measure(manifest, log_dir, *, every: int = 4, timeout_s: float = 60.0) -> di
     logged media time minus the index shown on screen when the event was handled (0: exact; +-1:
     one frame period), as ``"logged"``, and for comparison the same for ``QMediaPlayer.position()``
     read at that moment, as ``"position"``."""
-    from PyQt6.QtCore import QEvent, QEventLoop, Qt, QTimer
-    from PyQt6.QtGui import QKeyEvent
+    from PyQt6.QtCore import QEventLoop, Qt, QTimer
     from PyQt6.QtWidgets import QApplication
 
     from .app import StudyWindow
+    from .driver import Driver
     from .log import read_log
 
-    app = QApplication.instance() or QApplication([])
+    app = QApplication.instance() or QApplication([])  # noqa: F841 - kept alive while the window exists
     w = StudyWindow(manifest, log_dir)
     w.show()
+    d = Driver(w)
     w.start_session("T001", 1, 1)
+    fps = manifest.stimuli[0].fps
     shown: dict[int, int] = {}
     position: dict[int, int] = {}
-    last: dict = {}
     n = manifest.stimuli[0].frames
     targets = set(range(20, n - 20, every))
-    original = w._mark
 
-    def spy(event, media_us=None, **data):
-        if media_us is None:  # a key event: note the frame on screen, by its pixels
-            shown[w.log._seq] = read_index(image_array(last["frame"].toImage()))
-            position[w.log._seq] = int(round(w.player.position() / 1000 * manifest.stimuli[0].fps))
-        original(event, media_us, **data)
+    def on_record(rec: dict) -> None:  # written while the key event is handled: the frame on screen now
+        if rec["event"] in ("mark_press", "mark_release") and not rec["data"].get("closed_at_clip_end"):
+            shown[rec["seq"]] = read_index(image_array(d.frame_image()))
+            position[rec["seq"]] = int(round(d.position_s * fps))
 
-    def on_frame(frame):
+    def on_frame(frame) -> None:
         if not frame.isValid():
             return
-        last["frame"] = frame
-        idx = int(round(frame.startTime() * manifest.stimuli[0].fps / 1e6))
-        if w.state == "first" and idx in targets:
+        idx = int(round(frame.startTime() * fps / 1e6))
+        if d.state == "first" and idx in targets:
             targets.discard(idx)
-            kind = QEvent.Type.KeyRelease if w.held else QEvent.Type.KeyPress
-            QApplication.postEvent(w, QKeyEvent(kind, Qt.Key.Key_Space, Qt.KeyboardModifier.NoModifier))
+            d.key(Qt.Key.Key_Space, "release" if d.held else "press", post=True)
 
-    w._mark = spy
-    w.clip.video.videoSink().videoFrameChanged.connect(on_frame)
+    d.on_record(on_record)
+    d.on_frame(on_frame)
     for k in (Qt.Key.Key_Y, Qt.Key.Key_Return):  # consent, instructions: the clip plays
-        QApplication.sendEvent(w, QKeyEvent(QEvent.Type.KeyPress, k, Qt.KeyboardModifier.NoModifier))
+        d.key(k, "press")
     loop = QEventLoop()
     poll = QTimer()
-    poll.timeout.connect(lambda: loop.quit() if w.state == "end" else None)
+    poll.timeout.connect(lambda: loop.quit() if d.state == "end" else None)
     poll.start(50)
     QTimer.singleShot(int(timeout_s * 1000), loop.quit)
     loop.exec()
     poll.stop()
-    fps = manifest.stimuli[0].fps
-    recs = [r for r in read_log(w.log.path).records
+    recs = [r for r in read_log(d.log_path).records
             if r["event"] in ("mark_press", "mark_release") and r["seq"] in shown]
     w.close()
     return {"logged": np.array([round(r["media_time_us"] * fps / 1e6) - shown[r["seq"]] for r in recs], int),

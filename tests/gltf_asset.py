@@ -45,7 +45,8 @@ def write_gltf(path: Path, positions, triangles, targets: dict[str, np.ndarray],
             accessors.append(g.Accessor(componentType=g.FLOAT, count=len(delta), type="VEC3",
                                         min=delta.min(0).tolist(), max=delta.max(0).tolist(),
                                         sparse=g.Sparse(count=len(moving),
-                                                        indices=g.AccessorSparseIndices(bufferView=iv, componentType=g.UNSIGNED_INT),
+                                                        indices=g.AccessorSparseIndices(
+                                                            bufferView=iv, componentType=g.UNSIGNED_INT),
                                                         values=g.AccessorSparseValues(bufferView=vv))))
             prim_targets.append(g.Attributes(POSITION=len(accessors) - 1))
         else:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from synthetic_key import write_key
+from stimuli.synthetic import write_key
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +73,8 @@ def test_null_observers_mark_predicted_and_captured_time_alike(key):
                          repeated=PhaseModel(hit_prob=0.0, false_alarms_per_min=1.0))
     parts = participant_table(score_table(Sessions(key, simulate(key, 80, null, seed=2))))
     t = compare(parts, margin=0.05).set_index("contrast")
-    assert bool(t.loc["first", "tost_equivalent"]) and abs(t.loc["first", "t_mean_diff"]) < 0.01, t.loc["first", "t_mean_diff"]
+    diff = t.loc["first", "t_mean_diff"]
+    assert bool(t.loc["first", "tost_equivalent"]) and abs(diff) < 0.01, diff
 
 
 def test_vectorised_tost_equals_the_reports_tost():
@@ -131,7 +132,6 @@ def test_two_way_bootstrap_is_wider_when_clips_differ(key):
 
 def test_input_plans_match_the_simulated_logs_and_bad_plans_are_refused(tmp_path, key):
     import json
-
     import math
 
     from analysis.intervals import normalize

@@ -10,7 +10,7 @@ import sys
 import pandas as pd
 import pytest
 
-from synthetic_key import write_key
+from stimuli.synthetic import write_key
 
 
 def run(*args):
@@ -108,10 +108,10 @@ def test_a_study_with_only_a_first_viewing_is_reported(tmp_path):
 
 
 def test_a_bundle_of_another_build_is_refused(study, tmp_path):
-    manifest = {"format": "facestudy.manifest", "schema_version": 1, "study_id": "synthetic",
-                "stimulus_set": "0" * 64, "stimuli": [], "groups": [], "practice": None}
+    from stimuli.bundle import manifest_document, write_manifest
+
     (tmp_path / "bundle").mkdir()
-    (tmp_path / "bundle" / "manifest.json").write_text(json.dumps(manifest))
+    write_manifest(tmp_path / "bundle", manifest_document("synthetic", [], []))
     out = run("report", "--key", study / "key", "--logs", study / "logs", "--bundle", tmp_path / "bundle",
               "--out", tmp_path / "rep")
     assert out.returncode == 1 and "different builds" in out.stderr and not (tmp_path / "rep").exists()

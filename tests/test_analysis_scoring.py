@@ -90,23 +90,18 @@ def test_marks_from_log_records():
 
 def _key(tmp_path, stimulus_set="set1"):
     """A key in the stimuli key format with one item in two versions and a practice clip."""
-    import json
 
-    def iv(a, b):
-        return {"start_s": a, "end_s": b, "start_frame": int(np.ceil(a * 30)), "end_frame": int(np.ceil(b * 30))}
+    from stimuli.bundle import key_document, key_entry, write_key
 
     def entry(sid, version, predicted, practice=False):
-        trans = [iv(x - 0.075, x + 0.075) for p in predicted for x in p]
-        return {"id": sid, "item": "p01" if practice else "c01", "clip": "mono", "version": version,
-                "practice": practice, "duration_s": 10.0, "frames": 300, "fps": 30.0, "seed": [1, 0],
-                "sha256": sid * 4, "predicted": [iv(*p) for p in predicted], "transitions": trans, "catch": []}
+        trans = [(x - 0.075, x + 0.075) for p in predicted for x in p]
+        return key_entry(sid, "p01" if practice else "c01", "mono", version, practice, 10.0, 300, 30.0, seed=[1, 0],
+                         sha256=sid * 4, predicted=predicted, transitions=trans)
 
-    key = {"format": "facestudy.key", "schema_version": 1, "study_id": "t", "stimulus_set": stimulus_set, "seed": 1,
-           "stimuli": [entry("sa", 0, [(2.0, 4.0)]), entry("sb", 1, [(6.0, 8.0)]),
-                       entry("sp", 0, [(3.0, 5.0)], practice=True)]}
-    path = tmp_path / "key.json"
-    path.write_text(json.dumps(key))
-    return path
+    key = key_document("t", stimulus_set, 1, 2, [entry("sa", 0, [(2.0, 4.0)]), entry("sb", 1, [(6.0, 8.0)]),
+                                                  entry("sp", 0, [(3.0, 5.0)], practice=True)],
+                       latin_square=[], groups=[])
+    return write_key(tmp_path, key)
 
 
 def _session(folder, pid, marks_first, marks_repeated, *, clip="sa", complete=True, stimulus_set="set1"):

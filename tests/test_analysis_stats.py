@@ -106,7 +106,7 @@ def test_crossed_random_intercepts_match_lme4_penicillin():
     data = pd.DataFrame([(d[i, j], "abcdefghijklmnopqrstuvwx"[i], "ABCDEF"[j]) for i in range(24) for j in range(6)],
                         columns=["diameter", "plate", "sample"])
     r, _ = fit_crossed(data, "diameter ~ 1", {"plate": "0 + C(plate)", "sample": "0 + C(sample)"})
-    var = dict(zip(r.model.exog_vc.names, r.vcomp))
+    var = dict(zip(r.model.exog_vc.names, r.vcomp, strict=True))
     assert r.fe_params["Intercept"] == pytest.approx(22.9722, abs=5e-5)
     assert r.bse_fe["Intercept"] == pytest.approx(0.808573, rel=1e-3)
     assert var["plate"] == pytest.approx(0.716908, rel=1e-3) and var["sample"] == pytest.approx(3.73092, rel=1e-3)

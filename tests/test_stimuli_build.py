@@ -11,9 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tiny_study import STUDY, write_study
 
 from stimuli.bundle import BundleError, read_key, read_manifest, verify_bundle
-from tiny_study import STUDY, write_study
+
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory, data_dir):
@@ -41,7 +42,7 @@ def test_bundle_layout_manifest_and_checksums(built):
         assert sorted(items[i] for i in members) == ["c01", "c02"]
     assert set(m.groups[1]).isdisjoint(m.groups[2])
     assert m.consent == "Consent text." and m.instructions == "Instructions text."
-    assert m.session["phases"] == ["first", "repeated"]
+    assert m.session.phases == ("first", "repeated")
     assert not (bundle / "key.json").exists() and not list(bundle.rglob("*.png"))
 
 
@@ -82,7 +83,7 @@ def test_key_records_the_truth(built, data_dir):
     by_item = {}
     for e in key.entries.values():
         by_item.setdefault(e.item, []).append(e)
-    for item, (a, b) in ((k, v) for k, v in by_item.items() if len(v) == 2):
+    for a, b in (v for v in by_item.values() if len(v) == 2):
         (pa,), (pb,) = a.predicted, b.predicted
         assert pa.end_s <= pb.start_s or pb.end_s <= pa.start_s
     inputs = key.raw["inputs"]
@@ -100,14 +101,16 @@ def test_key_records_the_truth(built, data_dir):
 
 def _reference_renders(study_path, out: Path, stimulus_id: str):
     """Uncompressed renders of one stimulus with the captured-only and predicted-only face."""
-    from stimuli.build import compose_stimulus, plan, predicted_track
+    from stimuli.cache import predicted_track
+    from stimuli.compose import compose_stimulus
+    from stimuli.plan import plan
     from stimuli.render import RenderPool
     from stimuli.study import load_study
 
     study = load_study(study_path)
     p = plan(study)
     (s,) = [s for s in p.stimuli if s.id == stimulus_id]
-    pred = predicted_track(p, s.material, out / "cache")
+    pred = predicted_track(p.checkpoint, s.material, out / "cache")
     captured_only = compose_stimulus(p, replace(s, schedule=replace(s.schedule, predicted=(), catch=())), pred)
     whole = ((0.0, s.material.duration + 1.0),)
     predicted_only = compose_stimulus(p, replace(s, schedule=replace(s.schedule, predicted=whole, catch=())), pred)
@@ -283,7 +286,8 @@ def test_changed_input_rerenders_exactly_what_depends_on_it(built, tmp_path):
     report = build(study, out, progress=False, previews=False, replace_existing=True)
     new_key = read_key(out / "key")
     dia = {i for i, e in new_key.entries.items() if e.clip == "dia"}
-    changed = {i for i, e in new_key.entries.items() if e.raw["render_digest"] != old_key.entries[i].raw["render_digest"]}
+    changed = {i for i, e in new_key.entries.items()
+               if e.raw["render_digest"] != old_key.entries[i].raw["render_digest"]}
     assert changed and changed <= dia  # only the clip whose schedule changed
     assert set(report.rendered) == changed and len(report.reused) == 5 - len(changed)
     for i, e in new_key.entries.items():
@@ -387,7 +391,7 @@ def test_a_vertex_capture_take_is_fitted_and_keeps_its_head_motion(tmp_path, ict
 
     from model.shapes import shape_set
     from model.simulate import KinectNoise, simulate_capture
-    from stimuli.build import plan
+    from stimuli.plan import plan
     from stimuli.study import load_study
 
     seconds = 8.0

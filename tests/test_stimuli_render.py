@@ -86,9 +86,9 @@ def test_worker_pool_gives_the_same_frames_in_order(ict_rig, renderer):
     poses = np.repeat(np.eye(4)[None], 20, axis=0)
     with RenderPool(ict_rig, replace(SMALL, workers=2)) as pool:
         frames = list(pool.frames(w, poses, chunk=3))
-    local = [renderer.render(wi, p) for wi, p in zip(w, poses)]
+    local = [renderer.render(wi, p) for wi, p in zip(w, poses, strict=True)]
     assert len(frames) == 20
-    for a, b in zip(frames, local):
+    for a, b in zip(frames, local, strict=True):
         assert_same_picture(a, b)
 
 
@@ -138,6 +138,8 @@ def test_pool_survives_a_dying_worker(ict_rig, renderer, monkeypatch, caplog):
     """A worker that dies mid-clip is replaced and its frames are rendered again, in order."""
     from dataclasses import replace
 
+    from crashing import die
+
     import stimuli.render as sr
 
     w = np.zeros((24, ict_rig.n_shapes), np.float32)
@@ -149,14 +151,14 @@ def test_pool_survives_a_dying_worker(ict_rig, renderer, monkeypatch, caplog):
 
         def submit_killer(fn, *args):
             calls["n"] += 1
-            return original_submit(sr._die if calls["n"] == 3 else fn, *args)
+            return original_submit(die if calls["n"] == 3 else fn, *args)
 
         original_submit = pool._pool.submit
         monkeypatch.setattr(pool._pool, "submit", submit_killer)
         frames = list(pool.frames(w, poses, chunk=4))
         assert real is sr._render_chunk
     assert "a rendering worker died" in caplog.text  # the pool was restarted, the lost chunks redone
-    local = [renderer.render(wi, p) for wi, p in zip(w, poses)]
+    local = [renderer.render(wi, p) for wi, p in zip(w, poses, strict=True)]
     assert len(frames) == 24
-    for a, b in zip(frames, local):
+    for a, b in zip(frames, local, strict=True):
         assert_same_picture(a, b)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -9,8 +11,14 @@ from hypothesis import strategies as st
 
 from stimuli.compose import compose, frame_range, raised_cosine, switch_weight, transition_zones
 from stimuli.idle import IdleParams, blink_times, blink_track, synthetic_head_motion
-from stimuli.schedule import (ScheduleError, ScheduleParams, check_feasible, draw_versions, latin_square,
-                              predicted_coverage)
+from stimuli.schedule import (
+    ScheduleError,
+    ScheduleParams,
+    check_feasible,
+    draw_versions,
+    latin_square,
+    predicted_coverage,
+)
 
 
 def _brute_overlap(a, b, step=1e-3):
@@ -64,7 +72,7 @@ def test_schedules_respect_every_constraint(params, duration, versions, seed):
             assert params.min_duration - 1e-6 <= b - a <= params.max_duration + 1e-6
         for a, b in everything:
             assert a >= params.margin_start - 1e-9 and b <= duration - params.margin_end + 1e-9
-        for (_, e0), (s1, _) in zip(everything[:-1], everything[1:]):
+        for (_, e0), (s1, _) in pairwise(everything):
             assert s1 - e0 >= params.min_gap - 1e-6
     # counterbalancing: no moment is predicted in two versions
     for i in range(versions):

@@ -35,8 +35,8 @@ def _log(tmp_path, events):
 
 def test_a_fresh_session_does_everything_in_order():
     plan = plan_session(["s02", "s01"], ("first", "repeated"))
-    assert plan.steps == (Step("s02", "first"), Step("s02", "repeated"), Step("s01", "first"),
-                          Step("s01", "repeated"))
+    assert plan.steps == (Step("first", "s02"), Step("repeated", "s02"), Step("first", "s01"),
+                          Step("repeated", "s01"))
     assert plan.completed == () and plan.interrupted == ()
 
 
@@ -50,17 +50,17 @@ def test_resume_continues_after_completed_clips_and_never_replays_an_interrupted
     ])
     plan = plan_session(order, ("first", "repeated"), [crashed])
     assert plan.completed == ("s03",) and plan.interrupted == ("s01",)
-    assert plan.steps == (Step("s01", "repeated"), Step("s04", "first"), Step("s04", "repeated"))
+    assert plan.steps == (Step("repeated", "s01"), Step("first", "s04"), Step("repeated", "s04"))
     assert plan.resumes == (str(crashed.path),)
     # the resumed session records the interruption and finishes s01's repeated viewing
     resumed = _log(tmp_path, [("session_start", None, None), ("clip_interrupted", "s01", "first"),
                               ("clip_start", "s01", "repeated"), ("intervals_final", "s01", "repeated")])
     plan = plan_session(order, ("first", "repeated"), [crashed, resumed])
-    assert plan.completed == ("s03", "s01") and plan.steps == (Step("s04", "first"), Step("s04", "repeated"))
+    assert plan.completed == ("s03", "s01") and plan.steps == (Step("first", "s04"), Step("repeated", "s04"))
 
 
 def test_first_viewing_only_sessions(tmp_path):
     log = _log(tmp_path, [("clip_start", "s01", "first"), ("clip_end", "s01", "first"),
                           ("clip_start", "s02", "first")])
     plan = plan_session(["s01", "s02", "s03"], ("first",), [log])
-    assert plan.steps == (Step("s03", "first"),) and plan.interrupted == ("s02",)
+    assert plan.steps == (Step("first", "s03"),) and plan.interrupted == ("s02",)

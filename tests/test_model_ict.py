@@ -4,10 +4,10 @@ import shutil
 
 import numpy as np
 import pytest
+from objtext import obj_polygon_sizes, obj_vertices
 
 from model import ARKIT_NAMES, RigError, UnknownShapeError, WeightError
 from model.ict import load_ict_facekit
-from objtext import obj_polygon_sizes, obj_vertices
 
 CHECKED = {"jawOpen": "jawOpen", "mouthSmileLeft": "mouthSmile_L", "eyeBlinkRight": "eyeBlink_R",
            "browInnerUpLeft": "browInnerUp_L", "mouthFunnel": "mouthFunnel", "cheekPuffRight": "cheekPuff_R"}
@@ -139,7 +139,7 @@ def test_folder_with_mismatched_vertex_counts(ict_folder, tmp_path):
     for name in ("generic_neutral_mesh.obj", "jawOpen.obj"):
         shutil.copy(ict_folder / name, tmp_path / name)
     lines = (ict_folder / "mouthClose.obj").read_text().splitlines(keepends=True)
-    first_v = next(i for i, l in enumerate(lines) if l.startswith("v "))
+    first_v = next(i for i, line in enumerate(lines) if line.startswith("v "))
     del lines[first_v]
     (tmp_path / "mouthClose.obj").write_text("".join(lines))
     with pytest.raises(RigError, match=r"mouthClose.obj: 26718 vertices, but generic_neutral_mesh.obj has 26719"):

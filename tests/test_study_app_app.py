@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 
 import numpy as np
@@ -13,7 +12,15 @@ pytest.importorskip("PyQt6.QtMultimedia")
 
 from PyQt6.QtCore import Qt  # noqa: E402
 
-from stimuli.bundle import BundleError, read_manifest, sha256_path, verify_bundle  # noqa: E402
+from stimuli.bundle import (  # noqa: E402
+    BundleError,
+    SessionSettings,
+    Stimulus,
+    manifest_document,
+    read_manifest,
+    verify_bundle,
+    write_manifest,
+)
 from study_app.log import read_log  # noqa: E402
 
 FPS = 30.0
@@ -31,15 +38,12 @@ def make_bundle(root, seconds=(1.5, 1.5, 1.5), practice=1.0):
         frames = [np.full((48, 64, 3), (3 * i) % 256, np.uint8) for i in range(n)]
         path = root / "clips" / f"{sid}.mp4"
         write_mp4(path, iter(frames), n, FPS, np.zeros(int(sec * 16000), np.float32), 16000)
-        records.append({"id": sid, "item": f"c{k + 1:02d}", "file": f"clips/{sid}.mp4", "duration_s": sec,
-                        "frames": n, "fps": FPS, "sha256": sha256_path(path), "bytes": path.stat().st_size})
+        records.append(Stimulus.from_file(sid, f"c{k + 1:02d}", path, f"clips/{sid}.mp4", sec, n, FPS))
     practice_rec = records.pop()
-    ids = [r["id"] for r in records]
-    manifest = {"format": "facestudy.manifest", "schema_version": 1, "study_id": "qt-test", "stimulus_set": "set1",
-                "stimuli": records, "groups": [{"group": 1, "stimuli": ids}, {"group": 2, "stimuli": ids[::-1]}],
-                "practice": practice_rec, "instructions": "Hold Space when it looks odd.", "consent": "Agree?",
-                "session": {"phases": ["first", "repeated"], "break_every": 2, "mark_key": "Space"}}
-    (root / "manifest.json").write_text(json.dumps(manifest))
+    ids = [r.id for r in records]
+    write_manifest(root, manifest_document(
+        "qt-test", records, [{"group": 1, "stimuli": ids}, {"group": 2, "stimuli": ids[::-1]}], practice=practice_rec,
+        instructions="Hold Space when it looks odd.", consent="Agree?", session=SessionSettings(break_every=2)))
     return read_manifest(root)
 
 
@@ -48,8 +52,19 @@ def bundle(tmp_path):
     return make_bundle(tmp_path / "bundle")
 
 
-def events(window):
-    return [r["event"] for r in read_log(window.log.path).records] if window.log else []
+def events(driver):
+    return [r["event"] for r in read_log(driver.log_path).records] if driver.log_path else []
+
+
+def window(qtbot, bundle, tmp_path, show=False):
+    from study_app.app import StudyWindow
+    from study_app.driver import Driver
+
+    w = StudyWindow(bundle, tmp_path / "logs")
+    qtbot.addWidget(w)
+    if show:
+        w.show()
+    return w, Driver(w)
 
 
 def key(qtbot, window, k, release=True):
@@ -59,37 +74,35 @@ def key(qtbot, window, k, release=True):
 
 
 def test_a_complete_session_with_both_phases_practice_and_a_break(qtbot, bundle, tmp_path):
-    from study_app.app import TITLE, StudyWindow
+    from study_app.app import TITLE
 
-    w = StudyWindow(bundle, tmp_path / "logs")
-    qtbot.addWidget(w)
-    w.show()
-    w.setup.participant.setText("P002")
-    assert w.setup.group.currentText() == "2"  # suggested from the code
+    w, d = window(qtbot, bundle, tmp_path, show=True)
+    d.fill_setup("P002")
+    assert d.group_suggested() == 2  # suggested from the code
     key(qtbot, w, Qt.Key.Key_Return)
-    assert w.state == "consent"
+    assert d.state == "consent"
     key(qtbot, w, Qt.Key.Key_Y)
     key(qtbot, w, Qt.Key.Key_Return)  # instructions
     clips_seen = []
     for _ in range(4):  # practice + 3 clips
-        qtbot.waitUntil(lambda: w.state == "first" and w.frame_us is not None and w.frame_us > 300_000, timeout=10000)
-        clips_seen.append(w.current.id)
+        qtbot.waitUntil(lambda: d.state == "first" and d.frame_us is not None and d.frame_us > 300_000, timeout=10000)
+        clips_seen.append(d.clip.id)
         qtbot.keyPress(w, Qt.Key.Key_Space)
         qtbot.keyPress(w, Qt.Key.Key_Space, Qt.KeyboardModifier.NoModifier)  # a second press while held: ignored
         qtbot.wait(200)
         qtbot.keyRelease(w, Qt.Key.Key_Space)
-        qtbot.waitUntil(lambda: w.state == "repeated", timeout=10000)
-        w.player.pause()
-        w.player.setPosition(200)
+        qtbot.waitUntil(lambda: d.state == "repeated", timeout=10000)
+        d.pause()
+        d.seek(0.2)
         key(qtbot, w, Qt.Key.Key_BracketLeft)
-        w.player.setPosition(700)
+        d.seek(0.7)
         key(qtbot, w, Qt.Key.Key_BracketRight)
         key(qtbot, w, Qt.Key.Key_Return)
-        if w.state == "break":
+        if d.state == "break":
             key(qtbot, w, Qt.Key.Key_Return)
-    qtbot.waitUntil(lambda: w.state == "end", timeout=5000)
+    qtbot.waitUntil(lambda: d.state == "end", timeout=5000)
     assert w.windowTitle() == TITLE
-    data = read_log(w.log.path)
+    data = read_log(d.log_path)
     ev = [r["event"] for r in data.records]
     assert ev[:3] == ["session_start", "consent", "instructions"] and ev[-1] == "session_end"
     assert ev.count("clip_end") == 4 and ev.count("intervals_final") == 4 and ev.count("break_start") == 1
@@ -106,32 +119,26 @@ def test_a_complete_session_with_both_phases_practice_and_a_break(qtbot, bundle,
             assert abs(a - 200_000) < 50_000 and abs(b - 700_000) < 50_000
     presses = [r for r in data.records if r["event"] == "mark_press"]
     releases = [r for r in data.records if r["event"] == "mark_release"]
-    for p, q in zip(presses, releases):
+    for p, q in zip(presses, releases, strict=True):
         assert q["media_time_us"] > p["media_time_us"] >= 300_000
         assert q["monotonic_ns"] - p["monotonic_ns"] > 150e6  # held about 200 ms
 
 
 def test_declining_consent_records_only_the_refusal(qtbot, bundle, tmp_path):
-    from study_app.app import StudyWindow
-
-    w = StudyWindow(bundle, tmp_path / "logs")
-    qtbot.addWidget(w)
-    w.setup.participant.setText("P003")
+    w, d = window(qtbot, bundle, tmp_path)
+    d.fill_setup("P003")
     key(qtbot, w, Qt.Key.Key_Return)
     key(qtbot, w, Qt.Key.Key_N)
-    assert w.state == "end"
-    assert events(w) == ["session_start", "consent", "session_end"]
-    assert read_log(w.log.path).records[1]["data"] == {"accepted": False}
+    assert d.state == "end"
+    assert events(d) == ["session_start", "consent", "session_end"]
+    assert read_log(d.log_path).records[1]["data"] == {"accepted": False}
 
 
 def test_a_name_is_refused_as_participant_code(qtbot, bundle, tmp_path):
-    from study_app.app import StudyWindow
-
-    w = StudyWindow(bundle, tmp_path / "logs")
-    qtbot.addWidget(w)
-    w.setup.participant.setText("Jane Doe")
+    w, d = window(qtbot, bundle, tmp_path)
+    d.fill_setup("Jane Doe")
     key(qtbot, w, Qt.Key.Key_Return)
-    assert w.state == "setup" and "not a name" in w.setup.message.text()
+    assert d.state == "setup" and "not a name" in d.setup_message()
     assert not (tmp_path / "logs").exists()
 
 
@@ -158,19 +165,21 @@ from PyQt6.QtTest import QTest
 from PyQt6.QtWidgets import QApplication
 from stimuli.bundle import read_manifest
 from study_app.app import StudyWindow
+from study_app.driver import Driver
 
 app = QApplication([])
 w = StudyWindow(read_manifest(sys.argv[1]), Path(sys.argv[2]))
 w.show()
-w.setup.participant.setText("P004")
+d = Driver(w)
+d.fill_setup("P004")
 for k in (Qt.Key.Key_Return, Qt.Key.Key_Y, Qt.Key.Key_Return):
     QTest.keyClick(w, k)
 
 def tick():  # mark in every first viewing, confirm every repeated one at once
-    if w.state == "first" and w.frame_us and w.frame_us > 300_000 and not w.held:
+    if d.state == "first" and d.frame_us and d.frame_us > 300_000 and not d.held:
         QTest.keyPress(w, Qt.Key.Key_Space)
         QTimer.singleShot(150, lambda: QTest.keyRelease(w, Qt.Key.Key_Space))
-    elif w.state == "repeated":
+    elif d.state == "repeated":
         QTest.keyClick(w, Qt.Key.Key_Return)
 
 t = QTimer()
@@ -216,15 +225,19 @@ def test_kill_mid_clip_then_resume(qtbot, tmp_path):
     marks = [r for r in crashed.records if r["event"] == "mark_press"]
     assert len(marks) >= 3  # practice, clip 1 and the interrupted clip: nothing lost
     assert sum(r["event"] == "intervals_final" for r in crashed.records) == 2
+    from study_app.driver import Driver
+
     w = StudyWindow(bundle, logs)
     qtbot.addWidget(w)
+    d = Driver(w)
     w.start_session("P004", 1, 1)
-    assert w.state == "continue"
-    recs = read_log(w.log.path).records
+    assert d.state == "continue"
+    recs = read_log(d.log_path).records
     assert recs[0]["data"]["resumes"] == [str(files[0])]
     interrupted = [r for r in recs if r["event"] == "clip_interrupted"]
     assert [r["clip"] for r in interrupted] == [target]
-    assert w.steps[0].clip == target and w.steps[0].phase == "repeated"  # never a second first viewing
+    nxt = d.remaining()[0]
+    assert nxt.clip == target and nxt.phase == "repeated"  # never a second first viewing
     assert crashed.path.read_bytes() == files[0].read_bytes()  # the crashed log is untouched
 
 
@@ -274,19 +287,15 @@ def test_timeline_editing_with_the_mouse(qtbot):
 
 
 def test_a_held_mouse_button_marks_in_the_first_viewing(qtbot, bundle, tmp_path):
-    from study_app.app import StudyWindow
-
-    w = StudyWindow(bundle, tmp_path / "logs")
-    qtbot.addWidget(w)
-    w.show()
+    w, d = window(qtbot, bundle, tmp_path, show=True)
     w.start_session("P011", 1, 1)
     key(qtbot, w, Qt.Key.Key_Y)
     key(qtbot, w, Qt.Key.Key_Return)
-    qtbot.waitUntil(lambda: w.state == "first" and (w.frame_us or 0) > 200_000, timeout=10000)
+    qtbot.waitUntil(lambda: d.state == "first" and (d.frame_us or 0) > 200_000, timeout=10000)
     qtbot.mousePress(w, Qt.MouseButton.LeftButton)
     qtbot.wait(100)
     qtbot.mouseRelease(w, Qt.MouseButton.LeftButton)
-    recs = read_log(w.log.path).records
+    recs = read_log(d.log_path).records
     marks = [r for r in recs if r["event"] in ("mark_press", "mark_release")]
     assert [r["event"] for r in marks] == ["mark_press", "mark_release"]
     assert all(r["data"] == {"input": "mouse"} for r in marks)

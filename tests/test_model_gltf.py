@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 import trimesh
+from gltf_asset import write_gltf
 
 from model import RigError, load_rig
 from model.gltf import load_gltf
-from gltf_asset import write_gltf
 
 SHAPES = {"jawOpen": "jawOpen", "mouthSmile_L": "mouthSmileLeft", "MouthFunnel": "mouthFunnel",
           "eyeBlink_R": "eyeBlinkRight", "viseme_aa": None}

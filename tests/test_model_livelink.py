@@ -25,7 +25,7 @@ APP_HEADER = (
 
 def app_csv(path, timecodes, jaw_values):
     rows = [APP_HEADER]
-    for tc, jaw in zip(timecodes, jaw_values):
+    for tc, jaw in zip(timecodes, jaw_values, strict=True):
         shapes = ["0.0123"] * 17 + [str(jaw)] + ["0.00145"] * 34   # JawOpen is the 18th shape
         rotations = ["-0.0521", "0.1187", "0.0093", "0.2", "-0.1", "0", "0.21", "-0.11", "0"]
         rows.append(",".join([tc, "61", *shapes, *rotations]))
@@ -62,7 +62,8 @@ def test_round_trip_is_exact(tmp_path):
     assert back.names == tr.names and back.frames == tr.frames
     assert np.array_equal(back.weights, tr.weights)  # bit-exact float32
     assert np.array_equal(back.aux["HeadYaw"], tr.aux["HeadYaw"])
-    assert path.read_text().splitlines()[0] == "Timecode,BlendShapeCount,MouthClose,JawOpen,EyeBlinkRight,CheekPuff,HeadYaw"
+    header = "Timecode,BlendShapeCount,MouthClose,JawOpen,EyeBlinkRight,CheekPuff,HeadYaw"
+    assert path.read_text().splitlines()[0] == header
     assert read_livelink_csv(path).fps == 30  # inferred
 
 
@@ -95,26 +96,24 @@ def test_dropped_frames_are_interpolated(tmp_path, caplog):
     assert "interpolating" in caplog.text
 
 
-def test_bad_files(tmp_path):
+BAD_FILES = [
+    ("Time,Count,JawOpen\n0,1,0.5\n", None, ValueError, "must start with 'Timecode,BlendShapeCount'"),
+    ("Timecode,BlendShapeCount,JawOpen,Smirk\n00:00:00:00.000,2,0.5,0.1\n", 30, UnknownShapeError,
+     "'Smirk' in x.csv column 4"),
+    ("Timecode,BlendShapeCount,JawOpen\n00:00:00:00.000,1,abc\n", 30, ValueError,
+     "row 2, column 'JawOpen': 'abc' is not a number"),
+    ("Timecode,BlendShapeCount,JawOpen\n00:00:00:00.000,1,1.7\n", 30, ValueError, r"outside \[0, 1\]"),
+    ("Timecode,BlendShapeCount,JawOpen\n00:00:00:00.000,1,0.5,0.2\n", 30, ValueError,
+     "row 2 has 4 cells, the header has 3"),
+    ("Timecode,BlendShapeCount,JawOpen\n", 30, ValueError, "no frames"),
+    ("Timecode,BlendShapeCount,JawOpen\n00:00:00:02.000,1,0.5\n00:00:00:01.000,1,0.5\n", 30, ValueError,
+     "backwards or repeat at row 3"),
+]
+
+
+@pytest.mark.parametrize("text,fps,error,message", BAD_FILES)
+def test_bad_files(tmp_path, text, fps, error, message):
     p = tmp_path / "x.csv"
-    p.write_text("Time,Count,JawOpen\n0,1,0.5\n")
-    with pytest.raises(ValueError, match="must start with 'Timecode,BlendShapeCount'"):
-        read_livelink_csv(p)
-    p.write_text("Timecode,BlendShapeCount,JawOpen,Smirk\n00:00:00:00.000,2,0.5,0.1\n")
-    with pytest.raises(UnknownShapeError, match="'Smirk' in x.csv column 4"):
-        read_livelink_csv(p, fps=30)
-    p.write_text("Timecode,BlendShapeCount,JawOpen\n00:00:00:00.000,1,abc\n")
-    with pytest.raises(ValueError, match="row 2, column 'JawOpen': 'abc' is not a number"):
-        read_livelink_csv(p, fps=30)
-    p.write_text("Timecode,BlendShapeCount,JawOpen\n00:00:00:00.000,1,1.7\n")
-    with pytest.raises(ValueError, match=r"outside \[0, 1\]"):
-        read_livelink_csv(p, fps=30)
-    p.write_text("Timecode,BlendShapeCount,JawOpen\n00:00:00:00.000,1,0.5,0.2\n")
-    with pytest.raises(ValueError, match="row 2 has 4 cells, the header has 3"):
-        read_livelink_csv(p, fps=30)
-    p.write_text("Timecode,BlendShapeCount,JawOpen\n")
-    with pytest.raises(ValueError, match="no frames"):
-        read_livelink_csv(p, fps=30)
-    p.write_text("Timecode,BlendShapeCount,JawOpen\n00:00:00:02.000,1,0.5\n00:00:00:01.000,1,0.5\n")
-    with pytest.raises(ValueError, match="backwards or repeat at row 3"):
-        read_livelink_csv(p, fps=30)
+    p.write_text(text)
+    with pytest.raises(error, match=message):
+        read_livelink_csv(p, fps=fps) if fps else read_livelink_csv(p)

@@ -10,7 +10,7 @@ def direct(t: np.ndarray, k: int, h: float) -> np.ndarray:
     """Eqs. (1)-(2) written out frame by frame, only past frames that exist."""
     out = np.empty_like(t, dtype=np.float64)
     for i in range(len(t)):
-        d = max((np.linalg.norm(t[i] - t[i - l]) for l in range(1, k + 1) if i - l >= 0), default=0.0)
+        d = max((np.linalg.norm(t[i] - t[i - j]) for j in range(1, k + 1) if i - j >= 0), default=0.0)
         num = np.zeros(t.shape[1:])
         den = 0.0
         for j in range(0, k + 1):

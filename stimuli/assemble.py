@@ -1,0 +1,161 @@
+"""Assembling a build's bundle and key from its plan and rendered clips (formats:
+:mod:`stimuli.bundle`, whose writers make every record here).
+
+The bundle is staged beside the old one (``OUT/bundle.<pid>.part``), its files hard-linked (or
+copied) from the render cache with one fixed modification time (so that mtimes reveal no build
+order), and swapped in with two renames; the key is written atomically and fsync-ed.
+
+Replacing a build: participants' logs refer to the stimuli of the bundle they saw, so a folder
+that holds a build of other stimuli (another stimulus set, or other render digests in its key) is
+refused unless ``replace_existing``; then the old key is kept in ``OUT/key/archive/`` (never
+deleted). :func:`check_replaceable` is that one rule, applied before rendering (so a mistaken
+build does not render for nothing) and again before the swap.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+
+from . import bundle as fmt
+from .cache import checkpoint_digest
+from .compose import transition_zones
+from .schedule import latin_square
+
+FIXED_MTIME = 946684800  # 2000-01-01: every bundle file gets it
+
+
+def _existing(out: Path) -> tuple[str | None, dict | None] | None:
+    """(stimulus set, render digests by id) of the build in ``out``, None where unreadable; None if no bundle."""
+    manifest = out / "bundle" / "manifest.json"
+    if not manifest.is_file():
+        return None
+    try:
+        old_set = json.loads(manifest.read_text())["stimulus_set"]
+    except (ValueError, KeyError, TypeError):
+        old_set = None
+    key = out / "key" / "key.json"
+    digests = None
+    if key.is_file():
+        try:
+            digests = {s["id"]: s.get("render_digest") for s in json.loads(key.read_text())["stimuli"]}
+        except (ValueError, KeyError, TypeError):
+            digests = {}
+    return old_set, digests
+
+
+def check_replaceable(out: Path, *, digests: dict[str, str] | None = None, stimulus_set: str | None = None,
+                      replace_existing: bool = False) -> bool:
+    """Whether ``out`` holds a build of other stimuli (other render digests or another stimulus set
+    than given); raise FileExistsError if it does and ``replace_existing`` is not set."""
+    found = _existing(out)
+    if found is None:
+        return False
+    old_set, old_digests = found
+    other = (digests is not None and old_digests is not None and old_digests != digests) or \
+        (stimulus_set is not None and old_set != stimulus_set)
+    if other and not replace_existing:
+        raise FileExistsError(
+            f"{out / 'bundle'} holds a build of other stimuli (stimulus set {str(old_set)[:12]}...; its inputs or "
+            "settings differ from this study's); sessions run with it need its key. Build into a new folder, or "
+            f"pass --replace to replace it (its key is kept in {out / 'key' / 'archive'})")
+    return other
+
+
+def created_by() -> dict:
+    from importlib.metadata import version
+
+    from model import __version__
+
+    return {"package": "facestudy", "version": __version__, "pyrender": version("pyrender"), "av": version("av")}
+
+
+def stimulus(p, path: Path) -> fmt.Stimulus:
+    """The manifest record of planned stimulus ``p`` rendered to ``path``."""
+    m = p.material
+    return fmt.Stimulus.from_file(p.id, p.item, path, f"clips/{p.id}.mp4", m.duration, m.frames, m.fps)
+
+
+def key_entry(p, sha256: str, render_digest: str | None) -> dict:
+    """The key record of planned stimulus ``p`` (its schedule, in seconds and frames)."""
+    m, s, params = p.material, p.schedule, p.clip.schedule
+    return fmt.key_entry(p.id, p.item, p.clip.name, p.version, p.practice, m.duration, m.frames, m.fps,
+                         seed=p.seed, schedule=params.as_dict(), predicted=s.predicted,
+                         transitions=transition_zones(s.predicted, params.crossfade),
+                         catch=[(c.start, c.end, c.kind) for c in s.catch], segments=m.segments, sha256=sha256,
+                         render_digest=render_digest)
+
+
+def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = None) -> tuple[dict, dict]:
+    """(manifest, key) of a plan whose stimuli are rendered to ``renders[id]``."""
+    st = plan_.study
+    made = created_by()
+    records = {p.id: stimulus(p, renders[p.id]) for p in plan_.stimuli}
+    practice = next((records[p.id] for p in plan_.stimuli if p.practice), None)
+    clips = [records[p.id] for p in plan_.stimuli if not p.practice]
+    items = sorted({p.item for p in plan_.stimuli if not p.practice})
+    square = latin_square(len(items), st.versions)
+    groups = fmt.group_records(items, square, {(p.item, p.version): p.id for p in plan_.stimuli if not p.practice})
+    manifest = fmt.manifest_document(st.study_id, clips, groups, practice=practice, instructions=st.instructions,
+                                     consent=st.consent, session=st.session, created_by=made, width=st.render.width,
+                                     height=st.render.height, fps=st.render.fps)
+    inputs = {"model": {"path": str(plan_.checkpoint.path), "sha256": checkpoint_digest(plan_.checkpoint)},
+              "rig": plan_.rig.fingerprint.as_dict(),
+              "takes": {n: t.fingerprint.as_dict() for n, t in sorted(plan_.takes.items())}}
+    entries = [key_entry(p, records[p.id].sha256, (digests or {}).get(p.id)) for p in plan_.stimuli]
+    key = fmt.key_document(st.study_id, manifest["stimulus_set"], st.seed, st.versions, entries, latin_square=square,
+                           groups=groups, created_by=made, study_file=str(st.path), inputs=inputs,
+                           driven_shapes=list(plan_.driven),
+                           settings={"render": asdict(st.render), "encode": asdict(st.encode),
+                                     "idle": asdict(st.idle)})
+    return manifest, key
+
+
+def write_bundle(plan_, renders: dict[str, Path], out: Path, *, replace_existing: bool = False,
+                 digests: dict[str, str] | None = None) -> None:
+    """Stage ``OUT/bundle`` and ``OUT/key`` from rendered files and swap them in (module docstring)."""
+    manifest, key = documents(plan_, renders, digests)
+    bundle_dir, key_dir = out / "bundle", out / "key"
+    if check_replaceable(out, stimulus_set=manifest["stimulus_set"], replace_existing=replace_existing):
+        _archive_key(key_dir)
+    staging = out / f"bundle.{os.getpid()}.part"
+    shutil.rmtree(staging, ignore_errors=True)
+    try:
+        (staging / "clips").mkdir(parents=True)
+        for p in plan_.stimuli:
+            target = staging / "clips" / f"{p.id}.mp4"
+            try:
+                os.link(renders[p.id], target)
+            except OSError:
+                shutil.copyfile(renders[p.id], target)
+        fmt.write_manifest(staging, manifest)
+        for f in [*(staging / "clips").iterdir(), staging / "manifest.json"]:
+            os.utime(f, (FIXED_MTIME, FIXED_MTIME))
+        fmt.write_key(key_dir, key)
+        _swap(staging, bundle_dir, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _archive_key(key_dir: Path) -> None:
+    """Copy the key being replaced to ``key/archive/key-<its stimulus set>.json``."""
+    old = key_dir / "key.json"
+    if not old.is_file():
+        return
+    try:
+        old_set = json.loads(old.read_text())["stimulus_set"]
+    except (ValueError, KeyError, TypeError):
+        old_set = "unreadable"
+    (key_dir / "archive").mkdir(parents=True, exist_ok=True)
+    shutil.copy2(old, key_dir / "archive" / f"key-{str(old_set)[:16]}.json")
+
+
+def _swap(staging: Path, bundle_dir: Path, out: Path) -> None:
+    retired = out / f"bundle.{os.getpid()}.old"
+    if bundle_dir.exists():
+        os.replace(bundle_dir, retired)
+    os.replace(staging, bundle_dir)
+    shutil.rmtree(retired, ignore_errors=True)

@@ -1,0 +1,178 @@
+"""Planning a build: every input loaded and checked, every schedule drawn, nothing rendered.
+
+:func:`plan` loads the rig, the model, the takes and each clip's material, checks that they fit
+together (frame rates, lengths, shapes the rig or model lacks, schedule constraints), draws the
+counterbalanced schedules of every clip and names each stimulus. Every problem found is collected
+and raised at once as one :class:`~stimuli.study.StudyError`, so an experimenter fixes them all in
+one pass before any rendering starts (``python -m stimuli check`` stops here).
+
+Stimulus ids are opaque: a digest of study id, seed, item and version (:func:`stimulus_id`),
+never of the schedule.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from conventions.errors import FacestudyError
+
+from .idle import BLINK_SHAPES
+from .schedule import ScheduleError, VersionSchedule, draw_versions
+from .sources import ClipMaterial, LoadedTake, clip_material, load_take
+from .study import ClipSpec, Study, StudyError, load_study
+
+
+@dataclass(frozen=True, eq=False)
+class Planned:
+    """One stimulus to build: a clip version (or the practice clip)."""
+
+    id: str
+    item: str
+    clip: ClipSpec
+    version: int
+    practice: bool
+    material: ClipMaterial
+    schedule: VersionSchedule
+    seed: tuple[int, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    study: Study
+    rig: object
+    checkpoint: object
+    driven: tuple[str, ...]
+    stimuli: tuple[Planned, ...]
+    takes: dict[str, LoadedTake]
+
+
+def stimulus_id(study: Study, item: str, version: int) -> str:
+    """Opaque id of a stimulus: a digest of study id, seed, item and version (not of the schedule)."""
+    return "s" + hashlib.sha256(f"{study.study_id}|{study.seed}|{item}|{version}".encode()).hexdigest()[:12]
+
+
+class _Problems(list):
+    """The problems found so far; :meth:`attempt` runs a loader and records its error instead of raising."""
+
+    def attempt(self, what: str, fn):
+        try:
+            return fn()
+        except (FacestudyError, OSError) as exc:
+            self.append(f"{what}: {exc}")
+            return None
+
+
+def plan(study: Study | str | os.PathLike) -> Plan:
+    """Load and check every input of a study and draw its schedules; renders nothing."""
+    from model import load_rig
+    from model.checkpoint import load_checkpoint
+
+    if not isinstance(study, Study):
+        study = load_study(study)
+    problems = _Problems()
+    rig = problems.attempt(f"rig {study.rig}", lambda: load_rig(study.rig))
+    checkpoint = problems.attempt("model", lambda: load_checkpoint(study.model))
+    driven = _driven(study, rig, checkpoint, problems)
+    takes = _takes(study, rig, problems)
+    stimuli: list[Planned] = []
+    others: dict = {}
+    entries = [(c, False, k) for k, c in enumerate(study.clips)]
+    if study.practice:
+        entries.append((study.practice, True, len(study.clips)))
+    for clip, practice, k in entries:
+        stimuli += _plan_clip(study, clip, practice, k, takes, others, rig, driven, problems)
+    if problems:
+        raise StudyError(study.path, problems)
+    return Plan(study, rig, checkpoint, tuple(driven), tuple(stimuli), takes)
+
+
+def _driven_shapes(study: Study, checkpoint) -> tuple[str, ...]:
+    from model.shapes import canonical_names, shape_set
+
+    spec = study.driven_shapes
+    if spec == "model":
+        return tuple(checkpoint.shapes)
+    return shape_set(spec) if isinstance(spec, str) else canonical_names(spec, where="driven_shapes")
+
+
+def _driven(study: Study, rig, checkpoint, problems: _Problems) -> tuple[str, ...]:
+    """The shapes switched to the prediction, checked against the model, the rig and the idle layer."""
+    driven: tuple[str, ...] = ()
+    if checkpoint is not None:
+        driven = problems.attempt("driven_shapes", lambda: _driven_shapes(study, checkpoint)) or ()
+        missing = [n for n in driven if n not in checkpoint.shapes]
+        if missing:
+            problems.append(f"driven_shapes: the model does not predict {', '.join(missing)}")
+        if abs(checkpoint.fps - study.render.fps) > 1e-6:
+            problems.append(f"render.fps = {study.render.fps:g} but the model predicts at {checkpoint.fps:g} fps")
+    if rig is not None:
+        for n in (*driven, *BLINK_SHAPES):
+            if not rig.supports(n):
+                problems.append(f"the rig {rig.name} has no shape {n!r} (needed to drive "
+                                f"{'the model' if n in driven else 'blinks'})")
+    clash = [n for n in driven if n in BLINK_SHAPES]
+    if clash:
+        problems.append(f"driven_shapes include {', '.join(clash)}, which the idle layer animates identically "
+                        "in every version; remove them")
+    return driven
+
+
+def _takes(study: Study, rig, problems: _Problems) -> dict[str, LoadedTake]:
+    """Every take a clip uses, loaded (a vertex capture fitted to the rig)."""
+    used = {c.take for c in study.clips + ((study.practice,) if study.practice else ())}
+    takes = {}
+    for name in sorted(used):
+        if name in study.takes:
+            t = problems.attempt(f"takes.{name}", lambda name=name: load_take(study.takes[name], study.data_dir, rig))
+            if t is not None:
+                takes[name] = t
+    return takes
+
+
+def _plan_clip(study: Study, clip: ClipSpec, practice: bool, k: int, takes: dict, others: dict, rig, driven,
+               problems: _Problems) -> list[Planned]:
+    """The stimuli of one clip (its versions, or the practice clip), or [] with the problems recorded."""
+    from model.audio import load_audio
+
+    if clip.take not in takes:
+        return []
+    other = None
+    if clip.other_audio is not None:
+        if clip.other_audio not in others:
+            others[clip.other_audio] = problems.attempt(f"{clip.where}.other_audio",
+                                                        lambda: load_audio(clip.other_audio))
+        other = others[clip.other_audio]
+        if other is None:
+            return []
+    material = problems.attempt(clip.where, lambda: clip_material(clip, takes[clip.take], other, study.render.fps,
+                                                                  clip.schedule.crossfade))
+    if material is None:
+        return []
+    _check_captured_shapes(material, rig, driven, clip.where, problems)
+    versions = 1 if practice else study.versions
+    seed = (int(study.seed), int(k))
+    try:
+        speech = [(a, b) for speaker, a, b in material.segments if speaker == "avatar"]
+        schedules = draw_versions(material.duration, clip.schedule, versions, seed, catch_within=speech)
+    except ScheduleError as exc:
+        problems.append(f"{clip.where} ({clip.name}, {material.duration:.2f} s): {exc}")
+        return []
+    item = f"p{1:02d}" if practice else f"c{k + 1:02d}"
+    return [Planned(stimulus_id(study, item, s.version), item, clip, s.version, practice, material, s, seed)
+            for s in schedules]
+
+
+def _check_captured_shapes(material: ClipMaterial, rig, driven, where: str, problems: list[str]) -> None:
+    if rig is None:
+        return
+    track = material.captured
+    for n in driven:
+        if n not in track.names:
+            problems.append(f"{where}: the captured track has no {n!r}, which the model drives")
+    for j, n in enumerate(track.names):
+        if not rig.supports(n) and np.any(track.weights[:, j] > 0):
+            problems.append(f"{where}: the captured track moves {n!r}, which the rig {rig.name} lacks")

@@ -1,0 +1,304 @@
+"""The screens of a session as steps, each a small plugin in the manner of jsPsych's trial types:
+a step declares what it records (``records``), owns its keys, its timers and its log records, and
+ends through one call, :meth:`StepScreen.finish`. :class:`SessionRunner` plays the steps of the
+session plan (:func:`study_app.session.session_steps`) one after another in a
+:class:`~study_app.app.StudyWindow`.
+
+Steps (``Step.kind`` -> class): ``consent`` (Y agrees, N declines and ends the session),
+``continue`` (a resumed session), ``instructions``, ``first`` (the first viewing: plays once; the
+mark key or the left mouse button held marks from press to release; auto-repeat ignored; a hold
+still on at the clip's end is closed there), ``repeated`` (the repeated viewing: Space play/pause,
+Left/Right seek 1 s, Home/End to the start/end, ``[`` and ``]`` set the start and end of an
+interval at the playhead, Delete removes the interval under it, the mouse edits the timeline,
+Enter confirms), ``break`` and ``end`` (writes ``session_end``).
+
+Media time of an event: ``QVideoFrame.startTime()`` (microseconds) of the last frame the video
+sink delivered before the event, not ``QMediaPlayer.position()``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import ClassVar
+
+from PyQt6.QtCore import Qt, QTimer
+from PyQt6.QtMultimedia import QMediaPlayer
+
+from .session import Step
+
+ENTER = (Qt.Key.Key_Return, Qt.Key.Key_Enter)
+
+
+def merge(intervals: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Union of intervals as sorted, non-overlapping (start, end) pairs."""
+    out: list[list[float]] = []
+    for a, b in sorted(intervals):
+        if out and a <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
+    return [(a, b) for a, b in out]
+
+
+class StepScreen:
+    """One step of a session on screen. Subclasses set ``kind`` and ``records`` and override the
+    hooks they need; every step ends by calling :meth:`finish` exactly once."""
+
+    kind: ClassVar[str] = ""
+    records: ClassVar[tuple[str, ...]] = ()  # the log events this step writes
+
+    def __init__(self, runner: SessionRunner, step: Step):
+        self.runner, self.step, self.window = runner, step, runner.window
+        self._finished = False
+
+    def start(self) -> None:
+        """Show the screen (and write the records that open the step)."""
+
+    def key_press(self, key: int) -> None:
+        pass
+
+    def key_release(self, key: int) -> None:
+        pass
+
+    def mouse_press(self, button) -> None:
+        pass
+
+    def mouse_release(self, button) -> None:
+        pass
+
+    def frame(self, frame_us: int) -> None:
+        """A video frame with presentation time ``frame_us`` reached the screen."""
+
+    def media_end(self) -> None:
+        """The clip played to its end."""
+
+    def write(self, event: str, **kw) -> dict:
+        return self.runner.write(event, **kw)
+
+    def finish(self, stop: str | None = None) -> None:
+        """End this step; ``stop``: end the session early for this reason (e.g. consent declined)."""
+        if not self._finished:
+            self._finished = True
+            self.runner.advance(stop)
+
+
+class TextStep(StepScreen):
+    text = ""
+
+    def start(self) -> None:
+        self.window.show_text(self.text)
+
+    def key_press(self, key: int) -> None:
+        if key in ENTER:
+            self.confirmed()
+
+    def confirmed(self) -> None:
+        self.finish()
+
+
+class ConsentStep(TextStep):
+    kind, records = "consent", ("consent",)
+
+    def start(self) -> None:
+        self.window.show_text(f"{self.runner.manifest.consent.strip()}\n\nPress Y to agree or N to decline.")
+
+    def key_press(self, key: int) -> None:
+        if key == Qt.Key.Key_Y:
+            self.write("consent", accepted=True)
+            self.finish()
+        elif key == Qt.Key.Key_N:
+            self.write("consent", accepted=False)
+            self.finish(stop="consent declined")
+
+
+class ContinueStep(TextStep):
+    kind = "continue"
+    text = "The session continues where it stopped. Press Enter."
+
+
+class InstructionsStep(TextStep):
+    kind, records = "instructions", ("instructions",)
+
+    def start(self) -> None:
+        self.window.show_text(f"{self.runner.manifest.instructions.strip()}\n\nPress Enter to begin the practice.")
+
+    def confirmed(self) -> None:
+        self.write("instructions")
+        self.finish()
+
+
+class BreakStep(TextStep):
+    kind, records = "break", ("break_start", "break_end")
+    text = "Take a short break. Press Enter when you are ready to go on."
+
+    def start(self) -> None:
+        self.write("break_start")
+        super().start()
+
+    def confirmed(self) -> None:
+        self.write("break_end")
+        self.finish()
+
+
+class EndStep(StepScreen):
+    kind, records = "end", ("session_end",)
+
+    def __init__(self, runner, step, reason: str = "completed"):
+        super().__init__(runner, step)
+        self.reason = reason
+
+    def start(self) -> None:
+        self.write("session_end", reason=self.reason)
+        self.window.show_text("The session is complete. Thank you!" if self.reason == "completed"
+                              else "Thank you. The session has ended.")
+
+
+class ViewingStep(StepScreen):
+    """A clip on screen in one phase."""
+
+    def __init__(self, runner, step):
+        super().__init__(runner, step)
+        self.stimulus = runner.manifest.stimulus(step.clip)
+
+    def clip_fields(self) -> dict:
+        return {"clip": self.stimulus.id, "clip_sha256": self.stimulus.sha256, "phase": self.kind}
+
+    def start(self) -> None:
+        n = len(self.runner.order)
+        self.window.show_clip(self.stimulus, "Practice" if self.step.practice else f"Clip {self.step.position} of {n}",
+                              self.hint(), timeline=self.kind == "repeated")
+        self.write("clip_start", **self.clip_fields(), media_time_us=0)
+        self.window.play(self.stimulus)
+
+    def hint(self) -> str:
+        return ""
+
+
+class FirstViewingStep(ViewingStep):
+    kind, records = "first", ("clip_start", "mark_press", "mark_release", "clip_end")
+
+    def __init__(self, runner, step):
+        super().__init__(runner, step)
+        self.held = False
+
+    def hint(self) -> str:
+        return f"Hold {self.runner.settings.mark_key} while the face looks unnatural."
+
+    def _mark(self, event: str, media_us: int | None = None, **data) -> None:
+        self.write(event, **self.clip_fields(), media_time_us=self.window.frame_us if media_us is None else media_us,
+                   monotonic_ns=time.monotonic_ns(), **data)
+        self.held = event == "mark_press"
+
+    def key_press(self, key: int) -> None:
+        if key == self.runner.mark_key and not self.held:
+            self._mark("mark_press")
+
+    def key_release(self, key: int) -> None:
+        if key == self.runner.mark_key and self.held:
+            self._mark("mark_release")
+
+    def mouse_press(self, button) -> None:  # a held mouse button marks like the key
+        if button == Qt.MouseButton.LeftButton and not self.held:
+            self._mark("mark_press", input="mouse")
+
+    def mouse_release(self, button) -> None:
+        if button == Qt.MouseButton.LeftButton and self.held:
+            self._mark("mark_release", input="mouse")
+
+    def media_end(self) -> None:
+        end_us = int(round(self.stimulus.duration_s * 1e6))
+        if self.held:
+            self._mark("mark_release", media_us=end_us, closed_at_clip_end=True)
+        self.write("clip_end", **self.clip_fields(), media_time_us=end_us)
+        QTimer.singleShot(0, self.finish)
+
+
+class RepeatedViewingStep(ViewingStep):
+    kind, records = "repeated", ("clip_start", "intervals_final")
+
+    def __init__(self, runner, step):
+        super().__init__(runner, step)
+        self.intervals: list[tuple[float, float]] = []
+
+    def hint(self) -> str:
+        return ("Space: play/pause  Left/Right: seek  Home/End: start/end  [ ]: start/end of an unnatural stretch  "
+                "Delete: remove  Enter: confirm")
+
+    def start(self) -> None:
+        self.window.timeline.reset(self.stimulus.duration_s, self.intervals)
+        super().start()
+
+    def frame(self, frame_us: int) -> None:
+        self.window.timeline.set_playhead(self.window.player.position() / 1000)
+
+    def key_press(self, key: int) -> None:
+        w, tl = self.window, self.window.timeline
+        player, t = w.player, w.player.position() / 1000
+        end_ms = int(self.stimulus.duration_s * 1000)
+        if key == Qt.Key.Key_Space:
+            playing = player.playbackState() == QMediaPlayer.PlaybackState.PlayingState
+            player.pause() if playing else player.play()
+        elif key in (Qt.Key.Key_Left, Qt.Key.Key_Right):
+            step = -1000 if key == Qt.Key.Key_Left else 1000
+            player.setPosition(max(0, min(end_ms, player.position() + step)))
+        elif key in (Qt.Key.Key_Home, Qt.Key.Key_End):
+            player.setPosition(0 if key == Qt.Key.Key_Home else end_ms)
+        elif key == Qt.Key.Key_BracketLeft:
+            tl.pending = t
+        elif key == Qt.Key.Key_BracketRight and tl.pending is not None:
+            a, b = sorted((tl.pending, t))
+            if b > a:
+                self.intervals[:] = merge(self.intervals + [(a, b)])
+            tl.pending = None
+        elif key == Qt.Key.Key_Delete:
+            tl.delete_at(t)
+        elif key in ENTER:
+            player.pause()  # the next clip's setSource replaces it
+            self.write("intervals_final", **self.clip_fields(),
+                       intervals_us=[[int(round(a * 1e6)), int(round(b * 1e6))] for a, b in merge(self.intervals)])
+            self.finish()
+        tl.update()
+
+
+STEPS: dict[str, type[StepScreen]] = {cls.kind: cls for cls in (
+    ConsentStep, ContinueStep, InstructionsStep, FirstViewingStep, RepeatedViewingStep, BreakStep, EndStep)}
+
+
+class SessionRunner:
+    """Plays a session's steps in a window, writing every record to the session log."""
+
+    def __init__(self, window, manifest, log, steps: list[Step], order: list[str]):
+        self.window, self.manifest, self.log = window, manifest, log
+        self.settings = manifest.session
+        self.mark_key = getattr(Qt.Key, f"Key_{self.settings.mark_key}")
+        self.steps, self.order = list(steps), list(order)
+        self.index = -1
+        self.current: StepScreen | None = None
+
+    def write(self, event: str, **kw) -> dict:
+        rec = self.log.write(event, **kw)
+        self.window.recorded.emit(rec)
+        return rec
+
+    def start(self) -> None:
+        self.advance()
+
+    def advance(self, stop: str | None = None) -> None:
+        """Show the next step, or with ``stop`` the end (its ``session_end`` gives the reason)."""
+        if stop is not None:
+            self.index = len(self.steps) - 1
+            self.current = EndStep(self, self.steps[-1], reason=stop)
+        else:
+            self.index += 1
+            step = self.steps[self.index]
+            self.current = STEPS[step.kind](self, step)
+        self.window.step_changed(self.current)
+        self.current.start()
+
+    @property
+    def kind(self) -> str:
+        return self.current.kind if self.current is not None else "setup"
+
+    def remaining(self) -> list[Step]:
+        """The steps after the current one."""
+        return self.steps[self.index + 1:]

@@ -1,0 +1,76 @@
+"""Prediction from a checkpoint: odd audio, checkpoint round trip and mismatches, streaming equal to offline."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from model.audio import Audio
+from model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from model.features import FeatureConfig, Normalizer, compute_features, frame_count
+from model.network import AudioToFace
+from model.predict import predict_audio
+from model.streaming import StreamingPredictor, stream_audio
+
+
+def tiny_checkpoint(tmp_path, cfg=FeatureConfig(), shapes=("jawOpen", "mouthFunnel"), hidden=8, seed=0):
+    torch.manual_seed(seed)
+    net = AudioToFace(cfg.dim, len(shapes), hidden, 2, 0.0)
+    with torch.no_grad():
+        net.head.bias.fill_(0.3)  # keep ReLU outputs away from 0 so that comparisons mean something
+    norm = Normalizer(np.zeros(cfg.dim, np.float32), np.full(cfg.dim, 3.0, np.float32))
+    path = save_checkpoint(tmp_path / f"tiny-{cfg.feature_set}-{seed}.pt", net, cfg, norm, shapes,
+                           training={"train_takes": {}}, metrics={})
+    return load_checkpoint(path)
+
+
+@pytest.mark.parametrize("kind", ["silent", "clipped", "short", "noise"])
+def test_odd_audio_gives_defined_output(kind, tmp_path):
+    rng = np.random.default_rng(0)
+    y = {"silent": np.zeros(16000), "clipped": np.clip(rng.normal(scale=5, size=16000), -1, 1),
+         "short": rng.normal(scale=0.1, size=200), "noise": rng.normal(scale=0.3, size=16000)}[kind]
+    ck = tiny_checkpoint(tmp_path, FeatureConfig("all"))
+    track = predict_audio(ck, Audio(y.astype(np.float32), 16000))
+    assert track.frames == max(1, frame_count(len(y) / 16000, 30))
+    assert np.isfinite(track.weights).all() and track.weights.min() >= 0 and track.weights.max() <= 1
+    with pytest.raises(ValueError, match="NaN or infinity"):
+        compute_features(Audio(np.full(1000, np.nan, np.float32), 16000), FeatureConfig())
+
+
+def test_checkpoint_round_trip_and_mismatches(tmp_path, take01):
+    ck = tiny_checkpoint(tmp_path)
+    audio = Audio(take01.audio.samples[: 16000 * 3], 16000)
+    a = predict_audio(ck, audio).weights
+    again = load_checkpoint(ck.path)
+    assert np.array_equal(predict_audio(again, audio).weights, a)
+    half = save_checkpoint(tmp_path / "half.pt", ck.network, ck.features, ck.normalizer, ck.shapes,
+                           training={}, metrics={}, half=True)
+    assert json.loads(half.with_suffix(".json").read_text())["dtype"] == "float16"
+    assert np.abs(predict_audio(load_checkpoint(half), audio).weights - a).max() < 1e-2
+    with pytest.raises(CheckpointError, match="trained on 'aweight' features, not 'pham'"):
+        load_checkpoint(ck.path, feature_set="pham")
+    with pytest.raises(CheckpointError, match="does not predict mouthClose"):
+        load_checkpoint(ck.path, shapes=["jawOpen", "mouthClose"])
+    with pytest.raises(CheckpointError, match="not found"):
+        load_checkpoint(tmp_path / "nothing.pt")
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(b"not torch")
+    broken.with_suffix(".json").write_text(ck.path and open(ck.path.replace(".pt", ".json")).read())
+    with pytest.raises(CheckpointError, match="do not load"):
+        load_checkpoint(broken)
+
+
+@pytest.mark.parametrize("feature_set", ["aweight", "all"])
+def test_streaming_equals_offline(tmp_path, take01, feature_set):
+    ck = tiny_checkpoint(tmp_path, FeatureConfig(feature_set), hidden=16)
+    audio = Audio(take01.audio.samples[: 16000 * 4], 16000)
+    offline = predict_audio(ck, audio).weights
+    for piece in (0.007, 0.05, 0.5):
+        streamed = stream_audio(ck, audio, piece_s=piece)
+        assert streamed.shape == offline.shape
+        assert np.abs(streamed - offline).max() < 1e-4
+    sp = StreamingPredictor(ck)
+    assert sp.latency_s == pytest.approx(0.1 + 0.0125)
+    assert len(sp.push(np.zeros(int(0.1125 * 16000) - 1, np.float32))) == 0  # frame 0 not ready yet
+    assert len(sp.push(np.zeros(1, np.float32))) == 1
