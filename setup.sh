@@ -21,7 +21,7 @@ APT_PACKAGES=(
     libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-shape0 libxcb-xinerama0 libxcb-randr0
     libxcb-render-util0 libxcb-image0 libva2 libva-drm2 libva-x11-2 libvdpau1 libpulse0
     # a virtual screen for screenshots of real windows
-    xvfb xauth
+    xvfb xauth xdotool
 )
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; fi

@@ -11,8 +11,11 @@ number, the settings and the library versions). :func:`build_report` is
               min_catch_hit_rate, n_boot, seed, power_target},
     multiple_comparisons (the method: Holm within each test family; reports before it was moved
               out of the settings carry it in settings),
-    data {participants, excluded_participants {id: reason}, simulated_sessions, simulation_models,
-          incomplete, truncated, rows_scored, rows_excluded {reason: count}},
+    data {participants, sessions (scored), log_files, excluded_participants {id: reason},
+          excluded_sessions [{session, files, reason}], simulated_sessions (sessions, not files),
+          simulation_models, incomplete (sessions), truncated (files), unchained (files written
+          before the hash chain), invalid_viewings [{participant, stimulus, phase, reason}],
+          clamped_marks, rows_scored, rows_excluded {reason: count}},
     tests [rows of analysis.stats.compare], mixed_model {formula, fixed [...], variance, ...},
     bootstrap [rows], lag_sweep [rows], observer_estimates [rows], power {...}, text [APA sentences],
     timings_s {stage: seconds}
@@ -176,10 +179,17 @@ def stats_document(r: StudyResults) -> dict:
                         "logs": [{"path": str(lg.path), "sha256": sha256_file(lg.path), "participant": lg.participant}
                                  for lg in sessions.logs]},
              "settings": asdict(r.settings), "multiple_comparisons": MULTIPLE_COMPARISONS,
-             "data": {"participants": len(r.all_participants), "excluded_participants": r.excluded,
+             "data": {"participants": len(r.all_participants), "sessions": len(sessions.sessions),
+                      "log_files": sessions.files, "excluded_participants": r.excluded,
+                      "excluded_sessions": [{"session": str(sid), "files": [str(p) for p in paths], "reason": why}
+                                            for sid, paths, why in sessions.excluded],
                       "simulated_sessions": r.simulated["count"], "simulation_models": r.simulated["models"],
-                      "incomplete": [str(p) for p in sessions.incomplete],
+                      "incomplete": [str(s) for s in sessions.incomplete],
                       "truncated": [str(p) for p in sessions.truncated],
+                      "unchained": [str(p) for p in sessions.unchained],
+                      "invalid_viewings": [{"participant": p, "stimulus": c, "phase": ph, "reason": why}
+                                           for (p, c, ph), why in sorted(sessions.invalid.items())],
+                      "clamped_marks": sessions.clamped,
                       "rows_scored": int((scores["excluded"] == "").sum()),
                       "rows_excluded": {k: int(v) for k, v in scores.loc[scores["excluded"] != "", "excluded"]
                                         .value_counts().items()}},
@@ -223,6 +233,20 @@ def _figures(r: StudyResults) -> list[tuple[str, str, str]]:
     return [(i, c, _png(f)) for i, c, f in figs]
 
 
+def _data_notes(d: dict) -> str:
+    """The sessions left out and the viewings not scored, each with its reason, file and line."""
+    e = html.escape
+    items = [f"<li>{e(x['session'])} left out: {e(x['reason'])}</li>" for x in d["excluded_sessions"]]
+    items += [f"<li>{e(x['participant'])}, clip {e(x['stimulus'])}, {e(x['phase'])} viewing not scored: "
+              f"{e(x['reason'])}</li>" for x in d["invalid_viewings"]]
+    if d["clamped_marks"]:
+        items.append(f"<li>{d['clamped_marks']} mark time(s) less than a frame past a clip's end set to its end</li>")
+    if d["unchained"]:
+        items.append(f"<li>{len(d['unchained'])} log(s) written before the hash chain existed (not tamper-evident)"
+                     "</li>")
+    return f"<ul>{''.join(items)}</ul>" if items else ""
+
+
 def _table_html(df, floatfmt="{:.3f}") -> str:
     return df.to_html(index=False, float_format=lambda x: floatfmt.format(x), border=0, classes="t", na_rep="")
 
@@ -236,8 +260,9 @@ def _html(stats: dict, r: StudyResults, figs) -> str:
     excluded = "; ".join(f"{p} ({why})" for p, why in d["excluded_participants"].items()) or "none"
     cols = ["contrast", "n", "mean_x", "mean_y", "t_t", "t_df", "t_p", "t_p_holm", "t_dz", "w_V", "w_p",
             "w_p_holm", "tost_ci90_low", "tost_ci90_high", "tost_p", "tost_p_holm", "tost_p_upper"]
-    simulated = (f"<strong>{d['simulated_sessions']} of the sessions are simulated</strong> (their logs say so)."
-                 if d["simulated_sessions"] else "")
+    simulated = (f"<strong>{d['simulated_sessions']} of the {d['sessions']} scored sessions are simulated</strong> "
+                 "(their logs say so)." if d["simulated_sessions"] else "")
+    not_scored = ", ".join(f"{n} {why}" for why, n in sorted(d["rows_excluded"].items())) or "none"
     parts = [f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
 <title>Report: {e(stats['inputs']['key']['stimulus_set'][:12])}</title>
 <style>body{{font-family:system-ui,sans-serif;max-width:980px;margin:2em auto;color:#222;line-height:1.45}}
@@ -246,10 +271,11 @@ border-bottom:1px solid #ddd;text-align:right}} figure{{margin:1.5em 0}} figcapt
 img{{max-width:100%}} code{{background:#f4f4f4;padding:0 3px}}</style></head><body>
 <h1>Perception study report</h1>
 <p>Stimulus set <code>{e(stats['inputs']['key']['stimulus_set'])}</code>; {d['participants']} participants
-({len(d['excluded_participants'])} excluded: {e(excluded)}), {d['rows_scored']} scored clip viewings;
-incomplete sessions: {len(d['incomplete'])}; logs with a cut-short last line: {len(d['truncated'])}.
-{simulated}
-Rows not scored: {e(json.dumps(d['rows_excluded']))}.</p>
+({len(d['excluded_participants'])} excluded: {e(excluded)}) in {d['sessions']} scored sessions
+({d['log_files']} log files), {d['rows_scored']} scored clip viewings; incomplete sessions:
+{len(d['incomplete'])}; logs with a cut-short last line: {len(d['truncated'])}.
+{simulated} Clip viewings not scored: {e(not_scored)}.</p>
+{_data_notes(d)}
 <p>Settings: reaction lag {s.lag_s:g} s; equivalence margin &plusmn;{s.margin:g} on detection &minus; ambiguity;
 alpha {s.alpha:g}; transition zones {'excluded' if s.exclude_transitions else 'included'}; catch intervals
 {'excluded' if s.exclude_catch else 'included'}; multiple comparisons: {e(MULTIPLE_COMPARISONS)}; bootstrap

@@ -204,18 +204,19 @@ def _estimates(kept, sessions, excluded: dict, simulated: dict, s: ReportSetting
 
 
 def simulated_models(logs) -> dict:
-    """How many logs say they are simulated, and the distinct observer models they name."""
-    count, models = 0, []
+    """How many sessions say they are simulated (a session's logs all say so), and the distinct
+    observer models they name."""
+    sessions, models = set(), []
     for lg in logs:
         start = next((r for r in lg.records if r["event"] == "session_start"), None)
         data = start["data"] if start else {}
         sim = data.get("simulated_observer") or (data.get("simulated_input") or {}).get("plan", {}).get(
             "simulated_observer")
         if sim is not None or "simulated_input" in data:
-            count += 1
+            sessions.add((lg.participant, lg.records[0]["session"]))
         if sim is not None and sim.get("model") not in models:
             models.append(sim.get("model"))
-    return {"count": count, "models": models}
+    return {"count": len(sessions), "models": models}
 
 
 def _power(participants, s: ReportSettings) -> dict:

@@ -72,7 +72,8 @@ def _viewings(sessions: Sessions, skip=()):
             if e.practice or not recs:
                 continue
             for phase in phases:
-                marks, reason = _marks(recs, sid, phase)
+                invalid = (participant, sid, phase) in sessions.invalid  # the reason, with file and line, is there
+                marks, reason = (None, "invalid marks") if invalid else _marks(recs, sid, phase)
                 yield participant, sid, e, phase, marks, reason
 
 

@@ -20,7 +20,6 @@ import argparse
 import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -30,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.timing import timings
+from bench.timing import peak_rss_mb, timings
 
 PAPER_FRAMES = 186_142
 
@@ -94,19 +93,6 @@ def _write_large(path: Path, ctx, frames: int):
         out[s:s + n] = sub.evaluate(w, vertices=obs) + rng.normal(scale=0.1, size=(n, len(obs), 3)).astype(np.float32)
     out.flush()
     del out
-
-
-def peak_rss_mb() -> float:
-    """This process's peak resident memory. VmHWM belongs to the process image (ru_maxrss keeps
-    the parent's peak across fork + exec, so a parent that has just written the large file would
-    be counted)."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def child_large(path: str, mode: str) -> None:

@@ -18,14 +18,16 @@ from pathlib import Path
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike, *, durable: bool = False) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike, *, durable: bool = False, mode: int | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``, on an error it is
     removed and ``path`` is left as it was. ``durable``: fsync the file before the rename and
-    the folder after it."""
+    the folder after it. ``mode``: the file's permissions (e.g. ``0o600``), set before the rename."""
     path = Path(path)
     tmp = path.with_name(f"{path.name}.{os.getpid()}.part")
     try:
         yield tmp
+        if mode is not None:
+            os.chmod(tmp, mode)
         if durable:
             fsync_file(tmp)
         os.replace(tmp, path)
@@ -35,18 +37,26 @@ def atomic_path(path: str | os.PathLike, *, durable: bool = False) -> Iterator[P
         tmp.unlink(missing_ok=True)
 
 
-def write_text_atomic(path: str | os.PathLike, text: str, *, durable: bool = False) -> Path:
+def write_text_atomic(path: str | os.PathLike, text: str, *, durable: bool = False, mode: int | None = None) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_path`)."""
-    with atomic_path(path, durable=durable) as tmp:
+    with atomic_path(path, durable=durable, mode=mode) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)
 
 
 def write_json_atomic(path: str | os.PathLike, doc, *, indent: int | None = 2, durable: bool = False,
-                      **kw) -> Path:
+                      mode: int | None = None, **kw) -> Path:
     """Write ``doc`` as JSON (no NaN: ``allow_nan=False`` unless given) to ``path`` atomically."""
     kw.setdefault("allow_nan", False)
-    return write_text_atomic(path, json.dumps(doc, indent=indent, **kw), durable=durable)
+    return write_text_atomic(path, json.dumps(doc, indent=indent, **kw), durable=durable, mode=mode)
+
+
+def private_dir(path: str | os.PathLike) -> Path:
+    """Create ``path`` (and its parents) if needed and make it readable by its owner only (0700)."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True, mode=0o700)
+    os.chmod(path, 0o700)
+    return path
 
 
 def save_figure(fig, path: str | os.PathLike, **savefig) -> Path:

@@ -97,13 +97,12 @@ def _evaluate(args) -> int:
 
 
 def _predict(args) -> int:
-    from .audio import load_audio
     from .checkpoint import load_checkpoint
     from .livelink import write_livelink_csv
-    from .predict import predict_audio
+    from .predict import predict_file
 
     ck = load_checkpoint(args.checkpoint)
-    track = predict_audio(ck, load_audio(args.audio))
+    track, _ = predict_file(ck, args.audio)  # streamed: bounded memory for any length; warns on odd input
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_livelink_csv(track, args.out)
     log.info("wrote %s: %d frames at %g fps, %d shapes, from %s", args.out, track.frames, track.fps,

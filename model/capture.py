@@ -154,6 +154,7 @@ def load_capture_vertices(path: str | os.PathLike, fps: float, *, index_map=None
     if not path.is_file():
         raise FileNotFoundError(f"capture not found: {path}")
     if path.suffix.lower() == ".npy":
+        npy_header(path)
         try:
             v = np.load(path, allow_pickle=False)
         except ValueError as exc:
@@ -254,6 +255,38 @@ class HeadPose:
             return HeadPose(Rotation.from_quat(z["quaternion_xyzw"]).as_matrix(), z["translation"], float(z["fps"]))
 
 
+def npy_header(path: str | os.PathLike) -> tuple[tuple[int, ...], np.dtype, int]:
+    """(shape, dtype, data offset) of a ``.npy`` vertex capture, checked without reading its data:
+    a C-ordered float array of shape (frames >= 1, n, 3) whose file holds all of its bytes."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"capture not found: {path}")
+    with open(path, "rb") as f:
+        try:
+            version = np.lib.format.read_magic(f)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+                np.lib.format.read_array_header_2_0
+            shape, fortran, dtype = read(f)
+        except (ValueError, OSError, EOFError) as exc:
+            raise CaptureError(f"{path}: not a .npy array ({exc})") from None
+        offset = f.tell()
+    if dtype.hasobject:
+        raise CaptureError(f"{path}: holds Python objects, not numbers; save the vertices as a float array "
+                           "(numpy.save of a float32 or float64 array of shape (frames, n, 3))")
+    if fortran or len(shape) != 3 or shape[2] != 3 or dtype.kind != "f":
+        raise CaptureError(f"{path}: expected a C-ordered float array of shape (frames, n, 3), "
+                           f"got {dtype} {shape}{' (Fortran order)' if fortran else ''}")
+    if shape[0] == 0 or shape[1] == 0:
+        raise CaptureError(f"{path}: the capture holds no {'frames' if shape[0] == 0 else 'vertices'} (shape {shape})")
+    need = offset + int(np.prod(shape)) * dtype.itemsize
+    have = path.stat().st_size
+    if have < need:
+        frame_bytes = shape[1] * 3 * dtype.itemsize
+        raise CaptureError(f"{path}: truncated: the header declares {shape[0]} frames, the file holds "
+                           f"{max(0, have - offset) // frame_bytes}")
+    return tuple(shape), dtype, offset
+
+
 def iter_npy_chunks(path: str | os.PathLike, chunk: int = 4096, *, prefetch: bool = True):
     """Read a (frames, n, 3) ``.npy`` capture ``chunk`` frames at a time, so that memory stays
     bounded however long the file (three chunk buffers). With ``prefetch`` a thread reads ahead
@@ -263,14 +296,9 @@ def iter_npy_chunks(path: str | os.PathLike, chunk: int = 4096, *, prefetch: boo
     import threading
 
     path = Path(path)
+    shape, dtype, offset = npy_header(path)
     f = open(path, "rb")
-    version = np.lib.format.read_magic(f)
-    read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-    shape, fortran, dtype = read_header(f)
-    if fortran or len(shape) != 3 or shape[2] != 3 or dtype.kind != "f":
-        f.close()
-        raise CaptureError(f"{path}: expected a C-ordered float array of shape (frames, n, 3), "
-                           f"got {dtype} {shape}{' (Fortran order)' if fortran else ''}")
+    f.seek(offset)
     frame_bytes = shape[1] * 3 * dtype.itemsize
     buffers = [np.empty((min(chunk, shape[0]), shape[1], 3), dtype) for _ in range(3 if prefetch else 1)]
 
@@ -310,5 +338,5 @@ def iter_npy_chunks(path: str | os.PathLike, chunk: int = 4096, *, prefetch: boo
 
 
 def npy_frames(path: str | os.PathLike) -> int:
-    """Frame count of a ``.npy`` capture, from its header."""
-    return int(np.load(path, mmap_mode="r").shape[0])
+    """Frame count of a ``.npy`` capture, from its (checked) header."""
+    return npy_header(path)[0][0]

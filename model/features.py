@@ -102,11 +102,18 @@ def _a_weighting_db(n_fft: int, sr: int) -> np.ndarray:
         return librosa.A_weighting(np.fft.rfftfreq(n_fft, 1 / sr), min_db=-80.0)
 
 
-def _framed_power(y: np.ndarray, cfg: FeatureConfig, frames: int) -> np.ndarray:
-    """Power spectra (frames, n_fft // 2 + 1) of Hann windows centred on t / fps + lookahead."""
+def window_starts(frames: np.ndarray, cfg: FeatureConfig) -> np.ndarray:
+    """First sample of each frame's analysis window: a Hann window of ``window_s`` centred on
+    t / fps + lookahead_s (samples outside the audio are zeros)."""
     win = int(round(cfg.window_s * cfg.sr))
-    centres = np.round((np.arange(frames) / cfg.fps + cfg.lookahead_s) * cfg.sr).astype(np.int64)
-    starts = centres - win // 2
+    return np.round((np.asarray(frames) / cfg.fps + cfg.lookahead_s) * cfg.sr).astype(np.int64) - win // 2
+
+
+def _framed_power(y: np.ndarray, cfg: FeatureConfig, frames: int, first: int = 0, offset: int = 0) -> np.ndarray:
+    """Power spectra (frames, n_fft // 2 + 1) of frames ``first .. first + frames``; ``y`` holds the
+    audio's samples from ``offset`` on, up to its end or past every window (zeros elsewhere)."""
+    win = int(round(cfg.window_s * cfg.sr))
+    starts = window_starts(np.arange(first, first + frames), cfg) - offset
     pad_left = max(0, -int(starts.min())) if frames else 0
     pad_right = max(0, int(starts.max()) + win - len(y)) if frames else 0
     padded = np.pad(y.astype(np.float64), (pad_left, pad_right))
@@ -127,6 +134,15 @@ def compute_features(audio: Audio, cfg: FeatureConfig, frames: int | None = None
     n = frame_count(len(y) / cfg.sr, cfg.fps) if frames is None else int(frames)
     n = max(n, 1)
     return features_from_power(_framed_power(y, cfg, n), cfg)
+
+
+def chunk_features(y: np.ndarray, cfg: FeatureConfig, first: int, frames: int, offset: int) -> np.ndarray:
+    """Features of frames ``first .. first + frames`` from ``y``, the audio's samples at ``cfg.sr``
+    from ``offset`` on (up to the end, or past every window): the numbers :func:`compute_features`
+    gives those frames, for prediction in bounded memory."""
+    if not np.all(np.isfinite(y)):
+        raise InputError("audio samples contain NaN or infinity")
+    return features_from_power(_framed_power(y, cfg, frames, first, offset), cfg)
 
 
 def window_power(segment: np.ndarray, cfg: FeatureConfig) -> np.ndarray:

@@ -19,6 +19,8 @@ before it had a marker lack the two fields)::
                   symmetry, missing-vertex policy, shapes)
     frames, fps   the fitted track's length and frame rate
     frames_with_filled_vertices   frame indices where missing vertices were filled
+    frames_far_off  frames whose residual is 1000 times the median frame's or more (coordinates
+                  scaled or corrupted: a warning names them)
     objective     {median, max, units}: ||v - b0 - D e||^2 per frame after filtering and alignment
     head_pose_file  the head-pose file's name (when aligned)
     error_vs_truth  {mean_abs, max_abs, per_shape} against a true track (when given)
@@ -75,7 +77,7 @@ def fit_file(rig, capture: Path, out: Path, options: FitOptions = FitOptions(), 
              truth: Path | None = None, figure: Path | None = None, figure_frame: int | None = None,
              progress: bool = True) -> FitOutputs:
     """Fit ``capture`` to ``rig`` and write the outputs of the module docstring beside ``out``."""
-    from .capture import VertexCapture, load_capture_vertices, read_index_map
+    from .capture import VertexCapture, load_capture_vertices, npy_header, read_index_map
     from .fit_capture import CaptureFitter, fit_npy_file
     from .livelink import write_livelink_csv
     from .provenance import fingerprint_files
@@ -84,9 +86,10 @@ def fit_file(rig, capture: Path, out: Path, options: FitOptions = FitOptions(), 
     capture, out = Path(capture), Path(out)
     shapes = shape_set(options.shapes)
     if options.missing == "hold" and capture.suffix.lower() == ".npy":
+        shape, _, _ = npy_header(capture)  # checked: a float (frames, n, 3) array with all its bytes
         vertices = np.load(capture, mmap_mode="r")  # causal: streamed from disk in chunks, bounded memory
         index = read_index_map(index_map) if index_map else None
-        probe = VertexCapture(np.zeros((1, vertices.shape[1], 3)), options.fps, index, str(capture))
+        probe = VertexCapture(np.zeros((1, shape[1], 3)), options.fps, index, str(capture))
         fitter = CaptureFitter.for_capture(rig, shapes, probe, **options.fitter_options())
         result = fit_npy_file(fitter, capture, options.fps, progress=progress)
         fingerprint = fingerprint_files([capture] + ([index_map] if index_map else []))
@@ -98,6 +101,12 @@ def fit_file(rig, capture: Path, out: Path, options: FitOptions = FitOptions(), 
     out.parent.mkdir(parents=True, exist_ok=True)
     write_livelink_csv(result.track, out)
     doc = fit_report(result, fingerprint, rig)
+    outliers = outlier_frames(result.objective)
+    doc["frames_far_off"] = outliers.tolist()
+    if len(outliers):
+        log.warning("%s: %d frame(s) fit %.0f times worse than the median frame or more (first: %s): their "
+                    "coordinates are far off the face (scaled, or corrupted?); they are listed in the report",
+                    capture, len(outliers), FAR_OFF, ", ".join(map(str, outliers[:5])))
     stem = out.with_suffix("")
     if result.head_pose is not None:
         doc["head_pose_file"] = result.head_pose.save(Path(f"{stem}.headpose.npz")).name
@@ -110,6 +119,17 @@ def fit_file(rig, capture: Path, out: Path, options: FitOptions = FitOptions(), 
         log.warning("%d frame(s) had missing vertices, filled by %r (listed in %s)", len(result.flagged_frames),
                     options.missing, report)
     return FitOutputs(out, report, doc, result)
+
+
+FAR_OFF = 1000.0  # a frame whose residual is this many times the median's is far off the face
+
+
+def outlier_frames(objective: np.ndarray) -> np.ndarray:
+    """Frames whose fit residual is at least :data:`FAR_OFF` times the median frame's."""
+    if not len(objective):
+        return np.zeros(0, np.int64)
+    median = float(np.median(objective))
+    return np.flatnonzero(objective > FAR_OFF * max(median, 1e-12))
 
 
 def fit_report(result, capture_fingerprint, rig) -> dict:

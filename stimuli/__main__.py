@@ -54,6 +54,17 @@ def _verify(args) -> int:
     return 0
 
 
+def _group_bundle(args) -> int:
+    from .assemble import write_group_bundle
+    from .bundle import read_manifest
+
+    out = write_group_bundle(args.bundle, args.group, args.out)
+    m = read_manifest(out)
+    log.info("%s: group %d's %d stimuli (+ practice) only; for a machine or server that serves that group",
+             out, args.group, len(m.stimuli))
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = cli.parser("python -m stimuli", "Build blinded stimulus bundles (videos + "
                                 "manifest for participants, a hidden key for the analyst) from a study TOML.")
@@ -73,6 +84,12 @@ def parser() -> argparse.ArgumentParser:
     v = sub.add_parser("verify", help="check a bundle's files against its manifest (SHA-256)")
     v.add_argument("bundle", type=Path, help="bundle folder (OUT/bundle)")
     v.set_defaults(run=_verify)
+    g = sub.add_parser("group-bundle", help="write a bundle holding one participant group's clips only (no two "
+                       "versions of a clip side by side; see docs/guide-operator.md)")
+    g.add_argument("bundle", type=Path, help="the full bundle (OUT/bundle)")
+    g.add_argument("--group", type=int, required=True, help="participant group (1, 2, ...)")
+    g.add_argument("--out", type=Path, required=True, help="new folder for the group's bundle")
+    g.set_defaults(run=_group_bundle)
     return p
 
 

@@ -5,6 +5,17 @@ The bundle is staged beside the old one (``OUT/bundle.<pid>.part``), its files h
 copied) from the render cache with one fixed modification time (so that mtimes reveal no build
 order), and swapped in with two renames; the key is written atomically and fsync-ed.
 
+**Equal file sizes**: the versions of one clip differ in which stretches are predicted, and the
+encoder's output size follows the motion; so every version of an item is padded to one size (the
+largest, rounded up to 4 KiB) with an ISO BMFF ``free`` box appended at the file's end, which
+players skip. File sizes then say nothing about the versions (``BENCHMARKS.md``: blinding).
+
+**Group bundles** (:func:`write_group_bundle`): a bundle holding one participant group's clips and
+the practice only, for a machine (or the browser server) that serves one group: it holds one
+version of each clip, so no two versions can be compared frame by frame. Its manifest is the full
+build's with the other groups' stimuli left out and ``subset: {groups: [g]}`` added; its
+``stimulus_set`` is the full build's, so its logs are analysed with the same key.
+
 Replacing a build: participants' logs refer to the stimuli of the bundle they saw, so a folder
 that holds a build of other stimuli (another stimulus set, or other render digests in its key) is
 refused unless ``replace_existing``; then the old key is kept in ``OUT/key/archive/`` (never
@@ -26,6 +37,7 @@ from .compose import transition_zones
 from .schedule import latin_square
 
 FIXED_MTIME = 946684800  # 2000-01-01: every bundle file gets it
+SIZE_QUANTUM = 4096  # bytes: padded file sizes are multiples of it
 
 
 def _existing(out: Path) -> tuple[str | None, dict | None] | None:
@@ -65,6 +77,29 @@ def check_replaceable(out: Path, *, digests: dict[str, str] | None = None, stimu
     return other
 
 
+def group_rows(square: list[list[int]], id_secret: str) -> list[list[int]]:
+    """The Latin square's rows in an order drawn from the id secret: which group sees which version
+    of a clip is then as secret as the ids (a fixed order would name every stimulus's version)."""
+    import hashlib
+    import hmac
+    import random
+
+    seed = hmac.new(bytes.fromhex(id_secret), b"group order", hashlib.sha256).digest()
+    order = list(range(len(square)))
+    random.Random(seed).shuffle(order)
+    return [square[k] for k in order]
+
+
+def existing_id_secret(out: Path, study_id: str) -> str | None:
+    """The id secret of the build in ``out`` when it is of the same study (a rebuild keeps its ids)."""
+    try:
+        doc = json.loads((out / "key" / "key.json").read_text())
+    except (OSError, ValueError):
+        return None
+    secret = doc.get("id_secret") if isinstance(doc, dict) and doc.get("study_id") == study_id else None
+    return secret if isinstance(secret, str) and len(secret) == 64 else None
+
+
 def created_by() -> dict:
     from importlib.metadata import version
 
@@ -97,7 +132,7 @@ def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = 
     practice = next((records[p.id] for p in plan_.stimuli if p.practice), None)
     clips = [records[p.id] for p in plan_.stimuli if not p.practice]
     items = sorted({p.item for p in plan_.stimuli if not p.practice})
-    square = latin_square(len(items), st.versions)
+    square = group_rows(latin_square(len(items), st.versions), plan_.id_secret)
     groups = fmt.group_records(items, square, {(p.item, p.version): p.id for p in plan_.stimuli if not p.practice})
     manifest = fmt.manifest_document(st.study_id, clips, groups, practice=practice, instructions=st.instructions,
                                      consent=st.consent, session=st.session, created_by=made, width=st.render.width,
@@ -107,37 +142,111 @@ def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = 
               "takes": {n: t.fingerprint.as_dict() for n, t in sorted(plan_.takes.items())}}
     entries = [key_entry(p, records[p.id].sha256, (digests or {}).get(p.id)) for p in plan_.stimuli]
     key = fmt.key_document(st.study_id, manifest["stimulus_set"], st.seed, st.versions, entries, latin_square=square,
-                           groups=groups, created_by=made, study_file=str(st.path), inputs=inputs,
+                           groups=groups, id_secret=plan_.id_secret, created_by=made, study_file=str(st.path),
+                           inputs=inputs,
                            driven_shapes=list(plan_.driven),
                            settings={"render": asdict(st.render), "encode": asdict(st.encode),
                                      "idle": asdict(st.idle)})
     return manifest, key
 
 
+def padded_sizes(items: dict[str, str], sizes: dict[str, int]) -> dict[str, int]:
+    """Per stimulus id, the size its file is padded to: every stimulus of an item (``items[id]``)
+    gets the item's largest size rounded up to :data:`SIZE_QUANTUM`, leaving room for a ``free``
+    box's 8-byte header wherever padding is needed."""
+    out = {}
+    for item in set(items.values()):
+        ids = [i for i in items if items[i] == item]
+        target = -(-max(sizes[i] for i in ids) // SIZE_QUANTUM) * SIZE_QUANTUM
+        while any(0 < target - sizes[i] < 8 for i in ids):
+            target += SIZE_QUANTUM
+        out.update({i: target for i in ids})
+    return out
+
+
+def place_clip(source: Path, target: Path, size: int) -> None:
+    """``target`` as ``source`` padded to ``size`` bytes with a trailing ``free`` box (a hard link
+    when no padding is needed)."""
+    gap = size - source.stat().st_size
+    if gap == 0:
+        try:
+            os.link(source, target)
+            return
+        except OSError:
+            pass
+    shutil.copyfile(source, target)
+    if gap:
+        with open(target, "ab") as f:
+            f.write(gap.to_bytes(4, "big") + b"free" + bytes(gap - 8))
+
+
+def _stage_clips(plan_, renders: dict[str, Path], staging: Path) -> dict[str, Path]:
+    (staging / "clips").mkdir(parents=True)
+    sizes = padded_sizes({p.id: p.item for p in plan_.stimuli}, {p.id: renders[p.id].stat().st_size
+                                                                 for p in plan_.stimuli})
+    staged = {}
+    for p in plan_.stimuli:
+        staged[p.id] = staging / "clips" / f"{p.id}.mp4"
+        place_clip(renders[p.id], staged[p.id], sizes[p.id])
+    return staged
+
+
 def write_bundle(plan_, renders: dict[str, Path], out: Path, *, replace_existing: bool = False,
                  digests: dict[str, str] | None = None) -> None:
     """Stage ``OUT/bundle`` and ``OUT/key`` from rendered files and swap them in (module docstring)."""
-    manifest, key = documents(plan_, renders, digests)
     bundle_dir, key_dir = out / "bundle", out / "key"
-    if check_replaceable(out, stimulus_set=manifest["stimulus_set"], replace_existing=replace_existing):
-        _archive_key(key_dir)
     staging = out / f"bundle.{os.getpid()}.part"
     shutil.rmtree(staging, ignore_errors=True)
     try:
-        (staging / "clips").mkdir(parents=True)
-        for p in plan_.stimuli:
-            target = staging / "clips" / f"{p.id}.mp4"
-            try:
-                os.link(renders[p.id], target)
-            except OSError:
-                shutil.copyfile(renders[p.id], target)
+        manifest, key = documents(plan_, _stage_clips(plan_, renders, staging), digests)
+        problems, _ = fmt.manifest_problems(manifest, "the manifest to be written")
+        if problems:  # the study's checks should have caught these: the app's validator is the last word
+            raise fmt.BundleError("; ".join(problems))
+        if check_replaceable(out, stimulus_set=manifest["stimulus_set"], replace_existing=replace_existing):
+            _archive_key(key_dir)
         fmt.write_manifest(staging, manifest)
-        for f in [*(staging / "clips").iterdir(), staging / "manifest.json"]:
-            os.utime(f, (FIXED_MTIME, FIXED_MTIME))
+        _fix_mtimes(staging)
         fmt.write_key(key_dir, key)
         _swap(staging, bundle_dir, out)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+
+
+def _fix_mtimes(bundle: Path) -> None:
+    for f in [*(bundle / "clips").iterdir(), bundle / "manifest.json"]:
+        os.utime(f, (FIXED_MTIME, FIXED_MTIME))
+
+
+def write_group_bundle(bundle_dir: Path, group: int, out: Path) -> Path:
+    """A bundle in ``out`` holding only ``group``'s clips and the practice (module docstring); the
+    source bundle is verified first; ``out`` must not exist or be empty."""
+    manifest = fmt.read_manifest(bundle_dir)
+    fmt.verify_bundle(manifest)
+    if group not in manifest.groups:
+        raise fmt.BundleError(f"{bundle_dir}: no group {group} (groups: {', '.join(map(str, manifest.groups))})")
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise FileExistsError(f"{out} is not empty; a group bundle is written into a new folder")
+    members = [manifest.stimulus(i) for i in manifest.groups[group]]
+    doc = dict(manifest.raw)
+    doc["stimuli"] = [s.as_record() for s in sorted(members, key=lambda s: s.id)]
+    doc["groups"] = [{"group": group, "stimuli": list(manifest.groups[group])}]
+    doc["subset"] = {"groups": [group]}
+    staging = out.with_name(f"{out.name}.{os.getpid()}.part")
+    shutil.rmtree(staging, ignore_errors=True)
+    try:
+        (staging / "clips").mkdir(parents=True)
+        for s in members + ([manifest.practice] if manifest.practice else []):
+            place_clip(manifest.path(s), staging / s.file, s.bytes)
+        fmt.write_manifest(staging, doc)
+        _fix_mtimes(staging)
+        if out.exists():
+            out.rmdir()
+        os.replace(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    fmt.verify_bundle(fmt.read_manifest(out))
+    return out
 
 
 def _archive_key(key_dir: Path) -> None:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from conventions.files import atomic_path
 
-from .assemble import check_replaceable, write_bundle
+from .assemble import check_replaceable, existing_id_secret, write_bundle
 from .cache import predicted_track, render_digest, render_path
 from .compose import Composed, compose_stimulus
 from .plan import Plan, Planned, plan
@@ -106,7 +106,7 @@ def build(study_path, out, *, replace_existing: bool = False, progress: bool = T
     study = load_study(study_path)
     if workers is not None:
         study = replace(study, render=replace(study.render, workers=workers))
-    p = plan(study)
+    p = plan(study, id_secret=existing_id_secret(out, study.study_id))
     report.seconds["plan"] = time.perf_counter() - t0
     cache = out / "cache"
     t1 = time.perf_counter()

@@ -26,14 +26,22 @@ by them.
     practice: {id, item, file, duration_s, frames, fps, sha256, bytes} | null
     instructions, consent,
     session: {phases: ["first", "repeated"], break_every, mark_key}   (:class:`SessionSettings`)
+    subset: {groups: [g]}    only in a group bundle (stimuli.assemble.write_group_bundle)
+
+Limits the reader enforces (so that a bundle that passes ``stimuli verify`` is one the app can
+run): at most 16 MB of manifest and 10,000 stimuli, texts of at most 20,000 characters, every
+stimulus's ``file`` = ``clips/<id>.mp4``, finite durations up to an hour, at least one group, each
+group showing every item at most once, and session settings in their ranges.
 
 ``item`` names the clip content (``c01``, ``c02``, ... in the study's order), so the app knows which
-stimuli show the same speech; ``id`` is an opaque digest of study id, seed, item and version.
-Nothing in the manifest depends on a schedule.
+stimuli show the same speech; ``id`` is an HMAC of item and version under the key's secret
+(``stimuli.plan.stimulus_id``), and the Latin square's rows are given to the groups in an order drawn
+from it. Nothing in the manifest depends on a schedule or names a version.
 
-**key.json** (``format = "facestudy.key"``, ``schema_version = 1``)::
+**key.json** (``format = "facestudy.key"``, ``schema_version = 1``; written readable by its owner
+only)::
 
-    study_id, stimulus_set, seed, versions, created_by,
+    study_id, stimulus_set, seed, versions, id_secret (hex: what the stimulus ids are derived from), created_by,
     inputs: {model: {path, sha256}, rig: {sha256, files}, takes: {name: {sha256, files}}},
     settings: {render, encode, idle},
     latin_square: [[version of item 1, ...] per group],
@@ -53,13 +61,15 @@ import hashlib
 import json
 import math
 import os
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from conventions.errors import InputError, NotFoundError
-from conventions.files import sha256_file, write_json_atomic
+from conventions.files import private_dir, sha256_file, write_json_atomic
 from conventions.formats import check_header, header
+from conventions.settings import from_table, setting, show
 
 MANIFEST_FORMAT = "facestudy.manifest"
 KEY_FORMAT = "facestudy.key"
@@ -71,26 +81,49 @@ class BundleError(InputError):
     """A manifest or key that is missing, malformed, or does not match its files."""
 
 
+#: Keys a study may choose as the mark key (Qt key names without ``Key_``; the browser's ``code``
+#: names them ``Space``, ``KeyA``, ``Digit1``, ...).
+MARK_KEYS = ("Space", "Return", "Shift", "Control", "Alt", *(chr(c) for c in range(ord("A"), ord("Z") + 1)),
+             *(str(d) for d in range(10)))
+MAX_TEXT = 20_000  # characters of instructions or consent text
+MAX_STIMULI = 10_000  # stimuli in one manifest
+MAX_MANIFEST_BYTES = 16 << 20
+MAX_CLIP_S = 3600.0
+ID_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}"
+
+
 @dataclass(frozen=True)
 class SessionSettings:
     """What the participant app does in a session (the manifest's ``session``; the study file's
-    ``[session]``). Defaults are written here only."""
+    ``[session]``). Defaults and ranges are written here only (:mod:`conventions.settings`)."""
 
-    phases: tuple[str, ...] = PHASES  # viewing phases of every clip, in order
-    break_every: int = 4  # clips between breaks (0: no breaks)
-    mark_key: str = "Space"  # the key held in the first viewing (a Qt key name without Key_)
+    phases: tuple[str, ...] = setting(PHASES, choices=PHASES, min_len=1, unique=True)  # viewing phases, in order
+    break_every: int = setting(4, ge=0, le=1000, unit="clips")  # clips between breaks (0: no breaks)
+    mark_key: str = setting("Space", choices=MARK_KEYS,  # the key held in the first viewing
+                            choices_text="'Space', 'Return', 'Shift', 'Control', 'Alt', a letter A-Z or a digit 0-9")
 
     def as_dict(self) -> dict:
         return {"phases": list(self.phases), "break_every": self.break_every, "mark_key": self.mark_key}
 
     @classmethod
-    def from_dict(cls, d: Mapping | None) -> SessionSettings:
-        """Settings from a manifest's ``session`` (missing fields take the defaults)."""
-        d = dict(d or {})
-        if "phases" in d and isinstance(d["phases"], list):
-            d["phases"] = tuple(d["phases"])
-        known = {k: v for k, v in d.items() if k in ("phases", "break_every", "mark_key")}
-        return cls(**known)
+    def from_dict(cls, d: Mapping | None, where: str = "session") -> SessionSettings:
+        """Settings from a manifest's ``session`` (missing fields take the defaults); raises
+        :class:`BundleError` listing every problem."""
+        out, problems = from_table(cls, d if d is not None else {}, where)
+        if problems:
+            raise BundleError("; ".join(problems))
+        return out
+
+
+def text_problems(instructions, consent, where: str) -> list[str]:
+    """Problems of the participant-facing texts (text, at most :data:`MAX_TEXT` characters)."""
+    out = []
+    for name, value in (("instructions", instructions), ("consent", consent)):
+        if not isinstance(value, str):
+            out.append(f"{where}{name} = {show(value)}: must be text")
+        elif len(value) > MAX_TEXT:
+            out.append(f"{where}{name}: {len(value):,} characters; at most {MAX_TEXT:,} are shown to participants")
+    return out
 
 
 @dataclass(frozen=True)
@@ -253,72 +286,173 @@ def key_document(study_id: str, stimulus_set: str, seed: int, versions: int, ent
 
 
 def write_key(key_dir: os.PathLike | str, doc: Mapping) -> Path:
-    """Write ``KEY_DIR/key.json`` (atomically, and fsync-ed: the only record of the schedules)."""
-    Path(key_dir).mkdir(parents=True, exist_ok=True)
-    return write_json_atomic(Path(key_dir) / "key.json", doc, durable=True)
+    """Write ``KEY_DIR/key.json`` (atomically, fsync-ed: the only record of the schedules; the folder
+    0700 and the file 0600, readable by the experimenter's account only)."""
+    return write_json_atomic(private_dir(key_dir) / "key.json", doc, durable=True, mode=0o600)
 
 
 # --- readers ---
 
-def _load_json(path: Path, fmt: str, what: str) -> dict:
+def _load_json(path: Path, fmt: str, what: str, max_bytes: int) -> dict:
     if not path.is_file():
         raise BundleError(f"{path}: {what} not found")
+    size = path.stat().st_size
+    if size > max_bytes:
+        raise BundleError(f"{path}: {size:,} bytes; a {what} is at most {max_bytes:,}")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
-    except ValueError as exc:
+    except RecursionError:
+        raise BundleError(f"{path}: nested too deeply to be a {what}") from None
+    except (ValueError, UnicodeDecodeError) as exc:
         raise BundleError(f"{path}: not valid JSON ({exc})") from None
     check_header(doc, fmt, SCHEMA_VERSION, str(path), what, BundleError)
     return doc
 
 
-def _stimulus(d: dict, where: str) -> Stimulus:
+def _stimulus(d, where: str, problems: list[str]) -> Stimulus | None:
+    """A manifest's stimulus record, checked: everything the app uses, in range."""
+    if not isinstance(d, dict):
+        problems.append(f"{where}: must be a stimulus record, not {show(d)}")
+        return None
+    bad = []
+    sid = d.get("id")
+    if not (isinstance(sid, str) and re.fullmatch(ID_PATTERN, sid)):
+        bad.append(f"id = {show(sid)}: must be letters, digits, - and _")
+    elif d.get("file") != f"clips/{sid}.mp4":
+        bad.append(f"file = {show(d.get('file'))}: must be clips/{sid}.mp4 (a clip inside the bundle's clips folder)")
+    if not (isinstance(d.get("item"), str) and re.fullmatch(ID_PATTERN, d["item"])):
+        bad.append(f"item = {show(d.get('item'))}: must be letters, digits, - and _")
+    for name, ok, rule in (
+            ("duration_s", _number(d.get("duration_s"), 0, MAX_CLIP_S), f"a number of seconds in (0, {MAX_CLIP_S:g}]"),
+            ("fps", _number(d.get("fps"), 0, 240), "a number of frames/s in (0, 240]"),
+            ("frames", _whole(d.get("frames")), "a whole number >= 1"),
+            ("bytes", _whole(d.get("bytes")), "a whole number >= 1"),
+            ("sha256", isinstance(d.get("sha256"), str) and re.fullmatch("[0-9a-f]{64}", d["sha256"]) is not None,
+             "64 hexadecimal digits")):
+        if not ok:
+            bad.append(f"{name} = {show(d.get(name))}: must be {rule}")
+    if bad:
+        problems += [f"{where}.{b}" for b in bad]
+        return None
+    return Stimulus(sid, d["item"], d["file"], float(d["duration_s"]), int(d["frames"]), float(d["fps"]),
+                    d["sha256"], int(d["bytes"]))
+
+
+def _number(v, lo: float, hi: float) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and lo < v <= hi
+
+
+def _whole(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def manifest_problems(doc: dict, where: str) -> tuple[list[str], dict]:
+    """Every problem of a manifest document that would stop or mislead the app (module docstring's
+    fields, sizes, paths, groups, session settings); and the parsed parts when there are none."""
+    problems: list[str] = []
+    raw_stimuli = doc.get("stimuli")
+    if not isinstance(raw_stimuli, list) or len(raw_stimuli) > MAX_STIMULI:
+        problems.append(f"{where}: stimuli must be a list of at most {MAX_STIMULI:,} records")
+        raw_stimuli = []
+    stimuli = [_stimulus(d, f"{where}: stimuli[{k}]", problems) for k, d in enumerate(raw_stimuli)]
+    practice = _stimulus(doc["practice"], f"{where}: practice", problems) if doc.get("practice") else None
+    ids = [s.id for s in stimuli if s is not None] + ([practice.id] if practice else [])
+    if len(set(ids)) != len(ids):
+        problems.append(f"{where}: stimulus ids repeat")
+    by_id = {s.id: s for s in stimuli if s is not None}
+    groups: dict[int, tuple[str, ...]] = {}
+    raw_groups = doc.get("groups")
+    if not isinstance(raw_groups, list) or not raw_groups:
+        problems.append(f"{where}: groups must list at least one participant group")
+        raw_groups = []
+    for k, g in enumerate(raw_groups):
+        if not (isinstance(g, dict) and _whole(g.get("group")) and isinstance(g.get("stimuli"), list) and g["stimuli"]
+                and all(isinstance(m, str) for m in g["stimuli"])):
+            problems.append(f"{where}: groups[{k}] must be {{group: 1.., stimuli: [id, ...]}} with at least one id")
+            continue
+        unknown = [m for m in g["stimuli"] if m not in by_id]
+        items = [by_id[m].item for m in g["stimuli"] if m in by_id]
+        if unknown:
+            problems.append(f"{where}: group {g['group']} lists unknown stimuli {', '.join(unknown[:5])}")
+        elif len(set(items)) != len(items):
+            problems.append(f"{where}: group {g['group']} shows one clip's content twice (items {', '.join(items)})")
+        if g["group"] in groups:
+            problems.append(f"{where}: group {g['group']} appears twice")
+        groups[g["group"]] = tuple(g["stimuli"])
+    if not isinstance(doc.get("study_id"), str) or not isinstance(doc.get("stimulus_set"), str):
+        problems.append(f"{where}: study_id and stimulus_set must be text")
+    problems += text_problems(doc.get("instructions", ""), doc.get("consent", ""), f"{where}: ")
+    session = None
     try:
-        return Stimulus(str(d["id"]), str(d["item"]), str(d["file"]), float(d["duration_s"]), int(d["frames"]),
-                        float(d["fps"]), str(d["sha256"]), int(d["bytes"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise BundleError(f"{where}: malformed stimulus record ({exc!r})") from None
+        session = SessionSettings.from_dict(doc.get("session"), f"{where}: session")
+    except BundleError as exc:
+        problems.append(str(exc))
+    return problems, {"stimuli": tuple(s for s in stimuli if s is not None), "practice": practice, "groups": groups,
+                      "session": session}
 
 
 def read_manifest(bundle_dir: os.PathLike | str) -> Manifest:
-    """The manifest of a bundle directory (checks its structure, not the files' checksums)."""
+    """The manifest of a bundle directory, checked (:func:`manifest_problems`; not the files'
+    checksums: :func:`verify_bundle`)."""
     root = Path(bundle_dir)
     path = root / "manifest.json"
-    doc = _load_json(path, MANIFEST_FORMAT, "bundle manifest")
-    try:
-        stimuli = tuple(_stimulus(d, f"{path}: stimuli[{k}]") for k, d in enumerate(doc["stimuli"]))
-        practice = _stimulus(doc["practice"], f"{path}: practice") if doc.get("practice") else None
-        groups = {int(g["group"]): tuple(g["stimuli"]) for g in doc["groups"]}
-        ids = {s.id for s in stimuli}
-        for g, members in groups.items():
-            unknown = [m for m in members if m not in ids]
-            if unknown:
-                raise BundleError(f"{path}: group {g} lists unknown stimuli {', '.join(unknown)}")
+    doc = _load_json(path, MANIFEST_FORMAT, "bundle manifest", MAX_MANIFEST_BYTES)
+    problems, parts = manifest_problems(doc, str(path))
+    if problems:
+        raise BundleError(f"{path}: {len(problems)} problem(s): " + "; ".join(problems[:20])
+                          + ("; ..." if len(problems) > 20 else ""))
+    return Manifest(root, doc["study_id"], doc["stimulus_set"], parts["stimuli"], parts["groups"], parts["practice"],
+                    doc.get("instructions", ""), doc.get("consent", ""), parts["session"], doc)
+
+
+#: Names that belong with the experimenter, never in a bundle.
+KEY_MATERIAL = ("key.json", "schedules.csv", "builds.jsonl", "previews", "archive", "key")
+
+
+def _looks_like_key(p: Path) -> bool:
+    if p.name in KEY_MATERIAL or p.name.startswith("key-"):
+        return True
+    if p.is_file() and p.suffix == ".json" and p.stat().st_size < MAX_MANIFEST_BYTES * 4:
         try:
-            session = SessionSettings.from_dict(doc.get("session"))
-        except TypeError as exc:
-            raise BundleError(f"{path}: malformed session settings ({exc})") from None
-        return Manifest(root, str(doc["study_id"]), str(doc["stimulus_set"]), stimuli, groups, practice,
-                        str(doc.get("instructions", "")), str(doc.get("consent", "")), session, doc)
-    except KeyError as exc:
-        raise BundleError(f"{path}: missing field {exc}") from None
+            return json.loads(p.read_text(encoding="utf-8")).get("format") == KEY_FORMAT
+        except (ValueError, UnicodeDecodeError, AttributeError, RecursionError):
+            return False
+    return False
 
 
 def verify_bundle(manifest: Manifest) -> None:
-    """Raise BundleError naming every missing, extra or altered clip file of the bundle."""
+    """Raise BundleError naming every missing, extra, altered or misplaced file of the bundle:
+    every clip must be the manifest's, a regular file inside the bundle's own ``clips`` folder
+    (no links), and nothing else may be there; anything that looks like the key is named loudly."""
+    root = manifest.root
+    clips = root / "clips"
     expected = {s.file: s for s in manifest.stimuli + ((manifest.practice,) if manifest.practice else ())}
-    problems = []
-    present = {p.relative_to(manifest.root).as_posix() for p in (manifest.root / "clips").rglob("*") if p.is_file()} \
-        if (manifest.root / "clips").is_dir() else set()
+    problems, key_like = [], []
+    if clips.is_symlink() or root.is_symlink():
+        problems.append(f"{'clips' if clips.is_symlink() else 'the bundle folder'} is a link; copy the files instead")
     for f, s in sorted(expected.items()):
-        p = manifest.root / f
-        if not p.is_file():
+        p = root / f
+        if p.is_symlink():
+            problems.append(f"clip {f} is a link, not a file of the bundle")
+        elif not p.is_file():
             problems.append(f"missing clip {f}")
+        elif not p.resolve().is_relative_to(clips.resolve()):
+            problems.append(f"clip {f} lies outside the bundle's clips folder")
         elif p.stat().st_size != s.bytes or sha256_file(p) != s.sha256:
             problems.append(f"altered clip {f} (its SHA-256 differs from the manifest's)")
-    for f in sorted(present - set(expected)):
-        problems.append(f"extra file {f} (not in the manifest)")
+    for p in sorted(root.rglob("*")):
+        rel = p.relative_to(root).as_posix()
+        if rel == "manifest.json" or rel in expected or (p.is_dir() and rel == "clips"):
+            continue
+        if _looks_like_key(p):
+            key_like.append(rel)
+        elif not p.is_dir() or not any(e.startswith(rel + "/") for e in expected):
+            problems.append(f"extra file {rel} (not in the manifest)")
+    if key_like:
+        problems.insert(0, "KEY MATERIAL IN THE BUNDLE: " + ", ".join(key_like) + " (the key and the previews reveal "
+                        "which intervals are predicted; remove them and keep them with the experimenter)")
     if problems:
-        raise BundleError(f"{manifest.root}: the bundle does not match its manifest: " + "; ".join(problems))
+        raise BundleError(f"{root}: the bundle does not match its manifest: " + "; ".join(problems))
 
 
 def _interval(d: dict, where: str, catch: bool = False):
@@ -334,7 +468,7 @@ def read_key(path: os.PathLike | str) -> Key:
     path = Path(path)
     if path.is_dir():
         path = path / "key.json"
-    doc = _load_json(path, KEY_FORMAT, "stimulus key")
+    doc = _load_json(path, KEY_FORMAT, "stimulus key", MAX_MANIFEST_BYTES * 4)
     entries = {}
     try:
         for k, e in enumerate(doc["stimuli"]):

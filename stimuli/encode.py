@@ -19,15 +19,20 @@ from fractions import Fraction
 
 import numpy as np
 
+from conventions.settings import setting
+
 AUDIO_RATE = 48000
+
+
+PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
 
 
 @dataclass(frozen=True)
 class EncodeSettings:
-    crf: int = 18  # x264 constant rate factor: 18 is visually lossless for this content
-    preset: str = "veryfast"
-    audio_bitrate: int = 128_000
-    threads: int = 0  # x264 threads, 0 = automatic
+    crf: int = setting(18, ge=0, le=51)  # x264 constant rate factor: 18 is visually lossless for this content
+    preset: str = setting("veryfast", choices=PRESETS)
+    audio_bitrate: int = setting(128_000, ge=32_000, le=512_000, unit="bits/s")
+    threads: int = setting(0, ge=0, le=64)  # x264 threads, 0 = automatic
 
 
 def _fps_fraction(fps: float) -> Fraction:

@@ -17,6 +17,7 @@ from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
 from conventions.errors import InputError
+from conventions.settings import problems, setting
 from model.tracks import WeightTrack
 
 BLINK_SHAPES = ("eyeBlinkLeft", "eyeBlinkRight")
@@ -24,24 +25,23 @@ BLINK_SHAPES = ("eyeBlinkLeft", "eyeBlinkRight")
 
 @dataclass(frozen=True)
 class IdleParams:
-    blink_rate_per_min: float = 17.0
-    blink_min_s: float = 0.15
-    blink_max_s: float = 0.30
-    head_motion_deg: float = 1.2  # standard deviation of each rotation angle
-    head_motion_hz: float = 0.5  # highest frequency of the synthetic head motion
+    blink_rate_per_min: float = setting(17.0, ge=0, le=60, unit="blinks/min")
+    blink_min_s: float = setting(0.15, ge=0.05, le=1, unit="seconds")
+    blink_max_s: float = setting(0.30, ge=0.05, le=1, unit="seconds")
+    head_motion_deg: float = setting(1.2, ge=0, le=10, unit="degrees")  # sd of each rotation angle
+    head_motion_hz: float = setting(0.5, gt=0, le=5, unit="Hz")  # highest frequency of the synthetic head motion
 
     def as_dict(self) -> dict:
         return asdict(self)
 
     def check(self, where: str = "idle") -> None:
-        if not (0 <= self.blink_rate_per_min <= 60):
-            raise InputError(f"{where}.blink_rate_per_min = {self.blink_rate_per_min!r}: must be in 0..60")
-        if not (0.05 <= self.blink_min_s <= self.blink_max_s <= 1.0):
-            raise InputError(f"{where}: blink durations must satisfy 0.05 <= blink_min_s <= blink_max_s <= 1 s")
-        if not (0 <= self.head_motion_deg <= 10):
-            raise InputError(f"{where}.head_motion_deg = {self.head_motion_deg!r}: must be in 0..10")
-        if not (0 < self.head_motion_hz <= 5):
-            raise InputError(f"{where}.head_motion_hz = {self.head_motion_hz!r}: must be in (0, 5]")
+        """Raise InputError naming every setting out of its type or range."""
+        bad = problems(self, where)
+        if not bad and self.blink_min_s > self.blink_max_s:
+            bad.append(f"{where}: blink_min_s ({self.blink_min_s:g} s) must not exceed blink_max_s "
+                       f"({self.blink_max_s:g} s)")
+        if bad:
+            raise InputError("; ".join(bad))
 
 
 def blink_times(duration: float, params: IdleParams, rng: np.random.Generator) -> list[tuple[float, float]]:

@@ -6,14 +6,18 @@ counterbalanced schedules of every clip and names each stimulus. Every problem f
 and raised at once as one :class:`~stimuli.study.StudyError`, so an experimenter fixes them all in
 one pass before any rendering starts (``python -m stimuli check`` stops here).
 
-Stimulus ids are opaque: a digest of study id, seed, item and version (:func:`stimulus_id`),
-never of the schedule.
+Stimulus ids are opaque: an HMAC-SHA256 of item and version under a secret drawn for each build
+(:func:`stimulus_id`; the secret is kept in the key only, and a rebuild into the same folder reuses
+it so that unchanged stimuli keep their ids). Nothing public (study id, seed) enters them, so the
+manifest's ids reveal neither the seed nor the version labels.
 """
 
 from __future__ import annotations
 
 import hashlib
+import hmac
 import os
+import secrets
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,11 +52,17 @@ class Plan:
     driven: tuple[str, ...]
     stimuli: tuple[Planned, ...]
     takes: dict[str, LoadedTake]
+    id_secret: str = ""  # the build's id secret (hex); kept in the key only
 
 
-def stimulus_id(study: Study, item: str, version: int) -> str:
-    """Opaque id of a stimulus: a digest of study id, seed, item and version (not of the schedule)."""
-    return "s" + hashlib.sha256(f"{study.study_id}|{study.seed}|{item}|{version}".encode()).hexdigest()[:12]
+def new_id_secret() -> str:
+    """A fresh id secret: 256 bits from the operating system's random source."""
+    return secrets.token_hex(32)
+
+
+def stimulus_id(id_secret: str, item: str, version: int) -> str:
+    """Opaque id of a stimulus: ``"s"`` + 12 hex digits of HMAC-SHA256(secret, "item|version")."""
+    return "s" + hmac.new(bytes.fromhex(id_secret), f"{item}|{version}".encode(), hashlib.sha256).hexdigest()[:12]
 
 
 class _Problems(list):
@@ -66,13 +76,15 @@ class _Problems(list):
             return None
 
 
-def plan(study: Study | str | os.PathLike) -> Plan:
-    """Load and check every input of a study and draw its schedules; renders nothing."""
+def plan(study: Study | str | os.PathLike, *, id_secret: str | None = None) -> Plan:
+    """Load and check every input of a study and draw its schedules; renders nothing. ``id_secret``:
+    the build's (default: a new one, as for ``stimuli check``, whose ids are then throwaway)."""
     from model import load_rig
     from model.checkpoint import load_checkpoint
 
     if not isinstance(study, Study):
         study = load_study(study)
+    id_secret = id_secret or new_id_secret()
     problems = _Problems()
     rig = problems.attempt(f"rig {study.rig}", lambda: load_rig(study.rig))
     checkpoint = problems.attempt("model", lambda: load_checkpoint(study.model))
@@ -84,10 +96,10 @@ def plan(study: Study | str | os.PathLike) -> Plan:
     if study.practice:
         entries.append((study.practice, True, len(study.clips)))
     for clip, practice, k in entries:
-        stimuli += _plan_clip(study, clip, practice, k, takes, others, rig, driven, problems)
+        stimuli += _plan_clip(study, clip, practice, k, takes, others, rig, driven, problems, id_secret)
     if problems:
         raise StudyError(study.path, problems)
-    return Plan(study, rig, checkpoint, tuple(driven), tuple(stimuli), takes)
+    return Plan(study, rig, checkpoint, tuple(driven), tuple(stimuli), takes, id_secret)
 
 
 def _driven_shapes(study: Study, checkpoint) -> tuple[str, ...]:
@@ -134,7 +146,7 @@ def _takes(study: Study, rig, problems: _Problems) -> dict[str, LoadedTake]:
 
 
 def _plan_clip(study: Study, clip: ClipSpec, practice: bool, k: int, takes: dict, others: dict, rig, driven,
-               problems: _Problems) -> list[Planned]:
+               problems: _Problems, id_secret: str) -> list[Planned]:
     """The stimuli of one clip (its versions, or the practice clip), or [] with the problems recorded."""
     from model.audio import load_audio
 
@@ -162,7 +174,7 @@ def _plan_clip(study: Study, clip: ClipSpec, practice: bool, k: int, takes: dict
         problems.append(f"{clip.where} ({clip.name}, {material.duration:.2f} s): {exc}")
         return []
     item = f"p{1:02d}" if practice else f"c{k + 1:02d}"
-    return [Planned(stimulus_id(study, item, s.version), item, clip, s.version, practice, material, s, seed)
+    return [Planned(stimulus_id(id_secret, item, s.version), item, clip, s.version, practice, material, s, seed)
             for s in schedules]
 
 

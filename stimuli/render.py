@@ -32,6 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from conventions.errors import InputError
+from conventions.settings import problems, setting
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
@@ -63,35 +64,27 @@ PIVOT = np.array([0.0, -6.0, -2.0])
 
 @dataclass(frozen=True)
 class RenderSettings:
-    """Image size (pixels), frame rate (frames/s) and look of the rendered clips."""
+    """Image size (pixels), frame rate (frames/s) and look of the rendered clips (ranges checked by
+    :mod:`conventions.settings`; H.264 yuv420p needs even sizes)."""
 
-    width: int = 1280
-    height: int = 720
-    fps: float = 30.0
-    supersample: float = 1.5  # render at this multiple of the size, then box-filter down (anti-aliasing)
-    msaa: int = 0  # multisample anti-aliasing samples (0: off; pyrender's own default is 4)
-    background: tuple[float, float, float] = (0.42, 0.44, 0.47)
-    yfov_deg: float = 22.0  # vertical field of view
-    frame_top: float = 15.0  # rig y (units) at the top of the frame
-    frame_bottom: float = -14.5  # rig y at the bottom: head and neck
-    workers: int = 2  # rendering processes
+    width: int = setting(1280, ge=16, le=7680, even=True, unit="pixels")
+    height: int = setting(720, ge=16, le=7680, even=True, unit="pixels")
+    fps: float = setting(30.0, gt=0, le=240, unit="frames/s")
+    supersample: float = setting(1.5, ge=1, le=4)  # render at this multiple of the size, then box-filter down
+    msaa: int = setting(0, choices=(0, 2, 4, 8))  # multisample anti-aliasing samples (0: off; pyrender's is 4)
+    background: tuple[float, float, float] = setting((0.42, 0.44, 0.47), ge=0, le=1, unit="linear RGB")
+    yfov_deg: float = setting(22.0, ge=5, le=90, unit="degrees")  # vertical field of view
+    frame_top: float = setting(15.0, ge=-1e4, le=1e4, unit="rig units")  # rig y at the top of the frame
+    frame_bottom: float = setting(-14.5, ge=-1e4, le=1e4, unit="rig units")  # rig y at the bottom: head and neck
+    workers: int = setting(2, ge=1, le=64)  # rendering processes
 
     def validate(self, where: str = "render") -> None:
-        for name in ("width", "height"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and 16 <= v <= 7680 and v % 2 == 0):
-                raise InputError(f"{where}.{name} = {v!r}: must be an even number of pixels in 16..7680 "
-                                 "(H.264 yuv420p needs even sizes)")
-        if not (0 < self.fps <= 240):
-            raise InputError(f"{where}.fps = {self.fps!r}: must be in (0, 240]")
-        if not (1 <= self.supersample <= 4):
-            raise InputError(f"{where}.supersample = {self.supersample!r}: must be in 1..4")
-        if self.msaa not in (0, 2, 4, 8):
-            raise InputError(f"{where}.msaa = {self.msaa!r}: must be 0, 2, 4 or 8")
-        if not (1 <= self.workers <= 64):
-            raise InputError(f"{where}.workers = {self.workers!r}: must be in 1..64")
-        if not (5 <= self.yfov_deg <= 90):
-            raise InputError(f"{where}.yfov_deg = {self.yfov_deg!r}: must be in 5..90")
+        """Raise InputError naming every setting out of its type or range."""
+        bad = problems(self, where)
+        if self.frame_top <= self.frame_bottom:
+            bad.append(f"{where}: frame_top ({self.frame_top:g}) must be above frame_bottom ({self.frame_bottom:g})")
+        if bad:
+            raise InputError("; ".join(bad))
 
 
 def vertex_normal_operator(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:

@@ -22,6 +22,7 @@ from itertools import pairwise
 import numpy as np
 
 from conventions.errors import InputError
+from conventions.settings import problems, setting
 
 Interval = tuple[float, float]
 
@@ -36,24 +37,27 @@ class ScheduleError(InputError):
 class ScheduleParams:
     """Constraints on the predicted and catch intervals of every version of a clip (seconds)."""
 
-    count: int | None = 2  # predicted intervals per version (or give `fraction`)
-    fraction: float | None = None  # target fraction of the eligible time predicted per version
-    min_duration: float = 2.0
-    max_duration: float = 4.0
-    min_gap: float = 2.0  # between any two intervals of one version, crossfades included
-    margin_start: float = 2.0  # no interval starts before this
-    margin_end: float = 1.0  # none ends after duration - this
-    crossfade: float = 0.15  # length of each blend between captured and predicted
-    catch: int = 0  # catch intervals per version
-    catch_kind: str = "freeze"  # "freeze": the mouth stops; "av_shift": the face lags the audio
-    catch_duration: float = 1.0
-    catch_shift: float = 0.4  # seconds the face lags in an av_shift catch
+    count: int | None = setting(2, ge=1, le=1000)  # predicted intervals per version (or give `fraction`)
+    fraction: float | None = setting(None, gt=0, lt=1)  # target fraction of the eligible time predicted
+    min_duration: float = setting(2.0, gt=0, le=600, unit="seconds")
+    max_duration: float = setting(4.0, gt=0, le=600, unit="seconds")
+    min_gap: float = setting(2.0, ge=0, le=600, unit="seconds")  # between two intervals of a version, crossfades in
+    margin_start: float = setting(2.0, ge=0, le=600, unit="seconds")  # no interval starts before this
+    margin_end: float = setting(1.0, ge=0, le=600, unit="seconds")  # none ends after duration - this
+    crossfade: float = setting(0.15, ge=0, le=10, unit="seconds")  # each blend between captured and predicted
+    catch: int = setting(0, ge=0, le=100)  # catch intervals per version
+    catch_kind: str = setting("freeze", choices=("freeze", "av_shift"))  # the mouth stops / the face lags
+    catch_duration: float = setting(1.0, gt=0, le=60, unit="seconds")
+    catch_shift: float = setting(0.4, gt=0, le=10, unit="seconds")  # the face's lag in an av_shift catch
 
     def as_dict(self) -> dict:
         return asdict(self)
 
     def check(self, where: str = "schedule") -> None:
-        """Raise ScheduleError for parameters that contradict each other."""
+        """Raise ScheduleError for parameters out of range or that contradict each other."""
+        bad = problems(self, where)
+        if bad:
+            raise ScheduleError("; ".join(bad))
         errs = []
         if (self.count is None) == (self.fraction is None):
             errs.append("give exactly one of count and fraction")

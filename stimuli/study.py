@@ -54,14 +54,16 @@ mouth at rest, blended over the crossfade at each turn edge)::
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from conventions.errors import InputError
+from conventions.settings import from_table, show
 
-from .bundle import PHASES, SessionSettings
+from .bundle import SessionSettings, text_problems
 from .encode import EncodeSettings
 from .idle import IdleParams
 from .render import RenderSettings
@@ -150,41 +152,31 @@ class Study:
     schedule: ScheduleParams = field(default_factory=ScheduleParams)
 
 
-def _dataclass_from(cls, table: dict, where: str, problems: list[str], base=None):
-    """An instance of the dataclass ``cls`` from a TOML table (unknown keys reported)."""
-    names = {f.name: f for f in fields(cls)}
-    kw = {}
-    for key, value in table.items():
-        if key not in names:
-            problems.append(f"{where}.{key}: unknown key (known: {', '.join(names)})")
-            continue
-        if isinstance(value, list):
-            value = tuple(value)
-        kw[key] = value
-    if base is not None:
-        from dataclasses import replace
-
-        if "fraction" in kw and "count" not in kw:
-            kw["count"] = None
-        if "count" in kw and "fraction" not in kw:
-            kw["fraction"] = None
-        return replace(base, **kw)
-    try:
-        return cls(**kw)
-    except TypeError as exc:
-        problems.append(f"{where}: {exc}")
-        return cls()
+def _dataclass_from(cls, table, where: str, problems: list[str], base=None):
+    """An instance of the settings dataclass ``cls`` from a TOML table, every problem (unknown key,
+    wrong type, out of range) listed with its table and key (:mod:`conventions.settings`). For
+    schedules, giving one of ``count`` and ``fraction`` unsets the other."""
+    if isinstance(table, dict) and cls is ScheduleParams:
+        table = dict(table)
+        if "fraction" in table and "count" not in table:
+            table["count"] = None
+        if "count" in table and "fraction" not in table:
+            table["fraction"] = None
+    value, found = from_table(cls, table, where, base=base)
+    problems += found
+    return value
 
 
-def _number(table, key, where, problems, kind=float, required=True):
+def _number(table, key, where, problems, kind=float, required=True, default=None):
     if key not in table:
         if required:
             problems.append(f"{where}.{key}: missing")
-        return None
+        return default
     v = table[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or (kind is int and not isinstance(v, int)):
-        problems.append(f"{where}.{key} = {v!r}: must be a {'whole number' if kind is int else 'number'}")
-        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (kind is int and not isinstance(v, int)) \
+            or not math.isfinite(v):
+        problems.append(f"{where}.{key} = {show(v)}: must be a {'whole number' if kind is int else 'finite number'}")
+        return default
     return kind(v)
 
 
@@ -260,8 +252,6 @@ def _clip(table: dict, where: str, default: ScheduleParams, resolve: _Resolver, 
         sched.check(f"{where}.schedule")
     except ScheduleError as exc:
         problems.append(str(exc))
-    except TypeError:
-        problems.append(f"{where}.schedule: durations, gaps and margins must be numbers (seconds)")
     return ClipSpec(name if isinstance(name, str) else where, take if isinstance(take, str) else "", tuple(turns),
                     other, sched, where)
 
@@ -290,9 +280,6 @@ def load_study(path, *, data_dir=None) -> Study:
     schedule = _dataclass_from(ScheduleParams, doc.get("schedule", {}), "schedule", problems, base=ScheduleParams())
     clips, practice = _clips(doc, schedule, resolve, takes, problems)
     settings = _settings(doc, problems)
-    for key in ("instructions", "consent"):
-        if not isinstance(doc.get(key, ""), str):
-            problems.append(f"{key}: must be text")
     if problems:
         raise StudyError(path, problems)
     return Study(path=path, **top, takes=takes, clips=tuple(clips), practice=practice, **settings,
@@ -336,6 +323,9 @@ def _takes(tables: dict, resolve: _Resolver, problems: list[str]) -> dict[str, T
         if "facegood" in t:
             if "audio" in t or "capture" in t:
                 problems.append(f"{where}: give facegood or audio + capture, not both")
+            for key in sorted(set(t) & {"index_map", "fit_shapes", "fps"}):
+                problems.append(f"{where}.{key} = {show(t[key])}: applies to vertex captures (audio + capture) only; "
+                                "a FACEGOOD take has its own frame rate and shapes")
             takes[name] = TakeSpec(name, facegood=str(t["facegood"]))
         elif "audio" in t and "capture" in t:
             takes[name] = TakeSpec(name, audio=resolve(t["audio"], f"{where}.audio", problems),
@@ -344,10 +334,17 @@ def _takes(tables: dict, resolve: _Resolver, problems: list[str]) -> dict[str, T
                                    if "index_map" in t else None,
                                    fit_shapes=tuple(t["fit_shapes"]) if isinstance(t.get("fit_shapes"), list)
                                    else str(t.get("fit_shapes", "facegood27")),
-                                   fps=float(t.get("fps", 30.0)))
+                                   fps=_take_fps(t, where, problems))
         else:
             problems.append(f"{where}: needs facegood = \"TAKE\" or both audio and capture")
     return takes
+
+
+def _take_fps(t: dict, where: str, problems: list[str]) -> float:
+    fps = _number(t, "fps", where, problems, required=False, default=30.0)
+    if not 0 < fps <= 240:
+        problems.append(f"{where}.fps = {fps!r}: must be a number of frames/s in (0, 240]")
+    return fps
 
 
 def _clips(doc: dict, schedule: ScheduleParams, resolve: _Resolver, takes: dict,
@@ -370,18 +367,13 @@ def _clips(doc: dict, schedule: ScheduleParams, resolve: _Resolver, takes: dict,
 def _settings(doc: dict, problems: list[str]) -> dict:
     """The [render], [idle], [session] and [encode] tables, checked."""
     render = _dataclass_from(RenderSettings, doc.get("render", {}), "render", problems)
-    try:
-        render.validate()
-    except (ValueError, TypeError) as exc:
-        problems.append(f"render: {exc}")
     idle = _dataclass_from(IdleParams, doc.get("idle", {}), "idle", problems)
-    try:
-        idle.check()
-    except (ValueError, TypeError) as exc:
-        problems.append(f"idle: {exc}")
+    for settings in (render, idle):
+        try:
+            settings.validate() if settings is render else settings.check()
+        except InputError as exc:
+            problems.append(str(exc))
     session = _dataclass_from(SessionSettings, doc.get("session", {}), "session", problems)
-    bad_phases = [p for p in session.phases if p not in PHASES]
-    if bad_phases or not session.phases:
-        problems.append(f"session.phases = {list(session.phases)!r}: each must be one of {', '.join(PHASES)}")
+    problems += text_problems(doc.get("instructions", ""), doc.get("consent", ""), "")
     encode = _dataclass_from(EncodeSettings, doc.get("encode", {}), "encode", problems)
     return {"render": render, "idle": idle, "session": session, "encode": encode}

@@ -44,7 +44,7 @@ def _run(args) -> int:
         return _simulate(args, manifest, logs)
     from .app import StudyWindow
 
-    window = StudyWindow(manifest, logs, fullscreen=args.fullscreen)
+    window = StudyWindow(manifest, logs, fullscreen=args.fullscreen, require_audio=not args.without_audio)
     if not args.fullscreen:
         window.resize(1280, 800)
         window.show()
@@ -57,6 +57,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("bundle", metavar="BUNDLE_DIR", type=Path, help="folder with the bundle's manifest.json and videos")
     p.add_argument("--logs", type=Path, help="folder for session logs (default: BUNDLE_DIR/../logs)")
     p.add_argument("--fullscreen", action="store_true", help="full-screen window")
+    p.add_argument("--without-audio", action="store_true", help="run without an audio output device (tests and "
+                   "demos only: a speech study must be heard; each session's log records it)")
     p.add_argument("--simulate", metavar="CODE", nargs="+", help="run sessions of simulated input (headless with "
                    "QT_QPA_PLATFORM=offscreen) for these participant codes, one after another, write their logs "
                    "and exit")

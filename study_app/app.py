@@ -68,6 +68,7 @@ class SetupScreen(QWidget):
         form.addRow("Stimuli of the group", self.versions)
         form.addRow(QLabel("Press Enter to start."))
         form.addRow(self.message)
+        self.participant.setFocus()  # typing goes to the code first
 
     def _suggest_group(self, text: str) -> None:
         try:
@@ -208,9 +209,18 @@ class StudyWindow(QMainWindow):
 
     recorded = pyqtSignal(dict)  # every session-log record, as it is written
 
-    def __init__(self, manifest: Manifest, log_dir, *, fullscreen: bool = False, simulated: dict | None = None):
+    def __init__(self, manifest: Manifest, log_dir, *, fullscreen: bool = False, simulated: dict | None = None,
+                 require_audio: bool = True):
+        """``require_audio``: refuse to run without an audio output device (a speech study played
+        silently is not the study); only simulations and tests turn it off, and session_start says so."""
+        devices = QMediaDevices.audioOutputs()
+        if require_audio and not devices:
+            raise AudioOutputError("no audio output device: a speech study cannot be run silently; connect "
+                                   "headphones or speakers (simulations and tests: --without-audio, which each "
+                                   "session's log records)")
         super().__init__()
         self.simulated = simulated  # set only by study_app.simulate: recorded in session_start
+        self.require_audio = require_audio
         self.setWindowTitle(TITLE)
         self.manifest, self.log_dir = manifest, Path(log_dir)
         self.stack = QStackedWidget()
@@ -226,10 +236,11 @@ class StudyWindow(QMainWindow):
             self.stack.addWidget(w)
         self.player = QMediaPlayer(self)
         self.audio = QAudioOutput(self)
-        if QMediaDevices.audioOutputs():
+        self.audio_device = devices[0].description() if devices else None
+        if devices:
             self.player.setAudioOutput(self.audio)
         else:  # without a device Qt's PulseAudio output can block the GUI thread (seen on pause + stop)
-            log.warning("no audio output device: clips play without sound")
+            log.warning("no audio output device: clips play without sound (allowed for simulations and tests)")
         self.player.setVideoSink(self.clip.video.videoSink())
         self.clip.video.videoSink().videoFrameChanged.connect(self._frame)
         self.player.mediaStatusChanged.connect(self._status)
@@ -270,8 +281,9 @@ class StudyWindow(QMainWindow):
         self.log = SessionLog.create(self.log_dir, participant, session, m.stimulus_set)
         self.runner = SessionRunner(self, m, self.log, steps, order)
         extra = {"simulated_input": self.simulated} if self.simulated is not None else {}
+        resumes = [Path(p).relative_to(self.log_dir).as_posix() for p in plan.resumes]
         self.runner.write("session_start", group=group, order=order, order_seed=seed, phases=list(phases),
-                          resumes=list(plan.resumes), completed=list(plan.completed), **extra)
+                          resumes=resumes, completed=list(plan.completed), **self.environment(), **extra)
         for clip in plan.interrupted:
             if not any(r["event"] == "clip_interrupted" and r["clip"] == clip
                        for lg in earlier_logs for r in lg.records):
@@ -279,6 +291,18 @@ class StudyWindow(QMainWindow):
                                   rule="first viewing cut short: excluded from first-viewing scores; never shown "
                                        "again as a first viewing; its repeated viewing follows")
         self.runner.start()
+
+    def environment(self) -> dict:
+        """What session_start records about the machine: audio output, screen, Qt and FFmpeg."""
+        from PyQt6.QtCore import PYQT_VERSION_STR, QT_VERSION_STR
+        from PyQt6.QtWidgets import QApplication
+
+        screen = self.screen() or QApplication.primaryScreen()
+        size = screen.size() if screen is not None else None
+        return {"audio": {"required": self.require_audio, "device": self.audio_device},
+                "screen": {"width": size.width() if size else None, "height": size.height() if size else None,
+                           "refresh_hz": round(screen.refreshRate(), 3) if screen is not None else None},
+                "versions": {"qt": QT_VERSION_STR, "pyqt": PYQT_VERSION_STR, "ffmpeg": ffmpeg_libraries()}}
 
     # --- what the steps show ---
 
@@ -348,4 +372,21 @@ class StudyWindow(QMainWindow):
             self.setup.message.setText(str(exc))
 
 
-__all__ = ["StudyWindow", "Timeline", "merge", "TITLE"]
+class AudioOutputError(FacestudyError, OSError):
+    """No audio output device where the session needs one."""
+
+
+def ffmpeg_libraries() -> list[str]:
+    """The FFmpeg libraries Qt Multimedia loaded (``libavcodec.so.61``, ...), read from the process's
+    memory map; empty where that cannot be read (not Linux, or none loaded yet)."""
+    import re
+
+    try:
+        with open("/proc/self/maps") as f:
+            return sorted({m.group(1) for line in f if (m := re.search(r"/(lib(?:avcodec|avformat|avutil)[^/\s]*)$",
+                                                                       line.strip()))})
+    except OSError:
+        return []
+
+
+__all__ = ["StudyWindow", "Timeline", "merge", "TITLE", "AudioOutputError"]

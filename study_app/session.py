@@ -14,11 +14,19 @@ simulated observers (``analysis.observers``) and any other front end follow this
   never shown again as a first viewing; the new log records ``clip_interrupted`` for it (with the
   log and the marks that were made), analysis excludes it from first-viewing scores, and the
   session continues with that clip's repeated viewing (if configured), then the remaining clips.
-- Steps (:func:`session_steps`): a new session shows consent, instructions, the practice clip
-  (every configured phase), then each clip of the order in every configured phase, then the end;
-  a resumed one shows a "continues" screen, then what is left, then the end. **Breaks**: before
-  the (n+1)-th clip shown in this start of the app, when n > 0 and n is a multiple of
-  ``break_every`` (the practice clip does not count; 0: no breaks).
+- **Consent** (an ethics rule): no clip is shown before an accepted consent is recorded for this
+  participant and session. A start whose earlier logs hold no ``consent`` record with
+  ``accepted: true`` (a first start, a restart after a kill at the consent screen, or after a
+  decline) shows consent again, then the instructions and the practice; a decline ends the session
+  with a ``session_end`` (reason ``consent declined``), and a later start asks again.
+- **Practice**: a practice clip not completed in every configured phase (e.g. the app was killed
+  during it) is shown again from its start, after the instructions, when the session resumes.
+- Steps (:func:`session_steps`): a new (or not yet consented) session shows consent, instructions,
+  the practice clip (every configured phase), then each clip of the order in every configured
+  phase, then the end; a resumed one shows a "continues" screen, the instructions and practice
+  again if the practice was not completed, then what is left, then the end. **Breaks**: before the
+  (n+1)-th clip shown in this start of the app, when n > 0 and n is a multiple of ``break_every``
+  (the practice clip does not count; 0: no breaks).
 """
 
 from __future__ import annotations
@@ -109,18 +117,37 @@ def break_before(clips_shown: int, break_every: int) -> bool:
     return bool(break_every) and clips_shown > 0 and clips_shown % break_every == 0
 
 
+def consented(earlier: list) -> bool:
+    """Whether earlier logs of this participant and session record an accepted consent."""
+    return any(r["event"] == "consent" and r["data"].get("accepted") is True for log in earlier for r in log.records)
+
+
+def practice_done(practice: str | None, phases: tuple[str, ...], earlier: list) -> bool:
+    """Whether the practice clip was completed in every phase in earlier logs (or there is none)."""
+    if practice is None:
+        return True
+    done = set()
+    for log in earlier:
+        for r in log.records:
+            if r.get("clip") == practice and (r["event"], r["phase"]) in (("clip_end", "first"),
+                                                                         ("intervals_final", "repeated")):
+                done.add(r["phase"])
+    return set(phases) <= done
+
+
 def session_steps(order: list[str], phases: tuple[str, ...], break_every: int, *, practice: str | None = None,
                   earlier: list = ()) -> tuple[list[Step], ResumePlan]:
     """Every screen of a session, in order (module docstring), and the resume plan it follows."""
     resume = plan_session(order, phases, earlier)
     position = {clip: k + 1 for k, clip in enumerate(order)}
     steps: list[Step] = []
-    if earlier:
-        steps.append(Step("continue"))
+    practice_steps = [Step(p, practice, practice=True) for p in phases] if practice is not None else []
+    if not consented(earlier):
+        steps += [Step("consent"), Step("instructions"), *practice_steps]
+    elif not practice_done(practice, phases, earlier):
+        steps += [Step("continue"), Step("instructions"), *practice_steps]
     else:
-        steps += [Step("consent"), Step("instructions")]
-        if practice is not None:
-            steps += [Step(p, practice, practice=True) for p in phases]
+        steps.append(Step("continue"))
     shown, last = 0, None
     for s in resume.steps:
         if s.clip != last:

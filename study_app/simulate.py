@@ -172,7 +172,7 @@ def run_session(manifest, log_dir, participant: str = "P001", session: int = 1, 
     if plan is not None and plan.get("participant") != participant:
         raise InputError(f"the input plan is for {plan.get('participant')!r}, not {participant!r}")
     simulated = {"rate": rate, **({"plan": plan.get("source", {})} if plan is not None else {"seed": seed})}
-    w = StudyWindow(manifest, log_dir, simulated=simulated)
+    w = StudyWindow(manifest, log_dir, simulated=simulated, require_audio=False)
     w.resize(1280, 800)
     w.show()
     d = Driver(w)

@@ -180,14 +180,27 @@ class FirstViewingStep(ViewingStep):
     def __init__(self, runner, step):
         super().__init__(runner, step)
         self.held = False
+        self.early: list[tuple[str, int, dict]] = []  # key events before the clip's first frame was shown
 
     def hint(self) -> str:
         return f"Hold {self.runner.settings.mark_key} while the face looks unnatural."
 
     def _mark(self, event: str, media_us: int | None = None, **data) -> None:
+        """Log a press or release at the media time of the frame on screen; before the clip's
+        first frame is shown the event waits for it, and is then logged with that frame's time
+        (``before_first_frame``) and the moment the key moved (``monotonic_ns``)."""
+        self.held = event == "mark_press"
+        if media_us is None and self.window.frame_us is None:
+            self.early.append((event, time.monotonic_ns(), data))
+            return
         self.write(event, **self.clip_fields(), media_time_us=self.window.frame_us if media_us is None else media_us,
                    monotonic_ns=time.monotonic_ns(), **data)
-        self.held = event == "mark_press"
+
+    def frame(self, frame_us: int) -> None:
+        for event, ns, data in self.early:
+            self.write(event, **self.clip_fields(), media_time_us=frame_us, monotonic_ns=ns, before_first_frame=True,
+                       **data)
+        self.early.clear()
 
     def key_press(self, key: int) -> None:
         if key == self.runner.mark_key and not self.held:
@@ -207,6 +220,8 @@ class FirstViewingStep(ViewingStep):
 
     def media_end(self) -> None:
         end_us = int(round(self.stimulus.duration_s * 1e6))
+        if self.early:  # no frame was ever shown (an empty clip): the early events are at its start
+            self.frame(0)
         if self.held:
             self._mark("mark_release", media_us=end_us, closed_at_clip_end=True)
         self.write("clip_end", **self.clip_fields(), media_time_us=end_us)

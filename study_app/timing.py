@@ -82,7 +82,7 @@ def measure(manifest, log_dir, *, every: int = 4, timeout_s: float = 60.0) -> di
     from .log import read_log
 
     app = QApplication.instance() or QApplication([])  # noqa: F841 - kept alive while the window exists
-    w = StudyWindow(manifest, log_dir)
+    w = StudyWindow(manifest, log_dir, require_audio=False)
     w.show()
     d = Driver(w)
     w.start_session("T001", 1, 1)

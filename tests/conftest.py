@@ -30,6 +30,23 @@ def need_data(path: Path, what: str) -> Path:
     return path
 
 
+@pytest.fixture
+def xscreen():
+    """A virtual X screen (Xvfb) with xdotool to type on it (tests/xwindow.py)."""
+    import shutil
+
+    from xwindow import XScreen
+
+    if shutil.which("Xvfb") is None or shutil.which("xdotool") is None:
+        msg = "Xvfb and xdotool are needed (Debian packages xvfb, xdotool; setup.sh installs them)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    screen = XScreen(90 + os.getpid() % 100)
+    yield screen
+    screen.close()
+
+
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
     from model.datadir import data_dir as resolve

@@ -46,7 +46,8 @@ def test_report_writes_html_tables_and_stats(study, tmp_path):
 
     assert stats["versions"]["statsmodels"] == statsmodels.__version__
     assert stats["data"]["participants"] == 11 and len(stats["data"]["truncated"]) == 1
-    assert [p.split("/")[-2] for p in stats["data"]["incomplete"]] == ["S011"]
+    assert stats["data"]["incomplete"] == ["S011 session 1"]
+    assert stats["data"]["sessions"] == 11 and stats["data"]["log_files"] == 11
     scores = pd.read_csv(rep / "tables" / "scores.csv", keep_default_na=False)
     complete = scores[scores["participant"] != "S011"]
     assert len(complete) == 10 * 6 * 2 and (complete["excluded"] == "").all()
@@ -67,6 +68,8 @@ def test_report_writes_html_tables_and_stats(study, tmp_path):
     html = (rep / "report.html").read_text()
     assert html.count('src="data:image/png;base64,') == 6 + 6  # six summary figures + one timeline per clip
     assert "Holm" in html and "statsmodels" in html
+    assert "in 11 scored sessions" in html and "(11 log files)" in html and "incomplete sessions:\n1;" in html
+    assert "Clip viewings not scored: " in html and "{" not in html.split("Clip viewings not scored: ")[1][:80]
     for name in ("tests", "participants", "bootstrap", "lag_sweep", "catch", "marks", "mixed_model", "power",
                  "observer_estimates"):
         assert (rep / "tables" / f"{name}.csv").is_file(), name
@@ -108,10 +111,11 @@ def test_a_study_with_only_a_first_viewing_is_reported(tmp_path):
 
 
 def test_a_bundle_of_another_build_is_refused(study, tmp_path):
-    from stimuli.bundle import manifest_document, write_manifest
+    from stimuli.bundle import Stimulus, manifest_document, write_manifest
 
     (tmp_path / "bundle").mkdir()
-    write_manifest(tmp_path / "bundle", manifest_document("synthetic", [], []))
+    clip = Stimulus("sx", "c01", "clips/sx.mp4", 10.0, 300, 30.0, "0" * 64, 1000)
+    write_manifest(tmp_path / "bundle", manifest_document("synthetic", [clip], [{"group": 1, "stimuli": ["sx"]}]))
     out = run("report", "--key", study / "key", "--logs", study / "logs", "--bundle", tmp_path / "bundle",
               "--out", tmp_path / "rep")
     assert out.returncode == 1 and "different builds" in out.stderr and not (tmp_path / "rep").exists()

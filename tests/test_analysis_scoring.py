@@ -109,6 +109,7 @@ def _session(folder, pid, marks_first, marks_repeated, *, clip="sa", complete=Tr
 
     with SessionLog.create(folder, pid, 1, stimulus_set) as log:
         log.write("session_start", group=1)
+        log.write("consent", accepted=True)
         log.write("clip_start", clip=clip, clip_sha256=clip * 4, phase="first", media_time_us=0)
         for a, b in marks_first:
             log.write("mark_press", clip=clip, clip_sha256=clip * 4, phase="first", media_time_us=int(a * 1e6))
@@ -130,7 +131,7 @@ def test_score_table_from_a_key_and_logs(tmp_path):
     _session(logs, "P001", [(2.5, 3.5)], [(2.0, 4.0), (8.0, 9.0)])
     _session(logs, "P002", [(6.5, 7.0)], [], clip="sb", complete=False)
     s = load_sessions(key, logs)
-    assert [p.parent.name for p in s.incomplete] == ["P002"]
+    assert [str(x) for x in s.incomplete] == ["P002 session 1"]
     t = score_table(s, lag=0.0).set_index(["participant", "phase"])
     first = t.loc[("P001", "first")]
     assert first["detection"] == pytest.approx(1.0 / (2.0 - 0.15))  # P without its transition zones
@@ -147,12 +148,17 @@ def test_mismatched_and_duplicate_logs_are_refused(tmp_path):
     import shutil
 
     from analysis.load import StudyMismatchError, load_sessions
+    from study_app.log import LogError
 
     key = _key(tmp_path)
     logs = tmp_path / "logs"
     path = _session(logs, "P001", [(2.5, 3.5)], [])
-    shutil.copy(path, path.with_name("copy.jsonl"))
+    (tmp_path / "again" / "P001").mkdir(parents=True)
+    shutil.copy(path, tmp_path / "again" / "P001" / path.name)  # the same file in a second folder
     with pytest.raises(StudyMismatchError, match="duplicates"):
+        load_sessions(key, [logs, tmp_path / "again"])
+    shutil.copy(path, path.with_name("copy.jsonl"))  # a renamed copy: its chain's first link is the name
+    with pytest.raises(LogError, match="copy.jsonl:1: the hash chain breaks here"):
         load_sessions(key, logs)
     other = tmp_path / "other"
     _session(other, "P003", [], [], stimulus_set="set2")

@@ -50,7 +50,8 @@ def test_a_session_log_of_the_old_spelling_is_read(tmp_path):
     lines = [json.loads(x) for x in log.path.read_text().splitlines()]
     assert lines[0]["format"] == "facestudy.session-log" and "schema" not in lines[0]
     old = tmp_path / "old.jsonl"
-    legacy = [{"schema": r.pop("format"), **r} for r in lines]
+    legacy = [{"schema": r.pop("format"), **{k: v for k, v in r.items() if k != "prev_sha256"},
+               "schema_version": 1} for r in lines]  # version 1: no hash chain
     old.write_text("".join(json.dumps(r) + "\n" for r in legacy))
     assert read_log(old).records[0]["data"] == {"accepted": True}
 

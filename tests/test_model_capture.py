@@ -56,7 +56,7 @@ def test_capture_files(tmp_path, ict_rig):
     np.save(tmp_path / "big.npy", big)
     assert np.array_equal(np.concatenate([c.copy() for c in iter_npy_chunks(tmp_path / "big.npy", 16)]), big)
     (tmp_path / "cut.npy").write_bytes((tmp_path / "big.npy").read_bytes()[:1500])
-    with pytest.raises(CaptureError, match="truncated: frame"):
+    with pytest.raises(CaptureError, match="truncated: the header declares 50 frames, the file holds 28"):
         list(iter_npy_chunks(tmp_path / "cut.npy", 16))
 
 

@@ -31,3 +31,35 @@ def test_fit_cli(data_dir, tmp_path):
     assert simulation["format"] == "facestudy.simulated-capture" and simulation["noise"]["seed"] == 3
     bad = run("fit", str(sim / "capture.npy"), "--out", str(tmp_path / "x.csv"))
     assert bad.returncode == 1 and "needs an index map" in bad.stderr
+
+
+def test_malformed_captures_are_named_and_far_off_frames_warned_about(tmp_path, caplog):
+    """--missing hold streams a .npy: each malformed file is one line naming it (not numpy's text)."""
+    import logging
+
+    from model.__main__ import main
+
+    sim = tmp_path / "sim"
+    assert main(["simulate-capture", "--take", "1114_2_01", "--seconds", "4", "--out", str(sim)]) == 0
+    v = np.load(sim / "capture.npy")
+    np.save(tmp_path / "empty.npy", v[:0])
+    np.save(tmp_path / "objects.npy", np.array([object()] * 3, dtype=object), allow_pickle=True)
+    raw = (sim / "capture.npy").read_bytes()
+    (tmp_path / "truncated.npy").write_bytes(raw[: len(raw) // 2])
+    scaled = v.copy()
+    scaled[40:43] *= 1e6
+    np.save(tmp_path / "scaled.npy", scaled)
+    caplog.set_level(logging.INFO)
+    for name, text in (("empty", "the capture holds no frames"), ("objects", "holds Python objects"),
+                       ("truncated", "truncated: the header declares 120 frames, the file holds 59")):
+        caplog.clear()
+        code = main(["fit", str(tmp_path / f"{name}.npy"), "--index-map", str(sim / "index_map.txt"),
+                     "--missing", "hold", "--out", str(tmp_path / f"{name}.csv")])
+        assert code == 1 and f"{name}.npy: " in caplog.text and text in caplog.text, caplog.text
+        assert "Traceback" not in caplog.text
+    caplog.clear()
+    assert main(["fit", str(tmp_path / "scaled.npy"), "--index-map", str(sim / "index_map.txt"), "--missing",
+                 "hold", "--out", str(tmp_path / "scaled.csv")]) == 0
+    assert "scaled.npy: 3 frame(s) fit 1000 times worse" in caplog.text
+    report = json.loads((tmp_path / "scaled.fit.json").read_text())
+    assert report["frames_far_off"] == [40, 41, 42]

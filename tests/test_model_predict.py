@@ -74,3 +74,53 @@ def test_streaming_equals_offline(tmp_path, take01, feature_set):
     assert sp.latency_s == pytest.approx(0.1 + 0.0125)
     assert len(sp.push(np.zeros(int(0.1125 * 16000) - 1, np.float32))) == 0  # frame 0 not ready yet
     assert len(sp.push(np.zeros(1, np.float32))) == 1
+
+
+def test_a_file_streamed_in_blocks_predicts_what_the_whole_recording_does(data_dir):
+    from model.audio import load_audio
+    from model.predict import predict_file
+
+    ck = load_checkpoint()
+    path = data_dir / "librispeech" / "198-209-0000.ogg"  # 22.05 kHz: resampled as it streams
+    whole = predict_audio(ck, load_audio(path))
+    streamed, check = predict_file(ck, path, block_s=1.7)
+    assert streamed.frames == whole.frames and np.abs(streamed.weights - whole.weights).max() < 1e-5
+    assert check.sample_rate == 22050 and not check.warnings(path)
+
+
+def test_long_audio_is_chunked_exactly(take01):
+    """More frames than one chunk: the features and the LSTM state carried from chunk to chunk
+    give what one pass over all the frames gives."""
+    import model.predict as mp
+
+    ck = load_checkpoint()
+    feats = compute_features(take01.audio, ck.features)
+    one_pass = mp.predict_features(ck, feats)
+    chunked = mp.predict_audio(ck, take01.audio)  # 3295 frames > CHUNK_FRAMES
+    assert len(feats) > mp.CHUNK_FRAMES and np.abs(chunked.weights - one_pass).max() < 1e-5
+
+
+@pytest.mark.parametrize("kind,needle", [("8k", "sampled at 8000 Hz"), ("clipped", "clipped"),
+                                         ("silent", "silent")])
+def test_odd_input_is_warned_about_naming_the_file(take01, tmp_path, caplog, kind, needle):
+    import logging
+
+    import soundfile as sf
+
+    from model.predict import predict_file
+
+    y = take01.audio.samples[: 5 * take01.audio.sr]
+    sr = take01.audio.sr
+    if kind == "8k":
+        y, sr = Audio(y, sr).resample(8000).samples, 8000
+    elif kind == "clipped":
+        y = np.clip(y * 40, -1, 1)
+    else:
+        y = np.zeros_like(y)
+    path = tmp_path / f"{kind}.wav"
+    sf.write(path, y, sr, subtype="PCM_16")
+    caplog.set_level(logging.WARNING)
+    track, check = predict_file(load_checkpoint(), path)
+    assert track.frames == 150
+    assert needle in caplog.text and str(path) in caplog.text
+    assert [w for w in check.warnings(path) if needle in w]

@@ -46,6 +46,30 @@ def test_bundle_layout_manifest_and_checksums(built):
     assert not (bundle / "key.json").exists() and not list(bundle.rglob("*.png"))
 
 
+def test_blinding_ids_secret_group_order_and_file_sizes(built):
+    """Ids come from a secret kept in the key only (not from study id and seed, which the manifest
+    or a guess give away); every version of a clip has the same file size; the key is private."""
+    import hashlib
+
+    from stimuli.encode import probe_mp4
+
+    root, study_path, _ = built
+    m = read_manifest(root / "out" / "bundle")
+    key = read_key(root / "out" / "key")
+    secret = key.raw["id_secret"]
+    assert len(secret) == 64 and secret not in (root / "out" / "bundle" / "manifest.json").read_text()
+    for sid, e in key.entries.items():
+        old = "s" + hashlib.sha256(f"{m.study_id}|{key.seed}|{e.item}|{e.version}".encode()).hexdigest()[:12]
+        assert sid != old
+    sizes: dict[str, set[int]] = {}
+    for s in m.stimuli:
+        sizes.setdefault(s.item, set()).add(s.bytes)
+        assert s.bytes % 4096 == 0 and probe_mp4(m.path(s)).frames == s.frames  # padded, still whole
+    assert all(len(v) == 1 for v in sizes.values()), sizes
+    assert (root / "out" / "key" / "key.json").stat().st_mode & 0o777 == 0o600
+    assert (root / "out" / "key").stat().st_mode & 0o777 == 0o700
+
+
 def test_videos_have_exact_frames_and_synchronised_audio(built):
     from stimuli.encode import probe_mp4
 
@@ -101,6 +125,7 @@ def test_key_records_the_truth(built, data_dir):
 
 def _reference_renders(study_path, out: Path, stimulus_id: str):
     """Uncompressed renders of one stimulus with the captured-only and predicted-only face."""
+    from stimuli.bundle import read_key
     from stimuli.cache import predicted_track
     from stimuli.compose import compose_stimulus
     from stimuli.plan import plan
@@ -108,7 +133,7 @@ def _reference_renders(study_path, out: Path, stimulus_id: str):
     from stimuli.study import load_study
 
     study = load_study(study_path)
-    p = plan(study)
+    p = plan(study, id_secret=read_key(out / "key").raw["id_secret"])  # the build's ids
     (s,) = [s for s in p.stimuli if s.id == stimulus_id]
     pred = predicted_track(p.checkpoint, s.material, out / "cache")
     captured_only = compose_stimulus(p, replace(s, schedule=replace(s.schedule, predicted=(), catch=())), pred)
@@ -240,29 +265,45 @@ def test_rebuild_reuses_everything_and_is_identical(built):
 
 
 def test_build_is_deterministic_from_scratch(built, tmp_path):
-    """A fresh build (own cache) of the same study gives the same key and manifest, and videos
-    whose decoded frames agree up to rare single-level pixel flips. (Mesa's llvmpipe does not
-    reproduce every pixel bit for bit across runs: about 1 frame in 100 differs by 1 level, which
-    the codec spreads over a few pixels of the next frames, so the files' SHA-256
-    may differ; a rebuild in the same folder reuses the cached files and is byte-identical.)"""
+    """A fresh build (own cache, so a new id secret) of the same study gives the same key and
+    manifest but for the opaque ids, the group order and the checksums, and videos whose decoded
+    frames agree up to rare single-level pixel flips. (Mesa's llvmpipe does not reproduce every
+    pixel bit for bit across runs: about 1 frame in 100 differs by 1 level, which the codec spreads
+    over a few pixels of the next frames, so the files' SHA-256 may differ; a rebuild in the same
+    folder reuses the cached files and is byte-identical.)"""
     from stimuli.build import build
     from stimuli.encode import decode_frames
 
     root, study, _ = built
     build(study, tmp_path / "again", progress=False, previews=False)
 
-    def scrub(doc):
-        doc.pop("study_file", None), doc.pop("stimulus_set", None)
+    def labels(out):
+        key = read_key(out / "key")
+        return {i: f"{e.item}v{e.version}" for i, e in key.entries.items()}
+
+    def scrub(doc, names):
+        text = json.dumps(doc)
+        for sid, label in names.items():
+            text = text.replace(sid, label)
+        doc = json.loads(text)
+        for k in ("study_file", "stimulus_set", "id_secret", "latin_square"):
+            doc.pop(k, None)
         for r in doc["stimuli"] + ([doc["practice"]] if doc.get("practice") else []):
             r.pop("sha256", None), r.pop("bytes", None)
+        doc["stimuli"].sort(key=lambda r: r["id"])
+        doc["groups"] = sorted(g["stimuli"] for g in doc["groups"])
         return doc
 
+    a_names, b_names = labels(root / "out"), labels(tmp_path / "again")
+    assert set(a_names.values()) == set(b_names.values()) and not set(a_names) & set(b_names)  # other secret
     for rel in ("bundle/manifest.json", "key/key.json"):
-        a = scrub(json.loads((root / "out" / rel).read_text()))
-        b = scrub(json.loads((tmp_path / "again" / rel).read_text()))
+        a = scrub(json.loads((root / "out" / rel).read_text()), a_names)
+        b = scrub(json.loads((tmp_path / "again" / rel).read_text()), b_names)
         assert a == b
+    b_file = {label: sid for sid, label in b_names.items()}
     for p in (root / "out" / "bundle" / "clips").iterdir():
-        x, y = decode_frames(p), decode_frames(tmp_path / "again" / "bundle" / "clips" / p.name)
+        other = tmp_path / "again" / "bundle" / "clips" / f"{b_file[a_names[p.stem]]}.mp4"
+        x, y = decode_frames(p), decode_frames(other)
         assert len(x) == len(y)
         diff = np.array([np.abs(x[i].astype(int) - y[i]).mean() for i in x])
         assert diff.max() < 0.05 and np.mean(diff > 0) < 0.2
@@ -348,7 +389,7 @@ def test_tampered_bundle_is_named(built, tmp_path):
     (("min_gap = 1.0", "min_gap = 1.0\ncount_of_things = 3"), ["schedule.count_of_things: unknown key"]),
     (("count = 1", "count = 4"), ["clips[0] (mono", "need at least"]),
     (("width = 160", "width = 161"), ["render.width = 161"]),
-    (("min_duration = 1.5", 'min_duration = "long"'), ["must be numbers (seconds)"]),
+    (("min_duration = 1.5", 'min_duration = "long"'), ["schedule.min_duration = 'long': must be a number (seconds)"]),
     (('model = "bundled"', 'model = "bundled"\ndriven_shapes = ["tongueOut", "jawOpen"]'),
      ["the model does not predict tongueOut", "has no shape 'tongueOut'"]),
     (("workers = 2", "workers = 2\nfps = 25.0"), ["render.fps = 25 but the model predicts at 30 fps"]),

@@ -11,40 +11,14 @@ import pytest
 pytest.importorskip("PyQt6.QtMultimedia")
 
 from PyQt6.QtCore import Qt  # noqa: E402
+from tiny_bundle import FPS, make_bundle  # noqa: E402
 
 from stimuli.bundle import (  # noqa: E402
     BundleError,
-    SessionSettings,
-    Stimulus,
-    manifest_document,
     read_manifest,
     verify_bundle,
-    write_manifest,
 )
 from study_app.log import read_log  # noqa: E402
-
-FPS = 30.0
-
-
-def make_bundle(root, seconds=(1.5, 1.5, 1.5), practice=1.0):
-    """A bundle in the manifest format (stimuli/bundle.py): two groups, three clips, a practice."""
-    from stimuli.encode import write_mp4
-
-    (root / "clips").mkdir(parents=True)
-    records = []
-    for k, sec in enumerate(list(seconds) + [practice]):
-        sid = f"s{k:02d}test"
-        n = int(round(sec * FPS))
-        frames = [np.full((48, 64, 3), (3 * i) % 256, np.uint8) for i in range(n)]
-        path = root / "clips" / f"{sid}.mp4"
-        write_mp4(path, iter(frames), n, FPS, np.zeros(int(sec * 16000), np.float32), 16000)
-        records.append(Stimulus.from_file(sid, f"c{k + 1:02d}", path, f"clips/{sid}.mp4", sec, n, FPS))
-    practice_rec = records.pop()
-    ids = [r.id for r in records]
-    write_manifest(root, manifest_document(
-        "qt-test", records, [{"group": 1, "stimuli": ids}, {"group": 2, "stimuli": ids[::-1]}], practice=practice_rec,
-        instructions="Hold Space when it looks odd.", consent="Agree?", session=SessionSettings(break_every=2)))
-    return read_manifest(root)
 
 
 @pytest.fixture
@@ -60,7 +34,7 @@ def window(qtbot, bundle, tmp_path, show=False):
     from study_app.app import StudyWindow
     from study_app.driver import Driver
 
-    w = StudyWindow(bundle, tmp_path / "logs")
+    w = StudyWindow(bundle, tmp_path / "logs", require_audio=False)
     qtbot.addWidget(w)
     if show:
         w.show()
@@ -168,7 +142,7 @@ from study_app.app import StudyWindow
 from study_app.driver import Driver
 
 app = QApplication([])
-w = StudyWindow(read_manifest(sys.argv[1]), Path(sys.argv[2]))
+w = StudyWindow(read_manifest(sys.argv[1]), Path(sys.argv[2]), require_audio=False)
 w.show()
 d = Driver(w)
 d.fill_setup("P004")
@@ -227,13 +201,13 @@ def test_kill_mid_clip_then_resume(qtbot, tmp_path):
     assert sum(r["event"] == "intervals_final" for r in crashed.records) == 2
     from study_app.driver import Driver
 
-    w = StudyWindow(bundle, logs)
+    w = StudyWindow(bundle, logs, require_audio=False)
     qtbot.addWidget(w)
     d = Driver(w)
     w.start_session("P004", 1, 1)
     assert d.state == "continue"
     recs = read_log(d.log_path).records
-    assert recs[0]["data"]["resumes"] == [str(files[0])]
+    assert recs[0]["data"]["resumes"] == [f"P004/{files[0].name}"]  # relative to the log folder: no home paths
     interrupted = [r for r in recs if r["event"] == "clip_interrupted"]
     assert [r["clip"] for r in interrupted] == [target]
     nxt = d.remaining()[0]
@@ -322,3 +296,51 @@ def test_simulated_session_through_the_real_app_with_screenshots(bundle, tmp_pat
         assert img.std() > 3, name  # not blank
     video = np.asarray(Image.open(tmp_path / "shots" / "app-first-viewing.png").convert("L"), float)
     assert video.std() > 20  # the video frame is in the screenshot
+
+
+def test_a_real_session_needs_an_audio_output(bundle, tmp_path):
+    """Offscreen there is no audio device: the app refuses a real session, naming the flag that
+    tests and demos use (and that each session's log records)."""
+    import os
+    import subprocess
+    import sys
+
+    from PyQt6.QtMultimedia import QMediaDevices
+
+    from study_app.app import AudioOutputError, StudyWindow
+
+    if QMediaDevices.audioOutputs():
+        pytest.skip("this machine has an audio output device")
+    with pytest.raises(AudioOutputError, match="no audio output device"):
+        StudyWindow(bundle, tmp_path / "logs")
+    out = subprocess.run([sys.executable, "-m", "study_app", str(bundle.root), "--logs", str(tmp_path / "logs")],
+                         capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "QT_QPA_PLATFORM": "offscreen"})
+    assert out.returncode == 1 and "no audio output device" in out.stderr and "--without-audio" in out.stderr
+    assert not (tmp_path / "logs").exists()
+
+
+def test_session_start_records_the_machine(qtbot, bundle, tmp_path):
+    from PyQt6.QtCore import QT_VERSION_STR
+
+    w, d = window(qtbot, bundle, tmp_path, show=True)
+    w.start_session("P021", 1, 1)
+    data = read_log(d.log_path).records[0]["data"]
+    assert data["audio"] == {"required": False, "device": None}
+    assert data["screen"]["width"] > 0 and data["screen"]["height"] > 0 and data["screen"]["refresh_hz"] > 0
+    assert data["versions"]["qt"] == QT_VERSION_STR and isinstance(data["versions"]["ffmpeg"], list)
+
+
+def test_a_press_before_the_first_frame_is_logged_with_that_frames_time(qtbot, bundle, tmp_path):
+    w, d = window(qtbot, bundle, tmp_path, show=True)
+    w.start_session("P022", 1, 1)
+    key(qtbot, w, Qt.Key.Key_Y)
+    key(qtbot, w, Qt.Key.Key_Return)  # the practice clip starts: no frame shown yet
+    assert d.state == "first" and d.frame_us is None
+    qtbot.keyPress(w, Qt.Key.Key_Space)
+    qtbot.waitUntil(lambda: (d.frame_us or 0) > 200_000, timeout=10000)
+    qtbot.keyRelease(w, Qt.Key.Key_Space)
+    marks = [r for r in read_log(d.log_path).records if r["event"] in ("mark_press", "mark_release")]
+    press, release = marks
+    assert press["media_time_us"] == 0 and press["data"] == {"before_first_frame": True}
+    assert release["media_time_us"] > 200_000 and release["monotonic_ns"] > press["monotonic_ns"]

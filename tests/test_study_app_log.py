@@ -74,26 +74,80 @@ def test_a_line_cut_short_by_a_crash_is_dropped_and_reported(tmp_path):
     assert data.truncated and len(data.records) == 2
 
 
-def test_malformed_logs_are_refused_naming_the_line(tmp_path):
-    log = SessionLog.create(tmp_path, "P4", 1, "s")
-    for _ in range(3):
-        log.write("break_start")
+def _three_records(tmp_path):
+    log = SessionLog.create(tmp_path / "logs", "P4", 1, "s")
+    for t in (0, 1, 2):
+        log.write("break_start", media_time_us=t)
     log.close()
-    lines = log.path.read_text().splitlines()
-    bad = tmp_path / "bad.jsonl"
-    bad.write_text("\n".join([lines[0], "not json", lines[2]]) + "\n")
-    with pytest.raises(LogError, match=r"bad.jsonl:2: not a JSON record"):
-        read_log(bad)
-    gap = tmp_path / "gap.jsonl"
-    gap.write_text("\n".join([lines[0], lines[2]]) + "\n")
-    with pytest.raises(LogError, match="record number 2 where 1 was expected"):
-        read_log(gap)
-    other = tmp_path / "other.jsonl"
+    return log.path, log.path.read_text().splitlines()
+
+
+def _tampered(tmp_path, name, lines, folder="tampered"):
+    """The lines written under the original file name (the chain's first link is the name)."""
+    path = tmp_path / folder / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_malformed_logs_are_refused_naming_the_line(tmp_path):
+    path, lines = _three_records(tmp_path)
+    with pytest.raises(LogError, match=rf"{path.name}:2: not a JSON record"):
+        read_log(_tampered(tmp_path, path.name, [lines[0], "not json", lines[2]]))
     rec = json.loads(lines[0])
     rec["schema_version"] = 99
-    other.write_text(json.dumps(rec) + "\n")
     with pytest.raises(LogError, match="version 99"):
-        read_log(other)
+        read_log(_tampered(tmp_path, path.name, [json.dumps(rec)], "other"))
+
+
+def test_the_hash_chain_names_the_line_of_an_edit_a_deletion_a_reordering_or_a_rename(tmp_path):
+    path, lines = _three_records(tmp_path)
+    assert read_log(path).chained and len(read_log(path).records) == 3
+    edited = json.loads(lines[1])
+    edited["media_time_us"] = 5  # a changed mark time, chain field left as it was
+    cases = {"edit": ([lines[0], json.dumps(edited, separators=(",", ":")), lines[2]], 3, "line 2 was edited"),
+             "deletion": ([lines[0], lines[2]], 2, "line 1 was edited, removed or reordered"),
+             "reordering": ([lines[0], lines[2], lines[1]], 2, "line 1 was edited, removed or reordered")}
+    for folder, (new, line, what) in cases.items():
+        with pytest.raises(LogError, match=rf"{path.name}:{line}: the hash chain breaks here \(.*\)") as err:
+            read_log(_tampered(tmp_path, path.name, new, folder))
+        assert what.split(" was")[0] in str(err.value), folder
+    renamed = _tampered(tmp_path, path.name.replace("P4-s01", "P4-s02"), lines, "renamed")
+    with pytest.raises(LogError, match=r":1: the hash chain breaks here \(the file was renamed"):
+        read_log(renamed)
+
+
+def test_a_log_written_before_the_hash_chain_is_read_as_unchained(tmp_path):
+    path, lines = _three_records(tmp_path)
+    old = []
+    for line in lines:
+        rec = json.loads(line)
+        rec.pop("prev_sha256")
+        rec["schema"] = rec.pop("format")
+        rec["schema_version"] = 1
+        old.append(json.dumps(rec))
+    data = read_log(_tampered(tmp_path, path.name, old, "v1"))
+    assert not data.chained and [r["media_time_us"] for r in data.records] == [0, 1, 2]
+
+
+def test_a_name_in_the_participant_field_is_refused_naming_the_line(tmp_path):
+    path, lines = _three_records(tmp_path)
+    recs = [json.loads(line) for line in lines]
+    from study_app.log import line_sha256
+
+    prev, out = line_sha256(path.name), []
+    for r in recs:  # a forger who rewrites the chain, but puts a name in the file
+        r["participant"], r["prev_sha256"] = "Jane Doe", prev
+        out.append(json.dumps(r))
+        prev = line_sha256(out[-1])
+    with pytest.raises(LogError, match=rf"{path.name}:1: participant 'Jane Doe' is not a pseudonymous code"):
+        read_log(_tampered(tmp_path, path.name, out))
+
+
+def test_logs_and_their_folders_are_private(tmp_path):
+    path, _ = _three_records(tmp_path)
+    assert (path.stat().st_mode & 0o777) == 0o600
+    assert (path.parent.stat().st_mode & 0o777) == 0o700 and ((tmp_path / "logs").stat().st_mode & 0o777) == 0o700
 
 
 @pytest.mark.parametrize("pid", ["John Smith", "", "P", "017", "alice", "P-017", "P0170000"])

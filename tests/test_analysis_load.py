@@ -1,0 +1,191 @@
+"""The rules that decide which logs and sessions are scored (analysis/load.py): each case, once
+silently accepted and changing the numbers, is now refused or excluded, naming the file."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from analysis.load import StudyMismatchError, load_sessions
+from analysis.observers import ObserverModel, write_logs
+from stimuli.synthetic import write_key
+from study_app.log import LogError, line_sha256, read_log
+
+
+@pytest.fixture
+def study(tmp_path):
+    key = write_key(tmp_path / "key" / "key.json", n_items=4)
+    write_logs(key, tmp_path / "logs", 3, ObserverModel(), seed=2)
+    return tmp_path / "key", tmp_path / "logs"
+
+
+def rewrite(path, edit, *, name=None, folder=None):
+    """The log's records edited by ``edit(records)`` and written, re-chained (as a forger who
+    knows the format would), under ``name`` in ``folder`` (default: in place)."""
+    recs = [json.loads(line) for line in path.read_text().splitlines()]
+    recs = edit(recs) or recs
+    target = (folder or path.parent) / (name or path.name)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    prev, lines = line_sha256(target.name), []
+    for k, r in enumerate(recs):
+        r["seq"], r["prev_sha256"] = k, prev
+        lines.append(json.dumps(r, separators=(",", ":")))
+        prev = line_sha256(lines[-1])
+    if target != path and path.parent == target.parent:
+        path.unlink()
+    target.write_text("\n".join(lines) + "\n")
+    return target
+
+
+def log_of(logs, code):
+    return next((logs / code).glob("*.jsonl"))
+
+
+def test_the_simulated_study_loads_as_three_sessions(study):
+    key, logs = study
+    s = load_sessions(key, logs)
+    assert [str(x) for x in s.sessions] == ["S001 session 1", "S002 session 1", "S003 session 1"]
+    assert not s.excluded and not s.invalid and not s.incomplete and s.files == 3
+
+
+def test_clips_before_an_accepted_consent_exclude_the_session_naming_the_file(study):
+    key, logs = study
+    path = rewrite(log_of(logs, "S002"), lambda recs: [r for r in recs if r["event"] != "consent"])
+    s = load_sessions(key, logs)
+    (sid, files, why), = s.excluded
+    assert str(sid) == "S002 session 1" and files == (path,)
+    assert "before consent was accepted" in why and f"{path}:" in why
+    assert "S002" not in {lg.participant for lg in s.logs}
+
+
+def test_a_mark_without_a_media_time_is_not_scored_and_names_its_line(study):
+    from analysis.table import score_table
+
+    key, logs = study
+
+    def drop_time(recs):
+        k = next(i for i, r in enumerate(recs) if r["event"] == "mark_press" and r["phase"] == "first"
+                 and r["clip"].startswith("c"))  # a scored clip, not the practice
+        recs[k]["media_time_us"] = None
+        return recs
+
+    path = rewrite(log_of(logs, "S001"), drop_time)
+    line = next(k + 1 for k, r in enumerate(read_log(path).records) if r["media_time_us"] is None
+                and r["event"] == "mark_press")
+    s = load_sessions(key, logs)
+    ((pid, clip, phase), why), = s.invalid.items()
+    assert (pid, phase) == ("S001", "first") and f"{path}:{line}" in why
+    t = score_table(s)
+    row = t[(t["participant"] == "S001") & (t["stimulus"] == clip) & (t["phase"] == "first")].iloc[0]
+    assert row["excluded"] == "invalid marks"
+
+
+def test_marks_past_the_end_are_clamped_within_a_frame_and_refused_beyond(study):
+    key, logs = study
+    k = read_log(log_of(logs, "S003"))
+    entry = next(r for r in k.records if r["event"] == "intervals_final")
+    end_us = None
+
+    def late(by_us):
+        def edit(recs):
+            nonlocal end_us
+            for r in recs:
+                if r["event"] == "intervals_final" and r["clip"] == entry["clip"]:
+                    from stimuli.bundle import read_key
+
+                    end_us = int(round(read_key(key).entries[r["clip"]].duration_s * 1e6))
+                    r["data"]["intervals_us"] = [[end_us - 500_000, end_us + by_us]]
+            return recs
+        return edit
+
+    rewrite(log_of(logs, "S003"), late(10_000))  # 10 ms past the end: within the last frame
+    s = load_sessions(key, logs)
+    assert s.clamped == 1 and not s.invalid
+    rec = next(r for lg in s.logs if lg.participant == "S003" for r in lg.records
+               if r["event"] == "intervals_final" and r["clip"] == entry["clip"])
+    assert rec["data"]["intervals_us"] == [[end_us - 500_000, end_us]]
+    rewrite(log_of(logs, "S003"), late(900_000))  # almost a second past the end
+    assert ("S003", entry["clip"], "repeated") in load_sessions(key, logs).invalid
+
+
+@pytest.mark.parametrize("change", ["negative", "swapped"])
+def test_negative_or_swapped_marks_are_invalid(study, change):
+    key, logs = study
+
+    def edit(recs):
+        presses = [r for r in recs if r["event"] == "mark_press" and r["phase"] == "first" and r["clip"][0] == "c"]
+        p = presses[0]
+        r = next(x for x in recs if x["event"] == "mark_release" and x["clip"] == p["clip"] and x["seq"] > p["seq"])
+        if change == "negative":
+            p["media_time_us"] = -40_000
+        else:
+            p["media_time_us"], r["media_time_us"] = r["media_time_us"] + 1, p["media_time_us"]
+        return recs
+
+    rewrite(log_of(logs, "S001"), edit)
+    s = load_sessions(key, logs)
+    assert len(s.invalid) == 1 and next(iter(s.invalid))[0] == "S001"
+
+
+def test_a_second_session_of_a_participant_is_left_out(study, tmp_path):
+    key, logs = study
+    from stimuli.bundle import read_key
+
+    write_logs(read_key(key), tmp_path / "other", 3, ObserverModel(), seed=5)  # other marks, same codes
+    src = log_of(tmp_path / "other", "S001")
+
+    def as_session_2(recs):
+        for r in recs:
+            r["session"] = 2
+        return recs
+
+    rewrite(src, as_session_2, name=src.name.replace("-s01-", "-s02-"), folder=logs / "S001")
+    s = load_sessions(key, logs)
+    (sid, _, why), = s.excluded
+    assert str(sid) == "S001 session 2" and "a later session of S001" in why
+    assert [str(x) for x in s.sessions] == ["S001 session 1", "S002 session 1", "S003 session 1"]
+
+
+def test_a_resumed_session_whose_earlier_log_is_missing_is_refused(study):
+    key, logs = study
+
+    def resumes_a_lost_log(recs):
+        recs[0]["data"]["resumes"] = ["S002/S002-s01-20200101T000000000000Z.jsonl"]
+        return recs
+
+    path = rewrite(log_of(logs, "S002"), resumes_a_lost_log)
+    with pytest.raises(StudyMismatchError, match=rf"{path.name}: resumes S002-s01-20200101T000000000000Z.jsonl, "
+                                                 "which is not among the logs"):
+        load_sessions(key, logs)
+
+
+def test_a_log_copied_under_another_participant_code_is_refused(study):
+    key, logs = study
+    src = log_of(logs, "S001")
+
+    def as_s099(recs):
+        for r in recs:
+            r["participant"] = "S099"
+        return recs
+
+    rewrite(src, as_s099, name=src.name.replace("S001", "S099"), folder=logs / "S099")
+    with pytest.raises(StudyMismatchError, match="a copied log|does not follow from participant S099"):
+        load_sessions(key, logs)
+    # alone (the original removed), it still cannot pass: its clip order was drawn for S001
+    src.unlink()
+    with pytest.raises(StudyMismatchError, match="clip order does not follow from participant S099"):
+        load_sessions(key, logs)
+
+
+def test_a_name_in_a_log_never_reaches_a_table(study):
+    key, logs = study
+
+    def named(recs):
+        for r in recs:
+            r["participant"] = "Jane Doe"
+        return recs
+
+    rewrite(log_of(logs, "S003"), named)
+    with pytest.raises(LogError, match="participant 'Jane Doe' is not a pseudonymous code"):
+        load_sessions(key, logs)
