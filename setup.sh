@@ -22,11 +22,18 @@ APT_PACKAGES=(
     libxcb-render-util0 libxcb-image0 libva2 libva-drm2 libva-x11-2 libvdpau1 libpulse0
     # a virtual screen for screenshots of real windows
     xvfb xauth xdotool
+    # Node.js for the test tools in tests/tools (the Khronos glTF validator)
+    nodejs
 )
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; fi
 $SUDO apt-get update
 DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${APT_PACKAGES[@]}"
+# Debian's nodejs comes without npm; NodeSource's includes it (and conflicts with Debian's npm)
+if ! command -v npm >/dev/null; then
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends npm
+fi
+(cd tests/tools && npm ci --no-audit --no-fund --loglevel=error)
 
 if [ ! -x .venv/bin/python ]; then
     "$PYTHON" -m venv .venv
@@ -35,5 +42,7 @@ fi
 # The CPU build of torch (the machine's wheel when it has one); pinned here, not in pyproject,
 # so that a GPU machine can install its own build of a compatible version.
 .venv/bin/python -m pip install "torch==2.13.0"
+# pyrender (0.1.45) and its fork pyrender2 install the same module: drop the old one if present
+.venv/bin/python -m pip uninstall -y -q pyrender 2>/dev/null || true
 .venv/bin/python -m pip install -e ".[all,test]"
 echo "setup.sh: done; the environment is .venv (activate with: source .venv/bin/activate)"

@@ -9,7 +9,10 @@ side by side in one process, at 640x480 and 1280x720; and peak memory against cl
 - also the candidate with one worker (same look, no parallelism), to separate the two gains.
 
 Target: candidate >= 2x the baseline and >= 20 frames/s at 640x480 on 2 cores. Memory: the
-candidate's peak RSS (main process + workers) for clips of 150 and 600 frames.
+candidate's peak RSS (main process + workers) for clips of 150 and 600 frames. And what ICT's eye
+layers (cornea, lacrimal fluid, eye blend, occlusion, lashes: transparent, blended) cost: one
+:class:`stimuli.render.FaceRenderer` with them and one without, rendering the same frames in
+turn in this process; target at most 15% more time per frame.
 
     .venv/bin/python -m bench.render_speed [--frames 90] [--runs 3]
 """
@@ -66,6 +69,9 @@ def baseline(rig, w, poses, settings, out: Path) -> float:
     t = time.perf_counter()
     probe = FaceRenderer.__new__(FaceRenderer)  # only for the same camera and lights
     probe.rig, probe.settings = rig, settings
+    from stimuli.framing import framing
+
+    probe.framing = framing(rig, settings)
     probe.scene = pyrender.Scene(bg_color=(*settings.background, 1.0), ambient_light=(0.12, 0.12, 0.12))
     probe._add_camera_and_lights(pyrender)
     scene = probe.scene
@@ -77,7 +83,7 @@ def baseline(rig, w, poses, settings, out: Path) -> float:
             import trimesh
 
             mesh = pyrender.Mesh.from_trimesh(trimesh.Trimesh(v, rig.render.faces, process=False), material=material)
-            node = scene.add(mesh, pose=rotation_about(pose))
+            node = scene.add(mesh, pose=rotation_about(pose, probe.framing.pivot))
             color, _ = r.render(scene)
             scene.remove_node(node)
             Image.fromarray(color).save(Path(tmp) / f"{i:06d}.png")
@@ -113,6 +119,23 @@ def _memory_child(frames: int) -> None:
     print(f"{(own + 2 * kids) / 1024:.1f}")  # workers: two children, each at most ru_maxrss
 
 
+def eye_layer_cost(rig, w, poses, settings, runs: int) -> tuple[float, float]:
+    """Median seconds per frame with and without ICT's eye layers, one renderer each, in turn."""
+    from stimuli.render import FaceRenderer
+
+    times = {True: [], False: []}
+    with FaceRenderer(rig, settings, eye_layers=True) as on, FaceRenderer(rig, settings, eye_layers=False) as off:
+        for r in (on, off):
+            r.render(w[0], poses[0])  # warm up
+        for _ in range(runs):
+            for layers, r in ((True, on), (False, off)):
+                t = time.perf_counter()
+                for wi, pose in zip(w, poses, strict=True):
+                    r.render(wi, pose)
+                times[layers].append((time.perf_counter() - t) / len(w))
+    return statistics.median(times[True]), statistics.median(times[False])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--frames", type=int, default=90)
@@ -141,6 +164,12 @@ def main() -> None:
                 runs = ", ".join(f"{args.frames / x:.1f}" for x in res[k])
                 print(f"{size} {k:24s} {v:6.1f} frames/s  (runs: {runs})")
             print(f"{size} ratio candidate / baseline: {fps['candidate (2 workers)'] / fps['baseline (naive)']:.2f}x")
+        for size in args.sizes.split(","):
+            width, height = map(int, size.split("x"))
+            with_layers, without = eye_layer_cost(rig, w, poses, RenderSettings(width=width, height=height,
+                                                                                workers=1), args.runs)
+            print(f"{size} eye layers: {1000 * with_layers:.1f} ms/frame with, {1000 * without:.1f} without: "
+                  f"+{100 * (with_layers / without - 1):.1f}%")
     for frames in (150, 600):
         print(f"peak RSS, {frames}-frame clip at 640x480 (main + 2 workers): {peak_rss_mb(frames):.0f} MB")
 

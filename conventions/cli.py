@@ -36,7 +36,7 @@ def add_verbose(p: argparse.ArgumentParser) -> None:
 
 def setup_logging(verbose: bool) -> None:
     logging.basicConfig(level=logging.DEBUG if verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    for noisy in ("matplotlib", "PIL", "numba", "urllib3", "asyncio"):
+    for noisy in ("matplotlib", "PIL", "numba", "urllib3", "asyncio", "OpenGL", "trimesh"):
         logging.getLogger(noisy).setLevel(logging.WARNING)
 
 

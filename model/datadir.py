@@ -83,6 +83,13 @@ def data_dir(explicit: str | os.PathLike | None = None) -> Path:
     return resolve_data_dir(explicit)[0]
 
 
+def data_path(value: str | os.PathLike) -> Path:
+    """A path as study files write it: ``data:ict-facekit/FaceXModel`` is inside the data
+    directory; anything else is a plain path."""
+    text = os.fspath(value)
+    return data_dir() / text[5:].lstrip("/") if text.startswith("data:") else Path(text)
+
+
 def require(path: Path, what: str) -> Path:
     """``path`` if it exists, else a FileNotFoundError that says how to get the data."""
     if not path.exists():

@@ -1,14 +1,25 @@
-"""Rigs from glTF 2.0 (``.gltf`` / ``.glb``) morph targets, the format VR avatars ship in.
+"""Rigs from glTF 2.0 (``.gltf`` / ``.glb``) morph targets, the format VR avatars ship in, and a
+writer of them (:func:`write_gltf`).
 
 Every mesh primitive (triangles) of the default scene becomes part of one rig, with its node's
-world transform applied (to positions, and the linear part to morph deltas). Morph targets are
-named by ``mesh.extras.targetNames``, the convention Blender, three.js and avatar tools write;
-names that are not ARKit names (or known extensions, see :mod:`model.shapes`) are skipped and
-listed in the log. A target missing from one primitive is zero there. Sparse accessors are read.
+world transform applied (to positions, and the linear part to morph deltas), so several meshes
+(head, eyes, teeth) and nested node transforms come out where the file puts them. Units are the
+file's, metres by the glTF specification. Morph targets are named, in this order of precedence, by
+``mesh.extras.targetNames`` (Blender, three.js and most avatar tools), the first primitive's
+``extras.targetNames``, the names of the targets' POSITION accessors, or, in a VRM file, the
+expression (blend shape group) bound to the target when it has an ARKit name (VRM "Perfect Sync"
+avatars); names that are not ARKit names (or known extensions, see :mod:`model.shapes`) are skipped
+and listed in the log. A target missing from one primitive is zero there. Sparse accessors are read.
+
+Appearance is kept: each glTF material becomes one of the rig's materials (its ``face_groups``),
+with ``Rig.material_props`` (base colour factor, roughness, metallic, alpha mode, double-sidedness
+and its base-colour and normal textures, decoded into ``Rig.textures``); vertex colours
+(``COLOR_0``) are kept in the render mesh. Named nodes' world positions are kept in ``Rig.joints``
+(the framing of :mod:`stimuli.framing` looks for a neck there).
 
 glTF vertices are already split at UV seams, so the rig's vertex order is the file's (primitives
-concatenated in node order) and the render mesh maps each vertex to itself. Units are metres.
-Parts: one per mesh, named by the mesh (or ``mesh<i>``).
+concatenated in node order) and the render mesh maps each vertex to itself. Parts: one per mesh,
+named by the mesh (or ``mesh<i>``).
 """
 
 from __future__ import annotations
@@ -112,20 +123,29 @@ def _node_matrix(node) -> np.ndarray:
     return m
 
 
-def _mesh_nodes(gltf) -> list[tuple[int, np.ndarray]]:
-    """(mesh index, world matrix) for every node with a mesh in the default scene."""
+def _scene_nodes(gltf) -> list[tuple[int, np.ndarray]]:
+    """(node index, world matrix) for every node of the default scene, depth first."""
     scene_index = gltf.scene if gltf.scene is not None else 0
     roots = gltf.scenes[scene_index].nodes if gltf.scenes else range(len(gltf.nodes))
     out = []
     stack = [(n, np.eye(4)) for n in reversed(list(roots))]
     while stack:
         n, parent = stack.pop()
-        node = gltf.nodes[n]
-        world = parent @ _node_matrix(node)
-        if node.mesh is not None:
-            out.append((node.mesh, world))
-        stack.extend((c, world) for c in reversed(node.children or []))
+        world = parent @ _node_matrix(gltf.nodes[n])
+        out.append((n, world))
+        stack.extend((c, world) for c in reversed(gltf.nodes[n].children or []))
     return out
+
+
+def _mesh_nodes(gltf) -> list[tuple[int, np.ndarray]]:
+    """(mesh index, world matrix) for every node with a mesh in the default scene."""
+    return [(gltf.nodes[n].mesh, w) for n, w in _scene_nodes(gltf) if gltf.nodes[n].mesh is not None]
+
+
+def _joints(gltf) -> dict[str, tuple[float, float, float]]:
+    """World positions of the default scene's named nodes (a skeleton's Head, Neck, ...)."""
+    return {gltf.nodes[n].name: tuple(float(c) for c in w[:3, 3]) for n, w in _scene_nodes(gltf)
+            if gltf.nodes[n].name}
 
 
 def load_gltf(path: str | os.PathLike, *, cache=True) -> Rig:
@@ -162,15 +182,117 @@ def _parse(path: Path, fingerprint) -> Rig:
     if not g.positions:
         raise RigError(f"{path}: no triangle primitives")
     faces_arr = np.concatenate(g.faces).astype(np.int32)
-    uv, nrm = np.concatenate(g.uvs), np.concatenate(g.normals)
+    uv, nrm, col = np.concatenate(g.uvs), np.concatenate(g.normals), np.concatenate(g.colors)
     render = RenderMesh(np.arange(g.offset, dtype=np.int32), faces_arr,
                         None if np.isnan(uv).all() else np.nan_to_num(uv),
-                        None if np.isnan(nrm).all() else np.nan_to_num(nrm))
+                        None if np.isnan(nrm).all() else np.nan_to_num(nrm),
+                        None if np.isnan(col).all() else np.nan_to_num(col, nan=1.0))
+    materials, props, textures = _materials(r, path)
     return Rig(name=path.stem, neutral=np.concatenate(g.positions).astype(np.float32),
                deltas=np.concatenate(g.deltas, axis=1).astype(np.float32), shape_names=tuple(shape_names),
                source_names=tuple(source_names), faces=faces_arr, render=render,
-               face_groups=np.zeros(len(faces_arr), np.int16), materials=(), parts=g.parts, units="m",
-               fingerprint=fingerprint)
+               face_groups=np.concatenate(g.groups).astype(np.int16), materials=materials, parts=g.parts,
+               units="m", fingerprint=fingerprint, material_props=props, textures=textures, joints=_joints(r.gltf))
+
+
+def _materials(r: _Reader, path: Path) -> tuple[tuple[str, ...], tuple[dict, ...], tuple[np.ndarray, ...]]:
+    """(names, properties, decoded textures) of the file's materials, plus a last default one for
+    primitives without a material."""
+    textures: list[np.ndarray] = []
+    index: dict[int, int] = {}
+
+    def texture(info) -> int:
+        if info is None or info.index is None:
+            return -1
+        if info.index not in index:
+            image = _image(r, r.gltf.textures[info.index].source, path)
+            if image is None:
+                return -1
+            index[info.index] = len(textures)
+            textures.append(image)
+        return index[info.index]
+
+    names, props = [], []
+    for k, m in enumerate(r.gltf.materials or []):
+        pbr = m.pbrMetallicRoughness
+        names.append(m.name or f"material{k}")
+        props.append({"base_color": list(pbr.baseColorFactor if pbr and pbr.baseColorFactor else [1, 1, 1, 1]),
+                      "roughness": float(pbr.roughnessFactor if pbr and pbr.roughnessFactor is not None else 1.0),
+                      "metallic": float(pbr.metallicFactor if pbr and pbr.metallicFactor is not None else 1.0),
+                      "alpha_mode": m.alphaMode or "OPAQUE", "double_sided": bool(m.doubleSided),
+                      "texture": texture(pbr.baseColorTexture if pbr else None),
+                      "normal_texture": texture(m.normalTexture)})
+    names.append("default")
+    props.append({})
+    return tuple(names), tuple(props), tuple(textures)
+
+
+def _image(r: _Reader, source: int | None, path: Path) -> np.ndarray | None:
+    """A glTF image decoded to (H, W, C) uint8 (PNG or JPEG, from a buffer view, a data URI or a file)."""
+    import io
+
+    from PIL import Image
+
+    if source is None:
+        return None
+    img = r.gltf.images[source]
+    try:
+        if img.bufferView is not None:
+            view = r.gltf.bufferViews[img.bufferView]
+            data = r.buffer(view.buffer)[(view.byteOffset or 0):(view.byteOffset or 0) + view.byteLength]
+        elif img.uri and img.uri.startswith("data:"):
+            import base64
+
+            data = base64.b64decode(img.uri.split(",", 1)[1])
+        elif img.uri:
+            data = (path.parent / img.uri).read_bytes()
+        else:
+            return None
+        with Image.open(io.BytesIO(data)) as im:
+            return np.asarray(im.convert("RGBA" if "A" in im.mode else "RGB"))
+    except (OSError, ValueError) as exc:
+        log.warning("%s: image %d cannot be read (%s); its material is drawn without it", path, source, exc)
+        return None
+
+
+def _target_names(gltf, mesh, mesh_index: int, vrm: dict) -> list | None:
+    """A mesh's morph-target names from the places exporters put them (module docstring)."""
+    for extras in (mesh.extras, *(p.extras for p in mesh.primitives[:1])):
+        if isinstance(extras, dict) and isinstance(extras.get("targetNames"), list):
+            return extras["targetNames"]
+    targets = mesh.primitives[0].targets if mesh.primitives else None
+    if targets:
+        names = [gltf.accessors[_position(t)].name if _position(t) is not None else None for t in targets]
+        if all(names):
+            return names
+        if mesh_index in vrm:
+            return [vrm[mesh_index].get(k, f"target{k}") for k in range(len(targets))]
+    return None
+
+
+def _position(target):
+    return target.get("POSITION") if isinstance(target, dict) else getattr(target, "POSITION", None)
+
+
+def _vrm_target_names(gltf) -> dict[int, dict[int, str]]:
+    """mesh -> target index -> the VRM expression name bound to it alone (VRM 0.x blendShapeMaster,
+    VRM 1.0 VRMC_vrm expressions), for files without target names."""
+    out: dict[int, dict[int, str]] = {}
+    ext = gltf.extensions or {}
+    groups = ((ext.get("VRM") or {}).get("blendShapeMaster") or {}).get("blendShapeGroups") or []
+    for grp in groups:
+        binds = grp.get("binds") or []
+        if len(binds) == 1 and grp.get("name"):
+            out.setdefault(int(binds[0]["mesh"]), {})[int(binds[0]["index"])] = grp["name"]
+    expressions = ((ext.get("VRMC_vrm") or {}).get("expressions") or {})
+    for kind in ("preset", "custom"):
+        for name, e in (expressions.get(kind) or {}).items():
+            binds = e.get("morphTargetBinds") or []
+            if len(binds) == 1:
+                node = gltf.nodes[int(binds[0]["node"])]
+                if node.mesh is not None:
+                    out.setdefault(int(node.mesh), {})[int(binds[0]["index"])] = name
+    return out
 
 
 def _shape_names(gltf, nodes, path: Path) -> tuple[list[str], list[str], dict[int, list[str | None]]]:
@@ -180,13 +302,15 @@ def _shape_names(gltf, nodes, path: Path) -> tuple[list[str], list[str], dict[in
     source_names: list[str] = []
     per_mesh_names: dict[int, list[str | None]] = {}
     skipped: set[str] = set()
+    vrm = _vrm_target_names(gltf)
     for mesh_index, _ in nodes:
         mesh = gltf.meshes[mesh_index]
-        raw = (mesh.extras or {}).get("targetNames") if isinstance(mesh.extras, dict) else None
+        raw = _target_names(gltf, mesh, mesh_index, vrm)
         n_targets = max((len(p.targets or []) for p in mesh.primitives), default=0)
         if n_targets and (raw is None or len(raw) != n_targets):
             raise RigError(f"{path}: mesh {mesh.name or mesh_index} has {n_targets} morph targets but "
-                           f"{'no' if raw is None else len(raw)} names in mesh.extras.targetNames")
+                           f"{'no' if raw is None else len(raw)} names (mesh.extras.targetNames, the primitives' "
+                           "extras, the targets' accessor names or VRM expressions)")
         names: list[str | None] = []
         for t in raw or []:
             try:
@@ -213,6 +337,7 @@ class _Geometry:
     def __init__(self, n_shapes: int):
         self.n_shapes = n_shapes
         self.positions, self.deltas, self.faces, self.uvs, self.normals = [], [], [], [], []
+        self.colors, self.groups = [], []
         self.parts: dict[str, np.ndarray] = {}
         self.offset = 0
 
@@ -230,7 +355,7 @@ class _Geometry:
         d = np.zeros((self.n_shapes, n, 3), np.float64)
         for k, target in enumerate(prim.targets or []):
             name = target_names[k]
-            pos_acc = target.get("POSITION") if isinstance(target, dict) else getattr(target, "POSITION", None)
+            pos_acc = _position(target)
             if name is None or pos_acc is None:
                 continue
             d[shape_names.index(name)] = r.accessor(pos_acc) @ lin.T
@@ -241,6 +366,13 @@ class _Geometry:
         if idx.size and idx.max() >= n:
             raise RigError(f"{path}: a primitive of mesh {label} indexes vertex {idx.max()} of {n}")
         self.faces.append(idx.reshape(-1, 3) + self.offset)
+        n_materials = len(r.gltf.materials or [])
+        self.groups.append(np.full(len(idx) // 3, prim.material if prim.material is not None else n_materials))
+        if attrs.COLOR_0 is not None:
+            c = r.accessor(attrs.COLOR_0).astype(np.float32)
+            self.colors.append(np.c_[c, np.ones(len(c), np.float32)] if c.shape[1] == 3 else c)
+        else:
+            self.colors.append(np.full((n, 4), np.nan, np.float32))
         self.uvs.append(r.accessor(attrs.TEXCOORD_0).astype(np.float32) if attrs.TEXCOORD_0 is not None
                         else np.full((n, 2), np.nan, np.float32))
         if attrs.NORMAL is not None:
@@ -249,3 +381,116 @@ class _Geometry:
         else:
             self.normals.append(np.full((n, 3), np.nan, np.float32))
         self.offset += n
+
+
+# --- writing ---
+
+def write_gltf(rig: Rig, path: str | os.PathLike, materials: list[dict], *, scale: float = 1.0,
+               shapes=None) -> Path:
+    """Write ``rig`` as a GLB (or ``.gltf`` + ``.bin``) that this reader, Blender and three.js load:
+    one mesh named ``head`` with a primitive per material, vertex colours (``COLOR_0``, linear
+    RGBA), normals, texture coordinates, and sparse morph targets named by ARKit names in
+    ``mesh.extras.targetNames``. ``materials``: dicts with ``name``, ``faces`` (render-vertex
+    triangles), ``color`` ((R, 4) per render vertex), ``roughness``, ``transparent``, ``double_sided``.
+    ``scale`` multiplies lengths (0.01 takes ICT's centimetres to glTF's metres); ``shapes``: the
+    ARKit names to write (default: every shape of the rig)."""
+    import pygltflib as g
+
+    from .shapes import canonical_names
+
+    path = Path(path)
+    shapes = canonical_names(shapes, where="export shapes") if shapes is not None else rig.shape_names
+    matrix = rig.shape_matrix(shapes)
+    deltas = np.tensordot(matrix, rig.deltas, axes=(1, 0)).astype(np.float32) * scale  # (shapes, V, 3)
+    w = _Writer()
+    render = rig.render
+    normals = _vertex_normals(rig.neutral, rig.faces)
+    prims, mats = [], []
+    for m in materials:
+        used = np.unique(m["faces"])
+        vid = render.vertex[used]
+        attrs = g.Attributes(POSITION=w.accessor(rig.neutral[vid] * scale, "VEC3", g.ARRAY_BUFFER, bounds=True),
+                             NORMAL=w.accessor(normals[vid], "VEC3", g.ARRAY_BUFFER),
+                             COLOR_0=w.accessor(np.asarray(m["color"], np.float32)[used], "VEC4", g.ARRAY_BUFFER))
+        if render.uv is not None:
+            attrs.TEXCOORD_0 = w.accessor(render.uv[used], "VEC2", g.ARRAY_BUFFER)
+        targets = [g.Attributes(POSITION=w.sparse(d[vid])) for d in deltas]
+        idx = w.accessor(np.searchsorted(used, m["faces"]).astype(np.uint32).reshape(-1, 1), "SCALAR",
+                         g.ELEMENT_ARRAY_BUFFER, ctype=g.UNSIGNED_INT)
+        prims.append(g.Primitive(attributes=attrs, indices=idx, targets=targets, material=len(mats)))
+        mats.append(g.Material(name=m["name"], alphaMode="BLEND" if m.get("transparent") else "OPAQUE",
+                               doubleSided=bool(m.get("double_sided", True)),
+                               pbrMetallicRoughness=g.PbrMetallicRoughness(
+                                   baseColorFactor=[1.0, 1.0, 1.0, 1.0], metallicFactor=0.0,
+                                   roughnessFactor=float(m.get("roughness", 0.6)))))
+    mesh = g.Mesh(name="head", primitives=prims, extras={"targetNames": list(shapes)})
+    gltf = g.GLTF2(asset=g.Asset(generator="facestudy (model.gltf.write_gltf)", version="2.0"), scene=0,
+                   scenes=[g.Scene(nodes=[0])], nodes=[g.Node(mesh=0, name="head")], meshes=[mesh],
+                   materials=mats, accessors=w.accessors, bufferViews=w.views,
+                   buffers=[g.Buffer(byteLength=len(w.blob))])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    from conventions.files import atomic_path
+
+    with atomic_path(path) as tmp:
+        if path.suffix.lower() == ".glb":
+            gltf.set_binary_blob(bytes(w.blob))
+            gltf.save_binary(str(tmp))
+        else:
+            bin_path = path.with_suffix(".bin")
+            bin_path.write_bytes(bytes(w.blob))
+            gltf.buffers[0].uri = bin_path.name
+            gltf.save_json(str(tmp))
+    return path
+
+
+def _vertex_normals(v: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit area-weighted vertex normals (V, 3) float32."""
+    fn = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+    n = np.zeros_like(v, dtype=np.float64)
+    for k in range(3):
+        np.add.at(n, faces[:, k], fn)
+    return (n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)).astype(np.float32)
+
+
+class _Writer:
+    """Accessors and buffer views of one binary buffer."""
+
+    def __init__(self):
+        import pygltflib as g
+
+        self.g = g
+        self.blob, self.views, self.accessors = bytearray(), [], []
+
+    def view(self, data: np.ndarray, target=None) -> int:
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        data = np.ascontiguousarray(data)
+        self.views.append(self.g.BufferView(buffer=0, byteOffset=len(self.blob), byteLength=data.nbytes,
+                                            target=target))
+        self.blob.extend(data.tobytes())
+        return len(self.views) - 1
+
+    def accessor(self, array, kind: str, target=None, *, ctype=None, bounds=False) -> int:
+        g = self.g
+        array = np.asarray(array, np.uint32 if ctype == g.UNSIGNED_INT else np.float32)
+        acc = g.Accessor(bufferView=self.view(array, target), componentType=ctype or g.FLOAT, count=len(array),
+                         type=kind)
+        if bounds:
+            acc.min, acc.max = array.min(axis=0).tolist(), array.max(axis=0).tolist()
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def sparse(self, delta: np.ndarray) -> int:
+        """A morph target's POSITION as a sparse accessor: only the vertices it moves."""
+        g = self.g
+        moving = np.flatnonzero(np.any(delta != 0, axis=1)).astype(np.uint32)
+        lo, hi = (delta.min(axis=0), delta.max(axis=0)) if len(delta) else (np.zeros(3), np.zeros(3))
+        acc = g.Accessor(componentType=g.FLOAT, count=len(delta), type="VEC3", min=lo.tolist(), max=hi.tolist(),
+                         byteOffset=None)  # no bufferView: zeros but for the sparse values
+        if len(moving):
+            acc.sparse = g.Sparse(count=len(moving),
+                                  indices=g.AccessorSparseIndices(bufferView=self.view(moving),
+                                                                  componentType=g.UNSIGNED_INT),
+                                  values=g.AccessorSparseValues(bufferView=self.view(delta[moving].astype(np.float32))))
+        self.accessors.append(acc)
+        return len(self.accessors) - 1

@@ -38,7 +38,7 @@ from .tracks import validate_weights
 log = logging.getLogger(__name__)
 
 #: Bump when the parsed representation changes, so that old caches are not used.
-CACHE_VERSION = 3
+CACHE_VERSION = 4
 
 
 class RigError(InputError):
@@ -53,6 +53,7 @@ class RenderMesh:
     faces: np.ndarray  # (F, 3) int32 indices into render vertices
     uv: np.ndarray | None = None  # (R, 2) float32
     normals: np.ndarray | None = None  # (R, 3) float32, of the neutral
+    colors: np.ndarray | None = None  # (R, 4) float32 linear RGBA vertex colours (glTF COLOR_0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,6 +72,11 @@ class Rig:
     parts: dict[str, np.ndarray] = field(default_factory=dict)  # name -> vertex indices (int32)
     units: str = "cm"
     fingerprint: Fingerprint = field(default_factory=Fingerprint)
+    # appearance from the source (glTF): per material {base_color [r, g, b, a] linear, roughness,
+    # metallic, alpha_mode, double_sided, texture, normal_texture (indices into textures, -1: none)}
+    material_props: tuple[dict, ...] = ()
+    textures: tuple[np.ndarray, ...] = ()  # (H, W, C) uint8 images
+    joints: dict[str, tuple[float, float, float]] = field(default_factory=dict)  # named nodes' positions
 
     @property
     def n_vertices(self) -> int:
@@ -163,8 +169,13 @@ def _to_arrays(rig: Rig) -> dict[str, np.ndarray]:
         "face_groups": rig.face_groups, "materials": np.array(rig.materials, dtype=str),
         "render_vertex": rig.render.vertex, "render_faces": rig.render.faces,
         "meta": np.array(json.dumps({"name": rig.name, "units": rig.units, "version": CACHE_VERSION,
-                                     "fingerprint": rig.fingerprint.files})),
+                                     "fingerprint": rig.fingerprint.files, "material_props": list(rig.material_props),
+                                     "joints": {k: list(v) for k, v in rig.joints.items()}})),
     }
+    for k, t in enumerate(rig.textures):
+        arrays[f"texture:{k}"] = t
+    if rig.render.colors is not None:
+        arrays["render_colors"] = rig.render.colors
     if rig.render.uv is not None:
         arrays["render_uv"] = rig.render.uv
     if rig.render.normals is not None:
@@ -180,7 +191,9 @@ def _from_arrays(z) -> Rig:
         raise ValueError("cache version differs")
     render = RenderMesh(z["render_vertex"], z["render_faces"],
                         z["render_uv"] if "render_uv" in z else None,
-                        z["render_normals"] if "render_normals" in z else None)
+                        z["render_normals"] if "render_normals" in z else None,
+                        z["render_colors"] if "render_colors" in z else None)
+    textures = tuple(z[f"texture:{k}"] for k in range(sum(f.startswith("texture:") for f in z.files)))
     parts = {k[5:]: z[k] for k in z.files if k.startswith("part:")}
     neutral, shape_names = z["neutral"], tuple(z["shape_names"].tolist())
     moving = np.unpackbits(z["delta_mask"], count=len(shape_names) * len(neutral)).reshape(len(shape_names), -1)
@@ -188,7 +201,9 @@ def _from_arrays(z) -> Rig:
     deltas.reshape(-1, 3)[np.flatnonzero(moving)] = z["delta_values"]
     return Rig(meta["name"], neutral, deltas, shape_names,
                tuple(z["source_names"].tolist()), z["faces"], render, z["face_groups"],
-               tuple(z["materials"].tolist()), parts, meta["units"], Fingerprint(meta["fingerprint"]))
+               tuple(z["materials"].tolist()), parts, meta["units"], Fingerprint(meta["fingerprint"]),
+               tuple(meta.get("material_props", [])), textures,
+               {k: tuple(v) for k, v in meta.get("joints", {}).items()})
 
 
 def _savez_compressed(path: Path, arrays: dict[str, np.ndarray]) -> None:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from conventions import cli
+from conventions.errors import InputError
 
 log = logging.getLogger("stimuli")
 
@@ -65,6 +66,75 @@ def _group_bundle(args) -> int:
     return 0
 
 
+def _weights(text: str | None) -> dict[str, float]:
+    """``jawOpen=0.6,eyeBlinkLeft=1`` as a dict (names checked when rendering)."""
+    out = {}
+    for item in filter(None, (text or "").split(",")):
+        name, sep, value = item.partition("=")
+        try:
+            out[name.strip()] = float(value) if sep else 1.0
+        except ValueError:
+            raise InputError(f"--weights: {item!r} is not NAME=VALUE with a number VALUE in [0, 1]") from None
+    return out
+
+
+def _render_settings(args):
+    from dataclasses import replace
+
+    from .render import RenderSettings
+
+    settings = RenderSettings()
+    if args.study:
+        from .study import load_study
+
+        settings = load_study(args.study).render
+    size = {k: v for k, v in (("width", args.width), ("height", args.height)) if v}
+    return replace(settings, workers=1, **size)
+
+
+def _data_path(value: str) -> Path:
+    from model.datadir import data_path
+
+    return data_path(value)
+
+
+def _render_frame(args) -> int:
+    from PIL import Image
+
+    from conventions.files import atomic_path
+    from model import load_rig
+
+    from .framing import framing
+    from .render import render_frame
+
+    rig = load_rig(args.rig)
+    settings = _render_settings(args)
+    image = render_frame(rig, _weights(args.weights), settings)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(args.out) as tmp:
+        Image.fromarray(image).save(tmp, format="PNG")
+    f = framing(rig, settings)
+    log.info("%s: %s (%d shapes, units %s), %dx%d; framed y %.4g to %.4g, pivot (%.3g, %.3g, %.3g) %s, from %s",
+             args.out, rig.name, rig.n_shapes, rig.units, settings.width, settings.height, f.bottom, f.top,
+             *f.pivot, rig.units, f.source)
+    return 0
+
+
+def _export_gltf(args) -> int:
+    from model import load_rig
+    from model.gltf import write_gltf
+
+    from .looks import export_materials
+
+    rig = load_rig(args.rig)
+    scale = args.scale if args.scale is not None else (0.01 if rig.units == "cm" else 1.0)
+    shapes = [s.strip() for s in args.shapes.split(",")] if args.shapes else None
+    path = write_gltf(rig, args.out, export_materials(rig), scale=scale, shapes=shapes)
+    log.info("wrote %s (%.1f MB): %s in metres (x %g), %d morph targets, its materials and look", path,
+             path.stat().st_size / 1e6, rig.name, scale, len(shapes or rig.shape_names))
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = cli.parser("python -m stimuli", "Build blinded stimulus bundles (videos + "
                                 "manifest for participants, a hidden key for the analyst) from a study TOML.")
@@ -84,6 +154,24 @@ def parser() -> argparse.ArgumentParser:
     v = sub.add_parser("verify", help="check a bundle's files against its manifest (SHA-256)")
     v.add_argument("bundle", type=Path, help="bundle folder (OUT/bundle)")
     v.set_defaults(run=_verify)
+    rf = sub.add_parser("render-frame", help="render one frame of an avatar with the study pipeline's camera, "
+                        "lights and shader (a look before a long build)")
+    rf.add_argument("rig", type=_data_path, help="ICT-FaceKit FaceXModel folder or .gltf/.glb avatar "
+                    "(data:ict-facekit/FaceXModel: in the data directory)")
+    rf.add_argument("--out", type=Path, required=True, help="PNG to write")
+    rf.add_argument("--weights", help="ARKit-named weights, e.g. jawOpen=0.6,eyeBlinkLeft=1 (default: neutral)")
+    rf.add_argument("--study", type=Path, help="use this study file's [render] settings")
+    rf.add_argument("--width", type=int, help="image width in pixels (default: the settings')")
+    rf.add_argument("--height", type=int, help="image height in pixels")
+    rf.set_defaults(run=_render_frame)
+    eg = sub.add_parser("export-gltf", help="export a rig as glTF with its morph targets and its look (ICT: in "
+                        "metres, eyes included), for other tools")
+    eg.add_argument("rig", type=_data_path, help="ICT-FaceKit FaceXModel folder or .gltf/.glb "
+                    "(data:ict-facekit/FaceXModel: in the data directory)")
+    eg.add_argument("--out", type=Path, required=True, help="output .glb (or .gltf with a .bin beside it)")
+    eg.add_argument("--shapes", help="comma-separated ARKit names to export (default: all)")
+    eg.add_argument("--scale", type=float, help="length scale (default: 0.01 for a rig in cm, else 1)")
+    eg.set_defaults(run=_export_gltf)
     g = sub.add_parser("group-bundle", help="write a bundle holding one participant group's clips only (no two "
                        "versions of a clip side by side; see docs/guide-operator.md)")
     g.add_argument("bundle", type=Path, help="the full bundle (OUT/bundle)")

@@ -101,11 +101,15 @@ def existing_id_secret(out: Path, study_id: str) -> str | None:
 
 
 def created_by() -> dict:
+    """Versions of what made the pixels and the files (the renderer is imported by now)."""
     from importlib.metadata import version
+
+    import pyrender
 
     from model import __version__
 
-    return {"package": "facestudy", "version": __version__, "pyrender": version("pyrender"), "av": version("av")}
+    return {"package": "facestudy", "version": __version__, "pyrender": pyrender.__version__,
+            "PyOpenGL": version("PyOpenGL"), "av": version("av")}
 
 
 def stimulus(p, path: Path) -> fmt.Stimulus:

@@ -21,7 +21,7 @@ import numpy as np
 from model.tracks import WeightTrack, load_npz, save_npz
 
 #: Bump when rendering or encoding changes what a clip looks like, so cached renders are redone.
-RENDERER_VERSION = 1
+RENDERER_VERSION = 2  # 2: ICT eyes with their layers; framing derived from the avatar
 
 
 def digest(*parts) -> str:

@@ -28,7 +28,7 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 #: pyrender versions whose private names this module has been checked against.
-TESTED = ("0.1.45",)
+TESTED = ("0.1.45", "0.2.2")
 _checked = False
 _RETIRED_PLATFORMS: list = []  # EGL platforms kept alive: their __del__ would terminate the shared display
 

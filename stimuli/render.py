@@ -38,29 +38,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 log = logging.getLogger(__name__)
 
-#: Materials (ICT-FaceKit names) that are not drawn: thin blending/occlusion layers meant for a
-#: transparency pass; drawn opaque they would cover the eyes.
-HIDDEN_MATERIALS = ("M_LacrimalFluid", "M_EyeBlend", "M_EyeOcclusion")
-
-#: Base colour (linear RGB) and roughness per material name; any other material is skin.
-MATERIAL_LOOK = {
-    "M_Face": ((0.70, 0.48, 0.38), 0.6),
-    "M_BackHead": ((0.70, 0.48, 0.38), 0.6),
-    "M_GumsTongue": ((0.55, 0.22, 0.22), 0.5),
-    "M_Teeth": ((0.85, 0.83, 0.76), 0.35),
-    "M_ScleraLeft": ((0.88, 0.86, 0.84), 0.3),
-    "M_ScleraRight": ((0.88, 0.86, 0.84), 0.3),
-    "M_IrisLeft": ((0.22, 0.14, 0.09), 0.3),
-    "M_IrisRight": ((0.22, 0.14, 0.09), 0.3),
-    "M_EyeLashes": ((0.06, 0.05, 0.05), 0.8),
-}
-SKIN = MATERIAL_LOOK["M_Face"]
-
 SHADER_DIR = os.path.join(os.path.dirname(__file__), "shaders")
-
-#: Point the head rotates about (top of the neck), in the rig's units (ICT: cm).
-PIVOT = np.array([0.0, -6.0, -2.0])
-
 
 @dataclass(frozen=True)
 class RenderSettings:
@@ -74,14 +52,16 @@ class RenderSettings:
     msaa: int = setting(0, choices=(0, 2, 4, 8))  # multisample anti-aliasing samples (0: off; pyrender's is 4)
     background: tuple[float, float, float] = setting((0.42, 0.44, 0.47), ge=0, le=1, unit="linear RGB")
     yfov_deg: float = setting(22.0, ge=5, le=90, unit="degrees")  # vertical field of view
-    frame_top: float = setting(15.0, ge=-1e4, le=1e4, unit="rig units")  # rig y at the top of the frame
-    frame_bottom: float = setting(-14.5, ge=-1e4, le=1e4, unit="rig units")  # rig y at the bottom: head and neck
+    # framing and pivot: derived from the avatar (stimuli.framing) unless given here, in rig units
+    frame_top: float | None = setting(None, ge=-1e4, le=1e4, unit="rig units")  # rig y at the frame's top
+    frame_bottom: float | None = setting(None, ge=-1e4, le=1e4, unit="rig units")  # rig y at its bottom
+    pivot: tuple[float, float, float] | None = setting(None, ge=-1e4, le=1e4, unit="rig units")  # head turns here
     workers: int = setting(2, ge=1, le=64)  # rendering processes
 
     def validate(self, where: str = "render") -> None:
         """Raise InputError naming every setting out of its type or range."""
         bad = problems(self, where)
-        if self.frame_top <= self.frame_bottom:
+        if self.frame_top is not None and self.frame_bottom is not None and self.frame_top <= self.frame_bottom:
             bad.append(f"{where}: frame_top ({self.frame_top:g}) must be above frame_bottom ({self.frame_bottom:g})")
         if bad:
             raise InputError("; ".join(bad))
@@ -104,65 +84,37 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray, operator: sp.csr_mat
     return n.astype(np.float32)
 
 
-def rotation_about(pose: np.ndarray, pivot: np.ndarray = PIVOT) -> np.ndarray:
+def rotation_about(pose: np.ndarray, pivot) -> np.ndarray:
     """The 4x4 transform that applies ``pose``'s rotation about ``pivot`` plus its translation."""
     out = np.array(pose, dtype=np.float64)
     r = out[:3, :3]
+    pivot = np.asarray(pivot, np.float64)
     out[:3, 3] = pose[:3, 3] + pivot - r @ pivot
     return out
 
 
 class FaceRenderer:
-    """One offscreen OpenGL context rendering the rig's face with given weights and head pose."""
+    """One offscreen OpenGL context rendering the rig's face with given weights and head pose:
+    one primitive per draw group (:mod:`stimuli.looks`), transparent ones after the opaque ones."""
 
-    def __init__(self, rig, settings: RenderSettings = RenderSettings()):
+    def __init__(self, rig, settings: RenderSettings = RenderSettings(), *, eye_layers: bool = True):
         import pyrender
 
         from . import pyrender_adapter as adapter
+        from .framing import framing
+        from .looks import draw_groups
 
         adapter.check()
         settings.validate()
         self.rig, self.settings = rig, settings
+        self.framing = framing(rig, settings)
         self._normal_op = vertex_normal_operator(rig.faces, rig.n_vertices)
         self._deltas = rig.deltas.reshape(rig.n_shapes, -1)
-        render = rig.render
-        groups = rig.face_groups if len(rig.face_groups) == len(render.faces) else np.zeros(len(render.faces), int)
         self.scene = pyrender.Scene(bg_color=(*settings.background, 1.0), ambient_light=(0.12, 0.12, 0.12))
         self._head = pyrender.Node(name="head", matrix=np.eye(4))
         self.scene.add_node(self._head)
-        neutral = rig.neutral[render.vertex]
-        # One primitive for the whole head (one draw call, one buffer upload per frame), skin first
-        # so that the mouth's and eyes' hidden fragments fail the depth test early. The material
-        # look travels per vertex: colour_0 = opaque base colour, texcoord_0.x = roughness
-        # (stimuli/shaders); an alpha below 1 would make pyrender blend the mesh as transparent.
-        chosen, colors = [], np.zeros((len(render.vertex), 4), np.float32)
-        rough = np.zeros((len(render.vertex), 2), np.float32)
-        order = sorted(np.unique(groups), key=lambda g: MATERIAL_LOOK.get(_name(rig, g), SKIN) != SKIN)
-        for g in order:
-            name = _name(rig, g)
-            if name in HIDDEN_MATERIALS:
-                continue
-            faces = render.faces[groups == g]
-            iris = name.replace("Sclera", "Iris")
-            if name.startswith("M_Sclera") and iris in rig.materials:
-                faces = _without_cornea(faces, neutral, render.faces[groups == rig.materials.index(iris)])
-            color, roughness = MATERIAL_LOOK.get(name, SKIN)
-            colors[np.unique(faces)] = (*color, 1.0)
-            rough[np.unique(faces), 0] = roughness
-            chosen.append(faces)
-        faces = np.concatenate(chosen)
-        self._used = np.unique(faces)
-        local = np.searchsorted(self._used, faces)
-        self._vertex_ids = render.vertex[self._used]  # rig vertex of each drawn vertex
-        # interleaved as pyrender lays it out: position, normal, texcoord_0, colour_0
-        self._data = np.empty((len(self._used), 12), np.float32)
-        self._data[:, 6:8] = rough[self._used]
-        self._data[:, 8:] = colors[self._used]
-        normals = vertex_normals(rig.neutral, rig.faces, self._normal_op)
-        self._prim = pyrender.Primitive(positions=neutral[self._used], normals=normals[self._vertex_ids],
-                                        texcoord_0=rough[self._used], color_0=colors[self._used],
-                                        indices=local.astype(np.uint32))
-        self.scene.add(pyrender.Mesh([self._prim], name="head"), parent_node=self._head)
+        self._parts = [self._primitive(pyrender, g) for g in draw_groups(rig, eye_layers=eye_layers)]
+        self.scene.add(pyrender.Mesh([prim for prim, _, _ in self._parts], name="head"), parent_node=self._head)
         self._add_camera_and_lights(pyrender)
         self._size = (int(round(settings.width * settings.supersample)),
                       int(round(settings.height * settings.supersample)))
@@ -171,16 +123,32 @@ class FaceRenderer:
         adapter.read_color_only(self.renderer)
         self._framebuffer_ready = False
 
+    def _primitive(self, pyrender, group):
+        """(primitive, rig vertex of each of its vertices, its interleaved vertex data): position,
+        normal, texcoord_0 (uv), texcoord_1 (roughness, clear coat), colour_0 (linear RGBA), as pyrender lays
+        a primitive's buffer out."""
+        render = self.rig.render
+        used = np.unique(group.faces)
+        local = np.searchsorted(used, group.faces).astype(np.uint32)
+        vertex_ids = render.vertex[used]
+        data = np.zeros((len(used), 14), np.float32)
+        data[:, 0:3] = self.rig.neutral[vertex_ids]
+        data[:, 3:6] = vertex_normals(self.rig.neutral, self.rig.faces, self._normal_op)[vertex_ids]
+        if render.uv is not None:
+            data[:, 6:8] = render.uv[used]
+        data[:, 8] = group.roughness[used]
+        if group.coat is not None:
+            data[:, 9] = group.coat[used]
+        data[:, 10:14] = group.color[used]
+        material = pyrender.MetallicRoughnessMaterial(
+            alphaMode="BLEND" if group.transparent else "OPAQUE", doubleSided=group.double_sided,
+            baseColorTexture=_texture(pyrender, group.texture), normalTexture=_texture(pyrender, group.normal_texture))
+        prim = pyrender.Primitive(positions=data[:, 0:3], normals=data[:, 3:6], texcoord_0=data[:, 6:8],
+                                  texcoord_1=data[:, 8:10], color_0=data[:, 10:14], indices=local, material=material)
+        return prim, vertex_ids, data
+
     def _add_camera_and_lights(self, pyrender) -> None:
-        st = self.settings
-        aspect = st.width / st.height
-        center_y = 0.5 * (st.frame_top + st.frame_bottom)
-        half = 0.5 * (st.frame_top - st.frame_bottom)
-        distance = half / np.tan(np.radians(st.yfov_deg) / 2)
-        cam = pyrender.PerspectiveCamera(yfov=np.radians(st.yfov_deg), aspectRatio=aspect, znear=distance / 4,
-                                         zfar=distance * 4)
-        pose = np.eye(4)
-        pose[:3, 3] = (0.0, center_y, float(self.rig.neutral[:, 2].max()) + distance)
+        cam, pose = _camera(pyrender, self.rig, self.framing, self.settings)
         self.scene.add(cam, pose=pose)
         # soft three-point lighting: key upper left front, fill right, rim from behind above
         for intensity, yaw, pitch in ((2.6, -35, -25), (1.1, 45, -5), (1.8, 160, -35)):
@@ -188,12 +156,18 @@ class FaceRenderer:
                            pose=_light_pose(yaw, pitch))
 
     def vertices(self, rig_weights: np.ndarray) -> np.ndarray:
-        """Rig vertex positions (V, 3) float32 for rig weights (S,) in [0, 1]."""
+        """Rig vertex positions (V, 3) float32 for rig weights (S,) in [0, 1].
+
+        Summed shape by shape in a fixed order, not by a BLAS product: BLAS rounds differently
+        with the threads it uses and the alignment of a copied operand, so the same weights gave
+        vertices one ulp apart in a few frames in a hundred, and after the codec frames up to 29
+        levels apart across a fresh build."""
         w = np.asarray(rig_weights, np.float32)
-        active = np.flatnonzero(w)
         v = self.rig.neutral.reshape(-1).copy()
-        if len(active):
-            v += w[active] @ self._deltas[active]
+        scaled = np.empty_like(v)
+        for i in np.flatnonzero(w):
+            np.multiply(self._deltas[i], w[i], out=scaled)
+            v += scaled
         return v.reshape(-1, 3)
 
     def render(self, rig_weights: np.ndarray, pose: np.ndarray | None = None) -> np.ndarray:
@@ -202,12 +176,12 @@ class FaceRenderer:
 
         v = self.vertices(rig_weights)
         n = vertex_normals(v, self.rig.faces, self._normal_op)
-        data = self._data
-        data[:, :3] = v[self._vertex_ids]
-        data[:, 3:6] = n[self._vertex_ids]
         adapter.make_current(self.renderer)
-        adapter.upload_vertices(self._prim, data)
-        self.scene.set_pose(self._head, rotation_about(pose) if pose is not None else np.eye(4))
+        for prim, vertex_ids, data in self._parts:
+            data[:, 0:3] = v[vertex_ids]
+            data[:, 3:6] = n[vertex_ids]
+            adapter.upload_vertices(prim, data)
+        self.scene.set_pose(self._head, rotation_about(pose, self.framing.pivot) if pose is not None else np.eye(4))
         color = self._render_scene()
         if self._size != (self.settings.width, self.settings.height):
             from PIL import Image
@@ -238,21 +212,22 @@ class FaceRenderer:
         self.close()
 
 
-def _name(rig, group: int) -> str:
-    return rig.materials[group] if group < len(rig.materials) else ""
+def _texture(pyrender, image):
+    if image is None:
+        return None
+    return pyrender.Texture(source=image, source_channels="RGBA"[: image.shape[2]] if image.ndim == 3 else "R")
 
 
-def _without_cornea(sclera: np.ndarray, vertices: np.ndarray, iris: np.ndarray | None) -> np.ndarray:
-    """Sclera faces minus the clear cornea in front of the iris (ICT's eyeball is one closed mesh
-    whose front cap is meant to be transparent; drawn opaque it hides the iris)."""
-    if iris is None or not len(iris):
-        return sclera
-    iv = vertices[np.unique(iris)]
-    center = iv[:, :2].mean(axis=0)
-    radius = np.linalg.norm(iv[:, :2] - center, axis=1).max()
-    c = vertices[sclera].mean(axis=1)
-    cornea = (np.linalg.norm(c[:, :2] - center, axis=1) < radius) & (c[:, 2] > iv[:, 2].min())
-    return sclera[~cornea]
+def _camera(pyrender, rig, f, settings: RenderSettings):
+    """The pipeline's perspective camera and its pose: looking down -z at the framed span
+    ``f.bottom``..``f.top``, centred on the pivot's x, in front of the rig's nearest point."""
+    half = 0.5 * (f.top - f.bottom)
+    distance = half / np.tan(np.radians(settings.yfov_deg) / 2)
+    cam = pyrender.PerspectiveCamera(yfov=np.radians(settings.yfov_deg), aspectRatio=settings.width / settings.height,
+                                     znear=distance / 4, zfar=distance * 4)
+    pose = np.eye(4)
+    pose[:3, 3] = (float(f.pivot[0]), 0.5 * (f.top + f.bottom), float(rig.neutral[:, 2].max()) + distance)
+    return cam, pose
 
 
 def _light_pose(yaw_deg: float, pitch_deg: float) -> np.ndarray:
@@ -360,6 +335,86 @@ class RenderPool:
                 continue
             pending.popleft()
             yield from frames
+
+
+def render_frame(rig, weights: dict[str, float] | None = None, settings: RenderSettings = RenderSettings(),
+                 pose: np.ndarray | None = None) -> np.ndarray:
+    """One frame (height, width, 3) uint8 with the study pipeline's camera, lights and shader, for
+    ARKit-named weights in [0, 1] (a look at an avatar before a long build)."""
+    from model.tracks import validate_weights
+
+    names = list(weights or {})
+    values = np.array([float(weights[n]) for n in names], np.float32)
+    validate_weights(values[None], names, where="render-frame weights")
+    rig_w = (values @ rig.shape_matrix(names)) if names else np.zeros(rig.n_shapes, np.float32)
+    with FaceRenderer(rig, settings) as r:
+        return r.render(rig_w, pose)
+
+
+@dataclass(frozen=True)
+class PartImage:
+    """An id render (:func:`visible_parts`): which part of the rig is the nearest opaque surface
+    at each pixel. ``labels`` is (H, W) with 0 for background and ``i + 1`` for ``names[i]``."""
+
+    names: tuple[str, ...]
+    labels: np.ndarray
+
+    def mask(self, part: str) -> np.ndarray:
+        """(H, W) bool: the pixels that show ``part``."""
+        return self.labels == self.names.index(part) + 1
+
+    @property
+    def head(self) -> np.ndarray:
+        """(H, W) bool: every pixel the head covers."""
+        return self.labels > 0
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Pixels per part."""
+        n = np.bincount(self.labels.ravel(), minlength=len(self.names) + 2)
+        return {k: int(n[i + 1]) for i, k in enumerate(self.names)}
+
+
+def visible_parts(rig, settings: RenderSettings = RenderSettings(), rig_weights: np.ndarray | None = None,
+                  *, eye_layers: bool = True) -> PartImage:
+    """An id render of ``rig`` with the pipeline's camera and framing: per pixel, the part
+    (``Rig.parts``, the whole-face ones aside) that is the nearest opaque surface. Transparent draw
+    groups (ICT's eye layers) are see-through here, as they are to a viewer's eye where their alpha
+    is low."""
+    import pyrender
+    import trimesh
+
+    from .framing import framing
+    from .looks import draw_groups
+
+    w = np.zeros(rig.n_shapes, np.float32) if rig_weights is None else np.asarray(rig_weights, np.float32)
+    v = rig.evaluate(w)
+    render = rig.render
+    faces = np.concatenate([g.faces for g in draw_groups(rig, eye_layers=eye_layers) if not g.transparent])
+    skip = {"face", "narrow_face", "fitting", "rigid", "lap_rigid", "landmarks68"}
+    names = tuple(k for k in rig.parts if k not in skip)
+    owner = np.full(rig.n_vertices, len(names))
+    for i, k in enumerate(names):
+        owner[rig.parts[k]] = i
+    face_owner = owner[render.vertex[faces[:, 0]]]
+    scene = pyrender.Scene(bg_color=(0, 0, 0, 1))
+    colors = {}
+    for i in range(len(names) + 1):
+        f = faces[face_owner == i]
+        if len(f):
+            used = np.unique(f)
+            mesh = trimesh.Trimesh(v[render.vertex[used]], np.searchsorted(used, f), process=False)
+            colors[scene.add(pyrender.Mesh.from_trimesh(mesh, smooth=False))] = np.array([i + 1, 0, 0])
+    cam, pose = _camera(pyrender, rig, framing(rig, settings), settings)
+    scene.add(cam, pose=pose)
+    r = pyrender.OffscreenRenderer(settings.width, settings.height)
+    try:
+        seg, _ = r.render(scene, flags=pyrender.RenderFlags.SEG, seg_node_map=colors)
+    finally:
+        from . import pyrender_adapter as adapter
+
+        adapter.release(r)
+    return PartImage(names, seg[:, :, 0].astype(int))
 
 
 def render_frames(rig, rig_weights: np.ndarray, poses: np.ndarray, settings: RenderSettings, *,

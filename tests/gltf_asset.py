@@ -68,3 +68,66 @@ def write_gltf(path: Path, positions, triangles, targets: dict[str, np.ndarray],
         gltf.buffers[0].uri = bin_path.name
         gltf.save_json(str(path))
     return path
+
+
+def write_scene(path: Path, meshes: list[dict], *, parent: dict | None = None, extra_nodes=()) -> Path:
+    """A GLB with several meshes, each with its own material (``color`` [r, g, b, a] and an optional
+    ``texture`` (H, W, 3) uint8 array, embedded as PNG), ``uv``, ``targets`` (name -> deltas, named in
+    ``mesh.extras.targetNames``) and ``translation``; all under one ``parent`` node with its own
+    transform (``translation``, ``rotation`` quaternion xyzw, ``scale``) when given. ``extra_nodes``:
+    (name, translation) of empty named nodes under the parent (a skeleton's Neck)."""
+    import io
+
+    from PIL import Image
+
+    blob = bytearray()
+    views, accessors, gl_meshes, materials, textures, images = [], [], [], [], [], []
+
+    def view(data: bytes, target=None) -> int:
+        while len(blob) % 4:
+            blob.append(0)
+        views.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data), target=target))
+        blob.extend(data)
+        return len(views) - 1
+
+    def accessor(array, kind, ctype=g.FLOAT, target=g.ARRAY_BUFFER) -> int:
+        array = np.ascontiguousarray(array, np.uint32 if ctype == g.UNSIGNED_INT else np.float32)
+        acc = g.Accessor(bufferView=view(array.tobytes(), target), componentType=ctype, count=len(array), type=kind)
+        if kind == "VEC3":
+            acc.min, acc.max = array.min(0).tolist(), array.max(0).tolist()
+        accessors.append(acc)
+        return len(accessors) - 1
+
+    for m in meshes:
+        attrs = g.Attributes(POSITION=accessor(m["positions"], "VEC3"))
+        if m.get("uv") is not None:
+            attrs.TEXCOORD_0 = accessor(m["uv"], "VEC2")
+        pbr = g.PbrMetallicRoughness(baseColorFactor=list(m.get("color", [1, 1, 1, 1])), metallicFactor=0.0,
+                                     roughnessFactor=0.6)
+        if m.get("texture") is not None:
+            buf = io.BytesIO()
+            Image.fromarray(m["texture"]).save(buf, format="PNG")
+            images.append(g.Image(bufferView=view(buf.getvalue()), mimeType="image/png"))
+            textures.append(g.Texture(source=len(images) - 1))
+            pbr.baseColorTexture = g.TextureInfo(index=len(textures) - 1)
+        materials.append(g.Material(name=m["name"] + "-material", pbrMetallicRoughness=pbr, doubleSided=True))
+        targets = [g.Attributes(POSITION=accessor(d, "VEC3")) for d in m.get("targets", {}).values()]
+        idx = accessor(np.asarray(m["triangles"]).reshape(-1, 1), "SCALAR", g.UNSIGNED_INT, g.ELEMENT_ARRAY_BUFFER)
+        gl_meshes.append(g.Mesh(name=m["name"], primitives=[g.Primitive(attributes=attrs, indices=idx,
+                                                                        targets=targets or None,
+                                                                        material=len(materials) - 1)],
+                                extras={"targetNames": list(m.get("targets", {}))}))
+    nodes = [g.Node(mesh=k, name=m["name"], translation=list(map(float, m.get("translation", (0, 0, 0)))))
+             for k, m in enumerate(meshes)]
+    nodes += [g.Node(name=name, translation=list(map(float, t))) for name, t in extra_nodes]
+    roots = list(range(len(nodes)))
+    if parent is not None:
+        nodes.append(g.Node(name="avatar", children=roots, translation=parent.get("translation"),
+                            rotation=parent.get("rotation"), scale=parent.get("scale")))
+        roots = [len(nodes) - 1]
+    gltf = g.GLTF2(scene=0, scenes=[g.Scene(nodes=roots)], nodes=nodes, meshes=gl_meshes, materials=materials,
+                   textures=textures, images=images, samplers=[], accessors=accessors, bufferViews=views,
+                   buffers=[g.Buffer(byteLength=len(blob))])
+    gltf.set_binary_blob(bytes(blob))
+    gltf.save_binary(str(path))
+    return Path(path)

@@ -67,8 +67,56 @@ def test_cached_gltf_load(ict_rig, face, tmp_path):
 def test_targets_without_names(ict_rig, face, tmp_path):
     keep, tri = face
     path = write_gltf(tmp_path / "anon.glb", ict_rig.neutral[keep], tri, _targets(ict_rig, keep), target_names=False)
-    with pytest.raises(RigError, match="no names in mesh.extras.targetNames"):
+    with pytest.raises(RigError, match=r"no names \(mesh.extras.targetNames, the primitives. extras"):
         load_gltf(path, cache=False)
+
+
+@pytest.mark.parametrize("where", ["accessor names", "VRM 0.x", "VRM 1.0"])
+def test_target_names_from_where_other_exporters_put_them(ict_rig, face, tmp_path, where):
+    """Blender names the targets' accessors; VRM avatars name them by their expressions."""
+    import pygltflib
+
+    keep, tri = face
+    path = write_gltf(tmp_path / "anon.glb", ict_rig.neutral[keep] / 100, tri, _targets(ict_rig, keep),
+                      target_names=False)
+    g = pygltflib.GLTF2().load(str(path))
+    targets = g.meshes[0].primitives[0].targets
+    names = list(SHAPES)
+    if where == "accessor names":
+        for t, name in zip(targets, names, strict=True):
+            g.accessors[t["POSITION"]].name = name
+    elif where == "VRM 0.x":
+        g.extensions = {"VRM": {"blendShapeMaster": {"blendShapeGroups": [
+            {"name": n, "binds": [{"mesh": 0, "index": i, "weight": 100}]} for i, n in enumerate(names)]}}}
+    else:
+        g.extensions = {"VRMC_vrm": {"expressions": {"custom": {
+            n: {"morphTargetBinds": [{"node": 0, "index": i, "weight": 1.0}]} for i, n in enumerate(names)}}}}
+    g.save(str(path))
+    rig = load_gltf(path, cache=False)
+    assert {"jawOpen", "mouthSmileLeft", "mouthFunnel", "eyeBlinkRight"} <= set(rig.shape_names), rig.shape_names
+    assert "mouthSmile_L" in rig.source_names
+
+
+def test_materials_textures_and_joints_are_read(ict_rig, face, tmp_path):
+    from gltf_asset import write_scene
+
+    keep, tri = face
+    tex = np.zeros((8, 8, 3), np.uint8)
+    tex[:, :4] = (200, 10, 10)
+    uv = np.c_[np.linspace(0, 1, len(keep)), np.zeros(len(keep))].astype(np.float32)
+    path = write_scene(tmp_path / "m.glb", [
+        {"name": "skin", "positions": ict_rig.neutral[keep] / 100, "triangles": np.searchsorted(keep, tri),
+         "color": [0.5, 0.4, 0.3, 1.0], "uv": uv, "texture": tex, "targets": _targets(ict_rig, keep)}],
+        extra_nodes=[("Neck", (0.0, -0.06, -0.02))])
+    rig = load_gltf(path, cache=False)
+    assert len(rig.textures) == 1 and np.array_equal(rig.textures[0][0, 0], (200, 10, 10))
+    props = [p for p in rig.material_props if p]
+    assert props and np.allclose(props[0]["base_color"], [0.5, 0.4, 0.3, 1.0]) and props[0]["texture"] == 0
+    assert np.allclose(rig.joints["Neck"], (0.0, -0.06, -0.02))
+    cached = load_gltf(path, cache=tmp_path / "cache")
+    again = load_gltf(path, cache=tmp_path / "cache")  # read back from the cache: the same look
+    assert again.material_props == cached.material_props and np.array_equal(again.textures[0], tex)
+    assert np.allclose(again.joints["Neck"], rig.joints["Neck"])
 
 
 def test_not_a_gltf(tmp_path):

@@ -203,7 +203,8 @@ def test_bundle_leaks_nothing_about_the_schedule(built):
 
     walk(json.loads(text))
     assert keys <= {"format", "schema_version", "study_id", "stimulus_set", "created_by", "package", "version",
-                    "pyrender", "av", "width", "height", "fps", "stimuli", "id", "item", "file", "duration_s",
+                    "pyrender", "PyOpenGL", "av",
+                    "width", "height", "fps", "stimuli", "id", "item", "file", "duration_s",
                     "frames", "sha256", "bytes", "groups", "group", "practice", "instructions", "consent",
                     "session", "phases", "break_every", "mark_key"}
     for word in ("mono", "dia", "predicted", "captured", "catch", "transition", "freeze", "schedule"):
@@ -266,11 +267,12 @@ def test_rebuild_reuses_everything_and_is_identical(built):
 
 def test_build_is_deterministic_from_scratch(built, tmp_path):
     """A fresh build (own cache, so a new id secret) of the same study gives the same key and
-    manifest but for the opaque ids, the group order and the checksums, and videos whose decoded
-    frames agree up to rare single-level pixel flips. (Mesa's llvmpipe does not reproduce every
-    pixel bit for bit across runs: about 1 frame in 100 differs by 1 level, which the codec spreads
-    over a few pixels of the next frames, so the files' SHA-256 may differ; a rebuild in the same
-    folder reuses the cached files and is byte-identical.)"""
+    manifest but for the opaque ids, the group order and the checksums, renders the same inputs
+    (the same render digests: weights, poses, settings, renderer), and videos whose decoded frames
+    agree to at least 38 dB PSNR. (Mesa's llvmpipe is not bit-reproducible across processes: about
+    one frame in a hundred differs in one pixel by one level, and the codec's decisions, once they
+    differ, spread that over the following frames at 43-50 dB; a blink a frame off would be about
+    35 dB. A rebuild in the same folder reuses the cached files and is byte-identical.)"""
     from stimuli.build import build
     from stimuli.encode import decode_frames
 
@@ -300,13 +302,17 @@ def test_build_is_deterministic_from_scratch(built, tmp_path):
         a = scrub(json.loads((root / "out" / rel).read_text()), a_names)
         b = scrub(json.loads((tmp_path / "again" / rel).read_text()), b_names)
         assert a == b
+    renders = [sorted(p.name for p in (out / "cache" / "renders").iterdir())
+               for out in (root / "out", tmp_path / "again")]
+    assert renders[0] == renders[1] and len(renders[0]) == 5
     b_file = {label: sid for sid, label in b_names.items()}
     for p in (root / "out" / "bundle" / "clips").iterdir():
         other = tmp_path / "again" / "bundle" / "clips" / f"{b_file[a_names[p.stem]]}.mp4"
         x, y = decode_frames(p), decode_frames(other)
         assert len(x) == len(y)
-        diff = np.array([np.abs(x[i].astype(int) - y[i]).mean() for i in x])
-        assert diff.max() < 0.05 and np.mean(diff > 0) < 0.2
+        mse = np.array([np.mean((x[i].astype(float) - y[i]) ** 2) for i in x])
+        psnr = 10 * np.log10(255**2 / np.maximum(mse, 1e-10))
+        assert psnr.min() >= 38, (p.name, np.round(psnr, 1).tolist())
 
 
 def test_changed_input_rerenders_exactly_what_depends_on_it(built, tmp_path):

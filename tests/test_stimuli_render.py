@@ -92,6 +92,27 @@ def test_worker_pool_gives_the_same_frames_in_order(ict_rig, renderer):
         assert_same_picture(a, b)
 
 
+def test_vertices_do_not_depend_on_threads_or_alignment(ict_rig, renderer):
+    """The same weights give bit-identical vertices with one BLAS thread or many and from a
+    misaligned copy (a BLAS product did not: every one of 50 random frames differed in some ulp,
+    which llvmpipe and then the codec turned into frames up to 38 levels apart across builds),
+    and they agree with a float64 sum."""
+    from threadpoolctl import threadpool_limits
+
+    rng = np.random.default_rng(3)
+    deltas = ict_rig.deltas.reshape(ict_rig.n_shapes, -1).astype(np.float64)
+    for _ in range(10):
+        w = (rng.random(ict_rig.n_shapes) * (rng.random(ict_rig.n_shapes) < 0.4)).astype(np.float32)
+        many = renderer.vertices(w)
+        with threadpool_limits(1):
+            one = renderer.vertices(w)
+        shifted = np.empty(len(w) + 1, np.float32)[1:]
+        shifted[:] = w
+        assert np.array_equal(many, one) and np.array_equal(many, renderer.vertices(shifted))
+        exact = ict_rig.neutral.reshape(-1) + w.astype(np.float64) @ deltas
+        np.testing.assert_allclose(many.reshape(-1), exact, atol=1e-4)
+
+
 def test_settings_are_validated():
     for bad in (dict(width=161), dict(height=0), dict(fps=0), dict(supersample=5), dict(msaa=3), dict(workers=0)):
         with pytest.raises(ValueError):

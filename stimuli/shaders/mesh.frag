@@ -3,12 +3,30 @@
 // wrapped Lambert diffuse (light bleeding past the terminator, as in skin) plus a broad
 // Blinn-Phong highlight whose width follows the material's roughness, for pyrender's directional
 // lights and ambient light; output gamma-encoded like pyrender's own shader. The look comes per
-// vertex (frag_look: rgb base colour, a roughness), so the whole head is one draw call.
+// vertex (base colour and alpha, roughness), times the material's base-colour texture (sRGB) where
+// it has one; a normal map perturbs the normal in a cotangent frame built from screen-space
+// derivatives (no tangents needed). A transparent layer's light is weighted by its alpha; a clear
+// coat (frag_coat 1: a cornea, a tear film) shows its highlight even where its alpha is 0.
 struct DirectionalLight {
     vec3 color;
     float intensity;
     vec3 direction;
 };
+struct Material {
+    vec3 emissive_factor;
+#ifdef USE_METALLIC_MATERIAL
+    vec4 base_color_factor;
+    float metallic_factor;
+    float roughness_factor;
+#endif
+#ifdef HAS_NORMAL_TEX
+    sampler2D normal_texture;
+#endif
+#ifdef HAS_BASE_COLOR_TEX
+    sampler2D base_color_texture;
+#endif
+};
+uniform Material material;
 uniform DirectionalLight directional_lights[MAX_DIRECTIONAL_LIGHTS];
 uniform int n_directional_lights;
 uniform vec3 cam_pos;
@@ -16,7 +34,10 @@ uniform vec3 ambient_light;
 
 in vec3 frag_position;
 in vec3 frag_normal;
-in vec4 frag_look;
+in vec2 frag_uv;
+in vec4 frag_base;
+in float frag_roughness;
+in float frag_coat;
 out vec4 frag_color;
 
 const float WRAP = 0.35;
@@ -26,18 +47,37 @@ void main()
     vec3 n = normalize(frag_normal);
     vec3 v = normalize(cam_pos - frag_position);
     if (dot(n, v) < 0.0) n = -n;
-    vec3 base = frag_look.rgb;
-    float rough = clamp(frag_look.a, 0.05, 1.0);
+    vec4 base = frag_base;
+#ifdef HAS_BASE_COLOR_TEX
+    vec4 tex = texture(material.base_color_texture, frag_uv);
+    base *= vec4(pow(tex.rgb, vec3(2.2)), tex.a);
+#endif
+#ifdef HAS_NORMAL_TEX
+    vec3 dp1 = dFdx(frag_position), dp2 = dFdy(frag_position);
+    vec2 duv1 = dFdx(frag_uv), duv2 = dFdy(frag_uv);
+    vec3 dp2perp = cross(dp2, n), dp1perp = cross(n, dp1);
+    vec3 t = dp2perp * duv1.x + dp1perp * duv2.x;
+    vec3 b = dp2perp * duv1.y + dp1perp * duv2.y;
+    float invmax = inversesqrt(max(dot(t, t), dot(b, b)) + 1e-20);
+    vec3 m = texture(material.normal_texture, frag_uv).xyz * 2.0 - 1.0;
+    n = normalize(mat3(t * invmax, b * invmax, n) * m);
+#endif
+    float rough = clamp(frag_roughness, 0.05, 1.0);
     float shininess = 2.0 / (rough * rough * rough * rough) - 2.0;
     float spec_gain = 0.04 * (shininess + 8.0) / 25.0;
-    vec3 color = ambient_light * base;
+    vec3 color = ambient_light * base.rgb * base.a;
+    float highlight = 0.0;
+    float spec_weight = max(base.a, frag_coat);
     for (int i = 0; i < n_directional_lights; i++) {
         vec3 l = normalize(-directional_lights[i].direction);
         vec3 radiance = directional_lights[i].intensity * directional_lights[i].color;
         float diffuse = max((dot(n, l) + WRAP) / (1.0 + WRAP), 0.0);
         vec3 h = normalize(l + v);
         float spec = spec_gain * pow(max(dot(n, h), 0.0), shininess) * step(0.0, dot(n, l));
-        color += radiance * (base * diffuse / 3.14159265 + vec3(spec));
+        color += radiance * (base.rgb * diffuse / 3.14159265) * base.a + radiance * spec * spec_weight;
+        highlight += spec * directional_lights[i].intensity;
     }
-    frag_color = clamp(vec4(pow(color, vec3(1.0 / 2.2)), 1.0), 0.0, 1.0);
+    float alpha = clamp(base.a + frag_coat * highlight, 0.0, 1.0);
+    vec3 shaded = base.a >= 1.0 ? color : color / max(alpha, 1e-4);  // blended with alpha by pyrender
+    frag_color = clamp(vec4(pow(shaded, vec3(1.0 / 2.2)), alpha), 0.0, 1.0);
 }
