@@ -3,8 +3,10 @@
 # demo-output/). Stages: the rig and one recorded take, summarised and plotted; a simulated
 # Kinect-like capture of 20 s of that take, fitted back to blendshapes (Fig. 8-style figure); the
 # bundled audio-to-face model predicting face tracks for unseen speech (English and Mandarin); a small
-# blinded study (3 clips x 2 versions, one a dialogue, + practice) rendered headless into a bundle and
-# its key; 12 simulated observers with known parameters run through the real participant app,
+# blinded study (3 clips x 2 versions, one a dialogue, + practice; two conditions: the model and a
+# mismatched-speech control) rendered headless into a bundle and its key; 12 simulated observers
+# with known parameters (a predicted interval noticed with probability 0.35, 0.45 when repeated;
+# the control's with 0.9 and 0.95) run through the real participant app,
 # offscreen, writing its logs; the analysis report. A second run reuses the rendered clips and the
 # completed sessions.
 set -euo pipefail
@@ -34,7 +36,8 @@ stage "predict from unseen speech (same speaker)" "$PY" -m model predict "$DATA/
 stage "build the demo study (3 clips x 2 versions + practice; renders about 4,100 frames)" \
     "$PY" -m stimuli build examples/demo-study.toml --out "$OUT/study"
 stage "input plans of 12 simulated observers with known parameters" "$PY" -m analysis simulate --plans \
-    --key "$OUT/study/key" --bundle "$OUT/study/bundle" --participants 12 --prefix P --seed 1 --out "$OUT/plans"
+    --key "$OUT/study/key" --bundle "$OUT/study/bundle" --participants 12 --prefix P --seed 1 \
+    --hit-prob 0.35 --hit-prob-repeated 0.45 --condition-hit control=0.9,0.95 --out "$OUT/plans"
 stage "12 simulated participants through the participant app (offscreen, clips at 8x speed)" \
     "$PY" -m study_app "$OUT/study/bundle" --logs "$OUT/sessions" --simulate P0{01..12} --plans "$OUT/plans" --rate 8
 stage "analysis report" "$PY" -m analysis report --key "$OUT/study/key" --bundle "$OUT/study/bundle" \

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from conventions import cli
+from conventions.errors import InputError
 
 log = logging.getLogger("analysis")
 
@@ -18,10 +19,24 @@ def _model(args):
     from .observers import ObserverModel
 
     m = ObserverModel()
+    first, repeated = [], []
+    for spec in args.condition_hit or ():
+        name, _, probs = spec.partition("=")
+        values = probs.split(",")
+        try:
+            p1, p2 = float(values[0]), float(values[-1])
+        except ValueError:
+            raise InputError(f"--condition-hit {spec!r}: expected NAME=P or NAME=P_FIRST,P_REPEATED") from None
+        if not name or len(values) > 2 or not (0 <= p1 <= 1 and 0 <= p2 <= 1):
+            raise InputError(f"--condition-hit {spec!r}: expected NAME=P or NAME=P_FIRST,P_REPEATED with "
+                                 "probabilities in [0, 1]")
+        first.append((name, p1))
+        repeated.append((name, p2))
     return replace(m, first=replace(m.first, hit_prob=args.hit_prob, false_alarms_per_min=args.fa_rate,
-                                    lag_median_s=args.lag_median),
+                                    lag_median_s=args.lag_median, condition_hit_prob=tuple(first)),
                    repeated=replace(m.repeated, hit_prob=args.hit_prob_repeated,
-                                    false_alarms_per_min=args.fa_rate_repeated, lag_median_s=args.lag_median_repeated),
+                                    false_alarms_per_min=args.fa_rate_repeated, lag_median_s=args.lag_median_repeated,
+                                    condition_hit_prob=tuple(repeated)),
                    item_sd=args.item_sd)
 
 
@@ -38,7 +53,8 @@ def _session_settings(bundle: Path | None) -> dict:
 def _report(args) -> int:
     from .report import ReportSettings, build_report
 
-    s = ReportSettings(lag_s=args.lag, margin=args.margin, alpha=args.alpha, tolerance_s=args.tolerance,
+    s = ReportSettings(lag_s=args.lag, lag_repeated_s=args.lag_repeated,
+                       margin=args.margin, alpha=args.alpha, tolerance_s=args.tolerance,
                        segment_s=args.segment, exclude_transitions=not args.include_transitions,
                        exclude_catch=not args.include_catch, min_catch_hit_rate=args.min_catch_hit_rate,
                        n_boot=args.bootstrap, seed=args.seed)
@@ -118,6 +134,9 @@ def _observer_args(p: argparse.ArgumentParser, *, null: bool = False) -> None:
                    help="repeated viewing (default %(default)g)")
     g.add_argument("--item-sd", type=float, default=m.item_sd,
                    help="logit sd of clip effects on noticing (default %(default)g)")
+    g.add_argument("--condition-hit", action="append", metavar="NAME=P[,P_REPEATED]",
+                   help="hit probability of one condition's intervals (first viewing, and repeated if given; "
+                        "other conditions use --hit-prob); repeat for each condition")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -133,8 +152,11 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, required=True, help="report folder (report.html, tables/, stats.json)")
     r.add_argument("--bundle", type=Path, help="the bundle (OUT/bundle): checked to belong to the key's build")
     d = ReportSettings()
-    r.add_argument("--lag", type=float, default=d.lag_s, help="reaction lag in seconds: marks are moved earlier by "
-                   "it (default %(default)g; the report sweeps 0-1.5 s)")
+    r.add_argument("--lag", type=float, default=d.lag_s, help="first viewing's reaction lag in seconds: marks are "
+                   "moved earlier by it (default %(default)g; the report sweeps 0-1.5 s)")
+    r.add_argument("--lag-repeated", type=float, default=d.lag_repeated_s,
+                   help="repeated viewing's reaction lag (s): only the edges set while the clip played are moved "
+                        "earlier by it (default %(default)g)")
     r.add_argument("--margin", type=float, default=d.margin, help="equivalence margin on detection - ambiguity, in "
                    "rate units (default %(default)g); declare it before looking at the data")
     r.add_argument("--alpha", type=float, default=d.alpha, help="alpha (default %(default)g; TOST uses the 90%% CI)")

@@ -75,3 +75,24 @@ def sentences(tests, bootstrap, mixed=None) -> list[str]:
                        f"{num(f['se'], 3)}, z = {num(f['z'])}, {p(f['p'])}, "
                        f"{ci(f['ci_low'], f['ci_high'], digits=3)}.")
     return out
+
+
+def condition_sentences(cond_tests, pairs) -> list[str]:
+    """Per condition and phase its detection against the ambiguity (rows of
+    :func:`analysis.stats.compare_conditions`), per pair of conditions their detection rates
+    compared (rows of :func:`analysis.stats.condition_pairs`)."""
+    out = []
+    for r in cond_tests.to_dict(orient="records"):
+        if r["contrast"] not in ("first", "repeated"):
+            continue
+        if not isinstance(r.get("t_t"), float) or math.isnan(r["t_t"]):
+            out.append(f"Condition {r['condition']}, {r['contrast']} viewing: fewer than 2 participants.")
+            continue
+        out.append(f"Condition {r['condition']}, {r['contrast']} viewing: detection M = {num(r['mean_x'], 3)} "
+                   f"against ambiguity M = {num(r['mean_y'], 3)} (n = {r['n']}), {t_test(r)}; {wilcoxon(r)}.")
+    for r in pairs.to_dict(orient="records"):
+        if not isinstance(r.get("t_t"), float) or math.isnan(r["t_t"]):
+            continue
+        out.append(f"{r['condition_x']} vs {r['condition_y']}, {r['phase']} viewing: detection M = "
+                   f"{num(r['mean_x'], 3)} vs {num(r['mean_y'], 3)} (n = {r['n']}), {t_test(r)}; {wilcoxon(r)}.")
+    return out

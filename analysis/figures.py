@@ -177,3 +177,29 @@ def power_curve(curve, margin: float, target: float):
     ax.grid(alpha=0.3)
     ax.legend(frameon=False)
     return fig
+
+
+def conditions(summary):
+    """Detection per condition (mean over participants, 95% CI) in both viewings, the mean
+    ambiguity as a dashed line per viewing (rows of :func:`analysis.stats.condition_summary`)."""
+    fig = _figure(7, 3.4)
+    ax = fig.subplots()
+    names = list(dict.fromkeys(summary["condition"]))
+    x = np.arange(len(names))
+    for k, phase in enumerate(PHASES):
+        t = summary[summary["phase"] == phase].set_index("condition").reindex(names)
+        if t["detection"].isna().all():
+            continue
+        off = (k - 0.5) * 0.3
+        err = np.vstack([t["detection"] - t["ci_low"], t["ci_high"] - t["detection"]])
+        ax.errorbar(x + off, t["detection"], yerr=err, fmt="o", ms=6, capsize=4, color=COLORS[phase],
+                    label=f"detection, {phase} viewing")
+        ax.axhline(t["ambiguity"].mean(), color=COLORS[phase], ls="--", lw=1, label=f"ambiguity, {phase} viewing")
+    ax.set_xticks(x, names)
+    ax.set_xlim(-0.6, len(names) - 0.4)
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("fraction marked unnatural")
+    ax.set_xlabel("condition")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(frameon=False, fontsize=8, loc="upper left")
+    return fig

@@ -54,6 +54,10 @@ class PhaseModel:
     hold_median_s: float = 0.9  # how long a mark is held (s)
     hold_sd_log: float = 0.4
     catch_hit_prob: float = 0.9
+    condition_hit_prob: tuple[tuple[str, float], ...] = ()  # (condition, its hit_prob); others: hit_prob
+
+    def hit_prob_of(self, condition: str) -> float:
+        return dict(self.condition_hit_prob).get(condition, self.hit_prob)
 
 
 @dataclass(frozen=True)
@@ -68,7 +72,10 @@ class ObserverModel:
         return {"first": self.first, "repeated": self.repeated}[name]
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """The model as JSON holds it (tuples as lists), as the logs record it."""
+        import json
+
+        return json.loads(json.dumps(asdict(self)))
 
 
 @dataclass
@@ -84,14 +91,15 @@ def _lognormal(rng, median: float, sd_log: float, size=None):
     return median * np.exp(sd_log * rng.standard_normal(size))
 
 
-def observe(rng, model: ObserverModel, phase: str, entry, p_notice: float,
+def observe(rng, model: ObserverModel, phase: str, entry, p_notice: float | dict[str, float],
             fa_factor: float) -> list[tuple[float, float]]:
-    """One observer's marks (s) on one clip in one phase (see the module docstring)."""
+    """One observer's marks (s) on one clip in one phase (see the module docstring); ``p_notice``:
+    the probability of noticing a predicted interval, or one per condition."""
     m = model.phase(phase)
     dur = entry.duration_s
     marks = []
     for iv in entry.predicted:
-        if rng.random() < p_notice:
+        if rng.random() < (p_notice[iv.condition] if isinstance(p_notice, dict) else p_notice):
             t = iv.start_s + float(_lognormal(rng, m.lag_median_s, m.lag_sd_log))
             marks.append((t, t + float(_lognormal(rng, m.hold_median_s, m.hold_sd_log))))
     for iv in entry.catch:
@@ -130,7 +138,8 @@ def observe_session(key: Key, participant: str, model: ObserverModel, *, seed: i
     order, order_seed = clip_order(groups[group], key.stimulus_set, participant)
     rng = np.random.default_rng([seed, int("".join(c for c in participant if c.isdigit()) or 0)])
     u = float(rng.random())  # the participant's quantile: the same rank among observers in every phase
-    base_p = {ph: _beta_quantile(u, model.phase(ph).hit_prob, model.hit_concentration) for ph in phases}
+    base_p = {ph: {c: _beta_quantile(u, model.phase(ph).hit_prob_of(c), model.hit_concentration)
+                   for c in key.conditions} for ph in phases}
     fa_factor = float(rng.gamma(model.fa_shape, 1 / model.fa_shape))
     steps = [(e.id, True) for e in key.entries.values() if e.practice] + [(s, False) for s in order]
     marks: dict[str, dict[str, list[tuple[float, float]]]] = {}
@@ -138,7 +147,9 @@ def observe_session(key: Key, participant: str, model: ObserverModel, *, seed: i
         entry = key.entries[sid]
         item_shift = float(rng.normal(0, model.item_sd)) if model.item_sd > 0 else 0.0
         for phase in phases:
-            p = _expit(_logit(base_p[phase]) + item_shift) if item_shift else base_p[phase]
+            p = {c: _expit(_logit(b) + item_shift) if item_shift else b for c, b in base_p[phase].items()}
+            if len(p) == 1:
+                p = next(iter(p.values()))
             marks.setdefault(sid, {})[phase] = observe(rng, model, phase, entry, p, fa_factor)
     return ObservedSession(participant, group, order, order_seed, steps, marks)
 
@@ -277,8 +288,10 @@ def write_logs(key: Key, folder, n_participants: int, model: ObserverModel = Obs
     return paths
 
 
-def estimate_parameters(scores, logs, key: Key, *, tolerance_s: float = 1.5):
-    """Per phase, the observer parameters as the data show them: ``false_alarms_per_min`` (pooled
+def estimate_parameters(scores, logs, key: Key, *, tolerance_s: float = 1.5, cond_scores=None):
+    """Per phase, the observer parameters as the data show them (and, with more than one
+    condition and ``cond_scores`` (:func:`analysis.table.condition_scores`), a row per condition
+    with its ``hit_rate`` and ``hit_prob``): ``false_alarms_per_min`` (pooled
     event view), ``hit_rate`` (pooled event hit rate) and ``hit_prob``, the hit rate corrected for
     spontaneous marks that begin inside an interval's window of W seconds by chance,
     ``1 - (1 - H) / mean(exp(-f W / 60))``; ``lag_median_s`` (median hit latency) and
@@ -301,6 +314,9 @@ def estimate_parameters(scores, logs, key: Key, *, tolerance_s: float = 1.5):
                 holds["repeated"] += [(b - a) / 1e6 for a, b in r["data"]["intervals_us"]
                                       if b < key.entries[r["clip"]].duration_s * 1e6]
     rows = []
+    by_condition = None
+    if cond_scores is not None and len(key.conditions) > 1:
+        by_condition = cond_scores.groupby(["phase", "condition"])[["event_hits", "event_predicted"]].sum()
     for phase, g in t.groupby("phase"):
         lat = [x for row in g["latencies_s"] for x in row]
         f = g["event_false_alarms"].sum() / g["exposure_min"].sum()
@@ -308,7 +324,13 @@ def estimate_parameters(scores, logs, key: Key, *, tolerance_s: float = 1.5):
         widths = [min(e.duration_s, i.end_s + tolerance_s) - i.start_s
                   for sid in g["stimulus"] for e in (key.entries[sid],) for i in e.predicted]
         q = float(np.mean(np.exp(-f * np.asarray(widths) / 60.0))) if widths else math.nan
-        rows.append({"phase": phase, "hit_rate": h, "hit_prob": 1 - (1 - h) / q, "false_alarms_per_min": f,
-                     "lag_median_s": float(np.median(lat)) if lat else math.nan,
+        rows.append({"phase": phase, "condition": "", "hit_rate": h, "hit_prob": 1 - (1 - h) / q,
+                     "false_alarms_per_min": f, "lag_median_s": float(np.median(lat)) if lat else math.nan,
                      "hold_median_s": float(np.median(holds[phase])) if holds[phase] else math.nan})
+        if by_condition is not None:
+            for cond in key.conditions:
+                if (phase, cond) in by_condition.index:
+                    hc, nc = by_condition.loc[(phase, cond)]
+                    hc = hc / max(nc, 1)
+                    rows.append({"phase": phase, "condition": cond, "hit_rate": hc, "hit_prob": 1 - (1 - hc) / q})
     return pd.DataFrame(rows)

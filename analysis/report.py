@@ -7,7 +7,7 @@ number, the settings and the library versions). :func:`build_report` is
 
     created, versions {python, facestudy, numpy, scipy, pandas, statsmodels, matplotlib},
     inputs {key {path, sha256, stimulus_set}, logs [{path, sha256, participant}]},
-    settings {lag_s, margin, alpha, tolerance_s, segment_s, exclude_transitions, exclude_catch,
+    settings {lag_s, lag_repeated_s, margin, alpha, tolerance_s, segment_s, exclude_transitions, exclude_catch,
               min_catch_hit_rate, n_boot, seed, power_target},
     multiple_comparisons (the method: Holm within each test family; reports before it was moved
               out of the settings carry it in settings),
@@ -22,7 +22,11 @@ number, the settings and the library versions). :func:`build_report` is
 
 **tables/**: ``scores.csv`` (participant x clip x phase), ``participants.csv`` (participant x
 phase), ``tests.csv``, ``mixed_model.csv``, ``bootstrap.csv``, ``lag_sweep.csv``, ``catch.csv``,
-``marks.csv``, ``observer_estimates.csv``, ``power.csv``.
+``marks.csv``, ``observer_estimates.csv``, ``power.csv``; per condition (the key's conditions;
+one, ``model``, for a study that names none): ``condition_scores.csv`` (participant x clip x
+phase x condition), ``conditions.csv`` (participant x phase x condition), ``condition_tests.csv``
+(each condition vs ambiguity, Holm over the family) and ``condition_pairs.csv`` (every pair of
+conditions on detection, per phase).
 
 A report folder is rewritten as a whole; a non-empty folder that holds no earlier report is
 refused, so a mistyped ``--out`` cannot overwrite other files. Every file is written atomically.
@@ -145,6 +149,9 @@ def tables(r: StudyResults) -> dict:
         "participants": r.participants, "tests": r.tests, "bootstrap": r.bootstrap, "lag_sweep": r.lag_sweep,
         "catch": r.catches, "marks": r.marks, "observer_estimates": r.estimates,
         "power": pd.DataFrame(r.power["rows"])}
+    if r.conditions is not None:
+        out |= {"condition_scores": r.condition_scores, "conditions": r.conditions,
+                "condition_tests": r.condition_tests, "condition_pairs": r.condition_pairs}
     if r.mixed is not None:
         out["mixed_model"] = r.mixed.fixed
     if r.power_curve is not None:
@@ -196,6 +203,12 @@ def stats_document(r: StudyResults) -> dict:
              "tests": _records(r.tests), "mixed_model": _mixed_summary(r), "bootstrap": _records(r.bootstrap),
              "lag_sweep": _records(r.lag_sweep), "observer_estimates": _records(r.estimates), "power": r.power,
              "text": apa.sentences(r.tests, r.bootstrap, r.mixed)}
+    if r.conditions is not None:
+        from .stats import condition_summary
+
+        stats["conditions"] = {"names": list(r.key.conditions), "summary": _records(condition_summary(r.conditions)),
+                               "tests": _records(r.condition_tests), "pairs": _records(r.condition_pairs),
+                               "text": apa.condition_sentences(r.condition_tests, r.condition_pairs)}
     if r.power_curve is not None:
         stats["power_simulated"] = {k: v for k, v in r.power_curve.items() if k != "curve"} | {
             "curve": _records(r.power_curve["curve"])}
@@ -209,7 +222,8 @@ def _figures(r: StudyResults) -> list[tuple[str, str, str]]:
              "(detection) marked unnatural; lines join one participant's values.", figures.paired_points(participants)),
             ("distributions", "Distributions over participants (box: quartiles; points: participants).",
              figures.distributions(participants)),
-            ("lag", f"Lag sweep: rates for reaction lags 0-1.5 s; dashed: the lag used ({s.lag_s:g} s).",
+            ("lag", f"Lag sweep: rates for reaction lags 0-1.5 s (in the repeated viewing applied to the edges set "
+             f"while the clip played); dashed: the first viewing's lag ({s.lag_s:g} s).",
              figures.lag_sweep(r.lag_sweep, s.lag_s)),
             ("latency", "Onset latency of hits: when participants began marking after a predicted interval "
              "started (guides the choice of lag).", figures.latencies(scores, s.lag_s)),
@@ -217,6 +231,11 @@ def _figures(r: StudyResults) -> list[tuple[str, str, str]]:
              "criterion c per participant.", figures.sdt_summary(participants)),
             ("catch", "Attention checks: fraction of catch intervals marked per participant.",
              figures.catch_rates(r.catches, s.min_catch_hit_rate))]
+    if r.conditions is not None and len(r.key.conditions) > 1:
+        from .stats import condition_summary
+
+        figs.append(("conditions", "Detection per condition (mean over participants, 95% CI) in each viewing; "
+                     "dashed: the mean ambiguity.", figures.conditions(condition_summary(r.conditions))))
     if r.power_curve is not None:
         pc = r.power_curve
         figs.append(("power", "Power of the TOST by number of participants (simulated observers).",
@@ -276,13 +295,27 @@ img{{max-width:100%}} code{{background:#f4f4f4;padding:0 3px}}</style></head><bo
 {len(d['incomplete'])}; logs with a cut-short last line: {len(d['truncated'])}.
 {simulated} Clip viewings not scored: {e(not_scored)}.</p>
 {_data_notes(d)}
-<p>Settings: reaction lag {s.lag_s:g} s; equivalence margin &plusmn;{s.margin:g} on detection &minus; ambiguity;
+<p>Settings: reaction lag {s.lag_s:g} s in the first viewing, {s.lag_repeated_s:g} s in the repeated one (only
+on the edges set while the clip played); equivalence margin &plusmn;{s.margin:g} on detection &minus; ambiguity;
 alpha {s.alpha:g}; transition zones {'excluded' if s.exclude_transitions else 'included'}; catch intervals
 {'excluded' if s.exclude_catch else 'included'}; multiple comparisons: {e(MULTIPLE_COMPARISONS)}; bootstrap
 {s.n_boot} resamples, seed {s.seed}.</p>
 <h2>Results</h2>"""]
     parts += [f"<p>{e(t)}</p>" for t in stats["text"]]
     parts.append("<h3>Tests</h3>" + _table_html(tests[[c for c in cols if c in tests]]))
+    if "conditions" in stats and len(stats["conditions"]["names"]) > 1:
+        import pandas as pd
+
+        c = stats["conditions"]
+        parts.append(f"<h3>Conditions</h3><p>{len(c['names'])} conditions: {e(', '.join(c['names']))}. Detection "
+                     "(eq. 7) with P = each condition's intervals; ambiguity (eq. 8) as above.</p>"
+                     + _table_html(pd.DataFrame(c["summary"])))
+        parts += [f"<p>{e(t)}</p>" for t in c["text"]]
+        ct = r.condition_tests
+        parts.append("<h4>Each condition against ambiguity</h4>"
+                     + _table_html(ct[[k for k in ["condition", *cols] if k in ct]]))
+        if len(r.condition_pairs):
+            parts.append("<h4>Pairs of conditions (detection)</h4>" + _table_html(r.condition_pairs))
     if mixed_df is not None:
         mm = stats["mixed_model"]
         var = ", ".join(f"{k} {v:.4g}" for k, v in mm["variance"].items())

@@ -31,7 +31,8 @@ class ReportError(InputError):
 
 @dataclass(frozen=True)
 class ReportSettings:
-    lag_s: float = DEFAULT_LAG_S  # marks moved earlier by this reaction lag (s)
+    lag_s: float = DEFAULT_LAG_S  # first viewing: marks moved earlier by this reaction lag (s)
+    lag_repeated_s: float = DEFAULT_LAG_S  # repeated viewing: edges set while the clip played moved earlier (s)
     margin: float = 0.05  # equivalence margin on detection - ambiguity (rate units, [0, 1])
     alpha: float = 0.05
     tolerance_s: float = 1.5  # event view and catch checks: marks up to this long after an interval (s)
@@ -47,6 +48,7 @@ class ReportSettings:
         """Raise ReportError naming every setting out of its range."""
         bad = [f"{name} = {value!r}: {rule}" for name, value, ok, rule in (
             ("lag_s", self.lag_s, self.lag_s >= 0, "must be >= 0 (marks are moved earlier)"),
+            ("lag_repeated_s", self.lag_repeated_s, self.lag_repeated_s >= 0, "must be >= 0 (edges are moved earlier)"),
             ("margin", self.margin, 0 < self.margin < 1, "must be in (0, 1) (rate units)"),
             ("alpha", self.alpha, 0 < self.alpha < 0.5, "must be in (0, 0.5)"),
             ("tolerance_s", self.tolerance_s, self.tolerance_s >= 0, "must be >= 0"),
@@ -81,6 +83,10 @@ class StudyResults:
     power: dict  # analytic participants needed
     power_curve: dict | None = None  # a simulated power curve, when one is attached
     timings: dict[str, float] = field(default_factory=dict)
+    condition_scores: object = None  # participant x clip x phase x condition (analysis.table.condition_scores)
+    conditions: object = None  # participant x phase x condition (analysis.table.condition_participant_table)
+    condition_tests: object = None  # each condition vs ambiguity (analysis.stats.compare_conditions)
+    condition_pairs: object = None  # every pair of conditions (analysis.stats.condition_pairs)
 
     @property
     def key(self):
@@ -113,15 +119,26 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
     import pandas as pd
 
     from .bootstrap import cluster_bootstrap
-    from .stats import compare
-    from .table import catch_table, lag_sweep, marks_table, participant_table, score_table
+    from .stats import compare, compare_conditions, condition_pairs
+    from .table import (
+        catch_table,
+        condition_participant_table,
+        condition_scores,
+        lag_sweep,
+        marks_table,
+        participant_table,
+        score_table,
+        single_condition_scores,
+    )
 
     s = settings
     s.check()
     lap = _Laps()
     sessions = _load(key_file(key_path), logs_dirs, bundle)
     kw = {"exclude_transitions": s.exclude_transitions, "exclude_catch": s.exclude_catch}
+    kw["lag_repeated"] = s.lag_repeated_s
     scores = score_table(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s, **kw)
+    kw.pop("lag_repeated")
     if scores.empty or (scores["excluded"] == "").sum() == 0:
         raise ReportError("no scored clip viewings in these logs (every session incomplete or practice only)")
     lap("load and score")
@@ -139,13 +156,23 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
     boot = pd.concat([cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed)
                       for by in ("participant", "participant+item")], ignore_index=True)
     sweep = lag_sweep(sessions, exclude_participants=excluded, tolerance_s=s.tolerance_s, **kw)
+    if len(sessions.key.conditions) == 1:
+        cond_scores = single_condition_scores(scores, sessions.key.conditions[0])
+    else:
+        cond_scores = condition_scores(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s,
+                                       lag_repeated=s.lag_repeated_s, **kw)
+    conditions = condition_participant_table(cond_scores, scores, excluded, sessions.key.conditions)
     simulated = simulated_models(sessions.logs)
-    estimates = _estimates(kept, sessions, excluded, simulated, s)
+    estimates = _estimates(kept, sessions, excluded, simulated, s,
+                           cond_scores[~cond_scores["participant"].isin(list(excluded))])
     power = _power(participants, s)
     lap("bootstrap, lag sweep, estimates")
+    cond_tests = compare_conditions(conditions, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=s.n_boot)
+    pairs = condition_pairs(conditions, seed=s.seed, n_boot=s.n_boot)
+    lap("conditions")
     return StudyResults(s, key_file(key_path), sessions, scores, catches, participants, excluded, tests, mixed,
                         not_fitted, boot, sweep, marks_table(sessions), estimates, simulated, power, power_curve,
-                        lap.timings)
+                        lap.timings, cond_scores, conditions, cond_tests, pairs)
 
 
 def _load(key_file_: Path, logs_dirs, bundle):
@@ -189,17 +216,28 @@ def _mixed(kept):
         return None, str(exc)
 
 
-def _estimates(kept, sessions, excluded: dict, simulated: dict, s: ReportSettings):
+def _estimates(kept, sessions, excluded: dict, simulated: dict, s: ReportSettings, cond_scores=None):
     """Observer parameters as the data show them; beside them the known ones when every simulated
     session came from one model."""
     from .observers import estimate_parameters
 
     kept_logs = [lg for lg in sessions.logs if lg.participant not in excluded]
-    estimates = estimate_parameters(kept, kept_logs, sessions.key, tolerance_s=s.tolerance_s)
+    estimates = estimate_parameters(kept, kept_logs, sessions.key, tolerance_s=s.tolerance_s, cond_scores=cond_scores)
     if len(simulated["models"]) == 1:
         model = simulated["models"][0]
+
+        def known(ph, cond, col):
+            if ph not in model:
+                return None
+            if not cond and col == "hit_prob" and len(sessions.key.conditions) > 1:
+                return None  # pooled over conditions with different hit probabilities: no one known value
+            if cond and col == "hit_prob":
+                return dict(map(tuple, model[ph].get("condition_hit_prob") or [])).get(cond, model[ph][col])
+            return None if cond else model[ph][col]
+
         for col in ("hit_prob", "false_alarms_per_min", "lag_median_s", "hold_median_s"):
-            estimates[f"known_{col}"] = [model[ph][col] if ph in model else None for ph in estimates["phase"]]
+            estimates[f"known_{col}"] = [known(ph, c, col) for ph, c in zip(estimates["phase"], estimates["condition"],
+                                                                             strict=True)]
     return estimates
 
 

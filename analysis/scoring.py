@@ -56,12 +56,46 @@ def first_viewing_marks(records, clip: str) -> list[Interval]:
     return normalize(out)
 
 
-def repeated_viewing_marks(records, clip: str) -> list[Interval] | None:
+class RepeatedMarks(list):
+    """The confirmed intervals of a repeated viewing (a list of (start, end) seconds) with
+    ``live``: per interval, whether each edge was set while the clip played (all True for logs
+    that do not record it, so that a lag moves every edge, as it did before)."""
+
+    live: list[tuple[bool, bool]]
+
+
+def repeated_viewing_marks(records, clip: str) -> RepeatedMarks | None:
     """The confirmed intervals of the repeated viewing of ``clip`` (the last confirmation), or None."""
     final = [r for r in records if r["event"] == "intervals_final" and r.get("clip") == clip]
     if not final:
         return None
-    return normalize((a / 1e6, b / 1e6) for a, b in final[-1]["data"]["intervals_us"])
+    data = final[-1]["data"]
+    ivs = [(a / 1e6, b / 1e6) for a, b in data["intervals_us"]]
+    flags = data.get("edges_live")
+    if not isinstance(flags, list) or len(flags) != len(ivs):
+        flags = [(True, True)] * len(ivs)
+    pairs = sorted(zip(ivs, flags, strict=True))
+    out = RepeatedMarks(normalize(ivs))
+    # normalize() merges touching intervals; a merged interval keeps its outer edges' flags
+    out.live = []
+    for a, b in out:
+        inside = [(iv, f) for iv, f in pairs if a <= iv[0] and iv[1] <= b]
+        first = min(inside, key=lambda x: x[0][0]) if inside else ((a, b), (True, True))
+        last = max(inside, key=lambda x: x[0][1]) if inside else ((a, b), (True, True))
+        out.live.append((bool(first[1][0]), bool(last[1][1])))
+    return out
+
+
+def lagged(marks, phase: str, lag: float, lag_repeated: float | None = None) -> tuple[list[Interval], float]:
+    """(marks, lag) to score: a first viewing's marks with ``lag`` (every edge moves: each is a
+    reaction); a repeated viewing's with only the edges set while the clip played moved earlier by
+    ``lag_repeated`` (default ``lag``), the others as placed, and lag 0."""
+    if phase != "repeated" or not isinstance(marks, RepeatedMarks):
+        return marks, lag
+    shift = lag if lag_repeated is None else lag_repeated
+    moved = [(max(a - shift * la, 0.0), max(b - shift * lb, 0.0)) for (a, b), (la, lb) in zip(marks, marks.live,
+                                                                                            strict=True)]
+    return normalize((a, b) for a, b in moved if b > a), 0.0
 
 
 @dataclass(frozen=True)

@@ -238,3 +238,71 @@ def compare(participants, *, margin: float, alpha: float = 0.05, seed: int = 0, 
                      ("noninferiority_p_holm", "tost_p_upper")):
         t[col] = holm(t[src]) if src in t else np.nan
     return t
+
+
+def compare_conditions(cond_participants, *, margin: float, alpha: float = 0.05, seed: int = 0,
+                       n_boot: int = 2000):
+    """Each condition's detection against the ambiguity (:func:`compare`'s contrasts, on
+    :func:`analysis.table.condition_participant_table` rows of that condition), one row per
+    condition x contrast with a ``condition`` column; Holm over the whole family (every condition
+    and contrast) for each test. With one condition the numbers are :func:`compare`'s."""
+    import pandas as pd
+
+    parts = []
+    for cond, t in cond_participants.groupby("condition", sort=False):
+        c = compare(t[["participant", "phase", "detection", "ambiguity", "difference"]], margin=margin, alpha=alpha,
+                    seed=seed, n_boot=n_boot)
+        parts.append(c.assign(condition=cond))
+    out = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+    for col, src in (("t_p_holm", "t_p"), ("w_p_holm", "w_p"), ("tost_p_holm", "tost_p"),
+                     ("noninferiority_p_holm", "tost_p_upper")):
+        if src in out:
+            out[col] = holm(out[src])
+    return out[["condition", *[c for c in out.columns if c != "condition"]]] if len(out) else out
+
+
+def condition_pairs(cond_participants, *, seed: int = 0, n_boot: int = 2000):
+    """Every pair of conditions, per phase: paired t and Wilcoxon on the participants' detection
+    rates (x = the first condition of the pair in the study's order), Holm over all pairs and
+    phases for each test."""
+    import pandas as pd
+
+    order = list(dict.fromkeys(cond_participants["condition"]))
+    wide = cond_participants.pivot_table(index="participant", columns=["phase", "condition"], values="detection")
+    rows = []
+    for phase in ("first", "repeated"):
+        for i, a in enumerate(order):
+            for b in order[i + 1:]:
+                if (phase, a) not in wide or (phase, b) not in wide:
+                    continue
+                w = wide[[(phase, a), (phase, b)]].dropna()
+                x, y = w.iloc[:, 0].to_numpy(), w.iloc[:, 1].to_numpy()
+                row = {"phase": phase, "condition_x": a, "condition_y": b, "n": len(w),
+                       "mean_x": float(np.mean(x)) if len(x) else np.nan,
+                       "mean_y": float(np.mean(y)) if len(y) else np.nan}
+                if len(w) >= 2:
+                    row |= {f"t_{k}": v for k, v in asdict(paired_t(x, y)).items()}
+                    row |= {f"w_{k}": v for k, v in asdict(wilcoxon(x, y, seed=seed, n_boot=n_boot)).items()}
+                rows.append(row)
+    out = pd.DataFrame(rows)
+    for col, src in (("t_p_holm", "t_p"), ("w_p_holm", "w_p")):
+        if src in out:
+            out[col] = holm(out[src])
+    return out
+
+
+def condition_summary(cond_participants, level: float = 0.95):
+    """Per condition x phase: participants, mean detection with its t-based CI over participants,
+    mean ambiguity (the report's per-condition table and figure)."""
+    import pandas as pd
+    from scipy import stats as st
+
+    rows = []
+    for (cond, phase), t in cond_participants.groupby(["condition", "phase"], sort=False):
+        x = t["detection"].dropna().to_numpy()
+        n = len(x)
+        half = st.t.ppf(0.5 + level / 2, n - 1) * x.std(ddof=1) / np.sqrt(n) if n >= 2 else np.nan
+        m = float(x.mean()) if n else np.nan
+        rows.append({"condition": cond, "phase": phase, "n": n, "detection": m, "ci_low": m - half,
+                     "ci_high": m + half, "ambiguity": float(t["ambiguity"].mean())})
+    return pd.DataFrame(rows, columns=["condition", "phase", "n", "detection", "ci_low", "ci_high", "ambiguity"])

@@ -12,7 +12,7 @@ import math
 
 from .intervals import intersect
 from .load import Sessions
-from .scoring import events, first_viewing_marks, rates, repeated_viewing_marks
+from .scoring import events, first_viewing_marks, lagged, rates, repeated_viewing_marks
 from .sdt import dprime, segment_counts
 
 #: Default reaction lag (s) by which marks are moved earlier. Simple visual reaction times are
@@ -87,7 +87,8 @@ def _excluded_zones(e, exclude_transitions: bool, exclude_catch: bool, tolerance
 
 
 def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
-                exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5):
+                exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5,
+                lag_repeated: float | None = None):
     """A pandas DataFrame, one row per participant x clip x phase: participant, stimulus, item, clip,
     version, phase, detection, ambiguity (eqs. 7-8), predicted_s, captured_s, marked_s,
     predicted_marked_s (|P ∩ U|), captured_marked_s (|C ∩ U|), the segment counts (hits, signals,
@@ -95,22 +96,25 @@ def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_trans
     event_false_alarms, exposure_min, false_alarms_per_min, latency_median_s; marks within
     ``tolerance_s`` after an interval count), excluded (the reason a row is not scored, or "").
     With ``exclude_catch``, a catch interval and the ``tolerance_s`` after it are left out of both
-    P and C (:func:`_excluded_zones`)."""
+    P and C (:func:`_excluded_zones`). Reaction lags: ``lag`` moves every first-viewing mark
+    earlier; ``lag_repeated`` (default ``lag``) moves only the repeated viewing's edges set while
+    the clip played (:func:`analysis.scoring.lagged`)."""
     import pandas as pd
 
     rows = []
-    for participant, sid, e, phase, marks, reason in _viewings(sessions):
+    for participant, sid, e, phase, raw, reason in _viewings(sessions):
         row = {"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip, "version": e.version,
                "phase": phase, "excluded": reason}
-        if marks is None:
+        if raw is None:
             rows.append(row)
             continue
+        marks, shift = lagged(raw, phase, lag, lag_repeated)
         exclude = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
         predicted = [(i.start_s, i.end_s) for i in e.predicted]
-        r = rates(marks, predicted, e.duration_s, lag=lag, exclude=exclude)
-        k = segment_counts(marks, predicted, e.duration_s, lag=lag, exclude=exclude, segment_s=segment_s)
+        r = rates(marks, predicted, e.duration_s, lag=shift, exclude=exclude)
+        k = segment_counts(marks, predicted, e.duration_s, lag=shift, exclude=exclude, segment_s=segment_s)
         sdt = dprime(k.hits, k.signals, k.false_alarms, k.noises)
-        ev = events(marks, predicted, e.duration_s, tolerance=tolerance_s,
+        ev = events(raw, predicted, e.duration_s, tolerance=tolerance_s,
                     catch=[(i.start_s, i.end_s) for i in e.catch],
                     exclude=[(i.start_s, i.end_s) for i in e.transitions])
         rows.append(row | {"detection": r.detection, "ambiguity": r.ambiguity, "predicted_s": r.predicted_s,
@@ -163,19 +167,99 @@ def participant_table(scores, exclude_participants=()):
         phase=lambda d: d["phase"].astype(str)).astype({"n_clips": np.int64})
 
 
-def lag_sweep(sessions: Sessions, lags=(0.0, 0.25, 0.5, 0.75, 1.0, 1.5), *, exclude_transitions: bool = True,
-              exclude_catch: bool = True, exclude_participants=(), tolerance_s: float = 1.5):
-    """Pooled detection rate and ambiguity (mean over participants) per phase for each reaction lag (s)."""
+def condition_scores(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
+                     exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5,
+                     lag_repeated: float | None = None):
+    """One row per participant x clip x phase x condition (scored viewings only; the key's
+    conditions, :class:`stimuli.bundle.Key`): participant, stimulus, item, clip, version, phase,
+    condition, detection (eq. 7 with P = that condition's intervals), predicted_s,
+    predicted_marked_s, hits and signals (segments of P), event_hits and event_predicted. The
+    other conditions' intervals are left out of P and of C, so the captured time C, and eq. 8's
+    ambiguity, are those of :func:`score_table`."""
     import pandas as pd
 
     rows = []
-    for participant, _, e, phase, marks, _ in _viewings(sessions, skip=set(exclude_participants)):
-        if marks is None:
+    for participant, sid, e, phase, raw, _ in _viewings(sessions):
+        if raw is None:
+            continue
+        marks, shift = lagged(raw, phase, lag, lag_repeated)
+        zones = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
+        for cond in sessions.key.conditions:
+            mine = [(i.start_s, i.end_s) for i in e.predicted if i.condition == cond]
+            others = [(i.start_s, i.end_s) for i in e.predicted if i.condition != cond]
+            if not mine:
+                continue
+            r = rates(marks, mine, e.duration_s, lag=shift, exclude=zones + others)
+            k = segment_counts(marks, mine, e.duration_s, lag=shift, exclude=zones + others, segment_s=segment_s)
+            ev = events(raw, mine, e.duration_s, tolerance=tolerance_s,
+                        catch=[(i.start_s, i.end_s) for i in e.catch] + others,
+                        exclude=[(i.start_s, i.end_s) for i in e.transitions])
+            rows.append({"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip,
+                         "version": e.version, "phase": phase, "condition": cond, "detection": r.detection,
+                         "predicted_s": r.predicted_s, "predicted_marked_s": r.predicted_marked_s,
+                         "hits": k.hits, "signals": k.signals, "event_hits": ev.hits,
+                         "event_predicted": ev.predicted})
+    columns = ["participant", "stimulus", "item", "clip", "version", "phase", "condition", "detection",
+               "predicted_s", "predicted_marked_s", "hits", "signals", "event_hits", "event_predicted"]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def single_condition_scores(scores, condition: str):
+    """:func:`condition_scores` of a study with one condition, from :func:`score_table`'s rows
+    (the same numbers, without scoring every viewing again)."""
+    cols = ["participant", "stimulus", "item", "clip", "version", "phase", "detection", "predicted_s",
+            "predicted_marked_s", "hits", "signals", "event_hits", "event_predicted"]
+    t = scores[(scores["excluded"] == "") & (scores["predicted_s"] > 0)][cols].copy()
+    t.insert(6, "condition", condition)
+    return t.reset_index(drop=True).astype({"hits": "int64", "signals": "int64", "event_hits": "int64",
+                                            "event_predicted": "int64"})
+
+
+def condition_participant_table(cond_scores, scores, exclude_participants=(), conditions=None):
+    """Per participant x phase x condition: detection pooled over clips (``sum |P_c ∩ U| / sum
+    |P_c|``), the participant's ambiguity (eq. 8 pooled, from ``scores``, :func:`score_table`),
+    difference, d' and c from the condition's pooled segment hits and the participant's pooled
+    noise segments, and the event hit rate; rows in the order of ``conditions`` (the key's)."""
+    import pandas as pd
+
+    skip = list(exclude_participants)
+    t = cond_scores[~cond_scores["participant"].isin(skip)]
+    g = t.groupby(["participant", "phase", "condition"], sort=True)
+    s = g[["predicted_marked_s", "predicted_s", "hits", "signals", "event_hits", "event_predicted"]].sum()
+    out = pd.DataFrame({"n_clips": g.size()})
+    out["detection"] = s["predicted_marked_s"] / s["predicted_s"].where(s["predicted_s"] > 0)
+    out["event_hit_rate"] = s["event_hits"] / s["event_predicted"].where(s["event_predicted"] > 0)
+    out = out.join(s[["hits", "signals"]]).reset_index()
+    scored = scores[(scores["excluded"] == "") & ~scores["participant"].isin(skip)]
+    base = scored.groupby(["participant", "phase"])[["captured_marked_s", "captured_s", "false_alarms",
+                                                     "noises"]].sum()
+    base["ambiguity"] = base["captured_marked_s"] / base["captured_s"].where(base["captured_s"] > 0)
+    out = out.join(base[["ambiguity", "false_alarms", "noises"]], on=["participant", "phase"])
+    out["difference"] = out["detection"] - out["ambiguity"]
+    d = [dprime(int(a), int(b), int(c), int(e)) for a, b, c, e in
+         out[["hits", "signals", "false_alarms", "noises"]].itertuples(index=False)]
+    out["dprime"], out["criterion"] = [x.d for x in d], [x.c for x in d]
+    order = list(conditions) if conditions is not None else sorted(out["condition"].unique())
+    out["condition"] = pd.Categorical(out["condition"], order)
+    out = out.drop(columns=["false_alarms", "noises"]).sort_values(["condition", "participant", "phase"])
+    return out.assign(condition=out["condition"].astype(str)).reset_index(drop=True)
+
+
+def lag_sweep(sessions: Sessions, lags=(0.0, 0.25, 0.5, 0.75, 1.0, 1.5), *, exclude_transitions: bool = True,
+              exclude_catch: bool = True, exclude_participants=(), tolerance_s: float = 1.5):
+    """Pooled detection rate and ambiguity (mean over participants) per phase for each reaction lag
+    (s; in the repeated viewing it moves only the edges set while the clip played)."""
+    import pandas as pd
+
+    rows = []
+    for participant, _, e, phase, raw, _ in _viewings(sessions, skip=set(exclude_participants)):
+        if raw is None:
             continue
         exclude = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
         predicted = [(i.start_s, i.end_s) for i in e.predicted]
         for lag in lags:
-            r = rates(marks, predicted, e.duration_s, lag=lag, exclude=exclude)
+            marks, shift = lagged(raw, phase, lag)
+            r = rates(marks, predicted, e.duration_s, lag=shift, exclude=exclude)
             rows.append((lag, participant, phase, r.predicted_marked_s, r.predicted_s, r.captured_marked_s,
                          r.captured_s))
     t = pd.DataFrame(rows, columns=["lag_s", "participant", "phase", "pm", "p", "cm", "c"])

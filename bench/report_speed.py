@@ -4,6 +4,7 @@ L-BFGS: analysis.mixed.fit_crossed) vs statsmodels' default fit (dense design, L
 side in one process on the same data.
 
     .venv/bin/python -m bench.report_speed [--participants 200] [--clips 40] [--runs 3]
+        [--conditions 3 --duration 24]   (three conditions, one interval of each per version)
 """
 
 from __future__ import annotations
@@ -24,15 +25,23 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=20.0, help="clip length (s)")
     p.add_argument("--runs", type=int, default=3)
     p.add_argument("--no-baseline", action="store_true")
+    p.add_argument("--conditions", type=int, default=1, help="conditions (each version gets one interval of each)")
     a = p.parse_args()
     logging.basicConfig(level=logging.WARNING)
     from analysis.observers import ObserverModel, write_logs
     from analysis.report import ReportSettings, build_report
+    from stimuli.schedule import ScheduleParams
     from stimuli.synthetic import write_key
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        key = write_key(tmp / "key.json", n_items=a.clips, duration_s=a.duration)
+        kw = {}
+        if a.conditions > 1:
+            params = ScheduleParams(count=a.conditions, catch=1, min_duration=1.5, max_duration=3.0, min_gap=1.5)
+            kw = {"params": params,
+                  "conditions": ("model", "ridge", "control", *(f"c{k}" for k in range(4, a.conditions + 1)))[
+                      :a.conditions]}
+        key = write_key(tmp / "key.json", n_items=a.clips, duration_s=a.duration, **kw)
         t = time.perf_counter()
         write_logs(key, tmp / "logs", a.participants, ObserverModel(item_sd=0.5), seed=1)
         print(f"setup: {a.participants} simulated logs of {a.clips} clips x {a.duration:g} s written in "
@@ -46,7 +55,8 @@ def main() -> None:
                   ", ".join(f"{n} {v:.1f} s" for n, v in stats["timings_s"].items()))
         med = statistics.median(totals)
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(f"report: median {med:.1f} s over {a.runs} runs (target <= 60 s: {med / 60:.2f} of it); "
+        print(f"report ({a.conditions} condition(s)): median {med:.1f} s over {a.runs} runs (target <= 60 s: "
+              f"{med / 60:.2f} of it); "
               f"peak RSS {rss:.0f} MB; {stats['data']['rows_scored']} scored rows")
         if a.no_baseline:
             return

@@ -96,6 +96,19 @@ def _evaluate(args) -> int:
     return 0
 
 
+def _fit_ridge(args) -> int:
+    from . import FacegoodCorpus
+    from .checkpoint import load_checkpoint
+    from .ridge import bundled_ridge_path, fit_ridge, save_ridge
+
+    ck = load_checkpoint(args.checkpoint)
+    r = fit_ridge(ck, FacegoodCorpus(args.data_dir), args.takes, context=args.context)
+    out = save_ridge(r, args.out or bundled_ridge_path())
+    log.info("ridge baseline (penalty %g, %d coefficients, trained on %s) written to %s", r.alpha, r.coef.size,
+             ", ".join(r.train_takes), out)
+    return 0
+
+
 def _predict(args) -> int:
     from .checkpoint import load_checkpoint
     from .livelink import write_livelink_csv
@@ -247,7 +260,9 @@ def _capture_commands(sub) -> None:
 
 
 def _model_commands(sub) -> None:
-    """train, evaluate, predict, export."""
+    """train, evaluate, fit-ridge, predict, export."""
+    from .evaluate import CONTEXT_FRAMES  # scikit-learn loads only when fitting
+
     tr = sub.add_parser("train", help="train the audio-to-face model from a TOML configuration")
     data_opt(tr)
     tr.add_argument("--config", type=Path, required=True, help="training configuration (see configs/bundled.toml)")
@@ -265,6 +280,15 @@ def _model_commands(sub) -> None:
     ev.add_argument("--train-takes", nargs="+", help="training takes for the baselines (default: the checkpoint's)")
     ev.add_argument("--out", type=Path, required=True, help="output folder (summary.csv, per_shape.csv, plots)")
     ev.set_defaults(run=_evaluate)
+
+    fr = sub.add_parser("fit-ridge", help="fit the ridge-regression baseline a study can use as a condition")
+    data_opt(fr)
+    fr.add_argument("--checkpoint", type=Path, help="NAME.pt whose features it uses (default: the bundled model)")
+    fr.add_argument("--takes", nargs="+", help="FACEGOOD training takes (default: the checkpoint's)")
+    fr.add_argument("--context", type=int, default=CONTEXT_FRAMES,
+                    help="frames of context each side (default %(default)s)")
+    fr.add_argument("--out", type=Path, help="the .npz to write (default: the bundled model/bundled/ridge.npz)")
+    fr.set_defaults(run=_fit_ridge)
 
     pr = sub.add_parser("predict", help="predict a face track from speech (Live Link Face CSV)")
     pr.add_argument("audio", type=Path, help="speech: WAV, FLAC or OGG, any sample rate")

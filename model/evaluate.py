@@ -93,12 +93,16 @@ def score(pred: np.ndarray, true: np.ndarray, names, silence: np.ndarray, mean_p
     return summary, rows
 
 
+#: Frames of context each side that the ridge baseline sees (its default, written once).
+CONTEXT_FRAMES = 5
+
+
 class RidgeBaseline:
     """Ridge regression on normalised features with +-context frames (scikit-learn)."""
 
     ALPHAS = (1e1, 1e2, 1e3, 1e4, 1e5, 1e6)
 
-    def __init__(self, context: int = 5):
+    def __init__(self, context: int = CONTEXT_FRAMES):
         self.context = context
 
     def fit(self, features: list[np.ndarray], targets: list[np.ndarray]) -> RidgeBaseline:
@@ -122,7 +126,7 @@ class RidgeBaseline:
         return np.clip(self.model.predict(stack_context(features, self.context)), 0, 1).astype(np.float32)
 
 
-def evaluate(checkpoint: Checkpoint, corpus, takes, *, train_takes=None, context: int = 5,
+def evaluate(checkpoint: Checkpoint, corpus, takes, *, train_takes=None, context: int = CONTEXT_FRAMES,
              out_dir: str | os.PathLike | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Score the checkpoint and the baselines on ``takes`` (FACEGOOD names).
 

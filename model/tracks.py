@@ -55,7 +55,7 @@ def validate_weights(weights: np.ndarray, names, *, where: str = "weights") -> N
         return
     frames, shapes = np.nonzero(bad.reshape(-1, w.shape[-1]) if w.ndim else bad.reshape(1, 1))
     f, s = int(frames[0]), int(shapes[0])
-    value = w.reshape(-1, w.shape[-1])[f, s]
+    value = float(w.reshape(-1, w.shape[-1])[f, s])
     what = "NaN" if np.isnan(value) else ("infinite" if np.isinf(value) else "outside [0, 1]")
     more = int(bad.sum()) - 1
     tail = f" ({more} more bad value{'s' if more != 1 else ''})" if more else ""

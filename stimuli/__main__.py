@@ -33,6 +33,8 @@ def _check(args) -> int:
     p = plan(args.study)
     log.info("study %s: %d stimuli from %d clip(s), %d version(s); driven shapes: %s", p.study.study_id,
              len(p.stimuli), len(p.study.clips), p.study.versions, ", ".join(p.driven))
+    if len(p.conditions) > 1:
+        log.info("conditions: %s", "; ".join(f"{c.name} ({c.spec.source})" for c in p.conditions))
     by_clip: dict = {}
     for s in p.stimuli:
         by_clip.setdefault(s.clip.where, []).append(s)

@@ -118,14 +118,16 @@ def stimulus(p, path: Path) -> fmt.Stimulus:
     return fmt.Stimulus.from_file(p.id, p.item, path, f"clips/{p.id}.mp4", m.duration, m.frames, m.fps)
 
 
-def key_entry(p, sha256: str, render_digest: str | None) -> dict:
-    """The key record of planned stimulus ``p`` (its schedule, in seconds and frames)."""
+def key_entry(p, sha256: str, render_digest: str | None, names: tuple[str, ...] = ("model",)) -> dict:
+    """The key record of planned stimulus ``p`` (its schedule, in seconds and frames; ``names``:
+    the study's conditions)."""
     m, s, params = p.material, p.schedule, p.clip.schedule
     return fmt.key_entry(p.id, p.item, p.clip.name, p.version, p.practice, m.duration, m.frames, m.fps,
                          seed=p.seed, schedule=params.as_dict(), predicted=s.predicted,
                          transitions=transition_zones(s.predicted, params.crossfade),
                          catch=[(c.start, c.end, c.kind) for c in s.catch], segments=m.segments, sha256=sha256,
-                         render_digest=render_digest)
+                         render_digest=render_digest, conditions=[names[s.condition_of(k)]
+                                                                  for k in range(len(s.predicted))])
 
 
 def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = None) -> tuple[dict, dict]:
@@ -144,9 +146,11 @@ def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = 
     inputs = {"model": {"path": str(plan_.checkpoint.path), "sha256": checkpoint_digest(plan_.checkpoint)},
               "rig": plan_.rig.fingerprint.as_dict(),
               "takes": {n: t.fingerprint.as_dict() for n, t in sorted(plan_.takes.items())}}
-    entries = [key_entry(p, records[p.id].sha256, (digests or {}).get(p.id)) for p in plan_.stimuli]
+    names = tuple(c.name for c in st.conditions)
+    entries = [key_entry(p, records[p.id].sha256, (digests or {}).get(p.id), names) for p in plan_.stimuli]
     key = fmt.key_document(st.study_id, manifest["stimulus_set"], st.seed, st.versions, entries, latin_square=square,
                            groups=groups, id_secret=plan_.id_secret, created_by=made, study_file=str(st.path),
+                           conditions=[{"name": c.name, "source": c.source} for c in st.conditions],
                            inputs=inputs,
                            driven_shapes=list(plan_.driven),
                            settings={"render": asdict(st.render), "encode": asdict(st.encode),

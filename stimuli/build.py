@@ -12,7 +12,9 @@ when complete.
 **Build log** ``OUT/key/builds.jsonl``: one JSON line appended per build::
 
     time (UTC, ISO 8601), rendered [stimulus ids], reused [stimulus ids], frames_rendered,
-    seconds {plan, predict+compose, render, bundle, previews}
+    seconds {plan, predict+compose, render, bundle, previews},
+    commands [{condition, take, command, cached, exit_status, seconds, stderr (its last 2000
+    characters)}]   (only when a command condition ran or was reused)
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class BuildReport:
     reused: list[str] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=dict)
     frames_rendered: int = 0
+    commands: list[dict] = field(default_factory=list)  # runs of command conditions (stimuli.conditions)
 
     @property
     def manifest(self) -> Path:
@@ -71,12 +74,18 @@ def render_stimulus(plan_: Plan, c: Composed, path: Path, pool, *, progress: boo
 
 
 def compose_all(p: Plan, cache: Path) -> dict[str, Composed]:
-    """Every planned stimulus composed; each clip's prediction computed (or read from the cache) once."""
+    """Every planned stimulus composed; each clip's prediction from each condition computed (or read
+    from the cache) once."""
+    from .conditions import clip_prediction
+
     predictions = {}
     composed = {}
     for s in p.stimuli:
         if s.clip.where not in predictions:
-            predictions[s.clip.where] = predicted_track(p.checkpoint, s.material, cache)
+            if p.conditions:
+                predictions[s.clip.where] = [clip_prediction(c, s, cache) for c in p.conditions]
+            else:
+                predictions[s.clip.where] = predicted_track(p.checkpoint, s.material, cache)
         composed[s.id] = compose_stimulus(p, s, predictions[s.clip.where])
     return composed
 
@@ -106,8 +115,9 @@ def build(study_path, out, *, replace_existing: bool = False, progress: bool = T
     study = load_study(study_path)
     if workers is not None:
         study = replace(study, render=replace(study.render, workers=workers))
-    p = plan(study, id_secret=existing_id_secret(out, study.study_id))
+    p = plan(study, id_secret=existing_id_secret(out, study.study_id), cache=out / "cache")
     report.seconds["plan"] = time.perf_counter() - t0
+    report.commands = [r for c in p.conditions for r in c.runs]
     cache = out / "cache"
     t1 = time.perf_counter()
     composed = compose_all(p, cache)
@@ -136,6 +146,8 @@ def _log_build(out: Path, report: BuildReport) -> None:
     rec = {"time": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
            "rendered": report.rendered, "reused": report.reused, "frames_rendered": report.frames_rendered,
            "seconds": {k: round(v, 3) for k, v in report.seconds.items()}}
+    if report.commands:
+        rec["commands"] = report.commands
     with open(out / "key" / "builds.jsonl", "a") as f:
         f.write(json.dumps(rec) + "\n")
 

@@ -42,6 +42,8 @@ from it. Nothing in the manifest depends on a schedule or names a version.
 only)::
 
     study_id, stimulus_set, seed, versions, id_secret (hex: what the stimulus ids are derived from), created_by,
+    conditions: [{name, source}]   the systems compared, in the study's order (absent in keys
+                                   written before conditions: one condition, "model")
     inputs: {model: {path, sha256}, rig: {sha256, files}, takes: {name: {sha256, files}}},
     settings: {render, encode, idle},
     latin_square: [[version of item 1, ...] per group],
@@ -52,7 +54,8 @@ only)::
                 segments: [{speaker, start_s, end_s}]} ]
 
 An interval is ``{start_s, end_s, start_frame, end_frame}``: seconds from the clip's start, and the
-frames ``[start_frame, end_frame)`` whose times ``i / fps`` lie in ``[start_s, end_s)``.
+frames ``[start_frame, end_frame)`` whose times ``i / fps`` lie in ``[start_s, end_s)``; a predicted
+interval also names its ``condition`` (read as the first condition when absent).
 """
 
 from __future__ import annotations
@@ -75,6 +78,7 @@ MANIFEST_FORMAT = "facestudy.manifest"
 KEY_FORMAT = "facestudy.key"
 SCHEMA_VERSION = 1
 PHASES = ("first", "repeated")
+DEFAULT_CONDITION = "model"  # the one condition of a study that names none
 
 
 class BundleError(InputError):
@@ -181,6 +185,11 @@ class Interval:
 
 
 @dataclass(frozen=True)
+class PredictedInterval(Interval):
+    condition: str = DEFAULT_CONDITION
+
+
+@dataclass(frozen=True)
 class CatchInterval(Interval):
     kind: str = "freeze"
 
@@ -195,7 +204,7 @@ class KeyEntry:
     duration_s: float
     frames: int
     fps: float
-    predicted: tuple[Interval, ...]
+    predicted: tuple[PredictedInterval, ...]
     transitions: tuple[Interval, ...]
     catch: tuple[CatchInterval, ...]
     raw: dict
@@ -209,6 +218,7 @@ class Key:
     seed: int
     entries: dict[str, KeyEntry]
     raw: dict = field(default_factory=dict)
+    conditions: tuple[str, ...] = (DEFAULT_CONDITION,)  # in the study's order
 
 
 def stimulus_set_id(stimuli: Sequence[Mapping | Stimulus]) -> str:
@@ -260,13 +270,19 @@ def key_entry(sid: str, item: str, clip: str, version: int, practice: bool, dura
               fps: float, *, predicted: Sequence[tuple[float, float]] = (),
               transitions: Sequence[tuple[float, float]] = (), catch: Sequence[tuple[float, float, str]] = (),
               segments: Sequence[tuple[str, float, float]] = (), seed: Sequence[int] | None = None,
-              schedule: Mapping | None = None, sha256: str = "", render_digest: str | None = None) -> dict:
+              schedule: Mapping | None = None, sha256: str = "", render_digest: str | None = None,
+              conditions: Sequence[str] = ()) -> dict:
     """One stimulus of the key: intervals as (start, end) seconds, catch intervals as (start, end,
-    kind), dialogue segments as (speaker, start, end); frames are derived at ``fps``."""
+    kind), dialogue segments as (speaker, start, end); frames are derived at ``fps``.
+    ``conditions``: the condition of each predicted interval (default: all :data:`DEFAULT_CONDITION`)."""
+    conditions = list(conditions) or [DEFAULT_CONDITION] * len(predicted)
+    if len(conditions) != len(predicted):
+        raise ValueError(f"{len(conditions)} conditions for {len(predicted)} predicted intervals")
     return {"id": sid, "item": item, "clip": clip, "version": int(version), "practice": bool(practice),
             "duration_s": round(float(duration_s), 6), "frames": int(frames), "fps": fps,
             "seed": list(seed) if seed is not None else None, "schedule": dict(schedule or {}),
-            "predicted": [interval_record(a, b, fps) for a, b in predicted],
+            "predicted": [{**interval_record(a, b, fps), "condition": c}
+                          for (a, b), c in zip(predicted, conditions, strict=True)],
             "transitions": [interval_record(a, b, fps) for a, b in transitions],
             "catch": [{**interval_record(a, b, fps), "kind": kind} for a, b, kind in catch],
             "segments": [{"speaker": sp, "start_s": round(a, 6), "end_s": round(b, 6)} for sp, a, b in segments],
@@ -455,9 +471,11 @@ def verify_bundle(manifest: Manifest) -> None:
         raise BundleError(f"{root}: the bundle does not match its manifest: " + "; ".join(problems))
 
 
-def _interval(d: dict, where: str, catch: bool = False):
+def _interval(d: dict, where: str, catch: bool = False, condition: str | None = None):
     try:
         args = (float(d["start_s"]), float(d["end_s"]), int(d["start_frame"]), int(d["end_frame"]))
+        if condition is not None:
+            return PredictedInterval(*args, condition=str(d.get("condition", condition)))
         return CatchInterval(*args, kind=str(d["kind"])) if catch else Interval(*args)
     except (KeyError, TypeError, ValueError) as exc:
         raise BundleError(f"{where}: malformed interval ({exc!r})") from None
@@ -471,13 +489,22 @@ def read_key(path: os.PathLike | str) -> Key:
     doc = _load_json(path, KEY_FORMAT, "stimulus key", MAX_MANIFEST_BYTES * 4)
     entries = {}
     try:
+        conditions = tuple(str(c["name"]) for c in doc.get("conditions") or [{"name": DEFAULT_CONDITION}])
+    except (KeyError, TypeError):
+        raise BundleError(f"{path}: conditions: each needs a name") from None
+    try:
         for k, e in enumerate(doc["stimuli"]):
             w = f"{path}: stimuli[{k}]"
             entries[e["id"]] = KeyEntry(
                 str(e["id"]), str(e["item"]), str(e["clip"]), int(e["version"]), bool(e["practice"]),
                 float(e["duration_s"]), int(e["frames"]), float(e["fps"]),
-                tuple(_interval(i, w) for i in e["predicted"]), tuple(_interval(i, w) for i in e["transitions"]),
+                tuple(_interval(i, w, condition=conditions[0]) for i in e["predicted"]),
+                tuple(_interval(i, w) for i in e["transitions"]),
                 tuple(_interval(i, w, catch=True) for i in e["catch"]), e, str(e.get("sha256", "")))
-        return Key(str(doc["study_id"]), str(doc["stimulus_set"]), int(doc["seed"]), entries, doc)
+            unknown = {i.condition for i in entries[e["id"]].predicted} - set(conditions)
+            if unknown:
+                raise BundleError(f"{w}: predicted interval of unknown condition(s) {', '.join(sorted(unknown))} "
+                                  f"(the key's conditions: {', '.join(conditions)})")
+        return Key(str(doc["study_id"]), str(doc["stimulus_set"]), int(doc["seed"]), entries, doc, conditions)
     except KeyError as exc:
         raise BundleError(f"{path}: missing field {exc}") from None

@@ -101,6 +101,21 @@ def overlay(track: WeightTrack, layer: WeightTrack) -> WeightTrack:
     return replace(track, weights=w, names=tuple(names))
 
 
+def merge_conditions(tracks: Sequence[WeightTrack], intervals: Sequence[Interval], labels: Sequence[int],
+                     crossfade: float) -> WeightTrack:
+    """One predicted track showing, around each interval (its crossfades included), the track of
+    that interval's condition (``labels[k]`` indexes ``tracks``); ``tracks[0]`` elsewhere, where
+    the switch weight is 0. With one track, that track."""
+    if len(tracks) == 1 or not labels:
+        return tracks[0]
+    out = tracks[0].weights.copy()
+    fps = tracks[0].fps
+    for (a, b), c in zip(intervals, labels, strict=True):
+        first, stop = frame_range((a - crossfade / 2, b + crossfade / 2), fps)
+        out[max(first, 0):stop] = tracks[c].weights[max(first, 0):stop]
+    return replace(tracks[0], weights=out, source="predicted (conditions)")
+
+
 # --- one planned stimulus ---
 
 @dataclass(frozen=True, eq=False)
@@ -116,13 +131,20 @@ class Composed:
     rig_weights: np.ndarray  # (frames, rig shapes): what is rendered, computed once
 
 
-def compose_stimulus(plan_, p, predicted: WeightTrack) -> Composed:
+def compose_stimulus(plan_, p, predicted: WeightTrack | Sequence[WeightTrack]) -> Composed:
     """The composed track of planned stimulus ``p`` (a :class:`stimuli.plan.Planned` of ``plan_``),
-    with the idle layer (the same blinks and head motion in every version of the clip)."""
+    with the idle layer (the same blinks and head motion in every version of the clip).
+    ``predicted``: the clip's track from each condition, in the study's order (or the one track)."""
     from .idle import blink_track, synthetic_head_motion
 
     m = p.material
     sched = p.clip.schedule
+    if not isinstance(predicted, WeightTrack) and len(predicted) == 1:
+        predicted = predicted[0]
+    if not isinstance(predicted, WeightTrack):
+        driven = list(plan_.driven)
+        predicted = merge_conditions([t.select(driven) for t in predicted], p.schedule.predicted,
+                                     p.schedule.conditions, sched.crossfade)
     shown = compose(m.captured, predicted, plan_.driven, p.schedule.predicted, sched.crossfade, p.schedule.catch,
                     shift=sched.catch_shift)
     idle_rng = np.random.default_rng(np.random.SeedSequence((*p.seed, 1)))  # same for every version

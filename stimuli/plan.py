@@ -25,7 +25,7 @@ import numpy as np
 from conventions.errors import FacestudyError
 
 from .idle import BLINK_SHAPES
-from .schedule import ScheduleError, VersionSchedule, draw_versions
+from .schedule import ScheduleError, VersionSchedule, check_balanced, draw_versions
 from .sources import ClipMaterial, LoadedTake, clip_material, load_take
 from .study import ClipSpec, Study, StudyError, load_study
 
@@ -53,6 +53,11 @@ class Plan:
     stimuli: tuple[Planned, ...]
     takes: dict[str, LoadedTake]
     id_secret: str = ""  # the build's id secret (hex); kept in the key only
+    conditions: tuple = ()  # stimuli.conditions.Condition, in the study's order
+
+    @property
+    def condition_names(self) -> tuple[str, ...]:
+        return tuple(c.spec.name for c in self.conditions) or tuple(c.name for c in self.study.conditions)
 
 
 def new_id_secret() -> str:
@@ -76,11 +81,15 @@ class _Problems(list):
             return None
 
 
-def plan(study: Study | str | os.PathLike, *, id_secret: str | None = None) -> Plan:
-    """Load and check every input of a study and draw its schedules; renders nothing. ``id_secret``:
-    the build's (default: a new one, as for ``stimuli check``, whose ids are then throwaway)."""
+def plan(study: Study | str | os.PathLike, *, id_secret: str | None = None, cache: os.PathLike | None = None) -> Plan:
+    """Load and check every input of a study, resolve its conditions (tracks read, commands run:
+    their outputs cached under ``cache`` when given) and draw its schedules; renders nothing.
+    ``id_secret``: the build's (default: a new one, as for ``stimuli check``, whose ids are then
+    throwaway)."""
     from model import load_rig
     from model.checkpoint import load_checkpoint
+
+    from .conditions import resolve_conditions
 
     if not isinstance(study, Study):
         study = load_study(study)
@@ -90,6 +99,11 @@ def plan(study: Study | str | os.PathLike, *, id_secret: str | None = None) -> P
     checkpoint = problems.attempt("model", lambda: load_checkpoint(study.model))
     driven = _driven(study, rig, checkpoint, problems)
     takes = _takes(study, rig, problems)
+    conditions = ()
+    if not problems:
+        from pathlib import Path
+
+        conditions = resolve_conditions(study, takes, checkpoint, driven, Path(cache) if cache else None, problems)
     stimuli: list[Planned] = []
     others: dict = {}
     entries = [(c, False, k) for k, c in enumerate(study.clips)]
@@ -99,7 +113,7 @@ def plan(study: Study | str | os.PathLike, *, id_secret: str | None = None) -> P
         stimuli += _plan_clip(study, clip, practice, k, takes, others, rig, driven, problems, id_secret)
     if problems:
         raise StudyError(study.path, problems)
-    return Plan(study, rig, checkpoint, tuple(driven), tuple(stimuli), takes, id_secret)
+    return Plan(study, rig, checkpoint, tuple(driven), tuple(stimuli), takes, id_secret, conditions)
 
 
 def _driven_shapes(study: Study, checkpoint) -> tuple[str, ...]:
@@ -134,8 +148,14 @@ def _driven(study: Study, rig, checkpoint, problems: _Problems) -> tuple[str, ..
 
 
 def _takes(study: Study, rig, problems: _Problems) -> dict[str, LoadedTake]:
-    """Every take a clip uses, loaded (a vertex capture fitted to the rig)."""
+    """Every take a clip uses, or a mismatched control shows, loaded (a vertex capture fitted to the rig)."""
+    from .conditions import mismatched_take
+
     used = {c.take for c in study.clips + ((study.practice,) if study.practice else ())}
+    order = list(study.takes)
+    for spec in study.conditions:
+        if spec.source == "mismatched":
+            used |= {mismatched_take(spec, t, order) for t in used if t in order}
     takes = {}
     for name in sorted(used):
         if name in study.takes:
@@ -167,9 +187,15 @@ def _plan_clip(study: Study, clip: ClipSpec, practice: bool, k: int, takes: dict
     _check_captured_shapes(material, rig, driven, clip.where, problems)
     versions = 1 if practice else study.versions
     seed = (int(study.seed), int(k))
+    n_cond = len(study.conditions)
     try:
+        if not practice and clip.schedule.count is not None:
+            check_balanced(clip.schedule.count, n_cond, "schedule")
         speech = [(a, b) for speaker, a, b in material.segments if speaker == "avatar"]
-        schedules = draw_versions(material.duration, clip.schedule, versions, seed, catch_within=speech)
+        schedules = draw_versions(material.duration, clip.schedule, versions, seed, catch_within=speech,
+                                  conditions=n_cond)
+        if not practice and n_cond > 1:
+            check_balanced(len(schedules[0].predicted), n_cond, "schedule")
     except ScheduleError as exc:
         problems.append(f"{clip.where} ({clip.name}, {material.duration:.2f} s): {exc}")
         return []

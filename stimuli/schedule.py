@@ -10,6 +10,14 @@ half the minimum gap at each side, so every predicted stretch of one version is 
 others, and together the versions cover most of the eligible time. Catch intervals (attention
 checks) are placed afterwards in a version's captured time.
 
+Conditions (:func:`draw_versions` with ``conditions = C > 1``): each predicted interval belongs to
+one of C conditions (the systems compared, :mod:`stimuli.conditions`). The k-th interval of version
+v (in time order) gets condition ``(k + v) mod C``: a Latin square over slots x conditions, so that
+across versions every condition appears at every place of a clip. When the count is a multiple of
+C, every condition gets ``count / C`` intervals in each version and the same total time: each
+condition's durations are drawn to one total per version. (``check_balanced`` says when it is not
+a multiple.) With one condition the draw is exactly the one-system draw.
+
 :func:`latin_square` assigns versions to participant groups: group ``g`` sees clip ``c`` in version
 ``(c + g) mod versions``, so each participant sees every clip once and each version equally often.
 """
@@ -103,6 +111,22 @@ class VersionSchedule:
     version: int
     predicted: tuple[Interval, ...]
     catch: tuple[Catch, ...] = field(default=())
+    conditions: tuple[int, ...] = field(default=())  # condition index of each predicted interval
+
+    def condition_of(self, k: int) -> int:
+        return self.conditions[k] if self.conditions else 0
+
+
+def slot_condition(k: int, version: int, conditions: int) -> int:
+    """Condition of the k-th predicted interval (time order) of ``version``: ``(k + version) mod C``."""
+    return (k + version) % conditions
+
+
+def check_balanced(count: int, conditions: int, where: str = "clip") -> None:
+    """Raise ScheduleError unless every condition can get the same number of intervals per version."""
+    if conditions > 1 and count % conditions:
+        raise ScheduleError(f"{where}: {count} predicted interval(s) per version cannot be shared equally by "
+                            f"{conditions} conditions; use a count that is a multiple of {conditions}")
 
 
 def _durations(rng, n: int, total: float, lo: float, hi: float) -> np.ndarray:
@@ -148,9 +172,20 @@ def check_feasible(duration: float, params: ScheduleParams, versions: int, where
             "intervals or versions, or a longer clip")
 
 
+def _balanced_durations(rng, n: int, conditions: int, params: ScheduleParams, target: float | None,
+                        version: int) -> list[float]:
+    """Durations of a version's n intervals in time order, each condition's summing to one total."""
+    per = n // conditions
+    total = per * rng.uniform(params.min_duration, params.max_duration) if target is None else target / conditions
+    by_condition = [list(_durations(rng, per, total, params.min_duration, params.max_duration))
+                    for _ in range(conditions)]
+    return [by_condition[slot_condition(k, version, conditions)].pop() for k in range(n)]
+
+
 def draw_versions(duration: float, params: ScheduleParams, versions: int, seed,
-                  catch_within: list[Interval] | None = None) -> list[VersionSchedule]:
-    """Counterbalanced schedules for ``versions`` versions of a clip of ``duration`` seconds.
+                  catch_within: list[Interval] | None = None, conditions: int = 1) -> list[VersionSchedule]:
+    """Counterbalanced schedules for ``versions`` versions of a clip of ``duration`` seconds, each
+    predicted interval given one of ``conditions`` conditions (module docstring).
 
     ``seed``: anything :class:`numpy.random.SeedSequence` accepts (an int or a list of ints); the
     same seed gives the same schedules. ``catch_within``: stretches where catch intervals may lie
@@ -162,10 +197,13 @@ def draw_versions(duration: float, params: ScheduleParams, versions: int, seed,
     eligible = hi_t - lo_t
     n, target = _count_for(params, eligible)
     g = params.min_gap
+    balanced = conditions > 1 and n % conditions == 0
     # durations per version; the slot of an interval is its duration plus the gap
     durations = []
-    for _ in range(versions):
-        if target is None:
+    for v in range(versions):
+        if balanced:
+            d = _balanced_durations(rng, n, conditions, params, target, v)[::-1]  # popped from the end
+        elif target is None:
             d = rng.uniform(params.min_duration, params.max_duration, n)
         else:
             d = _durations(rng, n, target, params.min_duration, params.max_duration)
@@ -190,7 +228,8 @@ def draw_versions(duration: float, params: ScheduleParams, versions: int, seed,
     out = []
     for v in range(versions):
         catches = _draw_catches(rng, predicted[v], lo_t, hi_t, params, catch_within)
-        out.append(VersionSchedule(v, tuple(predicted[v]), catches))
+        labels = tuple(slot_condition(k, v, conditions) for k in range(len(predicted[v]))) if conditions > 1 else ()
+        out.append(VersionSchedule(v, tuple(predicted[v]), catches, labels))
     for s in out:
         validate_schedule(s, duration, params)
     return out

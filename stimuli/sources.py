@@ -141,6 +141,37 @@ def clip_material(clip: ClipSpec, take: LoadedTake, other: Audio | None, fps: fl
                         np.concatenate(mix).astype(np.float32), captured, head, tuple(segments), fp)
 
 
+def clip_track(clip: ClipSpec, track: WeightTrack, fps: float, crossfade: float, *, wrap: bool = False,
+               where: str = "") -> WeightTrack:
+    """A take-long track (another system's prediction, or another take's capture) on the clip's
+    timeline, as :func:`clip_material` cuts the captured track: the avatar's turns cut from it, its
+    mouth at rest while the other party speaks. ``wrap``: a turn that runs past the track's end
+    starts earlier instead (at its start frame modulo the room left), as a mismatched control's
+    other take may be shorter; otherwise that is an error."""
+    where = where or clip.where or clip.name
+    if abs(track.fps - fps) > 1e-6:
+        raise SourceError(f"{where}: the track is at {track.fps:g} fps, the study at {fps:g} fps")
+    parts, segments, t_clip = [], [], 0.0
+    for k, turn in enumerate(clip.turns):
+        n = int(round(turn.duration * fps))
+        segments.append((turn.speaker, t_clip, t_clip + n / fps))
+        t_clip += n / fps
+        if turn.speaker != "avatar":
+            parts.append(np.zeros((n, len(track.names)), np.float32))
+            continue
+        first = int(round(turn.start * fps))
+        if first + n > track.frames:
+            if not wrap or n > track.frames:
+                raise SourceError(f"{where}.turns[{k}]: {turn.start:g}-{turn.end:g} s runs past the end of the "
+                                  f"track ({track.duration:.2f} s)")
+            first %= track.frames - n + 1
+        parts.append(track.weights[first:first + n])
+    w = np.concatenate(parts).astype(np.float32)
+    if any(sp != "avatar" for sp, _, _ in segments):
+        w = (w * _speaking(segments, len(w), fps, crossfade, t_clip)[:, None]).astype(np.float32)
+    return replace(track, weights=w, aux={}, source=f"{track.source} {where}")
+
+
 def _avatar_turn(take: LoadedTake, turn, n: int, fps: float, where: str):
     """(voice, mix, weights, head) of a stretch of the take: ``n`` frames from ``turn.start``."""
     track, sr, seconds = take.track, take.audio.sr, n / fps

@@ -33,6 +33,10 @@ Top level::
     [idle]                       # stimuli.idle.IdleParams: blink_rate_per_min, head_motion_deg ...
     [session]                    # for the app: phases, break_every, mark_key
 
+    [conditions.NAME]            # optional: the systems compared, in this order (default: one
+                                 # condition "model", the `model` above); see ConditionSpec
+    source = "model"             # "model", "ridge", "tracks", "command" or "mismatched"
+
     [practice]                   # one clip, same keys as a [[clips]] table
     [[clips]]
     name = "monologue"           # the experimenter's label; never shown to participants
@@ -63,7 +67,7 @@ from pathlib import Path
 from conventions.errors import InputError
 from conventions.settings import from_table, show
 
-from .bundle import SessionSettings, text_problems
+from .bundle import DEFAULT_CONDITION, SessionSettings, text_problems
 from .encode import EncodeSettings
 from .idle import IdleParams
 from .render import RenderSettings
@@ -130,6 +134,45 @@ class TakeSpec:
         return "vertices" if self.capture is not None and self.capture.suffix.lower() == ".npy" else "track"
 
 
+CONDITION_SOURCES = ("model", "ridge", "tracks", "command", "mismatched")
+CONDITION_KEYS = {"model": {"source", "model"}, "ridge": {"source", "ridge"}, "tracks": {"source", "tracks", "fps"},
+                  "command": {"source", "command", "output", "timeout_s"},
+                  "mismatched": {"source", "of", "take"}}
+
+
+@dataclass(frozen=True)
+class ConditionSpec:
+    """A source of predicted tracks (a ``[conditions.NAME]`` table)::
+
+        source = "model"        model = "bundled" or a checkpoint (default: the study's `model`)
+        source = "ridge"        the ridge-regression baseline on the study model's features
+                                (model/ridge.py); ridge = a baseline .npz (default: the bundled one,
+                                fitted for the bundled model)
+        source = "tracks"       tracks = {TAKE = "file", ...}: a precomputed track for every take a
+                                clip uses (.npz, Audio2Face .json, Live Link Face .csv or a plain CSV
+                                with a time or frame column); fps = frame rate of frame-numbered files
+        source = "command"      command = "my-model {audio} {out}": run once per take's audio (a WAV
+                                at the take's rate), writing a track to {out}; output = "npz", "json"
+                                or "csv" ({out}'s extension); timeout_s = 600
+        source = "mismatched"   a positive control: another take's speech motion; of = "capture"
+                                (default) or "prediction" (the model's prediction of that take);
+                                take = the other take (default: the next take in the file, cyclically)
+    """
+
+    name: str
+    source: str = "model"
+    model: Path | None = None  # source "model": None = the study's model
+    ridge: Path | None = None  # source "ridge": None = the bundled baseline
+    tracks: dict[str, Path] = field(default_factory=dict)
+    fps: float | None = None
+    command: str = ""
+    output: str = "npz"
+    timeout_s: float = 600.0
+    of: str = "capture"
+    take: str | None = None
+    where: str = ""
+
+
 @dataclass(frozen=True)
 class Study:
     path: Path
@@ -150,6 +193,7 @@ class Study:
     consent: str = ""
     data_dir: Path | None = None
     schedule: ScheduleParams = field(default_factory=ScheduleParams)
+    conditions: tuple[ConditionSpec, ...] = (ConditionSpec(DEFAULT_CONDITION),)
 
 
 def _dataclass_from(cls, table, where: str, problems: list[str], base=None):
@@ -257,7 +301,7 @@ def _clip(table: dict, where: str, default: ScheduleParams, resolve: _Resolver, 
 
 
 TOP_KEYS = {"study_id", "seed", "versions", "rig", "model", "driven_shapes", "instructions", "consent", "takes",
-            "schedule", "render", "encode", "idle", "session", "practice", "clips"}
+            "schedule", "render", "encode", "idle", "session", "practice", "clips", "conditions"}
 TAKE_KEYS = ("facegood", "audio", "capture", "index_map", "fit_shapes", "fps")
 
 
@@ -280,11 +324,87 @@ def load_study(path, *, data_dir=None) -> Study:
     schedule = _dataclass_from(ScheduleParams, doc.get("schedule", {}), "schedule", problems, base=ScheduleParams())
     clips, practice = _clips(doc, schedule, resolve, takes, problems)
     settings = _settings(doc, problems)
+    conditions = _conditions(doc.get("conditions"), resolve, takes, clips, practice, problems)
     if problems:
         raise StudyError(path, problems)
     return Study(path=path, **top, takes=takes, clips=tuple(clips), practice=practice, **settings,
                  instructions=doc.get("instructions", ""), consent=doc.get("consent", ""), data_dir=resolve.data,
-                 schedule=schedule)
+                 schedule=schedule, conditions=conditions)
+
+
+def _conditions(tables, resolve: _Resolver, takes: dict, clips: list, practice, problems: list[str]
+                ) -> tuple[ConditionSpec, ...]:
+    """The [conditions.NAME] tables, checked (every take a clip uses needs a track from each)."""
+    if tables is None:
+        return (ConditionSpec(DEFAULT_CONDITION),)
+    if not isinstance(tables, dict) or not tables:
+        problems.append("conditions: must hold at least one [conditions.NAME] table")
+        return (ConditionSpec(DEFAULT_CONDITION),)
+    used = sorted({c.take for c in [*clips, *([practice] if practice else [])] if c.take})
+    out = []
+    for name, t in tables.items():
+        where = f"conditions.{name}"
+        if not ID_PATTERN.match(name):
+            problems.append(f"{where}: use letters, digits, - and _ (up to 64) in a condition's name")
+        if not isinstance(t, dict):
+            problems.append(f"{where}: must be a table")
+            continue
+        source = t.get("source")
+        if source not in CONDITION_SOURCES:
+            problems.append(f"{where}.source = {show(source)}: must be one of {', '.join(CONDITION_SOURCES)}")
+            continue
+        for key in sorted(set(t) - CONDITION_KEYS[source]):
+            problems.append(f"{where}.{key}: unknown key for source = {source!r} "
+                            f"(known: {', '.join(sorted(CONDITION_KEYS[source]))})")
+        spec = ConditionSpec(name, source, where=where)
+        if source == "model" and t.get("model", "bundled") != "bundled":
+            p = resolve(t["model"], f"{where}.model", problems, must_exist=False)
+            if p is not None:
+                p = p.with_suffix(".pt") if p.suffix != ".pt" else p
+                if not p.exists():
+                    problems.append(f"{where}.model = {t['model']!r}: checkpoint not found ({p})")
+            spec = ConditionSpec(name, source, model=p, where=where)
+        elif source == "ridge" and "ridge" in t:
+            spec = ConditionSpec(name, source, ridge=resolve(t["ridge"], f"{where}.ridge", problems), where=where)
+        elif source == "tracks":
+            files = t.get("tracks")
+            if not isinstance(files, dict):
+                problems.append(f"{where}.tracks: missing (a table: take name = track file)")
+                files = {}
+            for take in sorted(set(files) - set(takes)):
+                problems.append(f"{where}.tracks.{take}: no such take (takes: {', '.join(takes) or 'none'})")
+            for take in used:
+                if take not in files:
+                    problems.append(f"{where}.tracks: no track for take {take!r}, which a clip uses")
+            paths = {k: resolve(v, f"{where}.tracks.{k}", problems) for k, v in files.items() if k in takes}
+            fps = _number(t, "fps", where, problems, required=False)
+            if fps is not None and not 0 < fps <= 1000:
+                problems.append(f"{where}.fps = {fps!r}: must be a frame rate in (0, 1000]")
+            spec = ConditionSpec(name, source, tracks={k: v for k, v in paths.items() if v is not None}, fps=fps,
+                                 where=where)
+        elif source == "command":
+            command, output = t.get("command"), t.get("output", "npz")
+            if not isinstance(command, str) or "{audio}" not in command or "{out}" not in command:
+                problems.append(f"{where}.command = {show(command)}: must be text with {{audio}} and {{out}} in it")
+                command = ""
+            if output not in ("npz", "json", "csv"):
+                problems.append(f"{where}.output = {show(output)}: must be 'npz', 'json' or 'csv'")
+            timeout = _number(t, "timeout_s", where, problems, required=False, default=600.0)
+            if timeout is not None and not 0 < timeout <= 86400:
+                problems.append(f"{where}.timeout_s = {timeout!r}: must be in (0, 86400] seconds")
+            spec = ConditionSpec(name, source, command=command, output=str(output), timeout_s=float(timeout or 600),
+                                 where=where)
+        elif source == "mismatched":
+            of, take = t.get("of", "capture"), t.get("take")
+            if of not in ("capture", "prediction"):
+                problems.append(f"{where}.of = {show(of)}: must be 'capture' or 'prediction'")
+            if take is not None and take not in takes:
+                problems.append(f"{where}.take = {show(take)}: no such take (takes: {', '.join(takes) or 'none'})")
+            if take is None and len(takes) < 2:
+                problems.append(f"{where}: a mismatched control needs a second take whose speech it shows")
+            spec = ConditionSpec(name, source, of=str(of), take=take, where=where)
+        out.append(spec)
+    return tuple(out)
 
 
 def _top(doc: dict, resolve: _Resolver, problems: list[str]) -> dict:

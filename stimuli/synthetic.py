@@ -12,24 +12,28 @@ from .schedule import ScheduleParams, draw_versions, latin_square
 
 
 def write_key(path: Path, n_items: int = 4, versions: int = 2, duration_s: float = 20.0, *, fps: float = 30.0,
-              params: ScheduleParams = ScheduleParams(count=2, catch=1), seed: int = 7, practice: bool = True):
-    """Write ``path`` (key.json) and return the key as :func:`stimuli.bundle.read_key` reads it."""
+              params: ScheduleParams = ScheduleParams(count=2, catch=1), seed: int = 7, practice: bool = True,
+              conditions: tuple[str, ...] = ("model",)):
+    """Write ``path`` (key.json) and return the key as :func:`stimuli.bundle.read_key` reads it;
+    ``conditions``: the conditions' names, given to the intervals as a build does."""
     h = params.crossfade / 2
     stimuli = []
     items = [f"c{k + 1:02d}" for k in range(n_items)]
     for k, item in enumerate(items + (["p01"] if practice else [])):
         is_practice = item == "p01"
-        for s in draw_versions(duration_s, params, 1 if is_practice else versions, [seed, k]):
+        for s in draw_versions(duration_s, params, 1 if is_practice else versions, [seed, k],
+                               conditions=len(conditions)):
             sid = f"{item}v{s.version}x{seed:04d}"
             stimuli.append(key_entry(sid, item, f"clip{k + 1}", s.version, is_practice, duration_s,
                                      int(duration_s * fps), fps, seed=[seed, k], schedule=params.as_dict(),
                                      sha256=f"{sid:0>64}"[-64:], predicted=s.predicted,
                                      transitions=[(x - h, x + h) for iv in s.predicted for x in iv],
-                                     catch=[(c.start, c.end, c.kind) for c in s.catch]))
+                                     catch=[(c.start, c.end, c.kind) for c in s.catch],
+                                     conditions=[conditions[s.condition_of(j)] for j in range(len(s.predicted))]))
     square = latin_square(n_items, versions)
     groups = group_records(items, square, {(s["item"], s["version"]): s["id"] for s in stimuli if not s["practice"]})
     key = key_document("synthetic", stimulus_set_id(stimuli), seed, versions, stimuli, latin_square=square,
-                       groups=groups)
+                       groups=groups, conditions=[{"name": c, "source": "synthetic"} for c in conditions])
     assert path.name == "key.json"
     write(path.parent, key)
     return read_key(path)

@@ -90,6 +90,16 @@ class Timeline(QWidget):
         self.setMinimumHeight(40)
         self.duration, self.playhead, self.intervals, self.pending = 1.0, 0.0, [], None
         self._drag: tuple[int, int] | None = None  # (interval index, 0 = start / 1 = end)
+        self.live: set[float] = set()  # edge times (s) set while the clip played
+        self.is_playing = lambda: False  # set by the step: whether the clip plays now
+
+    def set_edge(self, t: float) -> None:
+        """Note that an edge was set at ``t`` now: live if the clip is playing, else not."""
+        (self.live.add if self.is_playing() else self.live.discard)(t)
+
+    def edges_live(self, intervals) -> list[list[bool]]:
+        """Per interval (start, end): whether each edge was set while the clip played."""
+        return [[a in self.live, b in self.live] for a, b in intervals]
 
     # seconds-level editing (the mouse handlers convert pixels)
     def press(self, t: float, grab: float = 0.0) -> None:
@@ -99,6 +109,7 @@ class Timeline(QWidget):
                     self._drag = (k, end)
                     return
         self.intervals.append((t, t))
+        self.set_edge(t)  # the new interval's first edge
         self._drag = (len(self.intervals) - 1, 1)
 
     def move(self, t: float) -> None:
@@ -112,6 +123,9 @@ class Timeline(QWidget):
 
     def release(self, t: float) -> None:
         self.move(t)
+        if self._drag is not None:
+            k, end = self._drag
+            self.set_edge(self.intervals[k][end])  # where the dragged edge ends up
         self._drag = None
         cleaned = merge([tuple(sorted(iv)) for iv in self.intervals if abs(iv[1] - iv[0]) > 1e-3])
         self.intervals[:] = cleaned
@@ -120,6 +134,7 @@ class Timeline(QWidget):
     def reset(self, duration: float, intervals: list) -> None:
         """A new clip: its duration (s) and the (shared) list of intervals to show and edit."""
         self.duration, self.intervals, self.pending, self.playhead = duration, intervals, None, 0.0
+        self.live = set()
 
     def set_playhead(self, t: float) -> None:
         self.playhead = t

@@ -43,7 +43,9 @@ the format marker was unified say ``schema = "facestudy.session-log"``, and are 
                   audio {required, device}, screen {width, height, refresh_hz}, versions {...}};
                   consent: {accepted}; mark_press: {before_first_frame} when the key went down
                   before the clip's first frame was shown (then logged with that frame's time);
-                  intervals_final: {intervals_us: [[start, end], ...]}
+                  intervals_final: {intervals_us: [[start, end], ...], edges_live: [[start_live,
+                  end_live], ...] (per interval, whether each edge was set while the clip played;
+                  absent in logs written before it was recorded)}
 
 A reader accepts a file whose last line is cut short (the app was killed while writing it): that
 line is dropped and reported as ``truncated``; a malformed line anywhere else is an error naming it.

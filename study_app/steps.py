@@ -240,7 +240,10 @@ class RepeatedViewingStep(ViewingStep):
                 "Delete: remove  Enter: confirm")
 
     def start(self) -> None:
-        self.window.timeline.reset(self.stimulus.duration_s, self.intervals)
+        tl, player = self.window.timeline, self.window.player
+        tl.reset(self.stimulus.duration_s, self.intervals)
+        tl.is_playing = lambda: player.playbackState() == QMediaPlayer.PlaybackState.PlayingState
+        self.pending_live = False
         super().start()
 
     def frame(self, frame_us: int) -> None:
@@ -259,18 +262,22 @@ class RepeatedViewingStep(ViewingStep):
         elif key in (Qt.Key.Key_Home, Qt.Key.Key_End):
             player.setPosition(0 if key == Qt.Key.Key_Home else end_ms)
         elif key == Qt.Key.Key_BracketLeft:
-            tl.pending = t
+            tl.pending, self.pending_live = t, tl.is_playing()
         elif key == Qt.Key.Key_BracketRight and tl.pending is not None:
             a, b = sorted((tl.pending, t))
             if b > a:
+                (tl.live.add if self.pending_live else tl.live.discard)(tl.pending)
+                tl.set_edge(t)
                 self.intervals[:] = merge(self.intervals + [(a, b)])
             tl.pending = None
         elif key == Qt.Key.Key_Delete:
             tl.delete_at(t)
         elif key in ENTER:
             player.pause()  # the next clip's setSource replaces it
+            final = merge(self.intervals)
             self.write("intervals_final", **self.clip_fields(),
-                       intervals_us=[[int(round(a * 1e6)), int(round(b * 1e6))] for a, b in merge(self.intervals)])
+                       intervals_us=[[int(round(a * 1e6)), int(round(b * 1e6))] for a, b in final],
+                       edges_live=tl.edges_live(final))
             self.finish()
         tl.update()
 

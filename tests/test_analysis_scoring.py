@@ -292,3 +292,28 @@ def test_a_session_run_twice_is_refused_but_a_resumed_one_is_not(tmp_path):
     _session(logs, "P001", [(6.0, 7.0)], [])  # started afresh: a second run of session 1
     with pytest.raises(StudyMismatchError, match="started afresh"):
         load_sessions(key, logs)
+
+
+def test_repeated_viewing_lag_moves_only_the_edges_set_while_playing():
+    """By hand: [1.0, 2.0] set while paused, [4.0 (live), 5.0 (paused)], [7.0, 8.0] both live; a
+    lag of 0.5 s gives [1, 2], [3.5, 5], [6.5, 7.5]. A log without edges_live moves every edge."""
+    from analysis.scoring import lagged
+
+    rec = {"event": "intervals_final", "clip": "c", "data": {
+        "intervals_us": [[4_000_000, 5_000_000], [1_000_000, 2_000_000], [7_000_000, 8_000_000]],
+        "edges_live": [[True, False], [False, False], [True, True]]}}
+    marks = repeated_viewing_marks([rec], "c")
+    assert list(marks) == [(1.0, 2.0), (4.0, 5.0), (7.0, 8.0)]
+    assert marks.live == [(False, False), (True, False), (True, True)]
+    moved, shift = lagged(marks, "repeated", 0.9, lag_repeated=0.5)
+    assert moved == [(1.0, 2.0), (3.5, 5.0), (6.5, 7.5)] and shift == 0.0
+    first, shift = lagged([(1.0, 2.0)], "first", 0.9, lag_repeated=0.5)
+    assert first == [(1.0, 2.0)] and shift == 0.9  # the first viewing's lag, applied by rates()
+    old = {"event": "intervals_final", "clip": "c", "data": {"intervals_us": [[1_000_000, 2_000_000]]}}
+    assert lagged(repeated_viewing_marks([old], "c"), "repeated", 0.5)[0] == [(0.5, 1.5)]
+    # touching intervals merge; the merged one keeps its outer edges' flags
+    touch = {"event": "intervals_final", "clip": "c", "data": {
+        "intervals_us": [[1_000_000, 2_000_000], [2_000_000, 3_000_000]],
+        "edges_live": [[True, False], [False, False]]}}
+    m = repeated_viewing_marks([touch], "c")
+    assert list(m) == [(1.0, 3.0)] and m.live == [(True, False)]

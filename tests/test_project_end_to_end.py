@@ -61,8 +61,9 @@ def test_report_recovers_the_observers_parameters(chain):
 
 def test_reported_rates_equal_eqs_7_and_8_on_the_planned_marks(chain):
     """The app's timing and logging, then the scoring, reproduce the rates of the marks the
-    observers were told to make: exactly in the repeated viewing (entered on the timeline), within
-    a frame per mark edge in the first viewing (keys pressed on the first frame at the planned time)."""
+    observers were told to make: exactly in the repeated viewing (entered on the timeline while
+    paused, so not moved by the lag; the log says so), within a frame per mark edge in the first
+    viewing (keys pressed on the first frame at the planned time)."""
     from analysis.scoring import rates
     from study_app.simulate import read_plan
 
@@ -76,13 +77,19 @@ def test_reported_rates_equal_eqs_7_and_8_on_the_planned_marks(chain):
         # excluded: the crossfades, and each catch interval with the tolerance after it
         exclude = [(i.start_s, i.end_s) for i in e.transitions]
         exclude += [(i.start_s, min(e.duration_s, i.end_s + tol_s)) for i in e.catch]
-        want = rates([tuple(m) for m in planned], [(i.start_s, i.end_s) for i in e.predicted], e.duration_s, lag=lag,
-                     exclude=exclude)
+        # the simulated participant enters the repeated viewing's stretches while paused: no edge was
+        # set while the clip played, so none is moved by the reaction lag
+        phase_lag = lag if row.phase == "first" else 0.0
+        want = rates([tuple(m) for m in planned], [(i.start_s, i.end_s) for i in e.predicted], e.duration_s,
+                     lag=phase_lag, exclude=exclude)
         tol = 1e-5 if row.phase == "repeated" else 2 / e.fps / min(want.predicted_s, want.captured_s) + 1e-6
         assert row.detection == pytest.approx(want.detection, abs=tol), (row.participant, row.stimulus, row.phase)
         assert row.ambiguity == pytest.approx(want.ambiguity, abs=tol), (row.participant, row.stimulus, row.phase)
         checked += 1
     assert checked == len(CODES) * 2 * 2
+    finals = [json.loads(line) for p in (root / "logs").rglob("*.jsonl") for line in p.read_text().splitlines()]
+    finals = [r["data"] for r in finals if r["event"] == "intervals_final"]
+    assert finals and all(f["edges_live"] == [[False, False]] * len(f["intervals_us"]) for f in finals)
 
 
 def test_report_files_and_logs_say_they_are_simulated(chain):

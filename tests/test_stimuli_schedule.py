@@ -239,3 +239,58 @@ def test_synthetic_head_motion_is_small_smooth_and_seeded():
     assert np.abs(np.diff(angles, axis=0)).max() < 0.3  # degrees per frame: smooth
     again = synthetic_head_motion(600, 30.0, p, np.random.default_rng(3))
     np.testing.assert_array_equal(poses, again)
+
+
+# --- conditions: balance rules (stimuli.schedule module docstring) ---
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(conditions=st.integers(2, 4), per=st.integers(1, 2), versions=st.integers(1, 6),
+       duration=st.floats(20.0, 200.0), seed=st.integers(0, 2**32 - 1), crossfade=st.floats(0.0, 0.3))
+def test_conditions_get_equal_counts_equal_time_and_rotate_over_slots(conditions, per, versions, duration, seed,
+                                                                     crossfade):
+    params = ScheduleParams(count=conditions * per, min_duration=1.0, max_duration=3.0, min_gap=1.0,
+                            margin_start=1.0, margin_end=1.0, crossfade=crossfade)
+    try:
+        check_feasible(duration, params, versions)
+    except ScheduleError:
+        assume(False)
+    out = draw_versions(duration, params, versions, seed, conditions=conditions)
+    for s in out:
+        assert len(s.conditions) == len(s.predicted) == conditions * per
+        counts = np.bincount(s.conditions, minlength=conditions)
+        assert (counts == per).all()
+        totals = np.zeros(conditions)
+        for (a, b), c in zip(s.predicted, s.conditions, strict=True):
+            totals[c] += b - a
+        assert totals.max() - totals.min() < 1e-6  # each condition's durations drawn to one total
+        # the k-th interval (in time order) of version v has condition (k + v) mod C
+        order = np.argsort([a for a, _ in s.predicted])
+        assert [s.conditions[i] for i in order] == [(k + s.version) % conditions for k in range(len(order))]
+    if versions % conditions == 0:
+        # across versions every slot place shows every condition equally often
+        for k in range(conditions * per):
+            seen = np.bincount([s.conditions[k] for s in out], minlength=conditions)
+            assert (seen == versions // conditions).all()
+
+
+def test_one_condition_draws_exactly_the_one_system_schedule():
+    """The draw of a study that names no conditions, pinned to what the code drew before conditions
+    existed (e588d65): seed (11, 0), a 7 s clip, 2 versions, the tiny study's schedule."""
+    params = ScheduleParams(count=1, min_duration=1.5, max_duration=2.0, min_gap=1.0, margin_start=1.0,
+                            margin_end=0.5, catch=1, catch_duration=0.6)
+    out = draw_versions(7.0, params, 2, (11, 0))
+    assert out == draw_versions(7.0, params, 2, (11, 0), conditions=1)
+    assert [s.conditions for s in out] == [(), ()]
+    assert [[tuple(round(x, 6) for x in iv) for iv in s.predicted] for s in out] == PINNED_ONE_CONDITION
+
+
+def test_an_unbalanced_count_is_refused_with_the_multiple_to_use():
+    from stimuli.schedule import check_balanced
+
+    with pytest.raises(ScheduleError, match="multiple of 3"):
+        check_balanced(4, 3, "clips[0].schedule")
+    check_balanced(6, 3)
+    check_balanced(1, 1)
+
+
+PINNED_ONE_CONDITION = [[(4.257282, 5.821567)], [(1.502156, 3.251795)]]  # printed by e588d65's draw_versions

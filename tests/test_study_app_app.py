@@ -344,3 +344,37 @@ def test_a_press_before_the_first_frame_is_logged_with_that_frames_time(qtbot, b
     press, release = marks
     assert press["media_time_us"] == 0 and press["data"] == {"before_first_frame": True}
     assert release["media_time_us"] > 200_000 and release["monotonic_ns"] > press["monotonic_ns"]
+
+
+def test_repeated_viewing_records_which_edges_were_set_while_playing(qtbot, bundle, tmp_path):
+    """Edges placed with [ and ] while the clip plays are recorded as live; those placed while
+    paused, or an edge dragged with the mouse while paused, are not (the analysis shifts only
+    live edges by the repeated viewing's reaction lag)."""
+    w, d = window(qtbot, bundle, tmp_path)
+    d.fill_setup("P004")
+    key(qtbot, w, Qt.Key.Key_Return)
+    key(qtbot, w, Qt.Key.Key_Y)
+    key(qtbot, w, Qt.Key.Key_Return)
+    qtbot.waitUntil(lambda: d.state == "repeated", timeout=20000)  # the practice clip's first viewing ends
+    d.pause()
+    d.seek(0.05)
+    key(qtbot, w, Qt.Key.Key_BracketLeft)
+    d.seek(0.25)
+    key(qtbot, w, Qt.Key.Key_BracketRight)  # paused: neither edge live
+    d.seek(0.3)
+    w.player.play()
+    qtbot.waitUntil(lambda: w.player.position() > 400, timeout=5000)
+    key(qtbot, w, Qt.Key.Key_BracketLeft)
+    qtbot.waitUntil(lambda: w.player.position() > 650, timeout=5000)
+    key(qtbot, w, Qt.Key.Key_BracketRight)  # playing: both live
+    d.pause()
+    (_, _), (live_a, live_b) = w.timeline.intervals
+    assert 0.35 < live_a < live_b < 1.0
+    tl = w.timeline
+    tl.press(live_b, grab=0.01)  # drag the second interval's end while paused
+    tl.release(min(live_b + 0.1, 0.99))
+    key(qtbot, w, Qt.Key.Key_Return)
+    final = [r for r in read_log(d.log_path).records if r["event"] == "intervals_final"][-1]["data"]
+    assert [[round(a / 1e6, 2), round(b / 1e6, 2)] for a, b in final["intervals_us"]][0] == [0.05, 0.25]
+    assert final["intervals_us"][1][1] == round(min(live_b + 0.1, 0.99) * 1e6)
+    assert final["edges_live"] == [[False, False], [True, False]]

@@ -1,0 +1,164 @@
+"""Scoring per condition: detection (eq. 7) with P = one condition's intervals, checked against an
+independent sampling count; simulated observers with a hit probability per condition and its
+recovery; per-condition tests; one condition gives today's numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stimuli.schedule import ScheduleParams
+from stimuli.synthetic import write_key
+
+PARAMS = ScheduleParams(count=2, catch=1, min_duration=1.5, max_duration=3.0, min_gap=1.5)
+
+
+@pytest.fixture(scope="module")
+def three_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("key3") / "key.json"
+    write_key(path, n_items=6, versions=3, duration_s=40.0,
+              params=ScheduleParams(count=3, catch=1, min_duration=1.5, max_duration=3.0, min_gap=1.5),
+              conditions=("lstm", "ridge", "control"))
+    return path
+
+
+@pytest.fixture(scope="module")
+def three(three_path):
+    from stimuli.bundle import read_key
+
+    return read_key(three_path)
+
+
+def _sampled(marks, intervals, excluded, lag, duration, step=1e-3):
+    """|P ∩ U| and |P| by sampling every millisecond (independent of analysis.intervals)."""
+    t = np.arange(0, duration, step) + step / 2
+
+    def inside(ivs):
+        m = np.zeros(len(t), bool)
+        for a, b in ivs:
+            m |= (t >= a) & (t < b)
+        return m
+    p = inside(intervals) & ~inside(excluded)
+    u = inside([(a - lag, b - lag) for a, b in marks])
+    return (p & u).sum() * step, p.sum() * step
+
+
+def test_detection_per_condition_equals_a_sampling_count(three):
+    from analysis.load import Sessions
+    from analysis.observers import ObserverModel, simulate
+    from analysis.table import condition_scores, score_table
+
+    assert three.conditions == ("lstm", "ridge", "control")
+    logs = simulate(three, 4, ObserverModel(), seed=3)
+    sessions = Sessions(three, logs)
+    lag = 0.5
+    cs = condition_scores(sessions, lag=lag)
+    scores = score_table(sessions, lag=lag)
+    assert set(cs["condition"]) == {"lstm", "ridge", "control"}
+    from analysis.scoring import first_viewing_marks
+
+    checked = 0
+    for log in logs[:2]:
+        for row in cs[(cs["participant"] == log.participant) & (cs["phase"] == "first")].itertuples():
+            e = three.entries[row.stimulus]
+            recs = [r for r in log.records if r.get("clip") == row.stimulus]
+            marks = first_viewing_marks(recs, row.stimulus)
+            mine = [(i.start_s, i.end_s) for i in e.predicted if i.condition == row.condition]
+            others = [(i.start_s, i.end_s) for i in e.predicted if i.condition != row.condition]
+            excluded = [(i.start_s, i.end_s) for i in e.transitions] + others + \
+                [(c.start_s, min(e.duration_s, c.end_s + 1.5)) for c in e.catch]
+            pm, p = _sampled(marks, mine, excluded, lag, e.duration_s)
+            assert row.predicted_s == pytest.approx(p, abs=5e-3)
+            assert row.predicted_marked_s == pytest.approx(pm, abs=5e-3)
+            checked += 1
+    assert checked >= 20
+    # P of the conditions together is the pooled P: the per-condition times add up
+    a = cs.groupby(["participant", "stimulus", "phase"])["predicted_s"].sum()
+    b = scores[scores["excluded"] == ""].set_index(["participant", "stimulus", "phase"])["predicted_s"]
+    np.testing.assert_allclose(a.sort_index().to_numpy(), b.sort_index().to_numpy(), atol=1e-9)
+
+
+def test_hit_probability_per_condition_is_recovered(three):
+    """60 observers; each condition's hit probability within +-0.05 of the model's."""
+    from dataclasses import replace
+
+    from analysis.load import Sessions
+    from analysis.observers import ObserverModel, estimate_parameters, simulate
+    from analysis.table import condition_scores, score_table
+
+    m = ObserverModel()
+    hits = (("lstm", 0.3), ("ridge", 0.5), ("control", 0.9))
+    model = replace(m, first=replace(m.first, condition_hit_prob=hits),
+                    repeated=replace(m.repeated, condition_hit_prob=hits))
+    logs = simulate(three, 60, model, seed=8)
+    s = Sessions(three, logs)
+    est = estimate_parameters(score_table(s), logs, three, cond_scores=condition_scores(s))
+    for phase in ("first", "repeated"):
+        for cond, p in hits:
+            row = est[(est["phase"] == phase) & (est["condition"] == cond)].iloc[0]
+            assert row["hit_prob"] == pytest.approx(p, abs=0.05), (phase, cond)
+
+
+def test_report_tests_each_condition_and_pair_and_shows_the_figure(three, three_path, tmp_path):
+    from dataclasses import replace
+
+    from analysis.observers import ObserverModel, write_logs
+    from analysis.report import build_report
+    from analysis.results import ReportSettings
+
+    m = ObserverModel()
+    hits = (("lstm", 0.2), ("ridge", 0.2), ("control", 0.95))
+    model = replace(m, first=replace(m.first, condition_hit_prob=hits),
+                    repeated=replace(m.repeated, condition_hit_prob=hits))
+    write_logs(three, tmp_path / "logs", 12, model, seed=2)
+    stats = build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_boot=200))
+    c = stats["conditions"]
+    assert c["names"] == ["lstm", "ridge", "control"]
+    summary = {(r["condition"], r["phase"]): r for r in c["summary"]}
+    assert summary[("control", "first")]["detection"] > summary[("lstm", "first")]["detection"] + 0.3
+    pairs = {(r["condition_x"], r["condition_y"], r["phase"]): r for r in c["pairs"]}
+    assert pairs[("lstm", "control", "first")]["t_p_holm"] < 0.01
+    assert len(pairs) == 6  # 3 pairs x 2 phases
+    tests = [r for r in c["tests"] if r["contrast"] == "first"]
+    assert [r["condition"] for r in tests] == ["lstm", "ridge", "control"]
+    assert any("control vs" in t or "vs control" in t for t in c["text"])
+    html = (tmp_path / "report" / "report.html").read_text()
+    assert 'id="conditions"' in html and "<h3>Conditions</h3>" in html
+    import pandas as pd
+
+    tidy = pd.read_csv(tmp_path / "report" / "tables" / "condition_scores.csv")
+    assert set(tidy["condition"]) == {"lstm", "ridge", "control"}
+
+
+def test_one_condition_gives_the_numbers_of_the_pooled_analysis(tmp_path):
+    import pandas as pd
+
+    from analysis.load import Sessions
+    from analysis.observers import ObserverModel, simulate
+    from analysis.stats import compare, compare_conditions
+    from analysis.table import (
+        condition_participant_table,
+        condition_scores,
+        participant_table,
+        score_table,
+        single_condition_scores,
+    )
+
+    key = write_key(tmp_path / "key.json", n_items=6, params=PARAMS)
+    assert key.conditions == ("model",)
+    logs = simulate(key, 8, ObserverModel(), seed=4)
+    s = Sessions(key, logs)
+    scores = score_table(s)
+    parts = participant_table(scores)
+    computed = condition_scores(s)
+    derived = single_condition_scores(scores, "model")  # what the report uses with one condition
+    pd.testing.assert_frame_equal(derived, computed.astype(derived.dtypes.to_dict()), check_exact=False, rtol=1e-12)
+    conds = condition_participant_table(computed, scores, conditions=key.conditions)
+    a = parts.set_index(["participant", "phase"]).sort_index()
+    b = conds.set_index(["participant", "phase"]).sort_index()
+    for col in ("detection", "ambiguity", "difference", "dprime", "event_hit_rate"):
+        np.testing.assert_allclose(b[col].to_numpy(), a[col].to_numpy(), rtol=1e-12, err_msg=col)
+    t1 = compare(parts, margin=0.1)
+    t2 = compare_conditions(conds, margin=0.1)
+    for col in ("t_t", "t_p", "t_p_holm", "w_p", "tost_p", "tost_p_holm"):
+        np.testing.assert_allclose(t2[col].to_numpy(), t1[col].to_numpy(), rtol=1e-12, err_msg=col)
