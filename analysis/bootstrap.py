@@ -68,3 +68,25 @@ def cluster_bootstrap(scores, *, by: str = "participant", n_boot: int = 2000, se
                      "resampled": "participants" if by == "participant" else "participants and clips",
                      "n_boot": n_boot, "seed": seed})
     return pd.DataFrame(rows)
+
+
+def condition_bootstrap(cond_scores, scores, conditions, *, n_boot: int = 2000, seed: int = 0,
+                        conf: float = 0.95):
+    """:func:`cluster_bootstrap` (both resampling schemes) of each condition's detection (P = its
+    intervals) - ambiguity, on the viewings that show that condition, with a ``condition`` column."""
+    import pandas as pd
+
+    keys = ["participant", "stimulus", "phase"]
+    base = scores[scores["excluded"] == ""][[*keys, "item", "captured_marked_s", "captured_s", "excluded"]]
+    parts = []
+    for cond in conditions:
+        mine = cond_scores[cond_scores["condition"] == cond][[*keys, "predicted_marked_s", "predicted_s"]]
+        table = base.merge(mine, on=keys, how="inner")
+        if table.empty:
+            continue
+        for by in ("participant", "participant+item"):
+            parts.append(cluster_bootstrap(table, by=by, n_boot=n_boot, seed=seed, conf=conf).assign(condition=cond))
+    if not parts:
+        return pd.DataFrame()
+    out = pd.concat(parts, ignore_index=True)
+    return out[["condition", *[c for c in out.columns if c != "condition"]]]

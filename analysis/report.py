@@ -25,8 +25,9 @@ phase), ``tests.csv``, ``mixed_model.csv``, ``bootstrap.csv``, ``lag_sweep.csv``
 ``marks.csv``, ``observer_estimates.csv``, ``power.csv``; per condition (the key's conditions;
 one, ``model``, for a study that names none): ``condition_scores.csv`` (participant x clip x
 phase x condition), ``conditions.csv`` (participant x phase x condition), ``condition_tests.csv``
-(each condition vs ambiguity, Holm over the family) and ``condition_pairs.csv`` (every pair of
-conditions on detection, per phase).
+(each condition vs ambiguity, Holm over the family), ``condition_pairs.csv`` (every pair of
+conditions on detection, per phase) and, with more than one condition, ``condition_bootstrap.csv``
+(each condition's detection - ambiguity, both resampling schemes).
 
 A report folder is rewritten as a whole; a non-empty folder that holds no earlier report is
 refused, so a mistyped ``--out`` cannot overwrite other files. Every file is written atomically.
@@ -152,6 +153,8 @@ def tables(r: StudyResults) -> dict:
     if r.conditions is not None:
         out |= {"condition_scores": r.condition_scores, "conditions": r.conditions,
                 "condition_tests": r.condition_tests, "condition_pairs": r.condition_pairs}
+        if r.condition_bootstrap is not None:
+            out["condition_bootstrap"] = r.condition_bootstrap
     if r.mixed is not None:
         out["mixed_model"] = r.mixed.fixed
     if r.power_curve is not None:
@@ -208,6 +211,8 @@ def stats_document(r: StudyResults) -> dict:
 
         stats["conditions"] = {"names": list(r.key.conditions), "summary": _records(condition_summary(r.conditions)),
                                "tests": _records(r.condition_tests), "pairs": _records(r.condition_pairs),
+                               "bootstrap": _records(r.condition_bootstrap) if r.condition_bootstrap is not None
+                               else [],
                                "text": apa.condition_sentences(r.condition_tests, r.condition_pairs)}
     if r.power_curve is not None:
         stats["power_simulated"] = {k: v for k, v in r.power_curve.items() if k != "curve"} | {
@@ -316,6 +321,9 @@ alpha {s.alpha:g}; transition zones {'excluded' if s.exclude_transitions else 'i
                      + _table_html(ct[[k for k in ["condition", *cols] if k in ct]]))
         if len(r.condition_pairs):
             parts.append("<h4>Pairs of conditions (detection)</h4>" + _table_html(r.condition_pairs))
+        if r.condition_bootstrap is not None and len(r.condition_bootstrap):
+            parts.append("<h4>Cluster bootstrap per condition (detection &minus; ambiguity)</h4>"
+                         + _table_html(r.condition_bootstrap))
     if mixed_df is not None:
         mm = stats["mixed_model"]
         var = ", ".join(f"{k} {v:.4g}" for k, v in mm["variance"].items())

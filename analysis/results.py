@@ -87,6 +87,7 @@ class StudyResults:
     conditions: object = None  # participant x phase x condition (analysis.table.condition_participant_table)
     condition_tests: object = None  # each condition vs ambiguity (analysis.stats.compare_conditions)
     condition_pairs: object = None  # every pair of conditions (analysis.stats.condition_pairs)
+    condition_bootstrap: object = None  # per condition (analysis.bootstrap.condition_bootstrap); None: one condition
 
     @property
     def key(self):
@@ -169,10 +170,16 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
     lap("bootstrap, lag sweep, estimates")
     cond_tests = compare_conditions(conditions, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=s.n_boot)
     pairs = condition_pairs(conditions, seed=s.seed, n_boot=s.n_boot)
+    cond_boot = None
+    if len(sessions.key.conditions) > 1:
+        from .bootstrap import condition_bootstrap
+
+        kept_cond = cond_scores[~cond_scores["participant"].isin(list(excluded))]
+        cond_boot = condition_bootstrap(kept_cond, kept, sessions.key.conditions, n_boot=s.n_boot, seed=s.seed)
     lap("conditions")
     return StudyResults(s, key_file(key_path), sessions, scores, catches, participants, excluded, tests, mixed,
                         not_fitted, boot, sweep, marks_table(sessions), estimates, simulated, power, power_curve,
-                        lap.timings, cond_scores, conditions, cond_tests, pairs)
+                        lap.timings, cond_scores, conditions, cond_tests, pairs, cond_boot)
 
 
 def _load(key_file_: Path, logs_dirs, bundle):

@@ -162,3 +162,54 @@ def test_one_condition_gives_the_numbers_of_the_pooled_analysis(tmp_path):
     t2 = compare_conditions(conds, margin=0.1)
     for col in ("t_t", "t_p", "t_p_holm", "w_p", "tost_p", "tost_p_holm"):
         np.testing.assert_allclose(t2[col].to_numpy(), t1[col].to_numpy(), rtol=1e-12, err_msg=col)
+
+
+def test_bootstrap_per_condition(three, tmp_path):
+    """Each condition's point estimate is the mean over participants of its detection minus the
+    ambiguity on the viewings that show it (summed here from the per-viewing rows); the CIs hold
+    it and the control's lies above the model's; one condition of a one-condition key reproduces
+    the pooled bootstrap."""
+    from dataclasses import replace
+
+    import pandas as pd
+
+    from analysis.bootstrap import cluster_bootstrap, condition_bootstrap
+    from analysis.load import Sessions
+    from analysis.observers import ObserverModel, simulate
+    from analysis.table import condition_scores, score_table
+
+    m = ObserverModel()
+    hits = (("lstm", 0.2), ("ridge", 0.4), ("control", 0.95))
+    model = replace(m, first=replace(m.first, condition_hit_prob=hits),
+                    repeated=replace(m.repeated, condition_hit_prob=hits))
+    s = Sessions(three, simulate(three, 15, model, seed=6))
+    scores, cs = score_table(s), condition_scores(s)
+    boot = condition_bootstrap(cs, scores, three.conditions, n_boot=300, seed=1)
+    assert set(boot["condition"]) == {"lstm", "ridge", "control"}
+    for cond in three.conditions:
+        for phase in ("first", "repeated"):
+            c = cs[(cs["condition"] == cond) & (cs["phase"] == phase)]
+            sc = scores[(scores["phase"] == phase) & (scores["excluded"] == "")].set_index(["participant", "stimulus"])
+            per = []
+            for pid, g in c.groupby("participant"):
+                cap = sc.loc[[(pid, sid) for sid in g["stimulus"]]]
+                per.append(g["predicted_marked_s"].sum() / g["predicted_s"].sum()
+                           - cap["captured_marked_s"].sum() / cap["captured_s"].sum())
+            row = boot[(boot["condition"] == cond) & (boot["statistic"] == phase)
+                       & (boot["resampled"] == "participants")].iloc[0]
+            assert row["estimate"] == pytest.approx(np.mean(per), abs=1e-12)
+            assert row["ci_low"] <= row["estimate"] <= row["ci_high"]
+    first = boot[(boot["statistic"] == "first") & (boot["resampled"] == "participants")].set_index("condition")
+    assert first.loc["control", "ci_low"] > first.loc["lstm", "ci_high"]
+    # one condition: the pooled bootstrap, number for number
+    from analysis.table import single_condition_scores
+
+    (tmp_path / "one").mkdir()
+    one = write_key(tmp_path / "one" / "key.json", n_items=6, params=PARAMS)
+    s1 = Sessions(one, simulate(one, 10, ObserverModel(), seed=2))
+    sc1 = score_table(s1)
+    a = condition_bootstrap(single_condition_scores(sc1, "model"), sc1, ("model",), n_boot=300, seed=1)
+    b = pd.concat([cluster_bootstrap(sc1, by=by, n_boot=300, seed=1) for by in ("participant", "participant+item")],
+                  ignore_index=True)
+    np.testing.assert_allclose(a[["estimate", "ci_low", "ci_high"]].to_numpy(),
+                               b[["estimate", "ci_low", "ci_high"]].to_numpy(), rtol=1e-12)
