@@ -70,7 +70,9 @@ def sentences(tests, bootstrap, mixed=None) -> list[str]:
         for f in mixed.fixed.to_dict(orient="records"):
             if f["term"].startswith("intercept"):
                 continue
-            out.append(f"Mixed model ({mixed.method}, crossed random intercepts for participant and clip, "
+            rand = (f"by-participant random slopes for {', '.join(mixed.slopes)}" if mixed.slopes
+                    else "random intercepts only") + (" after a fallback" if mixed.fallback else "")
+            out.append(f"Mixed model ({mixed.method}, crossed random intercepts for participant and clip, {rand}, "
                        f"{mixed.n_obs} observations): {f['term']}, b = {num(f['coef'], 3)}, SE = "
                        f"{num(f['se'], 3)}, z = {num(f['z'])}, {p(f['p'])}, "
                        f"{ci(f['ci_low'], f['ci_high'], digits=3)}.")

@@ -7,6 +7,7 @@ sums of exact differences.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 Interval = tuple[float, float]
@@ -14,8 +15,16 @@ Interval = tuple[float, float]
 
 def normalize(intervals: Iterable[Interval]) -> list[Interval]:
     """The union of ``intervals`` as a normal set (pairs given backwards are turned round)."""
+    items = intervals if isinstance(intervals, list) else list(intervals)
+    prev = -math.inf
+    for a, b in items:  # fast path: most sets arrive normal already (each function returns one)
+        if not prev < a < b:
+            break
+        prev = b
+    else:
+        return [(float(a), float(b)) for a, b in items]
     out: list[list[float]] = []
-    for a, b in sorted(tuple(sorted((float(a), float(b)))) for a, b in intervals):
+    for a, b in sorted(tuple(sorted((float(a), float(b)))) for a, b in items):
         if b <= a:
             continue
         if out and a <= out[-1][1]:

@@ -175,7 +175,14 @@ def _mixed_summary(r: StudyResults) -> dict:
         return {"not_fitted": r.mixed_not_fitted}
     return {"formula": mm.formula, "method": mm.method, "fixed": _records(mm.fixed), "variance": mm.variance,
             "n_obs": mm.n_obs, "n_participants": mm.n_participants, "n_items": mm.n_items,
-            "converged": mm.converged, "warnings": mm.warnings}
+            "converged": mm.converged, "random_slopes": mm.slopes, "fallback": mm.fallback, "warnings": mm.warnings}
+
+
+def _slopes_text(mm: dict) -> str:
+    """What the random part holds, and why, when slopes were dropped (the fallback)."""
+    kept = (f"By-participant random slopes for {', '.join(mm['random_slopes'])} against the captured time "
+            "(uncorrelated)." if mm["random_slopes"] else "Random intercepts only.")
+    return kept + (f" Fallback: {mm['fallback']}." if mm["fallback"] else " The maximal model was fitted.")
 
 
 def stats_document(r: StudyResults) -> dict:
@@ -330,7 +337,7 @@ alpha {s.alpha:g}; transition zones {'excluded' if s.exclude_transitions else 'i
         warn = f" Warnings: {e('; '.join(mm['warnings']))}." if mm["warnings"] else ""
         parts.append(f"<h3>Mixed model</h3><p><code>{e(mm['formula'])}</code>, {mm['method']}, {mm['n_obs']} "
                      f"observations, {mm['n_participants']} participants, {mm['n_items']} clips; variances: {e(var)}; "
-                     f"converged: {mm['converged']}.{warn}</p>" + _table_html(mixed_df))
+                     f"converged: {mm['converged']}. {e(_slopes_text(mm))}{warn}</p>" + _table_html(mixed_df))
     else:
         parts.append(f"<h3>Mixed model</h3><p>Not fitted: {e(stats['mixed_model']['not_fitted'])}</p>")
     parts.append("<h3>Cluster bootstrap</h3>" + _table_html(boot))

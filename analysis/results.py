@@ -124,11 +124,10 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
     from .table import (
         catch_table,
         condition_participant_table,
-        condition_scores,
         lag_sweep,
         marks_table,
         participant_table,
-        score_table,
+        score_tables,
         single_condition_scores,
     )
 
@@ -137,11 +136,13 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
     lap = _Laps()
     sessions = _load(key_file(key_path), logs_dirs, bundle)
     kw = {"exclude_transitions": s.exclude_transitions, "exclude_catch": s.exclude_catch}
-    kw["lag_repeated"] = s.lag_repeated_s
-    scores = score_table(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s, **kw)
-    kw.pop("lag_repeated")
+    several = len(sessions.key.conditions) > 1
+    scores, cond_scores = score_tables(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s,
+                                       lag_repeated=s.lag_repeated_s, by_condition=several, **kw)
     if scores.empty or (scores["excluded"] == "").sum() == 0:
         raise ReportError("no scored clip viewings in these logs (every session incomplete or practice only)")
+    if not several:  # the same numbers as scoring again, from the pooled rows
+        cond_scores = single_condition_scores(scores, sessions.key.conditions[0])
     lap("load and score")
     catches = catch_table(sessions, tolerance_s=s.tolerance_s)
     excluded = _excluded(scores, catches, s)
@@ -152,29 +153,23 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
                           "are needed (see the exclusion rule)")
     tests = compare(participants, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=s.n_boot)
     lap("paired tests")
-    mixed, not_fitted = _mixed(kept)
+    kept_cond = cond_scores[~cond_scores["participant"].isin(list(excluded))]
+    mixed, not_fitted = _mixed(kept, kept_cond)
     lap("mixed model")
     boot = pd.concat([cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed)
                       for by in ("participant", "participant+item")], ignore_index=True)
     sweep = lag_sweep(sessions, exclude_participants=excluded, tolerance_s=s.tolerance_s, **kw)
-    if len(sessions.key.conditions) == 1:
-        cond_scores = single_condition_scores(scores, sessions.key.conditions[0])
-    else:
-        cond_scores = condition_scores(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s,
-                                       lag_repeated=s.lag_repeated_s, **kw)
     conditions = condition_participant_table(cond_scores, scores, excluded, sessions.key.conditions)
     simulated = simulated_models(sessions.logs)
-    estimates = _estimates(kept, sessions, excluded, simulated, s,
-                           cond_scores[~cond_scores["participant"].isin(list(excluded))])
+    estimates = _estimates(kept, sessions, excluded, simulated, s, kept_cond)
     power = _power(participants, s)
     lap("bootstrap, lag sweep, estimates")
     cond_tests = compare_conditions(conditions, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=s.n_boot)
     pairs = condition_pairs(conditions, seed=s.seed, n_boot=s.n_boot)
     cond_boot = None
-    if len(sessions.key.conditions) > 1:
+    if several:
         from .bootstrap import condition_bootstrap
 
-        kept_cond = cond_scores[~cond_scores["participant"].isin(list(excluded))]
         cond_boot = condition_bootstrap(kept_cond, kept, sessions.key.conditions, n_boot=s.n_boot, seed=s.seed)
     lap("conditions")
     return StudyResults(s, key_file(key_path), sessions, scores, catches, participants, excluded, tests, mixed,
@@ -212,12 +207,12 @@ def _excluded(scores, catches, s: ReportSettings) -> dict[str, str]:
             for p in sorted(scores["participant"].unique()) if p not in keep}
 
 
-def _mixed(kept):
-    """(MixedResult, None), or (None, why) when there are too few participants or clips, or the fit is singular."""
+def _mixed(kept, kept_cond):
+    """(MixedResult, None), or (None, why) when there are too few participants or clips, or the fit fails."""
     from .mixed import mixed_model
 
     try:
-        return mixed_model(kept), None
+        return mixed_model(kept, kept_cond), None
     except (ValueError, ArithmeticError) as exc:
         log.warning("mixed model not fitted: %s", exc)
         return None, str(exc)

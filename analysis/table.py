@@ -86,22 +86,24 @@ def _excluded_zones(e, exclude_transitions: bool, exclude_catch: bool, tolerance
     return zones
 
 
-def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
-                exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5,
-                lag_repeated: float | None = None):
-    """A pandas DataFrame, one row per participant x clip x phase: participant, stimulus, item, clip,
-    version, phase, detection, ambiguity (eqs. 7-8), predicted_s, captured_s, marked_s,
-    predicted_marked_s (|P ∩ U|), captured_marked_s (|C ∩ U|), the segment counts (hits, signals,
-    false_alarms, noises), dprime, criterion, the event view (event_hits, event_predicted,
-    event_false_alarms, exposure_min, false_alarms_per_min, latency_median_s; marks within
-    ``tolerance_s`` after an interval count), excluded (the reason a row is not scored, or "").
-    With ``exclude_catch``, a catch interval and the ``tolerance_s`` after it are left out of both
-    P and C (:func:`_excluded_zones`). Reaction lags: ``lag`` moves every first-viewing mark
-    earlier; ``lag_repeated`` (default ``lag``) moves only the repeated viewing's edges set while
-    the clip played (:func:`analysis.scoring.lagged`)."""
+SCORE_COLUMNS = ["participant", "stimulus", "item", "clip", "version", "phase", "detection", "ambiguity",
+                 "predicted_s", "captured_s", "marked_s", "predicted_marked_s", "captured_marked_s", "hits",
+                 "signals", "false_alarms", "noises", "dprime", "criterion", "event_hits", "event_predicted",
+                 "event_false_alarms", "exposure_min", "false_alarms_per_min", "latency_median_s", "latencies_s",
+                 "excluded"]
+CONDITION_COLUMNS = ["participant", "stimulus", "item", "clip", "version", "phase", "condition", "detection",
+                     "predicted_s", "predicted_marked_s", "hits", "signals", "event_hits", "event_predicted"]
+
+
+def score_tables(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
+                 exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5,
+                 lag_repeated: float | None = None, by_condition: bool = True):
+    """(:func:`score_table`, :func:`condition_scores`) in one pass over the viewings (the second
+    None without ``by_condition``)."""
     import pandas as pd
 
-    rows = []
+    rows, cond_rows = [], []
+    conditions = sessions.key.conditions if by_condition else ()
     for participant, sid, e, phase, raw, reason in _viewings(sessions):
         row = {"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip, "version": e.version,
                "phase": phase, "excluded": reason}
@@ -125,12 +127,38 @@ def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_trans
                            "event_predicted": ev.predicted, "event_false_alarms": ev.false_alarms,
                            "exposure_min": ev.exposure_min, "false_alarms_per_min": ev.false_alarms_per_min,
                            "latency_median_s": _median(ev.latencies), "latencies_s": list(ev.latencies)})
-    columns = ["participant", "stimulus", "item", "clip", "version", "phase", "detection", "ambiguity",
-               "predicted_s", "captured_s", "marked_s", "predicted_marked_s", "captured_marked_s", "hits",
-               "signals", "false_alarms", "noises", "dprime", "criterion", "event_hits", "event_predicted",
-               "event_false_alarms", "exposure_min", "false_alarms_per_min", "latency_median_s", "latencies_s",
-               "excluded"]
-    return pd.DataFrame(rows, columns=columns)
+        for cond in conditions:
+            mine = [(i.start_s, i.end_s) for i in e.predicted if i.condition == cond]
+            if not mine:
+                continue
+            others = [(i.start_s, i.end_s) for i in e.predicted if i.condition != cond]
+            r = rates(marks, mine, e.duration_s, lag=shift, exclude=exclude + others)
+            k = segment_counts(marks, mine, e.duration_s, lag=shift, exclude=exclude + others, segment_s=segment_s)
+            ev = events(raw, mine, e.duration_s, tolerance=tolerance_s,
+                        catch=[(i.start_s, i.end_s) for i in e.catch] + others,
+                        exclude=[(i.start_s, i.end_s) for i in e.transitions])
+            cond_rows.append((participant, sid, e.item, e.clip, e.version, phase, cond, r.detection, r.predicted_s,
+                              r.predicted_marked_s, k.hits, k.signals, ev.hits, ev.predicted))
+    scores = pd.DataFrame(rows, columns=SCORE_COLUMNS)
+    return scores, pd.DataFrame(cond_rows, columns=CONDITION_COLUMNS) if by_condition else None
+
+
+def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
+                exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5,
+                lag_repeated: float | None = None):
+    """A pandas DataFrame, one row per participant x clip x phase: participant, stimulus, item, clip,
+    version, phase, detection, ambiguity (eqs. 7-8), predicted_s, captured_s, marked_s,
+    predicted_marked_s (|P ∩ U|), captured_marked_s (|C ∩ U|), the segment counts (hits, signals,
+    false_alarms, noises), dprime, criterion, the event view (event_hits, event_predicted,
+    event_false_alarms, exposure_min, false_alarms_per_min, latency_median_s; marks within
+    ``tolerance_s`` after an interval count), excluded (the reason a row is not scored, or "").
+    With ``exclude_catch``, a catch interval and the ``tolerance_s`` after it are left out of both
+    P and C (:func:`_excluded_zones`). Reaction lags: ``lag`` moves every first-viewing mark
+    earlier; ``lag_repeated`` (default ``lag``) moves only the repeated viewing's edges set while
+    the clip played (:func:`analysis.scoring.lagged`)."""
+    return score_tables(sessions, lag=lag, exclude_transitions=exclude_transitions, exclude_catch=exclude_catch,
+                        segment_s=segment_s, tolerance_s=tolerance_s, lag_repeated=lag_repeated,
+                        by_condition=False)[0]
 
 
 def _median(x) -> float:
@@ -175,33 +203,9 @@ def condition_scores(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_
     condition, detection (eq. 7 with P = that condition's intervals), predicted_s,
     predicted_marked_s, hits and signals (segments of P), event_hits and event_predicted. The
     other conditions' intervals are left out of P and of C, so the captured time C, and eq. 8's
-    ambiguity, are those of :func:`score_table`."""
-    import pandas as pd
-
-    rows = []
-    for participant, sid, e, phase, raw, _ in _viewings(sessions):
-        if raw is None:
-            continue
-        marks, shift = lagged(raw, phase, lag, lag_repeated)
-        zones = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
-        for cond in sessions.key.conditions:
-            mine = [(i.start_s, i.end_s) for i in e.predicted if i.condition == cond]
-            others = [(i.start_s, i.end_s) for i in e.predicted if i.condition != cond]
-            if not mine:
-                continue
-            r = rates(marks, mine, e.duration_s, lag=shift, exclude=zones + others)
-            k = segment_counts(marks, mine, e.duration_s, lag=shift, exclude=zones + others, segment_s=segment_s)
-            ev = events(raw, mine, e.duration_s, tolerance=tolerance_s,
-                        catch=[(i.start_s, i.end_s) for i in e.catch] + others,
-                        exclude=[(i.start_s, i.end_s) for i in e.transitions])
-            rows.append({"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip,
-                         "version": e.version, "phase": phase, "condition": cond, "detection": r.detection,
-                         "predicted_s": r.predicted_s, "predicted_marked_s": r.predicted_marked_s,
-                         "hits": k.hits, "signals": k.signals, "event_hits": ev.hits,
-                         "event_predicted": ev.predicted})
-    columns = ["participant", "stimulus", "item", "clip", "version", "phase", "condition", "detection",
-               "predicted_s", "predicted_marked_s", "hits", "signals", "event_hits", "event_predicted"]
-    return pd.DataFrame(rows, columns=columns)
+    ambiguity, are those of :func:`score_table` (both come from :func:`score_tables`' one pass)."""
+    return score_tables(sessions, lag=lag, exclude_transitions=exclude_transitions, exclude_catch=exclude_catch,
+                        segment_s=segment_s, tolerance_s=tolerance_s, lag_repeated=lag_repeated)[1]
 
 
 def single_condition_scores(scores, condition: str):

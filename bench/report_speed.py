@@ -1,7 +1,8 @@
 """Benchmark: the full report for 200 participants x 40 clips x 2 phases of simulated logs
-(target: <= 60 s on 2 cores), and the mixed-model fit the report uses (sparse design, Powell then
-L-BFGS: analysis.mixed.fit_crossed) vs statsmodels' default fit (dense design, L-BFGS), side by
-side in one process on the same data.
+(target: <= 60 s on 2 cores), and the mixed-model fit the report uses (analysis.lmm: lme4's
+penalized least squares on sufficient statistics, random slopes included) vs statsmodels' MixedLM
+(sparse variance components, Powell then L-BFGS: the report's fit before), side by side in one
+process on the same data.
 
     .venv/bin/python -m bench.report_speed [--participants 200] [--clips 40] [--runs 3]
         [--conditions 3 --duration 24]   (three conditions, one interval of each per version)
@@ -61,24 +62,42 @@ def main() -> None:
         if a.no_baseline:
             return
         import pandas as pd
-        import statsmodels.formula.api as smf
 
-        from analysis.mixed import FORMULA, fit_crossed, long_rates
+        from analysis.mixed import _fit, long_rates
 
-        scores = pd.read_csv(tmp / "report0" / "tables" / "scores.csv", keep_default_na=False,
-                             na_values=[""], dtype={"excluded": str}).fillna({"excluded": ""})
-        data = long_rates(scores)
-        vc = {"participant": "0 + C(participant)", "item": "0 + C(item)"}
+        def table(name):
+            return pd.read_csv(tmp / "report0" / "tables" / f"{name}.csv", keep_default_na=False,
+                               na_values=[""], dtype={"excluded": str}).fillna({"excluded": ""})
+
+        scores, cond = table("scores"), table("condition_scores")
+        conditions = list(dict.fromkeys(cond["condition"]))
+        data = long_rates(scores, cond)
         t = time.perf_counter()
-        cand, _ = fit_crossed(data, FORMULA, vc)
+        cand = _fit(data, conditions)
         t_cand = time.perf_counter() - t
         t = time.perf_counter()
-        base = smf.mixedlm(FORMULA, data.assign(_all=1), groups="_all", re_formula="0",
-                           vc_formula=vc).fit(reml=True)
+        base = statsmodels_fit(data, conditions)
         t_base = time.perf_counter() - t
-        print(f"mixed model, {len(data)} observations: fit_crossed {t_cand:.1f} s (REML log-likelihood "
-              f"{cand.llf:.4f}), statsmodels default dense fit {t_base:.1f} s ({base.llf:.4f}); "
-              f"baseline / candidate = {t_base / t_cand:.2f}x")
+        print(f"mixed model with {len(conditions)} slope(s), {len(data)} observations: analysis.lmm {t_cand:.1f} s "
+              f"(REML criterion {cand.reml_criterion:.4f}), statsmodels MixedLM (sparse variance components, "
+              f"Powell then L-BFGS) {t_base:.1f} s ({-2 * base.llf:.4f}); baseline / candidate = "
+              f"{t_base / t_cand:.2f}x")
+
+
+def statsmodels_fit(data, conditions):
+    """The baseline: the same model as statsmodels variance components of one all-covering group
+    (its idiom for crossed factors), sparse, Powell polished by L-BFGS (the report's fit before
+    analysis.lmm)."""
+    import statsmodels.formula.api as smf
+
+    from analysis.mixed import FORMULA
+
+    terms = {"participant": "0 + C(participant)", "item": "0 + C(item)"}
+    data = data.assign(_all=1, **{f"_s{k}": (data["type"] == c).astype(float) for k, c in enumerate(conditions)})
+    terms |= {f"slope{k}": f"0 + C(participant):_s{k}" for k in range(len(conditions))}
+    model = smf.mixedlm(FORMULA, data, groups="_all", re_formula="0", vc_formula=terms, use_sparse=True)
+    rough = model.fit(reml=True, method="powell")
+    return model.fit(reml=True, start_params=rough.params_object, method="lbfgs")
 
 
 if __name__ == "__main__":

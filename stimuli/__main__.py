@@ -100,6 +100,11 @@ def _data_path(value: str) -> Path:
     return data_path(value)
 
 
+def _rig_argument(parser) -> None:
+    parser.add_argument("rig", type=_data_path, help="ICT-FaceKit FaceXModel folder or .gltf/.glb avatar "
+                        "(data:ict-facekit/FaceXModel: in the data directory)")
+
+
 def _render_frame(args) -> int:
     from PIL import Image
 
@@ -158,8 +163,7 @@ def parser() -> argparse.ArgumentParser:
     v.set_defaults(run=_verify)
     rf = sub.add_parser("render-frame", help="render one frame of an avatar with the study pipeline's camera, "
                         "lights and shader (a look before a long build)")
-    rf.add_argument("rig", type=_data_path, help="ICT-FaceKit FaceXModel folder or .gltf/.glb avatar "
-                    "(data:ict-facekit/FaceXModel: in the data directory)")
+    _rig_argument(rf)
     rf.add_argument("--out", type=Path, required=True, help="PNG to write")
     rf.add_argument("--weights", help="ARKit-named weights, e.g. jawOpen=0.6,eyeBlinkLeft=1 (default: neutral)")
     rf.add_argument("--study", type=Path, help="use this study file's [render] settings")
@@ -168,8 +172,7 @@ def parser() -> argparse.ArgumentParser:
     rf.set_defaults(run=_render_frame)
     eg = sub.add_parser("export-gltf", help="export a rig as glTF with its morph targets and its look (ICT: in "
                         "metres, eyes included), for other tools")
-    eg.add_argument("rig", type=_data_path, help="ICT-FaceKit FaceXModel folder or .gltf/.glb "
-                    "(data:ict-facekit/FaceXModel: in the data directory)")
+    _rig_argument(eg)
     eg.add_argument("--out", type=Path, required=True, help="output .glb (or .gltf with a .bin beside it)")
     eg.add_argument("--shapes", help="comma-separated ARKit names to export (default: all)")
     eg.add_argument("--scale", type=float, help="length scale (default: 0.01 for a rig in cm, else 1)")

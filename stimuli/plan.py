@@ -100,7 +100,7 @@ def plan(study: Study | str | os.PathLike, *, id_secret: str | None = None, cach
     driven = _driven(study, rig, checkpoint, problems)
     takes = _takes(study, rig, problems)
     conditions = ()
-    if not problems:
+    if checkpoint is not None and driven:  # also with other problems found: all of them in one list
         from pathlib import Path
 
         conditions = resolve_conditions(study, takes, checkpoint, driven, Path(cache) if cache else None, problems)

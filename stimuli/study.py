@@ -346,6 +346,8 @@ def _conditions(tables, resolve: _Resolver, takes: dict, clips: list, practice, 
         where = f"conditions.{name}"
         if not ID_PATTERN.match(name):
             problems.append(f"{where}: use letters, digits, - and _ (up to 64) in a condition's name")
+        elif name == "captured":
+            problems.append(f"{where}: 'captured' is reserved (the analysis's name for the captured motion)")
         if not isinstance(t, dict):
             problems.append(f"{where}: must be a table")
             continue

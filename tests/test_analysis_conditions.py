@@ -213,3 +213,83 @@ def test_bootstrap_per_condition(three, tmp_path):
                   ignore_index=True)
     np.testing.assert_allclose(a[["estimate", "ci_low", "ci_high"]].to_numpy(),
                                b[["estimate", "ci_low", "ci_high"]].to_numpy(), rtol=1e-12)
+
+
+def _rates_frames(slope_sd: dict, n_participants=30, n_items=8, seed=0):
+    """Score and condition-score frames (the columns analysis.mixed reads) drawn from the model
+    rate = base + condition effect + participant intercept + participant x condition slope
+    + clip intercept + noise; a slope sd of 0 makes that condition's per-participant mean
+    difference from the captured time the same for everyone (exactly, per phase)."""
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    effect = {"lstm": 0.10, "control": 0.35}
+    rows, cond = [], []
+    item_fx = rng.normal(0, 0.03, n_items)
+    for p in range(n_participants):
+        u = rng.normal(0, 0.05)
+        slope = {c: rng.normal(0, sd) for c, sd in slope_sd.items()}
+        for i in range(n_items):
+            for phase, rep in (("first", 0.0), ("repeated", 0.05)):
+                base = 0.10 + u + item_fx[i] + rep
+                rows.append({"participant": f"P{p:03d}", "item": f"i{i}", "stimulus": f"s{i}", "phase": phase,
+                             "excluded": "", "ambiguity": base + rng.normal(0, 0.05), "detection": np.nan})
+                for c in slope_sd:
+                    cond.append({"participant": f"P{p:03d}", "item": f"i{i}", "stimulus": f"s{i}", "phase": phase,
+                                 "condition": c, "detection": base + effect[c] + slope[c] + rng.normal(0, 0.05)})
+    scores, cs = pd.DataFrame(rows), pd.DataFrame(cond)
+    for c, sd in slope_sd.items():
+        if sd == 0:  # remove every participant's own mean difference: nothing left for a slope
+            amb = scores.groupby(["participant", "phase"])["ambiguity"].mean()
+            sel = cs["condition"] == c
+            diff = cs[sel].groupby(["participant", "phase"])["detection"].mean() - amb
+            centre = diff - diff.groupby("phase").transform("mean")
+            cs.loc[sel, "detection"] -= centre.loc[list(zip(cs.loc[sel, "participant"], cs.loc[sel, "phase"],
+                                                                strict=True))].to_numpy()
+    return scores, cs
+
+
+def test_mixed_model_fits_a_random_slope_per_condition():
+    from analysis.mixed import mixed_model
+
+    scores, cs = _rates_frames({"lstm": 0.08, "control": 0.15})
+    m = mixed_model(scores, cs)
+    assert m.slopes == ["lstm", "control"] and m.fallback is None and m.converged
+    assert "(1 + type || participant)" in m.formula
+    # drawn: slope sd 0.08 and 0.15 over 30 participants; the estimates lie near them
+    assert np.sqrt(m.variance["slope: lstm - captured"]) == pytest.approx(0.08, rel=0.35)
+    assert np.sqrt(m.variance["slope: control - captured"]) == pytest.approx(0.15, rel=0.35)
+    fixed = m.fixed.set_index("term")["coef"]
+    assert fixed["lstm - captured (first viewing)"] == pytest.approx(0.10, abs=0.05)
+    assert fixed["control - captured (first viewing)"] == pytest.approx(0.35, abs=0.07)
+    assert abs(fixed["interaction: change of control - captured in the repeated viewing"]) < 0.03
+
+
+def test_mixed_model_drops_a_singular_slope_and_says_so():
+    from analysis.mixed import mixed_model
+
+    scores, cs = _rates_frames({"lstm": 0.0, "control": 0.15}, seed=3)
+    m = mixed_model(scores, cs)
+    assert m.slopes == ["control"]
+    assert m.fallback.startswith("singular fit: the by-participant slope variance of lstm is at 0")
+    assert "slope: lstm - captured" not in m.variance and m.variance["slope: control - captured"] > 0.01
+    assert "(1 + type[control] || participant)" in m.formula
+
+
+def test_report_states_the_random_slopes(three, three_path, tmp_path):
+    import json
+
+    from analysis.observers import ObserverModel, write_logs
+    from analysis.report import build_report
+    from analysis.results import ReportSettings
+
+    write_logs(three, tmp_path / "logs", 8, ObserverModel(), seed=5)
+    build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_boot=100))
+    mm = json.loads((tmp_path / "report" / "stats.json").read_text())["mixed_model"]
+    terms = [f["term"] for f in mm["fixed"]]
+    assert terms[1:4] == ["lstm - captured (first viewing)", "ridge - captured (first viewing)",
+                          "control - captured (first viewing)"]
+    assert set(mm["random_slopes"]) <= {"lstm", "ridge", "control"}
+    assert (mm["fallback"] is None) == (len(mm["random_slopes"]) == 3)
+    html = (tmp_path / "report" / "report.html").read_text()
+    assert ("The maximal model was fitted." in html) or ("Fallback: " in html)

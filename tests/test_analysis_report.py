@@ -63,7 +63,9 @@ def test_report_writes_html_tables_and_stats(study, tmp_path):
     assert "90% CI" in " ".join(stats["text"])
     mm = stats["mixed_model"]
     assert mm["n_participants"] == len(set(first["participant"])) and mm["n_items"] == 6
-    assert {"participant", "item", "residual"} == set(mm["variance"])
+    slopes = {f"slope: {c} - captured" for c in mm["random_slopes"]}
+    assert {"participant", "item", "residual"} | slopes == set(mm["variance"])
+    assert mm["random_slopes"] == ["model"] or mm["fallback"]  # one condition: its slope, or a stated fallback
     assert {r["resampled"] for r in stats["bootstrap"]} == {"participants", "participants and clips"}
     html = (rep / "report.html").read_text()
     assert html.count('src="data:image/png;base64,') == 6 + 6  # six summary figures + one timeline per clip

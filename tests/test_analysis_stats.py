@@ -1,5 +1,5 @@
 """Statistics against published reference results (numbers computed by others, cited per test),
-through the code paths the report uses (analysis.stats.compare, analysis.mixed.fit_crossed)."""
+through the code paths the report uses (analysis.stats.compare, analysis.lmm.fit_reml)."""
 
 from __future__ import annotations
 
@@ -100,18 +100,17 @@ def test_crossed_random_intercepts_match_lme4_penicillin():
     Mixed-effects modeling with R", 2010, ch. 2): REML criterion 330.9; variances plate 0.7169,
     sample 3.7311, residual 0.3024; intercept 22.9722 (SE 0.8086). Metida.jl's test suite checks
     the same fit: 0.716908, 3.73092, 0.302415, SE 0.808573."""
-    from analysis.mixed import fit_crossed
+    from analysis.lmm import fit_reml
 
     d = np.array(PENICILLIN.split(), float).reshape(24, 6)
-    data = pd.DataFrame([(d[i, j], "abcdefghijklmnopqrstuvwx"[i], "ABCDEF"[j]) for i in range(24) for j in range(6)],
-                        columns=["diameter", "plate", "sample"])
-    r, _ = fit_crossed(data, "diameter ~ 1", {"plate": "0 + C(plate)", "sample": "0 + C(sample)"})
-    var = dict(zip(r.model.exog_vc.names, r.vcomp, strict=True))
-    assert r.fe_params["Intercept"] == pytest.approx(22.9722, abs=5e-5)
-    assert r.bse_fe["Intercept"] == pytest.approx(0.808573, rel=1e-3)
-    assert var["plate"] == pytest.approx(0.716908, rel=1e-3) and var["sample"] == pytest.approx(3.73092, rel=1e-3)
-    assert r.scale == pytest.approx(0.302415, rel=1e-3)
-    assert -2 * r.llf == pytest.approx(330.9, abs=0.05)
+    plate, sample = np.repeat(np.arange(24), 6), np.tile(np.arange(6), 24)
+    r = fit_reml(d.ravel(), np.ones((144, 1)), ["Intercept"], {"plate": (plate, None), "sample": (sample, None)})
+    var = r.variances
+    assert r.beta[0] == pytest.approx(22.9722, abs=5e-5)
+    assert r.se[0] == pytest.approx(0.808573, rel=2e-4)
+    assert var["plate"] == pytest.approx(0.716908, rel=2e-4) and var["sample"] == pytest.approx(3.73092, rel=2e-4)
+    assert r.sigma2 == pytest.approx(0.302415, rel=2e-4)
+    assert r.reml_criterion == pytest.approx(330.9, abs=0.05) and r.converged
 
 
 def test_holm_by_hand_and_nan():
@@ -158,3 +157,67 @@ def test_vectorised_rank_biserial_equals_the_direct_one():
     fast = _rank_biserial_rows(d)
     slow = np.array([_rank_biserial(row) for row in d])
     assert np.allclose(fast, slow, equal_nan=True) and np.isfinite(slow).sum() > 250
+
+
+# lme4's sleepstudy data (Belenky et al. 2003): average reaction time (ms) of 18 subjects on days
+# 0-9 of sleep deprivation, one row of ten days per subject; from R's lme4 package (via the
+# Rdatasets CSV).
+SLEEP_SUBJECTS = "308 309 310 330 331 332 333 334 335 337 349 350 351 352 369 370 371 372".split()
+SLEEPSTUDY = """
+249.56 258.7047 250.8006 321.4398 356.8519 414.6901 382.2038 290.1486 430.5853 466.3535
+222.7339 205.2658 202.9778 204.707 207.7161 215.9618 213.6303 217.7272 224.2957 237.3142
+199.0539 194.3322 234.32 232.8416 229.3074 220.4579 235.4208 255.7511 261.0125 247.5153
+321.5426 300.4002 283.8565 285.133 285.7973 297.5855 280.2396 318.2613 305.3495 354.0487
+287.6079 285 301.8206 320.1153 316.2773 293.3187 290.075 334.8177 293.7469 371.5811
+234.8606 242.8118 272.9613 309.7688 317.4629 309.9976 454.1619 346.8311 330.3003 253.8644
+283.8424 289.555 276.7693 299.8097 297.171 338.1665 332.0265 348.8399 333.36 362.0428
+265.4731 276.2012 243.3647 254.6723 279.0244 284.1912 305.5248 331.5229 335.7469 377.299
+241.6083 273.9472 254.4907 270.8021 251.4519 254.6362 245.4523 235.311 235.7541 237.2466
+312.3666 313.8058 291.6112 346.1222 365.7324 391.8385 404.2601 416.6923 455.8643 458.9167
+236.1032 230.3167 238.9256 254.922 250.7103 269.7744 281.5648 308.102 336.2806 351.6451
+256.2968 243.4543 256.2046 255.5271 268.9165 329.7247 379.4445 362.9184 394.4872 389.0527
+250.5265 300.0576 269.8939 280.5891 271.8274 304.6336 287.7466 266.5955 321.5418 347.5655
+221.6771 298.1939 326.8785 346.8555 348.7402 352.8287 354.4266 360.4326 375.6406 388.5417
+271.9235 268.4369 257.2424 277.6566 314.8222 317.2135 298.1353 348.1229 340.28 366.5131
+225.264 234.5235 238.9008 240.473 267.5373 344.1937 281.1481 347.5855 365.163 372.2288
+269.8804 272.4428 277.8989 281.7895 279.1705 284.512 259.2658 304.6306 350.7807 369.4692
+269.4117 273.474 297.5968 310.6316 287.1726 329.6076 334.4818 343.2199 369.1417 364.1236"""
+
+
+def _sleepstudy():
+    rows = np.array(SLEEPSTUDY.split(), float).reshape(18, 10)
+    return pd.DataFrame([(rows[i, d], d, s) for i, s in enumerate(SLEEP_SUBJECTS) for d in range(10)],
+                        columns=["Reaction", "Days", "Subject"])
+
+
+def test_random_slopes_match_lme4_sleepstudy():
+    """lme4: lmer(Reaction ~ Days + (Days || Subject), sleepstudy), REML (Bates et al., "Fitting
+    Linear Mixed-Effects Models Using lme4", J. Stat. Softw. 67(1), 2015; Bates, "lme4:
+    Mixed-effects modeling with R", 2010, ch. 4): variances Subject 627.57, Days 35.86, residual
+    653.58; fixed effects 251.405 (SE 6.885) and 10.467 (SE 1.559); REML criterion 1743.7. The
+    random-slope form analysis.mixed uses: a slope as an uncorrelated variance component
+    (analysis.lmm)."""
+    from analysis.lmm import fit_reml
+
+    d = _sleepstudy()
+    subject = pd.factorize(d["Subject"])[0]
+    r = fit_reml(d["Reaction"], np.column_stack([np.ones(180), d["Days"]]), ["Intercept", "Days"],
+                 {"Subject": (subject, None), "Days": (subject, d["Days"].to_numpy(float))})
+    var = r.variances
+    assert var["Subject"] == pytest.approx(627.57, rel=2e-4) and var["Days"] == pytest.approx(35.86, rel=5e-4)
+    assert r.sigma2 == pytest.approx(653.58, rel=2e-4)
+    assert r.beta == pytest.approx([251.405, 10.467], abs=6e-4)
+    assert r.se == pytest.approx([6.885, 1.559], abs=1e-3)
+    assert r.reml_criterion == pytest.approx(1743.7, abs=0.05) and r.converged
+
+
+def test_a_variance_the_data_do_not_support_lands_on_zero():
+    """Penicillin's plates with the sample means removed: nothing is left for a sample intercept,
+    and the bounded fit puts its variance at exactly 0, as lme4's does (isSingular)."""
+    from analysis.lmm import fit_reml
+
+    d = np.array(PENICILLIN.split(), float).reshape(24, 6)
+    d = d - d.mean(axis=0) + d.mean()
+    plate, sample = np.repeat(np.arange(24), 6), np.tile(np.arange(6), 24)
+    r = fit_reml(d.ravel(), np.ones((144, 1)), ["Intercept"], {"plate": (plate, None), "sample": (sample, None)})
+    assert r.theta["sample"] == 0.0 and r.theta["plate"] > 0.5

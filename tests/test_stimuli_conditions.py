@@ -262,3 +262,17 @@ command = "{sys.executable} {script} {{audio}} {{out}}"
     assert len(counter.read_text().splitlines()) == 2
     mine = p.conditions[1].tracks["a"]
     assert mine.frames == p.takes["a"].track.frames and mine.names[0] == shapes[0]
+
+
+def test_condition_and_clip_problems_come_in_one_list(tmp_path, corpus):
+    from stimuli.plan import plan
+
+    plain_csv(tmp_path / "short.csv", corpus.load("1114_2_01").track.slice_frames(0, 90))
+    study = study_with(tmp_path, '[conditions.x]\nsource = "tracks"\ntracks = {a = "short.csv", b = "short.csv"}\n')
+    text = study.read_text()
+    study.write_text(text.replace("end = 30.0", "end = 999.0"))
+    with pytest.raises(StudyError) as err:
+        plan(study, cache=tmp_path / "cache")
+    text = str(err.value)
+    assert "conditions.x, take 'a': the track lasts 3.000 s" in text
+    assert "999" in text  # the clip's problem, in the same report

@@ -1,6 +1,7 @@
 """The consent rule and the practice restart, in a real window on a virtual screen, with real key
 events (xdotool), as the ethics rule must hold for a participant at a real keyboard: no clip before
-an accepted consent is recorded for that participant and session."""
+an accepted consent is recorded for that participant and session. Also the repeated viewing's
+edges, set at a real keyboard while the clip plays and while it is paused."""
 
 from __future__ import annotations
 
@@ -85,3 +86,26 @@ def test_a_kill_during_the_practice_shows_the_practice_again(xscreen, bundle, tm
     assert recs[0]["clip"] == bundle.practice.id and recs[0]["phase"] == "first"
     assert "consent" not in events(second)  # consent was given before the kill: not asked twice
     assert [r["event"] for r in read_log(second).records][:2] == ["session_start", "instructions"]
+
+
+def test_repeated_viewing_edges_set_at_the_keyboard_are_recorded_live_or_placed(xscreen, bundle, tmp_path):
+    logs = tmp_path / "logs"
+    log = _start(xscreen, bundle, logs, "P020")
+    xscreen.key("y", "Return")
+
+    def repeated_started():
+        return any(r["event"] == "clip_start" and r.get("phase") == "repeated" for r in read_log(log).records)
+    wait_for(repeated_started, timeout=40, what="the practice's repeated viewing")
+    time.sleep(1.0)
+    xscreen.key("bracketleft")  # playing: both edges are reactions
+    time.sleep(0.6)
+    xscreen.key("bracketright")
+    xscreen.key("space", "End", "bracketleft", "Left", "bracketright")  # paused: placed at 6 s and 5 s
+    time.sleep(0.3)
+    xscreen.key("Return")
+    final = wait_for(lambda: [r for r in read_log(log).records if r["event"] == "intervals_final"],
+                     what="the confirmed intervals")[0]["data"]
+    (a, b), placed = final["intervals_us"]
+    assert 500_000 < a < b < 4_000_000 and b - a > 300_000
+    assert placed == [5_000_000, 6_000_000]
+    assert final["edges_live"] == [[True, True], [False, False]]
