@@ -7,7 +7,8 @@
 # mismatched-speech control) rendered headless into a bundle and its key; 12 simulated observers
 # with known parameters (a predicted interval noticed with probability 0.35, 0.45 when repeated;
 # the control's with 0.9 and 0.95) run through the real participant app,
-# offscreen, writing its logs; the analysis report. A second run reuses the rendered clips and the
+# offscreen, writing its logs; 2 more through the online server and page in headless Chromium; the
+# analysis report. A second run reuses the rendered clips and the
 # completed sessions.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
@@ -40,6 +41,13 @@ stage "input plans of 12 simulated observers with known parameters" "$PY" -m ana
     --hit-prob 0.35 --hit-prob-repeated 0.45 --condition-hit control=0.9,0.95 --out "$OUT/plans"
 stage "12 simulated participants through the participant app (offscreen, clips at 8x speed)" \
     "$PY" -m study_app "$OUT/study/bundle" --logs "$OUT/sessions" --simulate P0{01..12} --plans "$OUT/plans" --rate 8
+stage "input plans of 2 simulated browser participants" "$PY" -m analysis simulate --plans \
+    --key "$OUT/study/key" --bundle "$OUT/study/bundle" --participants 2 --prefix B --seed 2 \
+    --hit-prob 0.35 --hit-prob-repeated 0.45 --condition-hit control=0.9,0.95 --out "$OUT/browser-plans"
+if [ -z "$(ls "$OUT/sessions"/W* 2>/dev/null)" ]; then
+    stage "2 simulated participants online: the real server and page in headless Chromium (real time)" \
+        "$PY" -m study_app simulate-online "$OUT/study/bundle" --logs "$OUT/sessions" --plans "$OUT/browser-plans" --n 2
+fi
 stage "analysis report" "$PY" -m analysis report --key "$OUT/study/key" --bundle "$OUT/study/bundle" \
     --logs "$OUT/sessions" --out "$OUT/report"
 
@@ -55,4 +63,5 @@ echo "  $OUT/study/bundle/               blinded bundle for participant machines
 echo "  $OUT/study/key/                  the hidden key (key.json), schedules.csv, previews/*.png"
 echo "  $OUT/plans/P0NN.json             what each simulated observer marks (model and seed inside)"
 echo "  $OUT/sessions/P0NN/*.jsonl       the app's session logs (format: study_app/log.py)"
+echo "  $OUT/sessions/W000N/*.jsonl      two browser sessions (python -m study_app serve, headless Chromium)"
 echo "  $OUT/report/report.html          the analysis report; tables/*.csv and stats.json beside it"

@@ -22,8 +22,10 @@ APT_PACKAGES=(
     libxcb-render-util0 libxcb-image0 libva2 libva-drm2 libva-x11-2 libvdpau1 libpulse0
     # a virtual screen for screenshots of real windows
     xvfb xauth xdotool
-    # Node.js for the test tools in tests/tools (the Khronos glTF validator)
+    # Node.js for the test tools in tests/tools (the Khronos glTF validator) and the page's JS tests
     nodejs
+    # a real headless browser for the online sessions' tests (driven through chromedriver)
+    chromium chromium-driver
 )
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; fi

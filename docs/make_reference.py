@@ -21,6 +21,8 @@ PAGES = {  # page -> (title, owning modules)
     "conditions": ("Conditions: the systems a study compares", ["stimuli/conditions.py"]),
     "session-log": ("Session log (JSON Lines)", ["study_app/log.py", "study_app/session.py"]),
     "input-plan": ("Input plan of a simulated participant", ["study_app/simulate.py"]),
+    "online": ("Online sessions: participant store, session API and server",
+               ["study_app/participants.py", "study_app/online.py", "study_app/server.py"]),
     "tracks": ("Weight tracks: Live Link Face CSV, .npz, Audio2Face JSON, plain CSV",
                ["model/tracks.py", "model/livelink.py", "model/track_formats.py"]),
     "ridge": ("The ridge-regression baseline file", ["model/ridge.py"]),

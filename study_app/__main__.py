@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from conventions import cli
+from conventions.errors import InputError
 
 log = logging.getLogger("study_app")
 
@@ -53,7 +54,8 @@ def _run(args) -> int:
 
 def parser() -> argparse.ArgumentParser:
     p = cli.parser("python -m study_app", "Run a participant session on a blinded stimulus bundle; every event is "
-                   "logged to LOGS as it happens.")
+                   "logged to LOGS as it happens.", epilog="Online sessions: python -m study_app serve|links|"
+                   "simulate-online --help (participants in a browser; docs/guide-operator.md).")
     p.add_argument("bundle", metavar="BUNDLE_DIR", type=Path, help="folder with the bundle's manifest.json and videos")
     p.add_argument("--logs", type=Path, help="folder for session logs (default: BUNDLE_DIR/../logs)")
     p.add_argument("--fullscreen", action="store_true", help="full-screen window")
@@ -71,7 +73,83 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _serve(args) -> int:
+    from .server import serve
+
+    serve(args.bundle, args.logs, host=args.host, port=args.port, external_ids=args.external_ids,
+          completion_code=args.completion_code, return_url=args.return_url)
+    return 0
+
+
+def _links(args) -> int:
+    import csv
+
+    from conventions.files import atomic_path
+
+    from .participants import ParticipantStore
+
+    if args.out.exists():
+        raise InputError(f"{args.out}: exists; links are written once (choose another file)")
+    pairs = ParticipantStore.in_logs(args.logs).new_tokens(args.n)
+    base = args.base_url.rstrip("/")
+    with atomic_path(args.out, mode=0o600) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["participant", "link"])
+        w.writerows((code, f"{base}/s/{token}") for token, code in pairs)
+    log.info("%d links written to %s (participants %s-%s); keep the file private: each link is a password",
+             len(pairs), args.out, pairs[0][1], pairs[-1][1])
+    return 0
+
+
+def _simulate_online(args) -> int:
+    from .browser import simulate_online
+
+    plans = sorted(args.plans.glob("*.json"))[: args.n]
+    if not plans:
+        raise InputError(f"{args.plans}: no input plans (*.json; python -m analysis simulate --plans writes them)")
+    codes = simulate_online(args.bundle, args.logs, plans)
+    log.info("%d simulated browser sessions in %s (%s)", len(codes), args.logs, ", ".join(codes))
+    return 0
+
+
+def online_parser() -> argparse.ArgumentParser:
+    p = cli.parser("python -m study_app", "Online sessions: serve a bundle to participants' browsers, or write "
+                   "participant links.")
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("serve", help="serve the participant page, the clips and the session API")
+    s.add_argument("bundle", metavar="BUNDLE_DIR", type=Path, help="folder with the bundle's manifest.json and videos")
+    s.add_argument("--logs", type=Path, required=True, help="folder for session logs (and LOGS/online: the "
+                   "participant store)")
+    s.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1; put a reverse "
+                   "proxy with TLS in front, docs/guide-operator.md)")
+    s.add_argument("--port", type=int, default=8000, help="port (default: 8000)")
+    s.add_argument("--external-ids", action="store_true", help="also accept /p?pid=ID links with a platform's "
+                   "participant id")
+    s.add_argument("--completion-code", help="the code shown at the end (default: one per participant)")
+    s.add_argument("--return-url", help="where the end screen sends the participant back ({code}: the code)")
+    s.set_defaults(run=_serve)
+    k = sub.add_parser("links", help="write participant links with unguessable tokens")
+    k.add_argument("--logs", type=Path, required=True, help="the logs folder the server will use")
+    k.add_argument("--n", type=int, required=True, help="how many links")
+    k.add_argument("--base-url", default="http://127.0.0.1:8000", help="the server's public address")
+    k.add_argument("--out", type=Path, default=Path("links.csv"), help="CSV to write (default: links.csv)")
+    k.set_defaults(run=_links)
+    m = sub.add_parser("simulate-online", help="simulated participants in headless Chromium (real server, page "
+                       "and key events), following input plans; for the demo and tests")
+    m.add_argument("bundle", metavar="BUNDLE_DIR", type=Path)
+    m.add_argument("--logs", type=Path, required=True)
+    m.add_argument("--plans", type=Path, required=True, help="folder of input plans (python -m analysis simulate "
+                   "--plans), given to new links in name order")
+    m.add_argument("--n", type=int, default=2, help="how many sessions (default: 2)")
+    m.set_defaults(run=_simulate_online)
+    return p
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    first = next((a for a in argv if not a.startswith("-")), None)
+    if first in ("serve", "links", "simulate-online"):
+        return cli.main(online_parser(), argv, "study_app")
     return cli.main(parser(), argv, "study_app")
 
 

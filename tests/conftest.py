@@ -30,6 +30,18 @@ def need_data(path: Path, what: str) -> Path:
     return path
 
 
+def need_tool(*names: str) -> None:
+    """Skip (fail under CI) unless every program in ``names`` is installed (setup.sh installs them)."""
+    import shutil
+
+    missing = [n for n in names if shutil.which(n) is None]
+    if missing:
+        msg = f"{', '.join(missing)} not installed (Debian packages; setup.sh installs them)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg)
+        pytest.skip(msg)
+
+
 @pytest.fixture
 def xscreen():
     """A virtual X screen (Xvfb) with xdotool to type on it (tests/xwindow.py)."""
@@ -79,3 +91,16 @@ def corpus(data_dir):
 @pytest.fixture(scope="session")
 def take01(corpus):
     return corpus.load("1114_2_01")
+
+
+@pytest.fixture(scope="session")
+def tiny_build(tmp_path_factory, data_dir) -> Path:
+    """The tiny real study (tests/tiny_study.py) built once for the end-to-end tests: OUT with
+    bundle/ and key/."""
+    from tiny_study import write_study
+
+    from stimuli.build import build
+
+    root = tmp_path_factory.mktemp("tiny-build")
+    build(write_study(root), root / "out", progress=False, previews=False)
+    return root / "out"

@@ -10,20 +10,18 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from tiny_study import write_study
 
 CODES = [f"P{k:03d}" for k in range(1, 9)]
 
 
 @pytest.fixture(scope="module")
-def chain(tmp_path_factory, data_dir):
+def chain(tmp_path_factory, tiny_build):
     from analysis.observers import ObserverModel, PhaseModel, write_plans
-    from stimuli.build import build
     from stimuli.bundle import read_key, read_manifest
     from study_app.simulate import read_plan, run_session
 
     root = tmp_path_factory.mktemp("e2e")
-    build(write_study(root), root / "out", progress=False, previews=False)
+    (root / "out").symlink_to(tiny_build, target_is_directory=True)
     key = read_key(root / "out" / "key")
     manifest = read_manifest(root / "out" / "bundle")
     # every predicted and catch interval noticed; no spontaneous marks: the report must find exactly that

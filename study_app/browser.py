@@ -1,0 +1,186 @@
+"""A simulated participant in a real browser: headless Chromium (Selenium with chromedriver) going
+through the participant page with real key events, for the tests, the timing bench and the demo.
+
+It passes the audio check, agrees to the consent, reads the instructions, and follows an input
+plan (:mod:`study_app.simulate`'s format): in a first viewing it holds the mark key from the first
+frame at or after each planned start to the first frame at or after the planned end (it waits for
+the frame with ``requestVideoFrameCallback``, then sends the key through the browser's input
+pipeline); in a repeated viewing it pauses, and for each planned stretch seeks to its start,
+presses ``[``, seeks to its end, presses ``]`` (edges placed while paused), then confirms with
+Enter. Stimuli or phases the plan leaves out are watched without marking. Each screen is
+recognised by the page's ``document.body.dataset.screen`` and ``screenNo``.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+from dataclasses import dataclass, field
+
+log = logging.getLogger("study_app.browser")
+
+CHROMIUM_ARGS = ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1280,900",
+                 "--autoplay-policy=no-user-gesture-required", "--disable-gpu")
+
+WAIT_MEDIA = """
+const [target, done] = arguments;
+const v = document.getElementById('video');
+const step = () => v.requestVideoFrameCallback((now, meta) => {
+  if (meta.mediaTime >= target - 1e-6 || v.ended) done(meta.mediaTime); else step();
+});
+if (v.ended) done(v.currentTime); else step();
+"""
+
+
+def chromium(headless_args=CHROMIUM_ARGS):
+    """A Selenium driver of the system's Chromium (Debian: chromium, chromium-driver)."""
+    from selenium import webdriver
+
+    options = webdriver.ChromeOptions()
+    for a in headless_args:
+        options.add_argument(a)
+    binary = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+    if binary:
+        options.binary_location = binary
+    driver_path = shutil.which("chromedriver")
+    service = webdriver.ChromeService(driver_path) if driver_path else webdriver.ChromeService()
+    driver = webdriver.Chrome(service=service, options=options)
+    driver.set_script_timeout(120)
+    return driver
+
+
+@dataclass
+class BrowserParticipant:
+    """Drives one session in ``driver`` from the page at ``url`` (module docstring)."""
+
+    driver: object
+    url: str
+    plan: dict = field(default_factory=dict)  # marks: {stimulus id: {phase: [[start_s, end_s], ...]}}
+    mark_key: str = " "
+    timeout_s: float = 120.0
+    seen: list = field(default_factory=list)  # (screen, clip) in the order shown
+    sent: list = field(default_factory=list)  # (clip, event, media time (s) of the frame waited for) per key
+    completion: str | None = None
+    _last: str = "0"
+
+    def state(self) -> dict:
+        return self.driver.execute_script(
+            "const d = document.body.dataset; return {screen: d.screen || '', no: d.screenNo || '0', "
+            "clip: d.clip || '', text: (document.getElementById('text') || {}).textContent || ''};")
+
+    def next_screen(self) -> dict:
+        end = time.monotonic() + self.timeout_s
+        while time.monotonic() < end:
+            s = self.state()
+            if s["no"] != self._last:
+                self._last = s["no"]
+                self.seen.append((s["screen"], s["clip"] or None))
+                return s
+            time.sleep(0.02)
+        raise TimeoutError(f"the page showed no new screen within {self.timeout_s:g} s (last: {self.seen[-1:]})")
+
+    def keys(self, *keys: str) -> None:
+        from selenium.webdriver.common.action_chains import ActionChains
+
+        chain = ActionChains(self.driver)
+        for k in keys:
+            chain.send_keys(k)
+        chain.perform()
+
+    def open(self) -> None:
+        self.driver.get(self.url)
+
+    def run(self, *, stop_at: int | None = None, open_page: bool = True) -> list:
+        """Go through the session until its end screen, or return when the ``stop_at``-th screen
+        appears (without acting on it); the screens seen. ``open_page=False`` goes on in the page
+        as it is (after a stop)."""
+        from selenium.webdriver.common.keys import Keys
+
+        if open_page:
+            self.open()
+        while True:
+            s = self.next_screen()
+            kind = s["screen"]
+            if stop_at is not None and len(self.seen) >= stop_at:
+                return self.seen
+            if kind == "audio":
+                self.keys(Keys.RETURN)
+            elif kind == "audio-heard" or kind == "consent":
+                self.keys("y")
+            elif kind in ("instructions", "continue", "break"):
+                self.keys(Keys.RETURN)
+            elif kind == "first":
+                self.first_viewing(s["clip"])
+            elif kind == "repeated":
+                self.repeated_viewing(s["clip"])
+            elif kind == "end":
+                self.completion = s["text"].rsplit(":", 1)[-1].strip()
+                return self.seen
+            elif kind in ("ended", "refused", "closed"):
+                return self.seen
+
+    def wait_media(self, t: float) -> float:
+        return float(self.driver.execute_async_script(WAIT_MEDIA, float(t)))
+
+    def first_viewing(self, clip: str) -> None:
+        from selenium.webdriver.common.action_chains import ActionChains
+
+        for a, b in self.plan.get(clip, {}).get("first", []):
+            self.sent.append((clip, "mark_press", self.wait_media(a)))
+            ActionChains(self.driver).key_down(self.mark_key).perform()
+            self.sent.append((clip, "mark_release", self.wait_media(b)))
+            ActionChains(self.driver).key_up(self.mark_key).perform()
+
+    def seek(self, t: float) -> None:
+        self.driver.execute_async_script(
+            "const [t, done] = arguments; const v = document.getElementById('video');"
+            "v.addEventListener('seeked', () => done(v.currentTime), {once: true}); v.currentTime = t;", float(t))
+
+    def repeated_viewing(self, clip: str) -> None:
+        from selenium.webdriver.common.keys import Keys
+
+        self.wait_media(0.0)
+        self.keys(" ")  # pause
+        self.driver.execute_async_script(
+            "const done = arguments[0]; const v = document.getElementById('video');"
+            "const check = () => v.paused ? done(true) : setTimeout(check, 10); check();")
+        for a, b in self.plan.get(clip, {}).get("repeated", []):
+            self.seek(a)
+            self.keys("[")
+            self.seek(b)
+            self.keys("]")
+        self.keys(Keys.RETURN)
+
+
+def simulate_online(bundle, logs, plans: list, *, timeout_s: float = 600.0) -> list[str]:
+    """Serve ``bundle`` (``python -m study_app serve`` on a free port of 127.0.0.1), write one
+    link per input plan (:func:`study_app.simulate.read_plan` files, given to the links in
+    order) and run each session in headless Chromium; returns the participant codes."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from .participants import ParticipantStore
+    from .server import free_port, wait_for
+    from .simulate import read_plan
+
+    pairs = ParticipantStore.in_logs(Path(logs)).new_tokens(len(plans))
+    port = free_port()
+    server = subprocess.Popen([sys.executable, "-m", "study_app", "serve", str(bundle), "--logs", str(logs),
+                               "--port", str(port)], stderr=subprocess.DEVNULL)
+    driver = None
+    try:
+        wait_for(f"http://127.0.0.1:{port}/favicon.ico", proc=server)
+        driver = chromium()
+        for (token, code), path in zip(pairs, plans, strict=True):
+            p = BrowserParticipant(driver, f"http://127.0.0.1:{port}/s/{token}", read_plan(path)["marks"],
+                                   timeout_s=timeout_s)
+            p.run()
+            log.info("%s: a browser session following %s, %d screens", code, Path(path).name, len(p.seen))
+    finally:
+        if driver is not None:
+            driver.quit()
+        server.terminate()
+        server.wait()
+    return [code for _, code in pairs]

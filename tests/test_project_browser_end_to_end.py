@@ -1,0 +1,153 @@
+"""Online sessions end to end: the real server (``python -m study_app serve``, a separate process
+on 127.0.0.1) and a real headless Chromium driven with real key events through the participant
+page, on the tiny real study; links written by ``python -m study_app links``; the logs scored by
+``python -m analysis report``, which must give the rates of the planned marks (exactly in the
+repeated viewing, within a frame per edge in the first); a server killed mid-session and
+restarted, after which the page resumes the session and nothing recorded is lost."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+pytest.importorskip("aiohttp")
+pytest.importorskip("selenium")
+
+from conftest import need_tool  # noqa: E402
+
+CODES = ["W0001", "W0002"]
+
+
+class Server:
+    """``python -m study_app serve`` in its own process (killed with SIGKILL, as a crash would)."""
+
+    def __init__(self, bundle, logs, port):
+        self.args = [sys.executable, "-m", "study_app", "serve", str(bundle), "--logs", str(logs), "--port", str(port)]
+        self.url, self.proc = f"http://127.0.0.1:{port}", None
+
+    def start(self):
+        from study_app.server import wait_for
+
+        self.proc = subprocess.Popen(self.args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        wait_for(self.url + "/favicon.ico", proc=self.proc)
+        return self
+
+    def kill(self):
+        self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait()
+
+
+@pytest.fixture(scope="module")
+def online(tmp_path_factory, tiny_build):
+    need_tool("chromium", "chromedriver")
+    from analysis.observers import ObserverModel, PhaseModel, write_plans
+    from stimuli.bundle import read_key
+    from study_app.browser import BrowserParticipant, chromium
+    from study_app.simulate import read_plan
+
+    root = tmp_path_factory.mktemp("online")
+    logs = root / "logs"
+    r = subprocess.run([sys.executable, "-m", "study_app", "links", "--logs", str(logs), "--n", "2", "--out",
+                        str(root / "links.csv"), "--base-url", "http://127.0.0.1:0"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    links = {row["participant"]: row["link"] for row in csv.DictReader(open(root / "links.csv"))}
+    assert sorted(links) == CODES and oct(os.stat(root / "links.csv").st_mode & 0o777) == "0o600"
+    key = read_key(tiny_build / "key")
+    model = ObserverModel(first=PhaseModel(hit_prob=1.0, false_alarms_per_min=0.0, lag_median_s=0.5, lag_sd_log=0.2,
+                                           hold_median_s=0.6, hold_sd_log=0.2, catch_hit_prob=1.0),
+                          repeated=PhaseModel(hit_prob=1.0, false_alarms_per_min=0.0, lag_median_s=0.3,
+                                              lag_sd_log=0.2, hold_median_s=0.6, hold_sd_log=0.2, catch_hit_prob=1.0))
+    write_plans(key, root / "plans", CODES, model, seed=9)
+    from study_app.server import free_port
+
+    port = free_port()
+    server = Server(tiny_build / "bundle", logs, port).start()
+    driver = chromium()
+    try:
+        def page(code):
+            url = links[code].replace("http://127.0.0.1:0", server.url)
+            return BrowserParticipant(driver, url, read_plan(root / "plans" / f"{code}.json")["marks"])
+
+        first = page(CODES[0])
+        first.run()
+        # the second participant: the server dies while a clip plays, and comes back
+        second = page(CODES[1])
+        # audio, heard, consent, instructions, the practice's two viewings, then the first clip playing
+        second.run(stop_at=7)
+        assert second.seen[-1][0] == "first"
+        cut = second.seen[-1][1]
+        time.sleep(1.0)
+        server.kill()
+        time.sleep(1.0)
+        server.start()
+        second.run(open_page=False)
+    finally:
+        driver.quit()
+        server.kill()
+    r = subprocess.run([sys.executable, "-m", "analysis", "report", "--key", str(tiny_build / "key"), "--logs",
+                        str(logs), "--out", str(root / "report"), "--bootstrap", "100"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return root, key, first, second, cut
+
+
+def test_a_browser_session_is_scored_as_its_planned_marks(online):
+    from analysis.scoring import rates
+    from study_app.simulate import read_plan
+
+    root, key, first, second, cut = online
+    assert first.completion and first.seen[-1][0] == "end"
+    stats = json.loads((root / "report" / "stats.json").read_text())
+    scores = pd.read_csv(root / "report" / "tables" / "scores.csv").fillna({"excluded": ""})
+    lag, tol_s = stats["settings"]["lag_s"], stats["settings"]["tolerance_s"]
+    checked = 0
+    for row in scores.itertuples():
+        if row.excluded:
+            continue
+        e = key.entries[row.stimulus]
+        planned = read_plan(root / "plans" / f"{row.participant}.json")["marks"][row.stimulus][row.phase]
+        exclude = [(i.start_s, i.end_s) for i in e.transitions]
+        exclude += [(i.start_s, min(e.duration_s, i.end_s + tol_s)) for i in e.catch]
+        want = rates([tuple(m) for m in planned], [(i.start_s, i.end_s) for i in e.predicted], e.duration_s,
+                     lag=lag if row.phase == "first" else 0.0, exclude=exclude)
+        tol = 1e-5 if row.phase == "repeated" else 2 / e.fps / min(want.predicted_s, want.captured_s) + 1e-6
+        assert row.detection == pytest.approx(want.detection, abs=tol), (row.participant, row.stimulus, row.phase)
+        assert row.ambiguity == pytest.approx(want.ambiguity, abs=tol), (row.participant, row.stimulus, row.phase)
+        checked += 1
+    assert checked == 2 * 2 * 2 - 1  # the second participant's interrupted first viewing is not scored
+    # each mark is logged at the frame on screen when its key arrived: the frame the driver waited
+    # for, or the next one (the key takes a few ms through the browser's input pipeline)
+    from study_app.log import read_log
+
+    recs = [r for p in sorted((root / "logs" / CODES[0]).glob("*.jsonl")) for r in read_log(p).records
+            if r["event"] in ("mark_press", "mark_release")]
+    assert len(recs) == len(first.sent) > 0
+    for r, (clip, event, waited) in zip(recs, first.sent, strict=True):
+        assert (r["clip"], r["event"], r["data"]["timing"]) == (clip, event, "frame")
+        assert 0 <= r["media_time_us"] / 1e6 - waited <= 1 / 30 + 1e-3, (r, waited)
+
+
+def test_a_killed_server_resumes_the_session_and_loses_nothing(online):
+    from study_app.log import read_log
+
+    root, key, first, second, cut = online
+    assert second.seen[-1][0] == "end" and ("continue", None) in second.seen[7:]
+    kinds_after = [s for s in second.seen[second.seen.index(("continue", None)):]]
+    assert ("first", cut) not in kinds_after and ("repeated", cut) in kinds_after
+    paths = sorted((root / "logs" / CODES[1]).glob("*.jsonl"))
+    assert len(paths) == 2
+    a, b = (read_log(p).records for p in paths)  # both chains verify: nothing edited or lost
+    assert [r["event"] for r in a][:2] == ["session_start", "consent"]
+    assert any(r["event"] == "clip_start" and r["clip"] == cut and r["phase"] == "first" for r in a)
+    assert b[0]["data"]["resumes"] == [f"{CODES[1]}/{paths[0].name}"]
+    assert b[1]["event"] == "clip_interrupted" and b[1]["clip"] == cut
+    assert b[-1]["event"] == "session_end" and b[-1]["data"]["reason"] == "completed"
+    stats = json.loads((root / "report" / "stats.json").read_text())
+    assert stats["data"]["participants"] == 2 and not stats["data"]["incomplete"]

@@ -1,0 +1,124 @@
+"""The participant page in a real headless Chromium (Selenium), served by the real server
+process, driven with real key and pointer events: the consent rule (no clip before an accepted
+consent; keys that would start a clip do nothing; a decline ends the session and a new visit
+asks again), pointer marks in the first viewing and timeline edits with the pointer."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip("aiohttp")
+pytest.importorskip("selenium")
+
+from conftest import need_tool  # noqa: E402
+from tiny_bundle import make_bundle  # noqa: E402
+
+from study_app.log import read_log  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    need_tool("chromium", "chromedriver")
+    from study_app.browser import chromium
+    from study_app.server import free_port, wait_for
+
+    root = tmp_path_factory.mktemp("page")
+    manifest = make_bundle(root / "bundle", seconds=(2.0, 2.0), practice=2.0)
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "study_app", "serve", str(root / "bundle"), "--logs",
+                             str(root / "logs"), "--port", str(port)], stderr=subprocess.DEVNULL)
+    wait_for(f"http://127.0.0.1:{port}/favicon.ico", proc=proc)
+    driver = chromium()
+    yield root, manifest, f"http://127.0.0.1:{port}", driver
+    driver.quit()
+    proc.terminate()
+    proc.wait()
+
+
+def _new_participant(root):
+    """A link written while the server runs (the store is shared through its file lock)."""
+    from study_app.participants import ParticipantStore
+
+    (token, code), = ParticipantStore.in_logs(root / "logs").new_tokens(1)
+    return token, code
+
+
+def _events(root, code):
+    return [[r["event"] for r in read_log(p).records] for p in sorted((root / "logs" / code).glob("*.jsonl"))]
+
+
+def test_no_clip_before_consent_and_a_decline_ends_the_session(served):
+    from selenium.webdriver.common.keys import Keys
+
+    from study_app.browser import BrowserParticipant
+
+    root, manifest, url, driver = served
+    token, code = _new_participant(root)
+    page = BrowserParticipant(driver, f"{url}/s/{token}")
+    page.run(stop_at=3)  # audio, heard, then the consent screen
+    assert page.seen[-1][0] == "consent"
+    page.keys(Keys.RETURN, " ", " ", Keys.ENTER)  # the keys that go on elsewhere: nothing may happen
+    time.sleep(0.8)
+    assert page.state()["screen"] == "consent"
+    assert driver.execute_script("return document.getElementById('video').getAttribute('src')") is None
+    assert _events(root, code) == [["session_start"]]
+    page.keys("n")
+    page.next_screen()
+    assert page.state()["screen"] == "ended"
+    time.sleep(0.5)
+    assert _events(root, code) == [["session_start", "consent", "session_end"]]
+    log = sorted((root / "logs" / code).glob("*.jsonl"))[0]
+    assert read_log(log).records[1]["data"]["accepted"] is False
+    # a later visit asks again
+    page2 = BrowserParticipant(driver, f"{url}/s/{token}")
+    page2.run(stop_at=3)
+    assert page2.seen[-1][0] == "consent"
+    page2.keys("y")
+    page2.next_screen()
+    time.sleep(0.5)
+    assert _events(root, code)[1] == ["session_start", "consent"]
+
+
+def test_pointer_marks_and_timeline_edits_with_the_pointer(served):
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.by import By
+
+    from study_app.browser import BrowserParticipant
+
+    root, manifest, url, driver = served
+    token, code = _new_participant(root)
+    page = BrowserParticipant(driver, f"{url}/s/{token}")
+    page.run(stop_at=5)  # audio, heard, consent, instructions, the practice's first viewing
+    assert page.seen[-1][0] == "first"
+    stage = driver.find_element(By.ID, "stage")
+    ActionChains(driver, duration=0).move_to_element(stage).perform()
+    page.wait_media(0.3)
+    ActionChains(driver, duration=0).click_and_hold().perform()
+    page.wait_media(0.9)
+    ActionChains(driver, duration=0).release().perform()
+    s = page.next_screen()
+    assert s["screen"] == "repeated"
+    page.wait_media(0.0)
+    page.keys(" ")  # pause
+    track = driver.find_element(By.ID, "track")
+    w = track.size["width"]
+    # drag from 25% to 50% of the bar: one stretch of the 2 s clip, about [0.5, 1.0] s
+    ActionChains(driver, duration=0).move_to_element_with_offset(track, int(-w / 4), 0).click_and_hold() \
+        .move_to_element_with_offset(track, 0, 0).release().perform()
+    time.sleep(0.3)
+    assert len(driver.find_elements(By.CSS_SELECTOR, "#track .interval")) == 1
+    page.keys("\ue006")  # Return: confirm
+    page.next_screen()
+    time.sleep(0.5)
+    recs = [r for p in sorted((root / "logs" / code).glob("*.jsonl")) for r in read_log(p).records]
+    press, release = [r for r in recs if r["event"] in ("mark_press", "mark_release")]
+    assert press["data"]["input"] == release["data"]["input"] == "pointer"
+    assert 0.29 <= press["media_time_us"] / 1e6 <= 0.4 and 0.89 <= release["media_time_us"] / 1e6 <= 1.0
+    final = next(r for r in recs if r["event"] == "intervals_final")["data"]
+    (a, b), = final["intervals_us"]
+    assert a / 1e6 == pytest.approx(0.5, abs=0.05) and b / 1e6 == pytest.approx(1.0, abs=0.05)
+    assert final["edges_live"] == [[False, False]]  # placed with the pointer while paused
