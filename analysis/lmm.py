@@ -21,7 +21,7 @@ lme4 on its Penicillin (crossed intercepts) and sleepstudy (uncorrelated slopes)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,6 +37,8 @@ class LMMFit:
     converged: bool
     message: str
     n_obs: int
+    block: list[str] = field(default_factory=list)  # the terms sharing the largest grouping factor
+    block_factor: np.ndarray | None = None  # their relative covariance factor T (correlated fits only)
 
     @property
     def se(self) -> np.ndarray:
@@ -46,6 +48,29 @@ class LMMFit:
     def variances(self) -> dict[str, float]:
         """term -> its variance (sigma^2 theta^2)."""
         return {k: self.sigma2 * t * t for k, t in self.theta.items()}
+
+    @property
+    def singular(self) -> list[str]:
+        """The block's terms whose part of the factor's diagonal is 0 (lme4's isSingular: a
+        relative parameter on its lower bound, within 1e-4), or the independent terms at 0."""
+        if self.block_factor is None:
+            return [k for k, t in self.theta.items() if t < 1e-4]
+        diag = np.abs(np.diag(self.block_factor))
+        dense = [k for k, t in self.theta.items() if k not in self.block and t < 1e-4]
+        return [k for k, d in zip(self.block, diag, strict=True) if d < 1e-4] + dense
+
+    @property
+    def correlations(self) -> dict[tuple[str, str], float]:
+        """(term, term) -> correlation of their effects (correlated fits; {} otherwise)."""
+        if self.block_factor is None:
+            return {}
+        c = self.block_factor @ self.block_factor.T
+        sd = np.sqrt(np.diag(c))
+        out = {}
+        for i in range(len(self.block)):
+            for j in range(i):
+                out[(self.block[i], self.block[j])] = float(c[i, j] / (sd[i] * sd[j])) if sd[i] * sd[j] > 0 else 0.0
+        return out
 
 
 def random_design(terms: dict[str, tuple[np.ndarray, np.ndarray | None]], n: int):
@@ -69,18 +94,20 @@ class _Profiled:
     When several terms share one grouping factor (a participant's intercept and slopes), their
     columns form one small block per level with nothing between levels: ``Lambda Z'Z Lambda + I``
     is then factored block by block, and only the other terms' columns (the clips) by a dense
-    Cholesky of their Schur complement, so an evaluation costs little more than that small one."""
+    Cholesky of their Schur complement, so an evaluation costs little more than that small one.
+    The block's relative covariance factor is an m x m lower-triangular T, the same for every
+    level: diagonal for independent terms, full for correlated ones (lme4's ``(1 + x | g)``)."""
 
     def __init__(self, y, X, Z, owner: list[str], terms: list[str], blocked: list[str]):
         self.n, self.p = X.shape
-        self.terms = terms
+        self.terms, self.blocked = terms, blocked
+        self.dense_terms = [t for t in terms if t not in blocked]
         owner = np.array(owner)
         Zt = Z.T.tocsr()
         ZtZ = np.asarray((Zt @ Z).todense())
         ZtX = np.asarray(Zt @ X)
         Zty = np.asarray(Zt @ y).ravel()
         self.XtX, self.Xty, self.yty = X.T @ X, X.T @ y, float(y @ y)
-        term_index = np.array([terms.index(o) for o in owner])
         if blocked:
             starts = [int(np.flatnonzero(owner == t)[0]) for t in blocked]
             levels = int((owner == blocked[0]).sum())
@@ -88,24 +115,27 @@ class _Profiled:
         else:
             idx = np.zeros((0, 0), int)
         dense = np.setdiff1d(np.arange(len(owner)), idx.ravel())
-        self.idx, self.dense = idx, dense
-        self.tp, self.td = term_index[idx], term_index[dense]
+        self.m = idx.shape[1]
+        self.td = np.array([self.dense_terms.index(o) for o in owner[dense]], int)
         self.Bpp = ZtZ[idx[:, :, None], idx[:, None, :]]  # (levels, m, m)
         self.Bpd = ZtZ[idx][:, :, dense]  # (levels, m, qd)
         self.Bdd = ZtZ[np.ix_(dense, dense)]
         self.Xp, self.Xd = ZtX[idx], ZtX[dense]  # (levels, m, p), (qd, p)
         self.yp, self.yd = Zty[idx], Zty[dense]
 
-    def _factor(self, theta):
-        lp, ld = theta[self.tp], theta[self.td]
-        m = self.idx.shape[1]
-        A = lp[:, :, None] * self.Bpp * lp[:, None, :] + np.eye(m)
-        Lp = np.linalg.cholesky(A) if m else A
-        W = np.linalg.solve(Lp, lp[:, :, None] * self.Bpd * ld[None, None, :]) if m else self.Bpd
+    def _factor(self, T, theta_d):
+        ld = theta_d[self.td] if len(self.td) else np.zeros(0)
+        m = self.m
+        if m:
+            A = np.einsum("ba,jbc,cd->jad", T, self.Bpp, T) + np.eye(m)
+            Lp = np.linalg.cholesky(A)
+            W = np.linalg.solve(Lp, np.einsum("ba,jbd->jad", T, self.Bpd) * ld[None, None, :])
+        else:
+            Lp, W = np.zeros((0, 0, 0)), np.zeros((0, 0, len(ld)))
         S = ld[:, None] * self.Bdd * ld[None, :] + np.eye(len(ld)) - np.einsum("jmd,jme->de", W, W)
         Ld = np.linalg.cholesky(S)
         logdet = 2.0 * (np.log(np.diagonal(Lp, axis1=1, axis2=2)).sum() + np.log(np.diag(Ld)).sum())
-        return Lp, W, Ld, lp, ld, logdet
+        return Lp, W, Ld, ld, logdet
 
     @staticmethod
     def _forward(Lp, W, Ld, bp, bd):
@@ -119,13 +149,13 @@ class _Profiled:
         xd = solve_triangular(Ld, bd - np.einsum("jmd,jmk->dk", W, xp), lower=True)
         return (xp[..., 0], xd[:, 0]) if vec else (xp, xd)
 
-    def solve(self, theta: np.ndarray):
+    def solve(self, T, theta_d):
         from scipy.linalg import cho_factor, cho_solve
 
-        theta = np.asarray(theta, float)
-        Lp, W, Ld, lp, ld, logdet_L = self._factor(theta)
-        cup, cud = self._forward(Lp, W, Ld, lp * self.yp, ld * self.yd)
-        Rp, Rd = self._forward(Lp, W, Ld, lp[:, :, None] * self.Xp, ld[:, None] * self.Xd)
+        Lp, W, Ld, ld, logdet_L = self._factor(T, theta_d)
+        Tt = T.T
+        cup, cud = self._forward(Lp, W, Ld, np.einsum("ab,jb->ja", Tt, self.yp), ld * self.yd)
+        Rp, Rd = self._forward(Lp, W, Ld, np.einsum("ab,jbk->jak", Tt, self.Xp), ld[:, None] * self.Xd)
         cu2 = float((cup * cup).sum() + cud @ cud)
         RtR = np.einsum("jmk,jml->kl", Rp, Rp) + Rd.T @ Rd
         RtC = np.einsum("jmk,jm->k", Rp, cup) + Rd.T @ cud
@@ -136,8 +166,8 @@ class _Profiled:
         logdet_RX = 2.0 * np.log(np.abs(np.diag(RX[0]))).sum()
         return beta, r2, logdet_L, logdet_RX, RX
 
-    def criterion(self, theta: np.ndarray) -> float:
-        _, r2, ld_l, ld_x, _ = self.solve(theta)
+    def criterion_at(self, T, theta_d) -> float:
+        _, r2, ld_l, ld_x, _ = self.solve(T, theta_d)
         df = self.n - self.p
         return float(ld_l + ld_x + df * (1.0 + math.log(2.0 * math.pi * r2 / df)))
 
@@ -155,31 +185,65 @@ def _blocked(terms: dict) -> list[str]:
 
 
 def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarray | None]],
-             start: float = 1.0) -> LMMFit:
-    """REML fit of ``y = X beta + Z b + e`` (module docstring); ``terms``: see :func:`random_design`."""
+             start: float = 1.0, correlated: bool = False, max_iter: int = 400) -> LMMFit:
+    """REML fit of ``y = X beta + Z b + e`` (module docstring); ``terms``: see :func:`random_design`.
+    ``correlated``: the terms that share the largest grouping factor get a full covariance matrix
+    (lme4's ``(1 + x | g)``) instead of independent variances (``(1 + x || g)``). ``max_iter``:
+    L-BFGS-B's iterations (the simplex gets half as many per parameter); a fit that needs more
+    says it did not converge."""
     from scipy.linalg import cho_solve
     from scipy.optimize import minimize
 
     y, X = np.asarray(y, float), np.asarray(X, float)
     Z, owner = random_design(terms, len(y))
-    prof = _Profiled(y, X, Z, owner, list(terms), _blocked(terms))
-    k = len(terms)
-    bounds = [(0.0, None)] * k
-    res = minimize(prof.criterion, np.full(k, start), method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": 500, "ftol": 1e-14, "gtol": 1e-9})
-    # polished by a bounded simplex from there: the criterion is flat along a factor with few levels
-    polish = minimize(prof.criterion, res.x, method="Nelder-Mead", bounds=bounds,
-                      options={"xatol": 1e-7, "fatol": 1e-10, "maxiter": 200 * k, "initial_simplex": _simplex(res.x)})
+    blocked = _blocked(terms)
+    prof = _Profiled(y, X, Z, owner, list(terms), blocked)
+    m = len(blocked)
+    correlated = correlated and m > 1
+    rows, cols = np.tril_indices(m)
+    n_block = len(rows) if correlated else m
+    d_index = [list(terms).index(t) for t in prof.dense_terms]
+    b_index = [list(terms).index(t) for t in blocked]
+
+    def unpack(x):
+        T = np.zeros((m, m))
+        if correlated:
+            T[rows, cols] = x[:n_block]
+        else:
+            T[np.arange(m), np.arange(m)] = x[:n_block]
+        return T, np.asarray(x[n_block:], float)
+
+    def criterion(x):
+        return prof.criterion_at(*unpack(x))
+
+    x0 = np.concatenate([np.where(rows == cols, start, 0.0) if correlated else np.full(m, start),
+                         np.full(len(d_index), start)])
+    bounds = [(0.0, None) if (not correlated or rows[i] == cols[i]) else (None, None) for i in range(n_block)]
+    bounds += [(0.0, None)] * len(d_index)
+    res = minimize(criterion, x0, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": max_iter, "ftol": 1e-12, "gtol": 1e-7})
+    # polished by a bounded simplex from there (the criterion is flat along a factor with few
+    # levels); its tolerance on the criterion is relative to the criterion's size
+    polish = minimize(criterion, res.x, method="Nelder-Mead", bounds=bounds,
+                      options={"xatol": 1e-6, "fatol": 1e-11 * max(1.0, abs(res.fun)),
+                               "maxiter": max_iter // 2 * len(x0), "initial_simplex": _simplex(res.x)})
     # converged: the simplex found no lower point within its tolerance around the optimum kept
     x, converged = (polish.x, bool(polish.success)) if polish.fun <= res.fun else (res.x, res.success or polish.success)
     message = f"L-BFGS-B: {res.message}; Nelder-Mead: {polish.message}"
-    theta = np.where(x < 1e-8, 0.0, x)  # the boundary, where the optimizer stopped within its step
-    beta, r2, ld_l, ld_x, RX = prof.solve(theta)
+    on_bound = np.array([b[0] == 0.0 for b in bounds]) & (x < 1e-8)
+    x = np.where(on_bound, 0.0, x)  # the boundary, where the optimizer stopped within its step
+    T, theta_d = unpack(x)
+    beta, r2, ld_l, ld_x, RX = prof.solve(T, theta_d)
     df = len(y) - X.shape[1]
     sigma2 = r2 / df
     cov = sigma2 * cho_solve(RX, np.eye(X.shape[1]))
-    return LMMFit(list(names), beta, cov, float(sigma2), dict(zip(terms, map(float, theta), strict=True)),
-                  prof.criterion(theta), converged, message, len(y))
+    theta = dict.fromkeys(terms, 0.0)
+    for k, t in zip(b_index, np.sqrt(np.diag(T @ T.T)), strict=True):
+        theta[list(terms)[k]] = float(t)
+    for k, t in zip(d_index, theta_d, strict=True):
+        theta[list(terms)[k]] = float(t)
+    return LMMFit(list(names), beta, cov, float(sigma2), theta, prof.criterion_at(T, theta_d), converged, message,
+                  len(y), block=list(blocked), block_factor=T if correlated else None)
 
 
 def _simplex(x: np.ndarray) -> np.ndarray:

@@ -13,7 +13,11 @@ coefficient is its detection - ambiguity in the first viewing and its interactio
 change in the repeated viewing. "Keep it maximal" (Barr et al. 2013) for the factor the study is
 about: every participant has their own difference between each condition and the captured time
 (a random slope per condition). The slopes are uncorrelated with the intercept and with each other
-(lme4's ``||``, the zero-correlation form; not yet the correlated ``(1 + type | participant)``).
+(lme4's ``||``, the zero-correlation form). :func:`analysis.lmm.fit_reml` can fit the correlated
+``(1 + type | participant)`` (it matches lme4's ``(Days | Subject)``), but on simulated studies of
+the report benchmark's size its fit took 20-50 s, did not converge within its budget with three
+conditions, and from a different start found a singular correlation of 1 that the default start
+misses: not yet robust enough to be the report's model.
 The same code reproduces lme4's ``(Days || Subject)`` fit of the sleepstudy data and its crossed
 intercepts on Penicillin (tests). ``item`` is the clip's content (both versions of a clip share
 its intercept). Wald z tests and 95% CIs for the fixed effects.

@@ -211,6 +211,24 @@ def test_random_slopes_match_lme4_sleepstudy():
     assert r.reml_criterion == pytest.approx(1743.7, abs=0.05) and r.converged
 
 
+def test_correlated_random_slopes_match_lme4_sleepstudy():
+    """lme4: lmer(Reaction ~ Days + (Days | Subject), sleepstudy), REML (the same sources; also
+    Dale Barr's lme4 course notes): variances 612.10 and 35.07, correlation 0.07 (0.0656),
+    residual 654.94; SEs 6.825 and 1.546; REML criterion 1743.6."""
+    from analysis.lmm import fit_reml
+
+    d = _sleepstudy()
+    subject = pd.factorize(d["Subject"])[0]
+    r = fit_reml(d["Reaction"], np.column_stack([np.ones(180), d["Days"]]), ["Intercept", "Days"],
+                 {"Subject": (subject, None), "Days": (subject, d["Days"].to_numpy(float))}, correlated=True)
+    var = r.variances
+    assert var["Subject"] == pytest.approx(612.10, rel=2e-4) and var["Days"] == pytest.approx(35.07, rel=5e-4)
+    assert r.correlations[("Days", "Subject")] == pytest.approx(0.0656, abs=5e-4)
+    assert r.sigma2 == pytest.approx(654.94, rel=2e-4)
+    assert r.se == pytest.approx([6.825, 1.546], abs=6e-4)
+    assert r.reml_criterion == pytest.approx(1743.6, abs=0.05) and r.converged and not r.singular
+
+
 def test_a_variance_the_data_do_not_support_lands_on_zero():
     """Penicillin's plates with the sample means removed: nothing is left for a sample intercept,
     and the bounded fit puts its variance at exactly 0, as lme4's does (isSingular)."""
