@@ -1,7 +1,8 @@
 """The participant page in a real headless Chromium (Selenium), served by the real server
 process, driven with real key and pointer events: the consent rule (no clip before an accepted
 consent; keys that would start a clip do nothing; a decline ends the session and a new visit
-asks again), pointer marks in the first viewing and timeline edits with the pointer."""
+asks again), pointer marks in the first viewing, timeline edits with the pointer, and the
+currentTime fallback of a browser without requestVideoFrameCallback."""
 
 from __future__ import annotations
 
@@ -122,3 +123,34 @@ def test_pointer_marks_and_timeline_edits_with_the_pointer(served):
     (a, b), = final["intervals_us"]
     assert a / 1e6 == pytest.approx(0.5, abs=0.05) and b / 1e6 == pytest.approx(1.0, abs=0.05)
     assert final["edges_live"] == [[False, False]]  # placed with the pointer while paused
+
+
+def test_without_frame_callbacks_marks_fall_back_to_current_time(served):
+    """A browser without requestVideoFrameCallback (removed here before the page loads): marks
+    take video.currentTime in the handler, and the log says so."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    from study_app.browser import BrowserParticipant, chromium
+
+    root, manifest, url, _ = served
+    driver = chromium()
+    try:
+        driver.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument",
+                               {"source": "delete HTMLVideoElement.prototype.requestVideoFrameCallback;"})
+        token, code = _new_participant(root)
+        page = BrowserParticipant(driver, f"{url}/s/{token}")
+        page.run(stop_at=5)  # audio, heard, consent, instructions, the practice's first viewing
+        assert page.seen[-1][0] == "first"
+        time.sleep(0.5)
+        ActionChains(driver).key_down(" ").perform()
+        time.sleep(0.5)
+        ActionChains(driver).key_up(" ").perform()
+        page.next_screen()  # the repeated viewing: the first one has ended
+    finally:
+        driver.quit()
+    recs = [r for p in sorted((root / "logs" / code).glob("*.jsonl")) for r in read_log(p).records]
+    assert recs[0]["data"]["versions"]["frame_callback"] is False
+    press, release = [r for r in recs if r["event"] in ("mark_press", "mark_release")]
+    assert press["data"]["timing"] == release["data"]["timing"] == "currentTime"
+    assert 0.2 < press["media_time_us"] / 1e6 < release["media_time_us"] / 1e6 < 2.0
+    assert release["media_time_us"] - press["media_time_us"] == pytest.approx(500_000, abs=150_000)
