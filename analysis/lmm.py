@@ -25,6 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: A relative parameter (a random effect's sd / the residual sd, or a diagonal element of the
+#: block's covariance factor) below this is on its bound: the fit is singular (lme4's isSingular).
+SINGULAR_TOL = 1e-4
+
 
 @dataclass
 class LMMFit:
@@ -52,12 +56,13 @@ class LMMFit:
     @property
     def singular(self) -> list[str]:
         """The block's terms whose part of the factor's diagonal is 0 (lme4's isSingular: a
-        relative parameter on its lower bound, within 1e-4), or the independent terms at 0."""
+        relative parameter on its lower bound, within :data:`SINGULAR_TOL`), or the independent
+        terms at 0."""
         if self.block_factor is None:
-            return [k for k, t in self.theta.items() if t < 1e-4]
+            return [k for k, t in self.theta.items() if t < SINGULAR_TOL]
         diag = np.abs(np.diag(self.block_factor))
-        dense = [k for k, t in self.theta.items() if k not in self.block and t < 1e-4]
-        return [k for k, d in zip(self.block, diag, strict=True) if d < 1e-4] + dense
+        dense = [k for k, t in self.theta.items() if k not in self.block and t < SINGULAR_TOL]
+        return [k for k, d in zip(self.block, diag, strict=True) if d < SINGULAR_TOL] + dense
 
     @property
     def correlations(self) -> dict[tuple[str, str], float]:

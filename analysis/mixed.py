@@ -35,8 +35,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .lmm import SINGULAR_TOL
+
 CAPTURED = "captured"  # the reference type: the captured time's ambiguity
-SINGULAR_TOL = 1e-4  # a slope's sd / the residual sd below this is on the boundary (lme4's isSingular)
 TYPE = f"C(type, Treatment('{CAPTURED}'))"
 PHASE = "C(phase, Treatment('first'))"
 FORMULA = f"rate ~ {TYPE} * {PHASE}"
@@ -102,7 +103,8 @@ def random_terms(data, slopes) -> dict:
     return terms | {"item": (pd.factorize(data["item"])[0], None)}
 
 
-def _fit(data, slopes):
+def fit_model(data, slopes):
+    """The REML fit (:class:`analysis.lmm.LMMFit`) of the study's model with random slopes for ``slopes``."""
     import patsy
 
     from .lmm import fit_reml
@@ -123,8 +125,8 @@ def mixed_model(scores, cond_scores=None) -> MixedResult:
                          f"{sorted(data['phase'].unique())})")
     conditions = [c for c in data["type"].cat.categories if c != CAPTURED]
     slopes, fallback = list(conditions), None
-    r = _fit(data, slopes)
-    flat = [c for c in slopes if r.theta[f"slope: {c} - captured"] < SINGULAR_TOL]
+    r = fit_model(data, slopes)
+    flat = [c for c in slopes if f"slope: {c} - captured" in r.singular]
     if flat:
         fallback = (f"singular fit: the by-participant slope variance of {', '.join(flat)} is at 0 "
                     f"(sd < {SINGULAR_TOL:g} x the residual sd); refitted without {'it' if len(flat) == 1 else 'them'}")
@@ -133,7 +135,7 @@ def mixed_model(scores, cond_scores=None) -> MixedResult:
         fallback = f"the maximal model did not converge ({r.message}); refitted with random intercepts only"
         slopes = []
     if fallback is not None:
-        r = _fit(data, slopes)
+        r = fit_model(data, slopes)
     from scipy.stats import norm
 
     z = r.beta / r.se

@@ -17,8 +17,6 @@ import argparse
 import os
 import platform
 import random
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -56,17 +54,14 @@ def main() -> None:
     from study_app.browser import BrowserParticipant, chromium
     from study_app.log import read_log
     from study_app.participants import ParticipantStore
-    from study_app.server import free_port, wait_for
+    from study_app.server import ServerProcess
     from study_app.timing import FPS, write_timing_bundle
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         manifest = write_timing_bundle(tmp / "bundle", n=450)
         clip = manifest.stimuli[0]
-        port = free_port()
-        server = subprocess.Popen([sys.executable, "-m", "study_app", "serve", str(tmp / "bundle"), "--logs",
-                                   str(tmp / "logs"), "--port", str(port)], stderr=subprocess.DEVNULL)
-        wait_for(f"http://127.0.0.1:{port}/favicon.ico")
+        server = ServerProcess(tmp / "bundle", tmp / "logs").start()
         driver = chromium()
         version = driver.capabilities.get("browserVersion")
         print(f"machine: {platform.node()} ({os.cpu_count()} cores); Chromium {version} headless; "
@@ -77,7 +72,7 @@ def main() -> None:
             for k, (token, code) in enumerate(tokens):
                 rng = random.Random(k)
                 times = sorted(rng.uniform(0.3, clip.duration_s - 0.5) for _ in range(a.marks))
-                page = BrowserParticipant(driver, f"http://127.0.0.1:{port}/s/{token}")
+                page = BrowserParticipant(driver, f"{server.url}/s/{token}")
                 page.run(stop_at=5)  # audio, heard, consent, instructions, then the clip playing
                 driver.execute_script(PROBE)
                 held = False
@@ -104,7 +99,7 @@ def main() -> None:
                       f"(exact {np.mean(current == drawn):.1%})")
         finally:
             driver.quit()
-            server.terminate()
+            server.stop()
     for name in ("logged", "currentTime"):
         e = np.concatenate(totals[name])
         share = np.mean(np.abs(e) <= 1)

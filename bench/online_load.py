@@ -19,7 +19,6 @@ import asyncio
 import os
 import platform
 import random
-import subprocess
 import sys
 import tempfile
 import time
@@ -113,7 +112,7 @@ def main() -> None:
     from stimuli.bundle import read_key
     from study_app.log import read_log
     from study_app.participants import ParticipantStore
-    from study_app.server import free_port, wait_for
+    from study_app.server import ServerProcess
     from study_app.simulate import read_plan
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -133,18 +132,14 @@ def main() -> None:
         codes = [c for _, c in pairs]
         write_plans(key, tmp / "plans", codes, ObserverModel(), seed=a.seed)
         plans = {c: read_plan(tmp / "plans" / f"{c}.json")["marks"] for c in codes}
-        port = free_port()
-        server = subprocess.Popen([sys.executable, "-m", "study_app", "serve", str(out / "bundle"), "--logs",
-                                   str(logs), "--port", str(port)], stderr=subprocess.DEVNULL)
-        url = f"http://127.0.0.1:{port}"
-        wait_for(url + "/favicon.ico")
+        server = ServerProcess(out / "bundle", logs).start()
+        url = server.url
         try:
             base_counts, base_lat, base_s = asyncio.run(crowd(url, pairs[:1], plans, a.seed))
             counts, lat, wall = asyncio.run(crowd(url, pairs[1:], plans, a.seed + 1, a.arrival))
-            peak_mb = _peak_rss_mb(server.pid)
+            peak_mb = _peak_rss_mb(server.proc.pid)
         finally:
-            server.terminate()
-            server.wait()
+            server.stop()
         recorded = {}
         for path in logs.glob("W*/*.jsonl"):
             recs = read_log(path).records  # raises on a broken chain or a malformed line

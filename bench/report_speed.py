@@ -63,7 +63,7 @@ def main() -> None:
             return
         import pandas as pd
 
-        from analysis.mixed import _fit, long_rates
+        from analysis.mixed import fit_model, long_rates
 
         def table(name):
             return pd.read_csv(tmp / "report0" / "tables" / f"{name}.csv", keep_default_na=False,
@@ -73,7 +73,7 @@ def main() -> None:
         conditions = list(dict.fromkeys(cond["condition"]))
         data = long_rates(scores, cond)
         t = time.perf_counter()
-        cand = _fit(data, conditions)
+        cand = fit_model(data, conditions)
         t_cand = time.perf_counter() - t
         t = time.perf_counter()
         base = statsmodels_fit(data, conditions)

@@ -157,30 +157,21 @@ def simulate_online(bundle, logs, plans: list, *, timeout_s: float = 600.0) -> l
     """Serve ``bundle`` (``python -m study_app serve`` on a free port of 127.0.0.1), write one
     link per input plan (:func:`study_app.simulate.read_plan` files, given to the links in
     order) and run each session in headless Chromium; returns the participant codes."""
-    import subprocess
-    import sys
     from pathlib import Path
 
     from .participants import ParticipantStore
-    from .server import free_port, wait_for
+    from .server import ServerProcess
     from .simulate import read_plan
 
     pairs = ParticipantStore.in_logs(Path(logs)).new_tokens(len(plans))
-    port = free_port()
-    server = subprocess.Popen([sys.executable, "-m", "study_app", "serve", str(bundle), "--logs", str(logs),
-                               "--port", str(port)], stderr=subprocess.DEVNULL)
-    driver = None
-    try:
-        wait_for(f"http://127.0.0.1:{port}/favicon.ico", proc=server)
+    with ServerProcess(bundle, logs) as server:
         driver = chromium()
-        for (token, code), path in zip(pairs, plans, strict=True):
-            p = BrowserParticipant(driver, f"http://127.0.0.1:{port}/s/{token}", read_plan(path)["marks"],
-                                   timeout_s=timeout_s)
-            p.run()
-            log.info("%s: a browser session following %s, %d screens", code, Path(path).name, len(p.seen))
-    finally:
-        if driver is not None:
+        try:
+            for (token, code), path in zip(pairs, plans, strict=True):
+                p = BrowserParticipant(driver, f"{server.url}/s/{token}", read_plan(path)["marks"],
+                                       timeout_s=timeout_s)
+                p.run()
+                log.info("%s: a browser session following %s, %d screens", code, Path(path).name, len(p.seen))
+        finally:
             driver.quit()
-        server.terminate()
-        server.wait()
     return [code for _, code in pairs]

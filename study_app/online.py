@@ -57,6 +57,7 @@ DATA_KEYS = {  # the data fields a page may send with each event (values: bool, 
     "intervals_final": {"intervals_us", "edges_live"}, "break_start": set(), "break_end": set(),
     "session_end": {"reason"}}
 SESSION = 1  # an online participant has one session
+END_SLACK_US = 100_000  # a media time may lie this far past a clip's end (the last frame's duration, rounding)
 
 
 class SessionError(InputError):
@@ -211,7 +212,7 @@ class OnlineStudy:
                 raise SessionError(f"event {ev['seq']} ({event}): clip {str(clip)[:40]!r} is not in this session")
             if phase not in PHASES:
                 raise SessionError(f"event {ev['seq']} ({event}): phase must be one of {', '.join(PHASES)}")
-            limit = int(round(stim.duration_s * 1e6)) + 100_000
+            limit = _end_us(stim)
             if media is not None and (isinstance(media, bool) or not isinstance(media, int) or not 0 <= media <= limit):
                 raise SessionError(f"event {ev['seq']} ({event}): media_time_us must be whole microseconds within "
                                    "the clip")
@@ -242,6 +243,11 @@ class OnlineStudy:
         self.starts.clear()
 
 
+def _end_us(stim) -> int:
+    """The latest media time (us) an event of ``stim`` may carry."""
+    return int(round(stim.duration_s * 1e6)) + END_SLACK_US
+
+
 def _environment(env) -> dict:
     """What session_start records about the browser (bounded, no free text beyond the user agent)."""
     env = env if isinstance(env, dict) else {}
@@ -269,7 +275,7 @@ def _check_data(event: str, data: dict, stim, seq: int) -> None:
         raise SessionError(f"{where}: data.accepted must be true or false")
     if event == "intervals_final":
         ivs, live = data.get("intervals_us"), data.get("edges_live")
-        limit = int(round(stim.duration_s * 1e6)) + 100_000
+        limit = _end_us(stim)
         ok = isinstance(ivs, list) and len(ivs) <= MAX_INTERVALS and all(
             isinstance(p, list) and len(p) == 2 and all(isinstance(x, int) and not isinstance(x, bool) for x in p)
             and 0 <= p[0] < p[1] <= limit for p in ivs)

@@ -239,7 +239,7 @@ def serve(bundle: Path, logs: Path, *, host: str = "127.0.0.1", port: int = 8000
 
 
 def free_port() -> int:
-    """A free TCP port on 127.0.0.1 (for tests and benchmarks)."""
+    """A free TCP port on 127.0.0.1."""
     import socket
 
     with socket.socket() as s:
@@ -247,17 +247,51 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_for(url: str, timeout_s: float = 60.0, proc=None) -> None:
-    """Wait until ``url`` answers (a server just started); with ``proc``, fail if it exits first."""
-    import urllib.request
+class ServerProcess:
+    """``python -m study_app serve BUNDLE --logs LOGS`` in a child process on 127.0.0.1 (a free
+    port unless given), for the tests, the benchmarks and the simulated browser participants.
+    :meth:`kill` ends it as a crash would (SIGKILL); :meth:`start` again serves the same logs."""
 
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        try:
-            urllib.request.urlopen(url, timeout=1)
-            return
-        except OSError:
-            if proc is not None and proc.poll() is not None:
-                raise RuntimeError(f"the server exited with status {proc.returncode}") from None
-            time.sleep(0.1)
-    raise TimeoutError(f"{url} did not answer within {timeout_s:g} s")
+    def __init__(self, bundle, logs, port: int | None = None):
+        import sys
+
+        self.port = port or free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.args = [sys.executable, "-m", "study_app", "serve", str(bundle), "--logs", str(logs),
+                     "--port", str(self.port)]
+        self.proc = None
+
+    def start(self, timeout_s: float = 60.0) -> ServerProcess:
+        """Start it and wait until it answers."""
+        import subprocess
+        import urllib.request
+
+        self.proc = subprocess.Popen(self.args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            try:
+                urllib.request.urlopen(self.url + "/favicon.ico", timeout=1)
+                return self
+            except OSError:
+                if self.proc.poll() is not None:
+                    raise RuntimeError(f"the server exited with status {self.proc.returncode}") from None
+                time.sleep(0.1)
+        self.stop()
+        raise TimeoutError(f"{self.url} did not answer within {timeout_s:g} s")
+
+    def kill(self) -> None:
+        import signal
+
+        self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait()
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            self.proc.wait()
+
+    def __enter__(self) -> ServerProcess:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

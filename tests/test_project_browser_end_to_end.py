@@ -10,7 +10,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -24,25 +23,6 @@ pytest.importorskip("selenium")
 from conftest import need_tool  # noqa: E402
 
 CODES = ["W0001", "W0002"]
-
-
-class Server:
-    """``python -m study_app serve`` in its own process (killed with SIGKILL, as a crash would)."""
-
-    def __init__(self, bundle, logs, port):
-        self.args = [sys.executable, "-m", "study_app", "serve", str(bundle), "--logs", str(logs), "--port", str(port)]
-        self.url, self.proc = f"http://127.0.0.1:{port}", None
-
-    def start(self):
-        from study_app.server import wait_for
-
-        self.proc = subprocess.Popen(self.args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        wait_for(self.url + "/favicon.ico", proc=self.proc)
-        return self
-
-    def kill(self):
-        self.proc.send_signal(signal.SIGKILL)
-        self.proc.wait()
 
 
 @pytest.fixture(scope="module")
@@ -66,10 +46,9 @@ def online(tmp_path_factory, tiny_build):
                           repeated=PhaseModel(hit_prob=1.0, false_alarms_per_min=0.0, lag_median_s=0.3,
                                               lag_sd_log=0.2, hold_median_s=0.6, hold_sd_log=0.2, catch_hit_prob=1.0))
     write_plans(key, root / "plans", CODES, model, seed=9)
-    from study_app.server import free_port
+    from study_app.server import ServerProcess
 
-    port = free_port()
-    server = Server(tiny_build / "bundle", logs, port).start()
+    server = ServerProcess(tiny_build / "bundle", logs).start()
     driver = chromium()
     try:
         def page(code):
@@ -91,7 +70,7 @@ def online(tmp_path_factory, tiny_build):
         second.run(open_page=False)
     finally:
         driver.quit()
-        server.kill()
+        server.stop()
     r = subprocess.run([sys.executable, "-m", "analysis", "report", "--key", str(tiny_build / "key"), "--logs",
                         str(logs), "--out", str(root / "report"), "--bootstrap", "100"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-3000:]

@@ -6,8 +6,6 @@ currentTime fallback of a browser without requestVideoFrameCallback."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 
 import pytest
@@ -25,19 +23,14 @@ from study_app.log import read_log  # noqa: E402
 def served(tmp_path_factory):
     need_tool("chromium", "chromedriver")
     from study_app.browser import chromium
-    from study_app.server import free_port, wait_for
+    from study_app.server import ServerProcess
 
     root = tmp_path_factory.mktemp("page")
     manifest = make_bundle(root / "bundle", seconds=(2.0, 2.0), practice=2.0)
-    port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "study_app", "serve", str(root / "bundle"), "--logs",
-                             str(root / "logs"), "--port", str(port)], stderr=subprocess.DEVNULL)
-    wait_for(f"http://127.0.0.1:{port}/favicon.ico", proc=proc)
-    driver = chromium()
-    yield root, manifest, f"http://127.0.0.1:{port}", driver
-    driver.quit()
-    proc.terminate()
-    proc.wait()
+    with ServerProcess(root / "bundle", root / "logs") as server:
+        driver = chromium()
+        yield root, manifest, server.url, driver
+        driver.quit()
 
 
 def _new_participant(root):
