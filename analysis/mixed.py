@@ -58,6 +58,7 @@ class MixedResult:
     formula: str = ""
     reml_criterion: float = float("nan")  # -2 REML log-likelihood
     warnings: list[str] = field(default_factory=list)
+    at_zero: list[str] = field(default_factory=list)  # variances of the final fit on their bound (0)
 
 
 def long_rates(scores, cond_scores=None):
@@ -148,4 +149,5 @@ def mixed_model(scores, cond_scores=None) -> MixedResult:
             f"(1 + type[{', '.join(slopes)}] || participant)") if slopes else "(1 | participant)"
     return MixedResult(fixed, r.variances | {"residual": r.sigma2}, r.n_obs, int(data["participant"].nunique()),
                        int(data["item"].nunique()), r.converged, slopes=slopes, fallback=fallback,
-                       formula=f"{FORMULA} + {rand} + (1 | item)", reml_criterion=r.reml_criterion, warnings=caught)
+                       formula=f"{FORMULA} + {rand} + (1 | item)", reml_criterion=r.reml_criterion, warnings=caught,
+                       at_zero=list(r.singular))

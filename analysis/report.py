@@ -175,14 +175,17 @@ def _mixed_summary(r: StudyResults) -> dict:
         return {"not_fitted": r.mixed_not_fitted}
     return {"formula": mm.formula, "method": mm.method, "fixed": _records(mm.fixed), "variance": mm.variance,
             "n_obs": mm.n_obs, "n_participants": mm.n_participants, "n_items": mm.n_items,
-            "converged": mm.converged, "random_slopes": mm.slopes, "fallback": mm.fallback, "warnings": mm.warnings}
+            "converged": mm.converged, "random_slopes": mm.slopes, "fallback": mm.fallback,
+            "variances_at_zero": mm.at_zero, "warnings": mm.warnings}
 
 
 def _slopes_text(mm: dict) -> str:
     """What the random part holds, and why, when slopes were dropped (the fallback)."""
     kept = (f"By-participant random slopes for {', '.join(mm['random_slopes'])} against the captured time "
             "(uncorrelated)." if mm["random_slopes"] else "Random intercepts only.")
-    return kept + (f" Fallback: {mm['fallback']}." if mm["fallback"] else " The maximal model was fitted.")
+    zero = (f" Variances at 0 (a singular fit in lme4's sense; such a term changes nothing, it is kept): "
+            f"{', '.join(mm['variances_at_zero'])}." if mm.get("variances_at_zero") else "")
+    return kept + (f" Fallback: {mm['fallback']}." if mm["fallback"] else " The maximal model was fitted.") + zero
 
 
 def stats_document(r: StudyResults) -> dict:

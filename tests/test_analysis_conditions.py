@@ -293,3 +293,5 @@ def test_report_states_the_random_slopes(three, three_path, tmp_path):
     assert (mm["fallback"] is None) == (len(mm["random_slopes"]) == 3)
     html = (tmp_path / "report" / "report.html").read_text()
     assert ("The maximal model was fitted." in html) or ("Fallback: " in html)
+    assert set(mm["variances_at_zero"]) <= set(mm["variance"])
+    assert ("Variances at 0" in html) == bool(mm["variances_at_zero"])
