@@ -62,37 +62,56 @@ def distributions(participants):
 
 
 def timeline(entries, marks, participants: list[str]):
-    """One item: per version and phase, the predicted (red) and catch (orange) intervals (and in a
-    dialogue the other party's turns, grey), with every participant's marks as a raster row."""
+    """One item: per version and phase a band (top to bottom) with the predicted (red) and catch
+    (orange) intervals (and in a dialogue the other party's turns, grey), and every participant's
+    marks as a raster row. One Axes for all bands: a report draws one of these per clip."""
+    from matplotlib.collections import LineCollection, PolyCollection
+
     rows = [(e, phase) for e in entries for phase in PHASES]
     height = 0.9 + 0.9 * len(rows)
     fig = _figure(8, height, layout=None)  # a fixed layout: many of these are drawn
-    fig.subplots_adjust(left=0.1, right=0.98, top=1 - 0.35 / height, bottom=0.5 / height, hspace=0.25)
-    axes = np.atleast_1d(fig.subplots(len(rows), 1, sharex=True))
-    ids = {e.id for e in entries}
-    marks = marks[marks["stimulus"].isin(ids)]
-    for ax, (e, phase) in zip(axes, rows, strict=True):
-        m = marks[(marks["stimulus"] == e.id) & (marks["phase"] == phase)]
-        who = [p for p in participants if p in set(m["participant"])]
+    fig.subplots_adjust(left=0.1, right=0.98, top=1 - 0.35 / height, bottom=0.5 / height)
+    ax = fig.subplots()
+    marks = marks[marks["stimulus"].isin({e.id for e in entries})]
+    by = dict(tuple(marks.groupby(["stimulus", "phase"], sort=False)))
+    spans = {"other": [], "predicted": [], "catch": []}
+    duration = max(e.duration_s for e in entries)
+    for k, (e, phase) in enumerate(rows):
+        top = len(rows) - k  # band k is [top - 1, top), the first at the top
+        box = (top - 0.96, top - 0.04)
+
+        def span(kind, a, b, box=box):
+            spans[kind].append([(a, box[0]), (b, box[0]), (b, box[1]), (a, box[1])])
+
         for seg in e.raw.get("segments", []):  # a dialogue: the other party's turns (the avatar listens)
             if seg.get("speaker") == "other":
-                ax.axvspan(seg["start_s"], seg["end_s"], color="0.85", alpha=0.6, lw=0)
+                span("other", seg["start_s"], seg["end_s"])
         for iv in e.predicted:
-            ax.axvspan(iv.start_s, iv.end_s, color=COLORS["predicted"], alpha=0.18, lw=0)
+            span("predicted", iv.start_s, iv.end_s)
         for iv in e.catch:
-            ax.axvspan(iv.start_s, iv.end_s, color=COLORS["catch"], alpha=0.3, lw=0)
-        row = {pid: k for k, pid in enumerate(who)}
-        if len(m):  # one collection per panel: a raster row per participant
-            ax.hlines(m["participant"].map(row) + 0.5, m["start_s"], m["end_s"], color=COLORS[phase],
-                      lw=max(0.5, min(6.0, 60 / max(len(who), 1))))
-        ax.set_ylim(0, max(len(who), 1))
-        ax.set_yticks([])
-        ax.set_xlim(0, e.duration_s)
-        ax.set_ylabel(f"v{e.version}\n{phase}", rotation=0, ha="right", va="center", fontsize=8)
+            span("catch", iv.start_s, iv.end_s)
+        m = by.get((e.id, phase))
+        if m is not None and len(m):  # a raster row per participant who marked
+            present = set(m["participant"])
+            row = {pid: j for j, pid in enumerate(p for p in participants if p in present)}
+            y = box[1] - (box[1] - box[0]) * (m["participant"].map(row).to_numpy() + 0.5) / len(row)
+            segs = np.stack([np.column_stack([m["start_s"], y]), np.column_stack([m["end_s"], y])], axis=1)
+            ax.add_collection(LineCollection(segs, colors=COLORS[phase],
+                                             linewidths=max(0.5, min(6.0, 60 / len(row)))))
+    for kind, color, alpha in (("other", "0.85", 0.6), ("predicted", COLORS["predicted"], 0.18),
+                               ("catch", COLORS["catch"], 0.3)):
+        if spans[kind]:
+            ax.add_collection(PolyCollection(spans[kind], facecolors=color, alpha=alpha, linewidths=0, zorder=0))
+    ax.hlines(range(1, len(rows)), 0, duration, color="0.6", lw=0.8)
+    ax.set_xlim(0, duration)
+    ax.set_ylim(0, len(rows))
+    ax.set_yticks([len(rows) - k - 0.5 for k in range(len(rows))],
+                  [f"v{e.version}\n{phase}" for e, phase in rows], fontsize=8)
+    ax.tick_params(axis="y", length=0)
     other = any(seg.get("speaker") == "other" for e in entries for seg in e.raw.get("segments", []))
-    axes[0].set_title(f"{entries[0].clip} ({entries[0].item}): red predicted, orange catch"
-                      + (", grey other speaker" if other else "") + "; a row per participant", fontsize=10)
-    axes[-1].set_xlabel("time in clip (s)")
+    ax.set_title(f"{entries[0].clip} ({entries[0].item}): red predicted, orange catch"
+                 + (", grey other speaker" if other else "") + "; a row per participant", fontsize=10)
+    ax.set_xlabel("time in clip (s)")
     return fig
 
 

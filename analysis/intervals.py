@@ -36,22 +36,34 @@ def normalize(intervals: Iterable[Interval]) -> list[Interval]:
 
 def length(intervals: Iterable[Interval]) -> float:
     """Total seconds covered."""
-    return float(sum(b - a for a, b in normalize(intervals)))
+    return length_normal(normalize(intervals))
 
 
 def intersect(x: Iterable[Interval], y: Iterable[Interval]) -> list[Interval]:
     """x ∩ y."""
-    x, y = normalize(x), normalize(y)
+    return intersect_normal(normalize(x), normalize(y))
+
+
+def length_normal(x: list[Interval]) -> float:
+    """:func:`length` of a set known to be normal (any function's result here), without checking it."""
+    return float(sum(b - a for a, b in x))
+
+
+def intersect_normal(x: list[Interval], y: list[Interval]) -> list[Interval]:
+    """:func:`intersect` of two sets known to be normal, without checking them; the result is
+    normal (pieces of disjoint, non-touching intervals can neither overlap nor touch)."""
     out, i, j = [], 0, 0
-    while i < len(x) and j < len(y):
-        a, b = max(x[i][0], y[j][0]), min(x[i][1], y[j][1])
+    nx, ny = len(x), len(y)
+    while i < nx and j < ny:
+        (xa, xb), (ya, yb) = x[i], y[j]
+        a, b = (xa if xa > ya else ya), (xb if xb < yb else yb)
         if a < b:
             out.append((a, b))
-        if x[i][1] < y[j][1]:
+        if xb < yb:
             i += 1
         else:
             j += 1
-    return normalize(out)
+    return out
 
 
 def subtract(x: Iterable[Interval], y: Iterable[Interval]) -> list[Interval]:

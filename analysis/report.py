@@ -101,11 +101,8 @@ def _versions() -> dict:
 
 
 def _png(fig) -> str:
-    import matplotlib.pyplot as plt
-
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
+    fig.savefig(buf, format="png", dpi=90)  # a bare Figure (no pyplot): nothing to close
     return base64.b64encode(buf.getvalue()).decode()
 
 

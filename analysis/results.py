@@ -9,8 +9,10 @@ Settings are :class:`ReportSettings`, whose defaults are the command line's
 
 from __future__ import annotations
 
+import gc
 import logging
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -117,6 +119,30 @@ def key_file(key_path) -> Path:
 def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *, bundle=None,
             power_curve: dict | None = None) -> StudyResults:
     """Load, score and test (module docstring). With ``bundle``, its manifest must belong to the key's build."""
+    s = settings
+    s.check()
+    lap = _Laps()
+    sessions = _load(key_file(key_path), logs_dirs, bundle)
+    with _heap_frozen():
+        return _analyse(sessions, key_path, s, lap, power_curve)
+
+
+@contextmanager
+def _heap_frozen():
+    """Keep the objects alive now (the loaded logs) out of the garbage collector's passes until
+    the end (:func:`gc.freeze`): statsmodels' ``multipletests`` runs a full collection on every
+    call, which walks them all (0.25 s a call for 200 logs, about 20 calls in a report)."""
+    if gc.get_freeze_count():  # a caller froze the heap already: theirs to undo
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
+def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyResults:
     import pandas as pd
 
     from .bootstrap import cluster_bootstrap
@@ -131,10 +157,6 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
         single_condition_scores,
     )
 
-    s = settings
-    s.check()
-    lap = _Laps()
-    sessions = _load(key_file(key_path), logs_dirs, bundle)
     kw = {"exclude_transitions": s.exclude_transitions, "exclude_catch": s.exclude_catch}
     several = len(sessions.key.conditions) > 1
     scores, cond_scores = score_tables(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s,

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .intervals import Interval, intersect, length, normalize, shift, subtract
+from .intervals import Interval, intersect, intersect_normal, length, length_normal, normalize, shift, subtract
 
 
 @dataclass(frozen=True)
@@ -34,12 +34,36 @@ class Rates:
 def rates(marked: list[Interval], predicted: list[Interval], duration: float, *, lag: float = 0.0,
           exclude: list[Interval] = ()) -> Rates:
     """Detection rate and ambiguity for one clip version (seconds; ``lag`` >= 0 shifts marks earlier)."""
-    u = shift(marked, -lag, 0.0, duration)
-    p = subtract(intersect(predicted, [(0.0, duration)]), exclude)
-    c = subtract(subtract([(0.0, duration)], predicted), exclude)
-    lp, lc = length(p), length(c)
-    pu, cu = length(intersect(p, u)), length(intersect(c, u))
-    return Rates(pu / lp if lp > 0 else math.nan, cu / lc if lc > 0 else math.nan, lp, lc, length(u), pu, cu)
+    return RateSets.of(predicted, duration, exclude).rates(marked_within(marked, duration, lag))
+
+
+def marked_within(marked: list[Interval], duration: float, lag: float = 0.0) -> list[Interval]:
+    """U: the marks moved ``lag`` seconds earlier, within the clip [0, duration)."""
+    return shift(marked, -lag, 0.0, duration)
+
+
+@dataclass(frozen=True)
+class RateSets:
+    """What eqs. 7-8 need of one clip version apart from the marks (prepared once per version,
+    then :meth:`rates` per participant): P and C as normal sets (seconds) and their lengths."""
+
+    p: list[Interval]
+    c: list[Interval]
+    lp: float
+    lc: float
+
+    @classmethod
+    def of(cls, predicted: list[Interval], duration: float, exclude: list[Interval] = ()) -> RateSets:
+        p = subtract(intersect(predicted, [(0.0, duration)]), exclude)
+        c = subtract(subtract([(0.0, duration)], predicted), exclude)
+        return cls(p, c, length(p), length(c))
+
+    def rates(self, u: list[Interval]) -> Rates:
+        """Rates of U (:func:`marked_within`: lag-shifted, within the clip, a normal set)."""
+        lp, lc = self.lp, self.lc
+        pu, cu = length_normal(intersect_normal(self.p, u)), length_normal(intersect_normal(self.c, u))
+        return Rates(pu / lp if lp > 0 else math.nan, cu / lc if lc > 0 else math.nan, lp, lc, length_normal(u), pu,
+                     cu)
 
 
 def first_viewing_marks(records, clip: str) -> list[Interval]:
@@ -122,15 +146,35 @@ def events(marked: list[Interval], predicted: list[Interval], duration: float, *
     the interval's start. A mark beginning in no predicted or catch interval so extended is a false
     alarm (also one held on into an interval); the exposure is the time where an onset counts as a
     false alarm: the clip minus those extended intervals and the excluded zones."""
-    marks = normalize(marked)
-    windows = [(a, min(duration, b + tolerance)) for a, b in normalize(predicted)]
-    hits, latencies = 0, []
-    for a, b in windows:
-        onsets = [m[0] for m in marks if a <= m[0] < b]
-        if onsets:
-            hits += 1
-            latencies.append(onsets[0] - a)
-    allowed = normalize(windows + [(a, min(duration, b + tolerance)) for a, b in normalize(catch)])
-    fas = sum(1 for m in marks if not any(a <= m[0] < b for a, b in allowed))
-    free = subtract(subtract([(0.0, duration)], allowed), exclude)
-    return Events(hits, len(windows), fas, length(free) / 60.0, tuple(latencies))
+    return EventWindows.of(predicted, duration, tolerance=tolerance, catch=catch, exclude=exclude).events(marked)
+
+
+@dataclass(frozen=True)
+class EventWindows:
+    """What :func:`events` needs of one clip version apart from the marks (prepared once per
+    version): each predicted interval extended by the tolerance, where an onset is no false alarm,
+    and the exposure (minutes)."""
+
+    windows: list[Interval]
+    allowed: list[Interval]
+    exposure_min: float
+
+    @classmethod
+    def of(cls, predicted: list[Interval], duration: float, *, tolerance: float = 1.5, catch: list[Interval] = (),
+           exclude: list[Interval] = ()) -> EventWindows:
+        windows = [(a, min(duration, b + tolerance)) for a, b in normalize(predicted)]
+        allowed = normalize(windows + [(a, min(duration, b + tolerance)) for a, b in normalize(catch)])
+        free = subtract(subtract([(0.0, duration)], allowed), exclude)
+        return cls(windows, allowed, length(free) / 60.0)
+
+    def events(self, marked: list[Interval]) -> Events:
+        """The event view of these marks (as recorded: no lag shift)."""
+        onsets = [a for a, _ in normalize(marked)]
+        hits, latencies = 0, []
+        for a, b in self.windows:
+            inside = [t for t in onsets if a <= t < b]
+            if inside:
+                hits += 1
+                latencies.append(inside[0] - a)
+        fas = sum(1 for t in onsets if not any(a <= t < b for a, b in self.allowed))
+        return Events(hits, len(self.windows), fas, self.exposure_min, tuple(latencies))

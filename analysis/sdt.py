@@ -13,11 +13,12 @@ and 1 finite.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 
 import numpy as np
 
-from .intervals import Interval, intersect, shift, subtract
+from .intervals import Interval, intersect, intersect_normal, shift, subtract
 
 
 @dataclass(frozen=True)
@@ -43,16 +44,42 @@ def coverage(intervals: list[Interval], t) -> np.ndarray:
 def segment_counts(marked: list[Interval], predicted: list[Interval], duration: float, *, lag: float = 0.0,
                    exclude: list[Interval] = (), segment_s: float = 1.0) -> Counts:
     """Signal/noise segment counts and how many of each are marked (the rule is in the module docstring)."""
-    scored = subtract([(0.0, duration)], exclude)
-    u = intersect(shift(marked, -lag, 0.0, duration), scored)
-    p = intersect(predicted, scored)
-    n = int(math.ceil(duration / segment_s - 1e-9))
-    edges = np.minimum(np.arange(n + 1) * segment_s, duration)
-    seg_scored, seg_p, seg_u = (np.diff(coverage(s, edges)) for s in (scored, p, u))
-    ok = seg_scored > 0
-    frac = np.divide(seg_p, seg_scored, out=np.zeros_like(seg_p), where=ok)
-    signal, noise, hit = ok & (frac >= 0.5), ok & (seg_p == 0), seg_u > 0
-    return Counts(int((signal & hit).sum()), int(signal.sum()), int((noise & hit).sum()), int(noise.sum()))
+    return Segments.of(predicted, duration, exclude, segment_s).counts(shift(marked, -lag, 0.0, duration))
+
+
+@dataclass(frozen=True)
+class Segments:
+    """The segments of one clip version (prepared once per version, then :meth:`counts` per
+    participant): the scored time (a normal set, seconds), the segment edges (s) and which
+    segments are signal and which noise."""
+
+    scored: list[Interval]
+    edges: list[float]
+    signal: list[bool]  # per segment
+    noise: list[bool]
+
+    @classmethod
+    def of(cls, predicted: list[Interval], duration: float, exclude: list[Interval] = (),
+           segment_s: float = 1.0) -> Segments:
+        scored = subtract([(0.0, duration)], exclude)
+        p = intersect(predicted, scored)
+        n = int(math.ceil(duration / segment_s - 1e-9))
+        edges = np.minimum(np.arange(n + 1) * segment_s, duration)
+        seg_scored, seg_p = (np.diff(coverage(s, edges)) for s in (scored, p))
+        ok = seg_scored > 0
+        frac = np.divide(seg_p, seg_scored, out=np.zeros_like(seg_p), where=ok)
+        return cls(scored, edges.tolist(), (ok & (frac >= 0.5)).tolist(), (ok & (seg_p == 0)).tolist())
+
+    def counts(self, u: list[Interval]) -> Counts:
+        """Counts for the marks U (lag-shifted, within the clip, a normal set). A segment
+        [e_i, e_i+1) is marked when a piece (a, b) of U within the scored time overlaps it:
+        a < e_i+1 and e_i < b."""
+        edges, marked = self.edges, set()
+        for a, b in intersect_normal(u, self.scored):
+            marked.update(range(bisect_right(edges, a) - 1, bisect_left(edges, b)))
+        hits = sum(1 for i in marked if self.signal[i])
+        false_alarms = sum(1 for i in marked if self.noise[i])
+        return Counts(hits, sum(self.signal), false_alarms, sum(self.noise))
 
 
 @dataclass(frozen=True)
@@ -66,6 +93,17 @@ class SDT:
 
 def dprime(hits: int, signals: int, false_alarms: int, noises: int, *, correction: str = "loglinear") -> SDT:
     """d', c and beta from counts; ``correction``: "loglinear" (Hautus 1995) or "none"."""
+    d, c, beta, h, f = _sdt(hits, signals, false_alarms, noises, correction)
+    return SDT(float(d), float(c), float(beta), float(h), float(f))
+
+
+def dprimes(hits, signals, false_alarms, noises, *, correction: str = "loglinear") -> tuple[np.ndarray, np.ndarray]:
+    """(d', c) as arrays, for arrays of counts (:func:`dprime` elementwise, in one call)."""
+    d, c, *_ = _sdt(*(np.asarray(x, float) for x in (hits, signals, false_alarms, noises)), correction)
+    return np.asarray(d, float), np.asarray(c, float)
+
+
+def _sdt(hits, signals, false_alarms, noises, correction: str):
     from scipy.stats import norm
 
     if correction == "loglinear":
@@ -75,4 +113,4 @@ def dprime(hits: int, signals: int, false_alarms: int, noises: int, *, correctio
     else:
         raise ValueError(f"unknown correction {correction!r}")
     zh, zf = norm.ppf(h), norm.ppf(f)
-    return SDT(float(zh - zf), float(-(zh + zf) / 2), float(norm.pdf(zh) / norm.pdf(zf)), float(h), float(f))
+    return zh - zf, -(zh + zf) / 2, norm.pdf(zh) / norm.pdf(zf), h, f

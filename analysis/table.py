@@ -9,11 +9,19 @@ counts more), and likewise ambiguity; d' is computed from the pooled segment cou
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from .intervals import intersect
 from .load import Sessions
-from .scoring import events, first_viewing_marks, lagged, rates, repeated_viewing_marks
-from .sdt import dprime, segment_counts
+from .scoring import (
+    EventWindows,
+    RateSets,
+    first_viewing_marks,
+    lagged,
+    marked_within,
+    repeated_viewing_marks,
+)
+from .sdt import Segments, dprimes
 
 #: Default reaction lag (s) by which marks are moved earlier. Simple visual reaction times are
 #: about 0.2-0.3 s; judging "unnatural" takes longer, so 0.5 s; the report sweeps it and shows the
@@ -95,52 +103,83 @@ CONDITION_COLUMNS = ["participant", "stimulus", "item", "clip", "version", "phas
                      "predicted_s", "predicted_marked_s", "hits", "signals", "event_hits", "event_predicted"]
 
 
+@dataclass(frozen=True)
+class _Prepared:
+    """What scoring needs of one clip version (for one set of predicted intervals: all of them, or
+    one condition's), prepared once and used for every participant's marks."""
+
+    sets: RateSets
+    segments: Segments
+    windows: EventWindows
+
+    @classmethod
+    def of(cls, predicted, *, exclude, catch, transitions, duration, tolerance_s, segment_s) -> _Prepared:
+        return cls(RateSets.of(predicted, duration, exclude), Segments.of(predicted, duration, exclude, segment_s),
+                   EventWindows.of(predicted, duration, tolerance=tolerance_s, catch=catch, exclude=transitions))
+
+
+def _prepare(e, conditions, *, exclude_transitions, exclude_catch, tolerance_s, segment_s) -> dict:
+    """None (all predicted intervals) and each condition the version has -> :class:`_Prepared`.
+    A condition's P is its own intervals; the other conditions' are left out of P and of C (and
+    count as no false alarm in the event view)."""
+    zones = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
+    catch = [(i.start_s, i.end_s) for i in e.catch]
+    transitions = [(i.start_s, i.end_s) for i in e.transitions]
+    kw = {"duration": e.duration_s, "tolerance_s": tolerance_s, "segment_s": segment_s, "transitions": transitions}
+    out = {None: _Prepared.of([(i.start_s, i.end_s) for i in e.predicted], exclude=zones, catch=catch, **kw)}
+    for cond in conditions:
+        mine = [(i.start_s, i.end_s) for i in e.predicted if i.condition == cond]
+        if mine:
+            others = [(i.start_s, i.end_s) for i in e.predicted if i.condition != cond]
+            out[cond] = _Prepared.of(mine, exclude=zones + others, catch=catch + others, **kw)
+    return out
+
+
 def score_tables(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
                  exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5,
                  lag_repeated: float | None = None, by_condition: bool = True):
     """(:func:`score_table`, :func:`condition_scores`) in one pass over the viewings (the second
     None without ``by_condition``)."""
+    import numpy as np
     import pandas as pd
 
     rows, cond_rows = [], []
     conditions = sessions.key.conditions if by_condition else ()
+    prepared: dict[str, dict] = {}
     for participant, sid, e, phase, raw, reason in _viewings(sessions):
-        row = {"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip, "version": e.version,
-               "phase": phase, "excluded": reason}
+        row = (participant, sid, e.item, e.clip, e.version, phase)
         if raw is None:
-            rows.append(row)
+            rows.append(row + (reason,) + _UNSCORED)
             continue
+        if sid not in prepared:
+            prepared[sid] = _prepare(e, conditions, exclude_transitions=exclude_transitions,
+                                     exclude_catch=exclude_catch, tolerance_s=tolerance_s, segment_s=segment_s)
         marks, shift = lagged(raw, phase, lag, lag_repeated)
-        exclude = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
-        predicted = [(i.start_s, i.end_s) for i in e.predicted]
-        r = rates(marks, predicted, e.duration_s, lag=shift, exclude=exclude)
-        k = segment_counts(marks, predicted, e.duration_s, lag=shift, exclude=exclude, segment_s=segment_s)
-        sdt = dprime(k.hits, k.signals, k.false_alarms, k.noises)
-        ev = events(raw, predicted, e.duration_s, tolerance=tolerance_s,
-                    catch=[(i.start_s, i.end_s) for i in e.catch],
-                    exclude=[(i.start_s, i.end_s) for i in e.transitions])
-        rows.append(row | {"detection": r.detection, "ambiguity": r.ambiguity, "predicted_s": r.predicted_s,
-                           "captured_s": r.captured_s, "marked_s": r.marked_s,
-                           "predicted_marked_s": r.predicted_marked_s, "captured_marked_s": r.captured_marked_s,
-                           "hits": k.hits, "signals": k.signals, "false_alarms": k.false_alarms,
-                           "noises": k.noises, "dprime": sdt.d, "criterion": sdt.c, "event_hits": ev.hits,
-                           "event_predicted": ev.predicted, "event_false_alarms": ev.false_alarms,
-                           "exposure_min": ev.exposure_min, "false_alarms_per_min": ev.false_alarms_per_min,
-                           "latency_median_s": _median(ev.latencies), "latencies_s": list(ev.latencies)})
-        for cond in conditions:
-            mine = [(i.start_s, i.end_s) for i in e.predicted if i.condition == cond]
-            if not mine:
-                continue
-            others = [(i.start_s, i.end_s) for i in e.predicted if i.condition != cond]
-            r = rates(marks, mine, e.duration_s, lag=shift, exclude=exclude + others)
-            k = segment_counts(marks, mine, e.duration_s, lag=shift, exclude=exclude + others, segment_s=segment_s)
-            ev = events(raw, mine, e.duration_s, tolerance=tolerance_s,
-                        catch=[(i.start_s, i.end_s) for i in e.catch] + others,
-                        exclude=[(i.start_s, i.end_s) for i in e.transitions])
-            cond_rows.append((participant, sid, e.item, e.clip, e.version, phase, cond, r.detection, r.predicted_s,
-                              r.predicted_marked_s, k.hits, k.signals, ev.hits, ev.predicted))
-    scores = pd.DataFrame(rows, columns=SCORE_COLUMNS)
+        u = marked_within(marks, e.duration_s, shift)
+        for cond, g in prepared[sid].items():
+            r, k, ev = g.sets.rates(u), g.segments.counts(u), g.windows.events(raw)
+            if cond is None:
+                rows.append(row + ("", r.detection, r.ambiguity, r.predicted_s, r.captured_s, r.marked_s,
+                                   r.predicted_marked_s, r.captured_marked_s, k.hits, k.signals, k.false_alarms,
+                                   k.noises, ev.hits, ev.predicted, ev.false_alarms, ev.exposure_min,
+                                   ev.false_alarms_per_min, _median(ev.latencies), list(ev.latencies)))
+            else:
+                cond_rows.append(row + (cond, r.detection, r.predicted_s, r.predicted_marked_s, k.hits, k.signals,
+                                        ev.hits, ev.predicted))
+    scores = pd.DataFrame(rows, columns=_ROW_COLUMNS)
+    scored = scores["excluded"] == ""
+    d, c = dprimes(*(scores.loc[scored, k].to_numpy(float) for k in ("hits", "signals", "false_alarms", "noises")))
+    scores["dprime"], scores["criterion"] = np.nan, np.nan
+    scores.loc[scored, "dprime"], scores.loc[scored, "criterion"] = d, c
+    scores = scores[SCORE_COLUMNS]
     return scores, pd.DataFrame(cond_rows, columns=CONDITION_COLUMNS) if by_condition else None
+
+
+_ROW_COLUMNS = ["participant", "stimulus", "item", "clip", "version", "phase", "excluded", "detection", "ambiguity",
+                "predicted_s", "captured_s", "marked_s", "predicted_marked_s", "captured_marked_s", "hits", "signals",
+                "false_alarms", "noises", "event_hits", "event_predicted", "event_false_alarms", "exposure_min",
+                "false_alarms_per_min", "latency_median_s", "latencies_s"]
+_UNSCORED = (math.nan,) * (len(_ROW_COLUMNS) - 7)  # as pandas fills a missing value
 
 
 def score_table(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
@@ -182,10 +221,8 @@ def participant_table(scores, exclude_participants=()):
     out["detection"] = s["predicted_marked_s"] / s["predicted_s"].where(s["predicted_s"] > 0)
     out["ambiguity"] = s["captured_marked_s"] / s["captured_s"].where(s["captured_s"] > 0)
     out["difference"] = out["detection"] - out["ambiguity"]
-    d = [dprime(int(a), int(b), int(c), int(e)) for a, b, c, e in
-         s[["hits", "signals", "false_alarms", "noises"]].itertuples(index=False)]
-    out["dprime"] = [x.d for x in d]
-    out["criterion"] = [x.c for x in d]
+    out["dprime"], out["criterion"] = dprimes(*(s[k].to_numpy(float) for k in ("hits", "signals", "false_alarms",
+                                                                                 "noises")))
     out["event_hit_rate"] = s["event_hits"] / s["event_predicted"].where(s["event_predicted"] > 0)
     out["false_alarms_per_min"] = s["event_false_alarms"] / s["exposure_min"].where(s["exposure_min"] > 0)
     out["latency_median_s"] = g["latencies_s"].agg(lambda col: _median([x for row in col for x in row]))
@@ -240,9 +277,8 @@ def condition_participant_table(cond_scores, scores, exclude_participants=(), co
     base["ambiguity"] = base["captured_marked_s"] / base["captured_s"].where(base["captured_s"] > 0)
     out = out.join(base[["ambiguity", "false_alarms", "noises"]], on=["participant", "phase"])
     out["difference"] = out["detection"] - out["ambiguity"]
-    d = [dprime(int(a), int(b), int(c), int(e)) for a, b, c, e in
-         out[["hits", "signals", "false_alarms", "noises"]].itertuples(index=False)]
-    out["dprime"], out["criterion"] = [x.d for x in d], [x.c for x in d]
+    out["dprime"], out["criterion"] = dprimes(*(out[k].to_numpy(float) for k in ("hits", "signals", "false_alarms",
+                                                                                   "noises")))
     order = list(conditions) if conditions is not None else sorted(out["condition"].unique())
     out["condition"] = pd.Categorical(out["condition"], order)
     out = out.drop(columns=["false_alarms", "noises"]).sort_values(["condition", "participant", "phase"])
@@ -255,15 +291,16 @@ def lag_sweep(sessions: Sessions, lags=(0.0, 0.25, 0.5, 0.75, 1.0, 1.5), *, excl
     (s; in the repeated viewing it moves only the edges set while the clip played)."""
     import pandas as pd
 
-    rows = []
-    for participant, _, e, phase, raw, _ in _viewings(sessions, skip=set(exclude_participants)):
+    rows, prepared = [], {}
+    for participant, sid, e, phase, raw, _ in _viewings(sessions, skip=set(exclude_participants)):
         if raw is None:
             continue
-        exclude = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
-        predicted = [(i.start_s, i.end_s) for i in e.predicted]
+        if sid not in prepared:
+            prepared[sid] = RateSets.of([(i.start_s, i.end_s) for i in e.predicted], e.duration_s,
+                                        _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s))
         for lag in lags:
             marks, shift = lagged(raw, phase, lag)
-            r = rates(marks, predicted, e.duration_s, lag=shift, exclude=exclude)
+            r = prepared[sid].rates(marked_within(marks, e.duration_s, shift))
             rows.append((lag, participant, phase, r.predicted_marked_s, r.predicted_s, r.captured_marked_s,
                          r.captured_s))
     t = pd.DataFrame(rows, columns=["lag_s", "participant", "phase", "pm", "p", "cm", "c"])

@@ -1,8 +1,11 @@
 """Benchmark: the full report for 200 participants x 40 clips x 2 phases of simulated logs
-(target: <= 60 s on 2 cores), and the mixed-model fit the report uses (analysis.lmm: lme4's
-penalized least squares on sufficient statistics, random slopes included) vs statsmodels' MixedLM
-(sparse variance components, Powell then L-BFGS: the report's fit before), side by side in one
-process on the same data.
+(target: <= 60 s on 2 cores); side by side in one process on the same data: the scoring the
+report uses (analysis.table.score_tables: each clip version's sets prepared once) vs the public
+per-viewing functions (rates, segment_counts, events, dprime for every viewing and condition: the
+report's scoring before), with their tables checked equal; and the mixed-model fit the report
+uses (analysis.lmm: lme4's penalized least squares on sufficient statistics, random slopes
+included) vs statsmodels' MixedLM (sparse variance components, Powell then L-BFGS: the report's
+fit before; with one condition only: statsmodels takes too long with more slopes).
 
     .venv/bin/python -m bench.report_speed [--participants 200] [--clips 40] [--runs 3]
         [--conditions 3 --duration 24]   (three conditions, one interval of each per version)
@@ -63,6 +66,24 @@ def main() -> None:
             return
         import pandas as pd
 
+        from analysis.load import load_sessions
+        from analysis.table import score_tables
+
+        sessions = load_sessions(tmp / "key.json", [tmp / "logs"])
+        t = time.perf_counter()
+        cand_scores, cand_cond = score_tables(sessions)
+        t_cand = time.perf_counter() - t
+        t = time.perf_counter()
+        base_scores, base_cond = score_per_viewing(sessions)
+        t_base = time.perf_counter() - t
+        pd.testing.assert_frame_equal(cand_scores.drop(columns="latencies_s"),
+                                      base_scores.drop(columns="latencies_s"), check_exact=True)
+        assert cand_scores["latencies_s"].astype(str).equals(base_scores["latencies_s"].astype(str))
+        pd.testing.assert_frame_equal(cand_cond, base_cond, check_exact=True)
+        print(f"scoring {len(cand_scores)} viewings x ({len(sessions.key.conditions)} condition(s) + pooled): "
+              f"score_tables {t_cand:.1f} s, per-viewing functions {t_base:.1f} s; tables identical; "
+              f"baseline / candidate = {t_base / t_cand:.2f}x")
+
         from analysis.mixed import fit_model, long_rates
 
         def table(name):
@@ -71,6 +92,9 @@ def main() -> None:
 
         scores, cond = table("scores"), table("condition_scores")
         conditions = list(dict.fromkeys(cond["condition"]))
+        if len(conditions) > 1:  # statsmodels had not finished 3 slopes in 12 minutes (BENCHMARKS.md)
+            print("mixed model: the statsmodels baseline is run with one condition only (--conditions 1)")
+            return
         data = long_rates(scores, cond)
         t = time.perf_counter()
         cand = fit_model(data, conditions)
@@ -82,6 +106,51 @@ def main() -> None:
               f"(REML criterion {cand.reml_criterion:.4f}), statsmodels MixedLM (sparse variance components, "
               f"Powell then L-BFGS) {t_base:.1f} s ({-2 * base.llf:.4f}); baseline / candidate = "
               f"{t_base / t_cand:.2f}x")
+
+
+def score_per_viewing(sessions):
+    """The baseline scoring: the public functions of analysis.scoring and analysis.sdt called per
+    viewing and condition (every set rebuilt each time), as analysis.table scored before."""
+    import numpy as np
+    import pandas as pd
+
+    from analysis.scoring import events, lagged, rates
+    from analysis.sdt import dprime, segment_counts
+    from analysis.table import CONDITION_COLUMNS, DEFAULT_LAG_S, SCORE_COLUMNS, _excluded_zones, _viewings
+
+    rows, cond_rows = [], []
+    for participant, sid, e, phase, raw, reason in _viewings(sessions):
+        row = {"participant": participant, "stimulus": sid, "item": e.item, "clip": e.clip, "version": e.version,
+               "phase": phase, "excluded": reason}
+        if raw is None:
+            rows.append(row)
+            continue
+        marks, shift = lagged(raw, phase, DEFAULT_LAG_S)
+        exclude = _excluded_zones(e, True, True, 1.5)
+        catch, transitions = [(i.start_s, i.end_s) for i in e.catch], [(i.start_s, i.end_s) for i in e.transitions]
+        for cond in (None, *sessions.key.conditions):
+            mine = [(i.start_s, i.end_s) for i in e.predicted if cond is None or i.condition == cond]
+            if not mine:
+                continue
+            others = [(i.start_s, i.end_s) for i in e.predicted if cond is not None and i.condition != cond]
+            r = rates(marks, mine, e.duration_s, lag=shift, exclude=exclude + others)
+            k = segment_counts(marks, mine, e.duration_s, lag=shift, exclude=exclude + others)
+            ev = events(raw, mine, e.duration_s, tolerance=1.5, catch=catch + others, exclude=transitions)
+            if cond is None:
+                sdt = dprime(k.hits, k.signals, k.false_alarms, k.noises)
+                rows.append(row | {
+                    "detection": r.detection, "ambiguity": r.ambiguity, "predicted_s": r.predicted_s,
+                    "captured_s": r.captured_s, "marked_s": r.marked_s, "predicted_marked_s": r.predicted_marked_s,
+                    "captured_marked_s": r.captured_marked_s, "hits": k.hits, "signals": k.signals,
+                    "false_alarms": k.false_alarms, "noises": k.noises, "dprime": sdt.d, "criterion": sdt.c,
+                    "event_hits": ev.hits, "event_predicted": ev.predicted, "event_false_alarms": ev.false_alarms,
+                    "exposure_min": ev.exposure_min, "false_alarms_per_min": ev.false_alarms_per_min,
+                    "latency_median_s": float(np.median(ev.latencies)) if ev.latencies else np.nan,
+                    "latencies_s": list(ev.latencies)})
+            else:
+                cond_rows.append((participant, sid, e.item, e.clip, e.version, phase, cond, r.detection,
+                                  r.predicted_s, r.predicted_marked_s, k.hits, k.signals, ev.hits, ev.predicted))
+    return pd.DataFrame(rows, columns=SCORE_COLUMNS), pd.DataFrame(cond_rows, columns=CONDITION_COLUMNS)
 
 
 def statsmodels_fit(data, conditions):

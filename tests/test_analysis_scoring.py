@@ -250,6 +250,32 @@ def test_event_view_by_hand():
     assert events([], predicted, 60.0).hits == 0 and math.isnan(events([], [], 0.0).hit_rate)
 
 
+def test_a_mark_ending_on_a_segment_edge_marks_only_the_segment_before_it():
+    from analysis.sdt import segment_counts
+
+    predicted = [(2.0, 3.0)]  # segment 2 signal; the others noise
+    before = segment_counts([(1.5, 2.0)], predicted, 10.0)  # [1.5, 2.0): segment 1 only
+    assert (before.hits, before.false_alarms) == (0, 1)
+    after = segment_counts([(2.0, 2.5)], predicted, 10.0)  # [2.0, 2.5): segment 2 only
+    assert (after.hits, after.false_alarms) == (1, 0)
+
+
+normal_sets = ivs.map(normalize)
+
+
+@settings(max_examples=300, deadline=None)
+@given(x=normal_sets, y=normal_sets)
+def test_intersect_of_normal_sets_equals_every_pairwise_overlap(x, y):
+    """The fast path (no checks) against the definition: every pair's overlap, sorted; the result normal."""
+    from analysis.intervals import intersect_normal, length_normal
+
+    got = intersect_normal(x, y)
+    want = sorted((max(a, c), min(b, d)) for a, b in x for c, d in y if max(a, c) < min(b, d))
+    assert got == want == intersect(x, y)
+    assert all(b1 < a2 for (_, b1), (a2, _) in zip(got, got[1:], strict=False))  # disjoint, not touching
+    assert length_normal(got) == pytest.approx(sum(b - a for a, b in want))
+
+
 def _segment_counts_by_loop(marked, predicted, duration, lag, exclude, segment_s):
     """A direct loop over segments with the interval functions (the rule in analysis.sdt's docstring)."""
     u = shift(marked, -lag, 0.0, duration)
