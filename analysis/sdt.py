@@ -74,9 +74,9 @@ class Segments:
         """Counts for the marks U (lag-shifted, within the clip, a normal set). A segment
         [e_i, e_i+1) is marked when a piece (a, b) of U within the scored time overlaps it:
         a < e_i+1 and e_i < b."""
-        edges, marked = self.edges, set()
-        for a, b in intersect_normal(u, self.scored):
-            marked.update(range(bisect_right(edges, a) - 1, bisect_left(edges, b)))
+        edges, marked, n = self.edges, set(), len(self.signal)
+        for a, b in intersect_normal(u, self.scored):  # past the last edge (within 1e-9 segments): none
+            marked.update(range(bisect_right(edges, a) - 1, min(bisect_left(edges, b), n)))
         hits = sum(1 for i in marked if self.signal[i])
         false_alarms = sum(1 for i in marked if self.noise[i])
         return Counts(hits, sum(self.signal), false_alarms, sum(self.noise))

@@ -258,6 +258,9 @@ def test_a_mark_ending_on_a_segment_edge_marks_only_the_segment_before_it():
     assert (before.hits, before.false_alarms) == (0, 1)
     after = segment_counts([(2.0, 2.5)], predicted, 10.0)  # [2.0, 2.5): segment 2 only
     assert (after.hits, after.false_alarms) == (1, 0)
+    # a clip a hair longer than 3 segments has 3 (the rule's 1e-9 tolerance): a mark to its very end
+    tail = segment_counts([(2.5, 3.0 + 1e-12)], [(2.0, 3.0 + 1e-12)], 3.0 + 1e-12)
+    assert (tail.signals, tail.hits, tail.noises, tail.false_alarms) == (1, 1, 2, 0)
 
 
 normal_sets = ivs.map(normalize)
