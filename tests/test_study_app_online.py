@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from contextlib import asynccontextmanager
 
 import pytest
 
@@ -27,14 +28,19 @@ def run(coro):
     return asyncio.run(coro)
 
 
-async def _client(study, **kw):
+@asynccontextmanager
+async def _served(study, **kw):
+    """A test client of the study's server (127.0.0.1), closed (the server gone) on leaving."""
     from aiohttp.test_utils import TestClient, TestServer
 
     from study_app.server import make_app
 
     client = TestClient(TestServer(make_app(study, **kw), host="127.0.0.1"))
     await client.start_server()
-    return client
+    try:
+        yield client
+    finally:
+        await client.close()
 
 
 ENV = {"audio_confirmed": True, "user_agent": "test", "frame_callback": True}
@@ -101,8 +107,7 @@ def test_a_whole_session_writes_a_log_the_analysis_reads(manifest, tmp_path):
 
     async def go():
         study = OnlineStudy(manifest, logs, completion_code="C0DE42")
-        c = await _client(study, return_url="https://platform.example/done?cc={code}")
-        try:
+        async with _served(study, return_url="https://platform.example/done?cc={code}") as c:
             p = Page(c, token)
             plan = await p.begin()
             kinds = [s["kind"] for s in plan["steps"]]
@@ -113,8 +118,6 @@ def test_a_whole_session_writes_a_log_the_analysis_reads(manifest, tmp_path):
             again = await p.begin()  # one session per token: a completed one is not run again
             assert again == {"done": True, "completion": "C0DE42",
                              "return_url": "https://platform.example/done?cc=C0DE42"}
-        finally:
-            await c.close()
     run(go())
     path, = (logs / code).glob("*.jsonl")
     recs = read_log(path).records
@@ -132,8 +135,7 @@ def test_duplicates_are_skipped_and_a_gap_is_refused_and_counted(manifest, tmp_p
 
     async def go():
         study = OnlineStudy(manifest, logs)
-        c = await _client(study)
-        try:
+        async with _served(study) as c:
             p = Page(c, token)
             await p.begin()
             r = await p.send({"event": "consent", "data": {"accepted": True}})
@@ -145,8 +147,6 @@ def test_duplicates_are_skipped_and_a_gap_is_refused_and_counted(manifest, tmp_p
                 {"seq": 5, "event": "break_start"}]})
             assert (await gap.json()) == {"ack": 1, "expected": 2, "gap": True, "duplicates": 0}
             return study
-        finally:
-            await c.close()
     study = run(go())
     events = [r["event"] for r in read_log(next((logs / code).glob("*.jsonl"))).records]
     assert events == ["session_start", "consent", "instructions"]  # once each; nothing after the gap
@@ -166,14 +166,11 @@ def test_events_are_validated(manifest, tmp_path, event, status, message):
     (token, code), = ParticipantStore.in_logs(logs).new_tokens(1)
 
     async def go():
-        c = await _client(OnlineStudy(manifest, logs))
-        try:
+        async with _served(OnlineStudy(manifest, logs)) as c:
             p = Page(c, token)
             await p.begin()
             doc = await p.send(event, expect=status)
             assert message in doc["error"]
-        finally:
-            await c.close()
     run(go())
     assert [r["event"] for r in read_log(next((logs / code).glob("*.jsonl"))).records] == ["session_start"]
 
@@ -183,8 +180,7 @@ def test_clip_events_are_checked_against_the_plan_and_the_clip(manifest, tmp_pat
     (token, _), = ParticipantStore.in_logs(logs).new_tokens(1)
 
     async def go():
-        c = await _client(OnlineStudy(manifest, logs))
-        try:
+        async with _served(OnlineStudy(manifest, logs)) as c:
             p = Page(c, token)
             await p.begin()
             await p.send({"event": "consent", "data": {"accepted": True}})
@@ -199,8 +195,6 @@ def test_clip_events_are_checked_against_the_plan_and_the_clip(manifest, tmp_pat
             doc = await p.send({"event": "intervals_final", "clip": "s00test", "phase": "repeated",
                                 "data": {"intervals_us": [[5, 1]]}}, expect=400)
             assert "pairs of whole microseconds" in doc["error"]
-        finally:
-            await c.close()
     run(go())
 
 
@@ -212,18 +206,16 @@ def test_a_restarted_server_resumes_the_session_and_keeps_what_was_recorded(mani
     (token, code), = ParticipantStore.in_logs(logs).new_tokens(1)
 
     async def go():
-        c = await _client(OnlineStudy(manifest, logs))
-        p = Page(c, token)
-        plan = await p.begin()
-        steps = plan["steps"]
-        k = next(i for i, s in enumerate(steps) if s["kind"] == "first" and not s["practice"])
-        await p.run_steps(steps[:k])
-        cut = steps[k]
-        await p.send({"event": "clip_start", "clip": cut["clip"], "phase": "first", "media_time_us": 0},
-                     {"event": "mark_press", "clip": cut["clip"], "phase": "first", "media_time_us": 300_000})
-        await c.close()  # the server is gone
-        c2 = await _client(OnlineStudy(manifest, logs))  # a new process: nothing in memory
-        try:
+        async with _served(OnlineStudy(manifest, logs)) as c:  # the server is gone on leaving
+            p = Page(c, token)
+            plan = await p.begin()
+            steps = plan["steps"]
+            k = next(i for i, s in enumerate(steps) if s["kind"] == "first" and not s["practice"])
+            await p.run_steps(steps[:k])
+            cut = steps[k]
+            await p.send({"event": "clip_start", "clip": cut["clip"], "phase": "first", "media_time_us": 0},
+                         {"event": "mark_press", "clip": cut["clip"], "phase": "first", "media_time_us": 300_000})
+        async with _served(OnlineStudy(manifest, logs)) as c2:  # a new process: nothing in memory
             old = await c2.post("/api/events", json={"token": token, "start": p.start, "events": [
                 {"seq": p.seq, "event": "break_start"}]})
             assert old.status == 409 and (await old.json())["restart"] is True
@@ -234,8 +226,6 @@ def test_a_restarted_server_resumes_the_session_and_keeps_what_was_recorded(mani
             assert ("first", cut["clip"]) not in kinds and ("repeated", cut["clip"]) in kinds
             end = await p2.run_steps(plan2["steps"])
             assert "completion" in end
-        finally:
-            await c2.close()
         return cut["clip"]
     clip = run(go())
     first, second = sorted((logs / code).glob("*.jsonl"))
@@ -265,8 +255,7 @@ def test_security_rules(manifest, tmp_path):
 
     async def go():
         study = OnlineStudy(manifest, logs)
-        c = await _client(study, token_rate=(5.0, 5.0))
-        try:
+        async with _served(study, token_rate=(5.0, 5.0)) as c:
             # tokens on every request
             assert (await c.get("/s/not-a-real-token-000000")).status == 403
             r = await c.post("/api/start", json={"token": "x" * 22, "environment": ENV})
@@ -306,8 +295,6 @@ def test_security_rules(manifest, tmp_path):
             r = await c.get(f"/s/{tb}")
             assert "default-src 'self'" in r.headers["Content-Security-Policy"]
             assert r.headers["Referrer-Policy"] == "no-referrer"
-        finally:
-            await c.close()
     run(go())
 
 
@@ -317,8 +304,7 @@ def test_external_ids_map_to_codes_and_never_reach_the_log(manifest, tmp_path):
 
     async def go():
         study = OnlineStudy(manifest, logs)
-        c = await _client(study, external_ids=True)
-        try:
+        async with _served(study, external_ids=True) as c:
             r = await c.get(f"/p?pid={pid}", allow_redirects=False)
             assert r.status == 302
             link = r.headers["Location"]
@@ -327,8 +313,6 @@ def test_external_ids_map_to_codes_and_never_reach_the_log(manifest, tmp_path):
             assert (await c.get("/p?pid=Jane%20Doe", allow_redirects=False)).status == 403
             token = link.rsplit("/", 1)[1]
             await Page(c, token).begin()
-        finally:
-            await c.close()
     run(go())
     path, = logs.glob("W*/*.jsonl")
     assert pid not in path.read_text() and pid not in (logs / "online" / "participants.json").read_text()
