@@ -37,12 +37,31 @@ class LMMFit:
     cov_beta: np.ndarray  # sigma^2 (R_X' R_X)^-1
     sigma2: float  # residual variance
     theta: dict[str, float]  # term -> its sd / the residual sd
-    reml_criterion: float  # -2 x the REML log-likelihood at the optimum
+    reml_criterion: float  # -2 x the REML log-likelihood at the optimum (the ML deviance when not reml)
     converged: bool
     message: str
     n_obs: int
     block: list[str] = field(default_factory=list)  # the terms sharing the largest grouping factor
     block_factor: np.ndarray | None = None  # their relative covariance factor T (correlated fits only)
+    reml: bool = True  # False: a maximum-likelihood fit
+
+    @property
+    def n_params(self) -> int:
+        """Fixed effects, variance parameters and the residual variance."""
+        k = len(self.theta) + (len(self.block) * (len(self.block) - 1) // 2 if self.block_factor is not None else 0)
+        return len(self.beta) + k + 1
+
+    @property
+    def loglik(self) -> float:
+        return -0.5 * self.reml_criterion
+
+    @property
+    def aic(self) -> float:
+        return self.reml_criterion + 2 * self.n_params
+
+    @property
+    def bic(self) -> float:
+        return self.reml_criterion + math.log(self.n_obs) * self.n_params
 
     @property
     def se(self) -> np.ndarray:
@@ -171,8 +190,12 @@ class _Profiled:
         logdet_RX = 2.0 * np.log(np.abs(np.diag(RX[0]))).sum()
         return beta, r2, logdet_L, logdet_RX, RX
 
-    def criterion_at(self, T, theta_d) -> float:
+    def criterion_at(self, T, theta_d, reml: bool = True) -> float:
+        """-2 x the profiled REML log-likelihood, or with ``reml=False`` the ML deviance
+        ``log|L|^2 + n (1 + log(2 pi r^2 / n))``."""
         _, r2, ld_l, ld_x, _ = self.solve(T, theta_d)
+        if not reml:
+            return float(ld_l + self.n * (1.0 + math.log(2.0 * math.pi * r2 / self.n)))
         df = self.n - self.p
         return float(ld_l + ld_x + df * (1.0 + math.log(2.0 * math.pi * r2 / df)))
 
@@ -190,12 +213,15 @@ def _blocked(terms: dict) -> list[str]:
 
 
 def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarray | None]],
-             start: float = 1.0, correlated: bool = False, max_iter: int = 400) -> LMMFit:
+             start: float | dict[str, float] = 1.0, correlated: bool = False, max_iter: int = 400,
+             reml: bool = True) -> LMMFit:
     """REML fit of ``y = X beta + Z b + e`` (module docstring); ``terms``: see :func:`random_design`.
     ``correlated``: the terms that share the largest grouping factor get a full covariance matrix
     (lme4's ``(1 + x | g)``) instead of independent variances (``(1 + x || g)``). ``max_iter``:
     L-BFGS-B's iterations (the simplex gets half as many per parameter); a fit that needs more
-    says it did not converge."""
+    says it did not converge. ``start``: the relative sds to start from (one for all, or per term).
+    ``reml=False``: maximum likelihood instead (lme4's ``REML = FALSE``;
+    the fit to compare models that differ in their fixed effects by likelihood ratio)."""
     from scipy.linalg import cho_solve
     from scipy.optimize import minimize
 
@@ -219,10 +245,14 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
         return T, np.asarray(x[n_block:], float)
 
     def criterion(x):
-        return prof.criterion_at(*unpack(x))
+        return prof.criterion_at(*unpack(x), reml)
 
-    x0 = np.concatenate([np.where(rows == cols, start, 0.0) if correlated else np.full(m, start),
-                         np.full(len(d_index), start)])
+    def first(name):  # a term's relative sd to start from (``start``: one for all, or per term)
+        return float(start.get(name, 1.0)) if isinstance(start, dict) else float(start)
+
+    block_start = np.array([first(t) for t in blocked])
+    x0 = np.concatenate([(np.diag(block_start)[rows, cols] if correlated else block_start),
+                         np.array([first(t) for t in prof.dense_terms])])
     bounds = [(0.0, None) if (not correlated or rows[i] == cols[i]) else (None, None) for i in range(n_block)]
     bounds += [(0.0, None)] * len(d_index)
     res = minimize(criterion, x0, method="L-BFGS-B", bounds=bounds,
@@ -239,7 +269,7 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
     x = np.where(on_bound, 0.0, x)  # the boundary, where the optimizer stopped within its step
     T, theta_d = unpack(x)
     beta, r2, ld_l, ld_x, RX = prof.solve(T, theta_d)
-    df = len(y) - X.shape[1]
+    df = len(y) - X.shape[1] if reml else len(y)
     sigma2 = r2 / df
     cov = sigma2 * cho_solve(RX, np.eye(X.shape[1]))
     theta = dict.fromkeys(terms, 0.0)
@@ -247,8 +277,8 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
         theta[list(terms)[k]] = float(t)
     for k, t in zip(d_index, theta_d, strict=True):
         theta[list(terms)[k]] = float(t)
-    return LMMFit(list(names), beta, cov, float(sigma2), theta, prof.criterion_at(T, theta_d), converged, message,
-                  len(y), block=list(blocked), block_factor=T if correlated else None)
+    return LMMFit(list(names), beta, cov, float(sigma2), theta, prof.criterion_at(T, theta_d, reml), converged, message,
+                  len(y), block=list(blocked), block_factor=T if correlated else None, reml=reml)
 
 
 def _simplex(x: np.ndarray) -> np.ndarray:

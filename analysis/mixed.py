@@ -1,6 +1,28 @@
-"""Linear mixed model of the rates: interval type x phase as fixed effects, by-participant random
-slopes for type, crossed random intercepts for participant and clip (REML by
-:mod:`analysis.lmm`, lme4's algorithm).
+"""The study's two mixed models, with the same fixed and random structure: a binomial GLMM of
+marked segments (the primary model; Laplace by :mod:`analysis.glmm`, lme4's ``glmer``) and a
+linear mixed model of the rates (REML by :mod:`analysis.lmm`, lme4's ``lmer``). Fixed effects:
+interval type x phase; random: by-participant slopes for type, crossed random intercepts for
+participant and item. Their comparisons by likelihood ratio are in :mod:`analysis.lrt`.
+
+**Why the GLMM is primary.** Rates are bounded in [0, 1] and far from homoscedastic: the
+captured time is rarely marked (ambiguity near 0, with a small spread), predicted intervals often
+(detection with a spread ten times as large), and the LMM assumes one residual variance for both
+and can predict rates outside [0, 1]. The GLMM's unit is the segment of the detection-theory view
+(:mod:`analysis.sdt`): per viewing, ``k`` of ``n`` segments marked, with ``n`` the noise segments of
+the captured time (``type = captured``) or the signal segments of one condition's intervals; its
+binomial variance follows the mean and its coefficients are log odds. The LMM stays beside it: its
+coefficients are differences of rates (eqs. 7-8) in the margin's units, and where both agree the
+conclusion does not hang on the model.
+
+**The GLMM** (``k`` marked of ``n`` segments per participant x viewing x type)::
+
+    cbind(k, n - k) ~ type * phase + (1 + type || participant) + (1 | item),  family = binomial(logit)
+
+The segments of one viewing are not independent (a mark held across several marks them all); the
+model's Pearson dispersion (sum of squared Pearson residuals / residual df) is reported, and a
+value well above 1 says its standard errors are too small by about its square root.
+
+**The LMM** of the rates:
 
 Each scored participant x clip x phase gives one observation per type: ``captured`` (the
 ambiguity, eq. 8) and one per condition whose intervals the clip holds (the detection rate, eq. 7
@@ -22,11 +44,14 @@ The same code reproduces lme4's ``(Days || Subject)`` fit of the sleepstudy data
 intercepts on Penicillin (tests). ``item`` is the clip's content (both versions of a clip share
 its intercept). Wald z tests and 95% CIs for the fixed effects.
 
-Fallback (Barr et al.: simplify when the maximal model cannot be fitted): a fit is singular when a
-slope's relative sd (its sd / the residual sd) is below 1e-4 (lme4's ``isSingular`` tolerance; the
-bounded optimizer puts a variance the data do not support at exactly 0); those slopes are dropped
-and the model refitted; when the fit does not converge, every slope is dropped. The result says
-which (``slopes``, ``fallback``); with none left it is the random-intercept model.
+**Singular fits and the fallback** (both models; Barr et al.: simplify when the maximal model
+cannot be fitted). A fit is *singular* when a variance is on its bound 0 (lme4's ``isSingular``:
+a relative sd below :data:`analysis.lmm.SINGULAR_TOL` = 1e-4; for the LMM relative to the
+residual sd, for the GLMM the sd on the logit scale), and every such variance is named
+(``singular``), intercepts included. Slopes at 0 are dropped from the model (the LMM is refitted;
+the GLMM's fit is already that of the model without them, its Hessian holding them at 0); when a
+fit does not converge, every slope is dropped and the model refitted. The result says which
+(``slopes``, ``fallback``); with none left it is the random-intercept model.
 """
 
 from __future__ import annotations
@@ -40,14 +65,25 @@ from .lmm import SINGULAR_TOL
 CAPTURED = "captured"  # the reference type: the captured time's ambiguity
 TYPE = f"C(type, Treatment('{CAPTURED}'))"
 PHASE = "C(phase, Treatment('first'))"
-FORMULA = f"rate ~ {TYPE} * {PHASE}"
+RHS = f"{TYPE} * {PHASE}"
+FORMULA = f"rate ~ {RHS}"
+GLMM_FORMULA = f"cbind(k, n - k) ~ {RHS}"
 METHOD = "REML (lme4's penalized least squares, analysis.lmm)"
+GLMM_METHOD = "Laplace approximation (lme4's glmer, nAGQ = 1; analysis.glmm)"
+
+#: Which mixed model the report takes as primary, and why (its settings line and stats.json).
+PRIMARY_MODEL = ("the binomial GLMM of marked segments: rates are bounded in [0, 1] and far from homoscedastic "
+                 "(the captured time's ambiguity has a spread about a tenth of the detection's), which the LMM's one "
+                 "residual variance does not describe; the LMM of the rates is shown beside it, its coefficients in "
+                 "the margin's units (docs/analysis.md, analysis.mixed)")
 
 
 @dataclass
 class MixedResult:
-    fixed: object  # DataFrame: term, coef, se, z, p, ci_low, ci_high
-    variance: dict[str, float]  # participant, one "slope: CONDITION - captured" per slope kept, item, residual
+    """One fitted study model (either family), as the report shows it."""
+
+    fixed: object  # DataFrame: term, coef, se, z, p, ci_low, ci_high (rate units; log odds for the GLMM)
+    variance: dict[str, float]  # participant, one "slope: CONDITION - captured" per slope kept, item[, residual]
     n_obs: int
     n_participants: int
     n_items: int
@@ -56,27 +92,45 @@ class MixedResult:
     fallback: str | None = None  # why slopes were dropped, or None: the maximal model was fitted
     method: str = METHOD
     formula: str = ""
-    reml_criterion: float = float("nan")  # -2 REML log-likelihood
+    reml_criterion: float = float("nan")  # -2 log-likelihood (REML for the LMM, Laplace for the GLMM)
     warnings: list[str] = field(default_factory=list)
     at_zero: list[str] = field(default_factory=list)  # variances of the final fit on their bound (0)
+    family: str = "gaussian"  # "gaussian" (the LMM) or "binomial" (the GLMM)
+    singular: list[str] = field(default_factory=list)  # every variance at 0, of the maximal fit and the final one
+    loglik: float = float("nan")
+    aic: float = float("nan")
+    bic: float = float("nan")
+    dispersion: float = float("nan")  # GLMM: Pearson chi-square / residual df
+    se_method: str = ""
+    theta: dict[str, float] = field(default_factory=dict)  # relative sds (LMM) or sds (GLMM) of the final fit
+
+    @property
+    def is_singular(self) -> bool:
+        return bool(self.singular)
 
 
 def long_rates(scores, cond_scores=None):
     """One observation per participant x clip x phase x type (columns participant, item, stimulus,
-    phase, type, rate): ``captured`` from ``scores`` (:func:`analysis.table.score_table`, scored
-    rows), and each condition from ``cond_scores`` (:func:`analysis.table.condition_scores`); without
-    it, type ``predicted`` from ``scores``' detection."""
+    phase, type, rate, and the segment counts k of n): ``captured`` from ``scores``
+    (:func:`analysis.table.score_table`, scored rows: its ambiguity, and its marked noise segments
+    of all noise segments), and each condition from ``cond_scores``
+    (:func:`analysis.table.condition_scores`: its detection, its marked signal segments); without
+    it, type ``predicted`` from ``scores``' detection and signal segments."""
     import pandas as pd
 
-    cols = ["participant", "item", "stimulus", "phase", "type", "rate"]
+    cols = ["participant", "item", "stimulus", "phase", "type", "rate", "k", "n"]
+
+    def rows(t, type_, rate, k, n):  # counts left NaN for tables without them (rates only: no GLMM)
+        return t.assign(type=type_, rate=t[rate], k=t[k] if k in t else np.nan, n=t[n] if n in t else np.nan)[cols]
+
     t = scores[scores["excluded"] == ""]
-    parts = [t.assign(type=CAPTURED, rate=t["ambiguity"])[cols]]
+    parts = [rows(t, CAPTURED, "ambiguity", "false_alarms", "noises")]
     if cond_scores is None:
-        parts.append(t.assign(type="predicted", rate=t["detection"])[cols])
+        parts.append(rows(t, "predicted", "detection", "hits", "signals"))
     else:
         if (cond_scores["condition"] == CAPTURED).any():
             raise ValueError(f"a condition is named {CAPTURED!r}, the mixed model's name for the captured time")
-        parts.append(cond_scores.assign(type=cond_scores["condition"], rate=cond_scores["detection"])[cols])
+        parts.append(rows(cond_scores, cond_scores["condition"], "detection", "hits", "signals"))
     out = pd.concat(parts, ignore_index=True)
     out["type"] = pd.Categorical(out["type"], list(dict.fromkeys(out["type"])))  # the key's order of conditions
     return out[out["rate"].notna()].reset_index(drop=True)
@@ -94,7 +148,7 @@ def _terms(conditions) -> dict[str, str]:
 
 def random_terms(data, slopes) -> dict:
     """The random part as :func:`analysis.lmm.fit_reml` terms: participant intercepts, a
-    by-participant slope for each condition in ``slopes`` (on its indicator), clip intercepts."""
+    by-participant slope for each condition in ``slopes`` (on its indicator), item intercepts."""
     import pandas as pd
 
     person = pd.factorize(data["participant"])[0]
@@ -104,50 +158,167 @@ def random_terms(data, slopes) -> dict:
     return terms | {"item": (pd.factorize(data["item"])[0], None)}
 
 
-def fit_model(data, slopes):
-    """The REML fit (:class:`analysis.lmm.LMMFit`) of the study's model with random slopes for ``slopes``."""
+def design(data):
+    """The fixed effects' design matrix of ``type * phase`` on ``data`` (a DataFrame with patsy's
+    column names; treatment coding, ``captured`` and ``first`` the references)."""
     import patsy
 
-    from .lmm import fit_reml
-
-    y, X = patsy.dmatrices(FORMULA, data, return_type="dataframe")
-    return fit_reml(y.to_numpy().ravel(), X.to_numpy(), list(X.columns), random_terms(data, slopes))
+    return patsy.dmatrix(RHS, data, return_type="dataframe")
 
 
-def mixed_model(scores, cond_scores=None) -> MixedResult:
-    """Fit the study's model (module docstring) to a score table and, with several conditions,
-    the per-condition scores (both of the participants kept)."""
+def reduced_design(X, conditions, drop: str):
+    """The design of a model nested in ``type * phase`` (:func:`design`'s ``X``), by its columns:
+    ``drop = "type"``: ``phase`` alone; ``"condition"``: ``kind * phase``, ``kind`` being captured
+    or predicted (each row's condition columns summed); ``"type x phase"``: ``type + phase``."""
     import pandas as pd
 
-    data = long_rates(scores, cond_scores)
+    main = [f"{TYPE}[T.{c}]" for c in conditions]
+    inter = [f"{TYPE}[T.{c}]:{PHASE}[T.repeated]" for c in conditions]
+    phase = f"{PHASE}[T.repeated]"
+    if drop == "type":
+        return X[["Intercept", phase]]
+    if drop == "type x phase":
+        return X[["Intercept", *main, phase]]
+    if drop == "condition":
+        return pd.DataFrame({"Intercept": X["Intercept"], "kind[T.predicted]": X[main].sum(axis=1), phase: X[phase],
+                             f"kind[T.predicted]:{phase}": X[inter].sum(axis=1)})
+    raise ValueError(f"no nested model drops {drop!r}")
+
+
+def fit_model(data, slopes, *, X=None, reml: bool = True, start=1.0):
+    """The LMM fit (:class:`analysis.lmm.LMMFit`) with random slopes for ``slopes`` (REML, or ML);
+    ``X``: the fixed effects' design (default :func:`design`); ``start``: relative sds to start from."""
+    from .lmm import fit_reml
+
+    X = design(data) if X is None else X
+    terms = random_terms(data, slopes)
+    if isinstance(start, dict):
+        start = {k: v for k, v in start.items() if k in terms}
+    return fit_reml(data["rate"].to_numpy(float), X.to_numpy(), list(X.columns), terms, reml=reml, start=start)
+
+
+def fit_binomial(data, slopes, *, X=None, start=1.0, se: str = "hessian"):
+    """The GLMM fit (:class:`analysis.glmm.GLMMFit`) with random slopes for ``slopes``; ``data``:
+    rows with at least one segment; ``X``: the fixed effects' design (default :func:`design`)."""
+    from .glmm import fit_laplace
+
+    X = design(data) if X is None else X
+    return fit_laplace(data["k"].to_numpy(float), data["n"].to_numpy(float), X.to_numpy(), list(X.columns),
+                       random_terms(data, slopes), start=start, se=se)
+
+
+def check_data(data) -> None:
     if data["participant"].nunique() < 2 or data["item"].nunique() < 2 or data["phase"].nunique() < 2:
-        raise ValueError("the mixed model needs at least 2 participants, 2 clips and both phases "
+        raise ValueError("the mixed model needs at least 2 participants, 2 items and both phases "
                          f"(got {data['participant'].nunique()}, {data['item'].nunique()}, "
                          f"{sorted(data['phase'].unique())})")
-    conditions = [c for c in data["type"].cat.categories if c != CAPTURED]
+
+
+def conditions_of(data) -> list[str]:
+    return [c for c in data["type"].cat.categories if c != CAPTURED]
+
+
+def _random_formula(slopes, conditions) -> str:
+    rand = ("(1 + type || participant)" if len(slopes) == len(conditions) else
+            f"(1 + type[{', '.join(slopes)}] || participant)") if slopes else "(1 | participant)"
+    return f"{rand} + (1 | item)"
+
+
+def _fixed(names, beta, se, conditions):
+    import pandas as pd
+    from scipy.stats import norm
+
+    z = beta / se
+    q = norm.ppf(0.975)
+    readable = _terms(conditions)
+    return pd.DataFrame({"term": [readable.get(k, k) for k in names], "coef": beta, "se": se, "z": z,
+                         "p": 2 * norm.sf(np.abs(z)), "ci_low": beta - q * se, "ci_high": beta + q * se})
+
+
+def _slope_name(c: str) -> str:
+    return f"slope: {c} - captured"
+
+
+def mixed_model(scores, cond_scores=None, data=None, X=None) -> MixedResult:
+    """Fit the study's LMM (module docstring) to a score table and, with several conditions, the
+    per-condition scores (both of the participants kept); ``data``, ``X``: :func:`long_rates` and
+    its :func:`design` already made."""
+    data = long_rates(scores, cond_scores) if data is None else data
+    check_data(data)
+    X = design(data) if X is None else X
+    conditions = conditions_of(data)
     slopes, fallback = list(conditions), None
-    r = fit_model(data, slopes)
-    flat = [c for c in slopes if f"slope: {c} - captured" in r.singular]
+    r = fit_model(data, slopes, X=X)
+    singular = list(r.singular)
+    flat = [c for c in slopes if _slope_name(c) in r.singular]
     if flat:
         fallback = (f"singular fit: the by-participant slope variance of {', '.join(flat)} is at 0 "
-                    f"(sd < {SINGULAR_TOL:g} x the residual sd); refitted without {'it' if len(flat) == 1 else 'them'}")
+                    f"(sd < {SINGULAR_TOL:.0e} x the residual sd); refitted without "
+                    f"{'it' if len(flat) == 1 else 'them'}")
         slopes = [c for c in slopes if c not in flat]
     elif not r.converged and slopes:
         fallback = f"the maximal model did not converge ({r.message}); refitted with random intercepts only"
         slopes = []
     if fallback is not None:
-        r = fit_model(data, slopes)
-    from scipy.stats import norm
-
-    z = r.beta / r.se
-    q = norm.ppf(0.975)
-    names = _terms(conditions)
-    fixed = pd.DataFrame({"term": [names.get(k, k) for k in r.names], "coef": r.beta, "se": r.se, "z": z,
-                          "p": 2 * norm.sf(np.abs(z)), "ci_low": r.beta - q * r.se, "ci_high": r.beta + q * r.se})
+        r = fit_model(data, slopes, X=X)
+        singular += [k for k in r.singular if k not in singular]
     caught = [] if r.converged else [f"the optimizer stopped before convergence: {r.message}"]
-    rand = ("(1 + type || participant)" if len(slopes) == len(conditions) else
-            f"(1 + type[{', '.join(slopes)}] || participant)") if slopes else "(1 | participant)"
-    return MixedResult(fixed, r.variances | {"residual": r.sigma2}, r.n_obs, int(data["participant"].nunique()),
-                       int(data["item"].nunique()), r.converged, slopes=slopes, fallback=fallback,
-                       formula=f"{FORMULA} + {rand} + (1 | item)", reml_criterion=r.reml_criterion, warnings=caught,
-                       at_zero=list(r.singular))
+    return MixedResult(_fixed(r.names, r.beta, r.se, conditions), r.variances | {"residual": r.sigma2}, r.n_obs,
+                       int(data["participant"].nunique()), int(data["item"].nunique()), r.converged, slopes=slopes,
+                       fallback=fallback, formula=f"{FORMULA} + {_random_formula(slopes, conditions)}",
+                       reml_criterion=r.reml_criterion, warnings=caught, at_zero=list(r.singular),
+                       singular=singular, loglik=r.loglik, aic=r.aic, bic=r.bic,
+                       se_method="REML: sigma^2 (R_X' R_X)^-1", theta=dict(r.theta))
+
+
+def separation(data) -> list[str]:
+    """A warning per type x phase cell in which no segment, or every segment, was marked: its
+    coefficient's maximum-likelihood estimate is unbounded (separation), so its estimate, standard
+    error and odds ratio are not to be read."""
+    out = []
+    for (typ, phase), g in data.groupby(["type", "phase"], observed=True):
+        k, n = float(g["k"].sum()), float(g["n"].sum())
+        if n > 0 and k in (0.0, n):
+            out.append(f"separation: {'no' if k == 0 else 'every'} segment of {typ} in the {phase} viewing was "
+                       f"marked; the coefficients of that cell are unbounded and not to be read")
+    return out
+
+
+def binomial_model(scores, cond_scores=None, data=None, X=None) -> tuple[MixedResult, object]:
+    """Fit the study's GLMM (module docstring): (the result, the :class:`analysis.glmm.GLMMFit` of
+    the final model, the start of the likelihood-ratio tests' fits). ``data``, ``X``: as for
+    :func:`mixed_model`."""
+    data = long_rates(scores, cond_scores) if data is None else data
+    check_data(data)
+    X = design(data) if X is None else X
+    counted = (data["n"] > 0).to_numpy()
+    data, X = data[counted], X[counted]
+    conditions = conditions_of(data)
+    slopes, fallback = list(conditions), None
+    r = fit_binomial(data, slopes, X=X)
+    singular = list(r.singular)
+    flat = [c for c in slopes if _slope_name(c) in r.singular]
+    if not r.converged and slopes:
+        fallback = "the maximal model did not converge; refitted with random intercepts only"
+        slopes = []
+        r = fit_binomial(data, slopes, X=X, start={k: v for k, v in r.theta.items() if not k.startswith("slope")})
+        singular += [k for k in r.singular if k not in singular]
+    elif flat:
+        fallback = (f"singular fit: the by-participant slope variance of {', '.join(flat)} is at 0 "
+                    f"(sd < {SINGULAR_TOL:.0e} on the logit scale); dropped (the fit is that of the model without "
+                    f"{'it' if len(flat) == 1 else 'them'})")
+        slopes = [c for c in slopes if c not in flat]
+    kept = {"participant", "item", *(_slope_name(c) for c in slopes)}
+    variance = {k: v for k, v in r.variances.items() if k in kept}
+    n_params = len(r.beta) + len(variance)
+    warnings = list(r.warnings) + separation(data)
+    aic, bic = r.deviance + 2 * n_params, r.deviance + np.log(r.n_obs) * n_params
+    return MixedResult(_fixed(r.names, r.beta, r.se, conditions), variance, r.n_obs,
+                       int(data["participant"].nunique()), int(data["item"].nunique()), r.converged, slopes=slopes,
+                       fallback=fallback, method=GLMM_METHOD,
+                       formula=f"{GLMM_FORMULA} + {_random_formula(slopes, conditions)}, binomial (logit)",
+                       reml_criterion=r.deviance, warnings=warnings,
+                       at_zero=[k for k in r.singular if k in variance], singular=singular, family="binomial",
+                       loglik=r.loglik, aic=aic, bic=bic, dispersion=r.pearson_dispersion,
+                       se_method="Hessian of the deviance" if r.se_method == "hessian" else
+                       "Schur complement (the Hessian was not positive definite)", theta=dict(r.theta)), r

@@ -1,0 +1,142 @@
+"""Model comparison of the study's mixed models (:mod:`analysis.mixed`) by likelihood ratio, with
+information criteria (AIC, BIC) of every model fitted.
+
+Each test compares the fitted model with one nested in it that lacks one term, both with the same
+random part (the fixed effects are what is tested; Barr et al. 2013):
+
+- **type**: ``type * phase`` against ``phase``: no interval type differs from the captured time,
+  in either viewing (2 x conditions degrees of freedom);
+- **condition** (with more than one condition): against ``kind * phase``, ``kind`` being captured
+  or predicted: the conditions' rates alike (2 x (conditions - 1) df);
+- **type x phase**: against ``type + phase``: each condition's difference from the captured time
+  the same in both viewings (conditions df);
+- **by-participant slopes**: the random slopes against none (random intercepts only). A variance
+  tested at 0 lies on the boundary of its range, so the likelihood ratio is not chi-square with k
+  df under the null but, for k independent variance components, the mixture
+  ``sum_i C(k, i) / 2^k chi2_i`` (Self & Liang 1987; Stram & Lee 1994): its p-value is the one
+  reported, the naive chi-square's beside it.
+
+The LMM's comparisons use maximum-likelihood fits (REML criteria of models with different fixed
+effects are not comparable); the GLMM's use its Laplace fits. The tests answer separate
+questions and are not adjusted for multiplicity. AIC = deviance + 2 parameters, BIC = deviance +
+log(observations) x parameters, parameters counting the fixed effects, the variances and, for the
+LMM, the residual variance.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .mixed import conditions_of, design, fit_binomial, fit_model, reduced_design
+
+#: term -> (the reduced model's fixed effects, what its null hypothesis says)
+FIXED_TESTS = {
+    "type": ("phase", "no interval type differs from the captured time, in either viewing"),
+    "condition": ("kind * phase", "the conditions' rates alike (one predicted type)"),
+    "type x phase": ("type + phase", "each type's difference from the captured time the same in both viewings"),
+}
+SLOPES_TEST = "by-participant slopes"
+
+
+def chibar_p(lr: float, k: int) -> float:
+    """P(chi-bar-squared >= lr) for the mixture sum_i C(k, i) / 2^k chi2_i (i = 0: a point mass at 0)."""
+    from scipy.stats import chi2
+
+    if lr <= 1e-9:
+        return 1.0
+    return float(sum(math.comb(k, i) / 2 ** k * chi2.sf(lr, i) for i in range(1, k + 1)))
+
+
+def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
+    """One row per model (``GLMM``, ``LMM``) x test (module docstring): model, term, hypothesis
+    (the null), df, reference (the null distribution), lr, p, p_naive (chi-square with df, for
+    the boundary tests), and each model's loglik, aic and bic (full and reduced), converged.
+    ``lmm``, ``glmm``: :class:`analysis.mixed.MixedResult` (either may be None: not fitted);
+    ``glmm_fit``: the GLMM's :class:`analysis.glmm.GLMMFit`, whose estimates start the reduced
+    fits. ``data``: :func:`analysis.mixed.long_rates`; ``X``: its design (:func:`analysis.mixed.design`)."""
+    import pandas as pd
+    from scipy.stats import chi2
+
+    conditions = conditions_of(data)
+    X = design(data) if X is None else X
+    rows = []
+
+    def row(model, term, hypothesis, df, lr, full, reduced, boundary=False):
+        lr = max(float(lr), 0.0)
+        p_naive = float(chi2.sf(lr, df)) if df > 0 else math.nan
+        rows.append({"model": model, "term": term, "hypothesis": hypothesis, "df": df,
+                     "reference": (f"chi-bar-squared mixture of chi2(0..{df})" if boundary else f"chi2({df})"),
+                     "lr": lr, "p": chibar_p(lr, df) if boundary else p_naive,
+                     "p_naive": p_naive if boundary else math.nan, "loglik_full": full[0], "loglik_reduced": reduced[0],
+                     "aic_full": full[1], "aic_reduced": reduced[1], "bic_full": full[2], "bic_reduced": reduced[2],
+                     "converged": bool(full[3] and reduced[3])})
+
+    tests = {t: v for t, v in FIXED_TESTS.items() if t != "condition" or len(conditions) > 1}
+    if glmm is not None and glmm_fit is not None:
+        mask = (data["n"] > 0).to_numpy()
+        counted, Xc = data[mask], X[mask]
+        n_var = len(glmm.variance)
+        full = (glmm.loglik, glmm.aic, glmm.bic, glmm.converged)
+
+        def crit(fit, n_fixed):
+            k = n_fixed + n_var
+            return fit.loglik, fit.deviance + 2 * k, fit.deviance + math.log(fit.n_obs) * k, fit.converged
+
+        for term, (_, hypothesis) in tests.items():
+            fit = fit_binomial(counted, glmm.slopes, X=reduced_design(Xc, conditions, term),
+                               start=_start(glmm_fit, term, conditions), se="schur")
+            red = crit(fit, len(fit.beta))
+            row("GLMM", term, hypothesis, len(glmm_fit.beta) - len(fit.beta), 2 * (glmm.loglik - fit.loglik), full, red)
+        if glmm.slopes:
+            fit = fit_binomial(counted, [], X=Xc, se="schur",
+                               start={k: v for k, v in glmm_fit.theta.items() if not k.startswith("slope")})
+            k = len(fit.beta) + 2
+            red = fit.loglik, fit.deviance + 2 * k, fit.deviance + math.log(fit.n_obs) * k, fit.converged
+            row("GLMM", SLOPES_TEST, "no by-participant variance in any type's difference from the captured time",
+                len(glmm.slopes), 2 * (glmm.loglik - fit.loglik), full, red, boundary=True)
+    if lmm is not None:
+        start = lmm.theta  # the REML estimates: the ML ones lie close
+        ml = fit_model(data, lmm.slopes, X=X, reml=False, start=start)
+        full = (ml.loglik, ml.aic, ml.bic, ml.converged)
+        for term, (_, hypothesis) in tests.items():
+            fit = fit_model(data, lmm.slopes, X=reduced_design(X, conditions, term), reml=False, start=start)
+            row("LMM", term, hypothesis, len(ml.beta) - len(fit.beta), 2 * (ml.loglik - fit.loglik), full,
+                (fit.loglik, fit.aic, fit.bic, fit.converged))
+        if lmm.slopes:
+            fit = fit_model(data, [], X=X, reml=False, start=start)
+            row("LMM", SLOPES_TEST, "no by-participant variance in any type's difference from the captured time",
+                len(lmm.slopes), 2 * (ml.loglik - fit.loglik), full, (fit.loglik, fit.aic, fit.bic, fit.converged),
+                boundary=True)
+    cols = ["model", "term", "hypothesis", "df", "reference", "lr", "p", "p_naive", "loglik_full", "loglik_reduced",
+            "aic_full", "aic_reduced", "bic_full", "bic_reduced", "converged"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def _start(fit, term: str, conditions) -> dict[str, float]:
+    """Where a nested GLMM's fit starts: the full fit's sds; without the type effects
+    (``term = "type"``) the slopes take them on, so each slope's sd starts at the hypotenuse of
+    its sd and its condition's first-viewing effect (a random effect of mean 0 as wide as both)."""
+    start = dict(fit.theta)
+    if term == "type":
+        for i, c in enumerate(conditions):
+            name = f"slope: {c} - captured"
+            if name in start:
+                start[name] = float(math.hypot(start[name], fit.beta[1 + i]))
+    return start
+
+
+def criteria(lmm, glmm, lrts) -> dict:
+    """Each model's log-likelihood, AIC and BIC (the LMM's from its ML fit, as the tests use; its
+    REML criterion beside), for stats.json."""
+    out = {}
+    if glmm is not None:
+        out["GLMM"] = {"fit": "Laplace", "loglik": glmm.loglik, "deviance": -2 * glmm.loglik, "aic": glmm.aic,
+                       "bic": glmm.bic, "n_obs": glmm.n_obs}
+    if lmm is not None:
+        ml = lrts[lrts["model"] == "LMM"]
+        first = ml.iloc[0] if len(ml) else None
+        out["LMM"] = {"fit": "ML (for comparison; the estimates are REML)", "reml_criterion": lmm.reml_criterion,
+                      "n_obs": lmm.n_obs} | (
+            {"loglik": first["loglik_full"], "deviance": -2 * first["loglik_full"], "aic": first["aic_full"],
+             "bic": first["bic_full"]} if first is not None else {})
+    return out
