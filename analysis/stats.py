@@ -15,6 +15,10 @@ rate and ambiguity, both in [0, 1]); ``d = x - y``.
   rejected when both one-sided tests are; its CI is the 1 - 2 alpha (90%) CI. Non-inferiority:
   the upper one-sided test alone, H0 mean(d) >= margin (predicted intervals noticed by at least
   the margin more than captured time), rejected when the 90% CI's upper end is below the margin.
+  The verdict, in three words that match the CI (Lakens, Scheel & Isager 2018): *equivalent* (the
+  90% CI inside +-margin), *not equivalent* (wholly beyond it: the difference exceeds the margin;
+  the minimum-effect test, H0 |mean(d)| <= margin on that side, rejects), or *undecided* (the CI
+  overlaps a bound).
 - Multiple comparisons: Holm (1979) step-down over the contrasts of one test family
   (statsmodels ``multipletests(method="holm")``).
 """
@@ -49,8 +53,9 @@ class Wilcoxon:
     p: float
     method: str  # "exact" or "normal approximation with continuity correction"
     rank_biserial: float
-    rb_ci_low: float
+    rb_ci_low: float  # NaN when the bootstrap CI is degenerate (every resample gave one value)
     rb_ci_high: float
+    rb_ci_degenerate: bool = False  # every resample gave the same r_rb: no interval to show
 
 
 @dataclass(frozen=True)
@@ -69,6 +74,9 @@ class TOST:
     alpha: float
     equivalent: bool
     noninferior: bool
+    p_min_effect: float = math.nan  # minimum-effect test on the side the estimate lies: H0 |mean(d)| <= margin there
+    verdict: str = "undecided"  # "equivalent", "not equivalent" (the 90% CI outside the margin) or "undecided"
+    side: str = ""  # where the 90% CI lies when not equivalent: "above" (+margin) or "below" (-margin)
 
 
 def _pairs(x, y) -> np.ndarray:
@@ -161,7 +169,11 @@ def wilcoxon(x, y, *, n_boot: int = 2000, seed: int = 0, conf: float = 0.95) -> 
     boots = boots[np.isfinite(boots)]
     a = (1 - conf) / 2
     lo, hi = (np.quantile(boots, [a, 1 - a]) if len(boots) else (math.nan, math.nan))
-    return Wilcoxon(n, float(ranks[nz > 0].sum()), float(p), method, _rank_biserial(nz), float(lo), float(hi))
+    degenerate = bool(len(boots)) and float(np.ptp(boots)) == 0.0  # e.g. every difference positive: r_rb = 1
+    if degenerate:
+        lo = hi = math.nan
+    return Wilcoxon(n, float(ranks[nz > 0].sum()), float(p), method, _rank_biserial(nz), float(lo), float(hi),
+                    degenerate)
 
 
 def tost_paired(x, y, margin: float, alpha: float = 0.05) -> TOST:
@@ -178,8 +190,27 @@ def tost_paired(x, y, margin: float, alpha: float = 0.05) -> TOST:
                     alpha, False, False)
     p, (t1, p1, _), (t2, p2, _) = ttost_paired(d, np.zeros_like(d), -margin, margin)
     lo, hi = DescrStatsW(d).tconfint_mean(alpha=2 * alpha)
+    # the minimum-effect test on the estimate's side: H0 mean <= +margin (p = 1 - p_upper), or
+    # H0 mean >= -margin (p = 1 - p_lower); it rejects exactly when the 90% CI lies beyond the margin
+    above = float(d.mean()) >= 0
+    p_me = float(1 - p2) if above else float(1 - p1)
+    verdict, side = tost_verdict(float(lo), float(hi), margin)
     return TOST(n, margin, float(d.mean()), float(t1), float(p1), float(t2), float(p2), n - 1, float(p), float(lo),
-                float(hi), alpha, bool(p < alpha), bool(p2 < alpha))
+                float(hi), alpha, bool(p < alpha), bool(p2 < alpha), p_me, verdict, side)
+
+
+def tost_verdict(ci_low: float, ci_high: float, margin: float) -> tuple[str, str]:
+    """(verdict, side) from the 1 - 2 alpha CI: "equivalent" (inside +-margin), "not equivalent"
+    (wholly above +margin or below -margin: side "above" or "below"), else "undecided"."""
+    if not (math.isfinite(ci_low) and math.isfinite(ci_high)):
+        return "undecided", ""
+    if -margin < ci_low and ci_high < margin:
+        return "equivalent", ""
+    if ci_low > margin:
+        return "not equivalent", "above"
+    if ci_high < -margin:
+        return "not equivalent", "below"
+    return "undecided", ""
 
 
 def holm(pvalues) -> list[float]:
@@ -193,6 +224,10 @@ def holm(pvalues) -> list[float]:
         out[ok] = multipletests(p[ok], method="holm")[1]
     return out.tolist()
 
+
+#: (adjusted column, raw column): each test whose p-values Holm adjusts within a family.
+HOLM_COLUMNS = (("t_p_holm", "t_p"), ("w_p_holm", "w_p"), ("tost_p_holm", "tost_p"),
+                ("noninferiority_p_holm", "tost_p_upper"), ("min_effect_p_holm", "tost_p_min_effect"))
 
 #: The three contrasts of the study, each a paired comparison over participants.
 CONTRASTS = {
@@ -234,8 +269,7 @@ def compare(participants, *, margin: float, alpha: float = 0.05, seed: int = 0, 
             row |= {f"tost_{k}": v for k, v in asdict(tost_paired(x, y, margin, alpha)).items()}
         rows.append(row)
     t = pd.DataFrame(rows)
-    for col, src in (("t_p_holm", "t_p"), ("w_p_holm", "w_p"), ("tost_p_holm", "tost_p"),
-                     ("noninferiority_p_holm", "tost_p_upper")):
+    for col, src in HOLM_COLUMNS:
         t[col] = holm(t[src]) if src in t else np.nan
     return t
 
@@ -254,8 +288,7 @@ def compare_conditions(cond_participants, *, margin: float, alpha: float = 0.05,
                     seed=seed, n_boot=n_boot)
         parts.append(c.assign(condition=cond))
     out = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
-    for col, src in (("t_p_holm", "t_p"), ("w_p_holm", "w_p"), ("tost_p_holm", "tost_p"),
-                     ("noninferiority_p_holm", "tost_p_upper")):
+    for col, src in HOLM_COLUMNS:
         if src in out:
             out[col] = holm(out[src])
     return out[["condition", *[c for c in out.columns if c != "condition"]]] if len(out) else out

@@ -177,3 +177,19 @@ def test_lmm_maximum_likelihood_matches_lme4_sleepstudy():
     assert lr == pytest.approx(23.5, abs=0.05) and chi2.sf(lr, 1) == pytest.approx(1.23e-6, rel=0.01)
     ind = fit_reml(d["Reaction"], X, ["(Intercept)", "Days"], terms, reml=False)
     assert (ind.aic, ind.bic, ind.loglik) == pytest.approx((1762.0, 1778.0, -876.0), abs=0.05)
+
+
+def test_a_cell_nobody_marked_is_called_separation_and_its_odds_ratio_does_not_overflow():
+    """Two participants who marked nothing in the captured time of one viewing: that cell's log
+    odds run off to -infinity; the report says so and prints the odds ratio without an overflow."""
+    from analysis.apa import odds
+    from analysis.mixed import separation
+
+    data = pd.DataFrame({"type": pd.Categorical(["captured", "captured", "lstm", "lstm"]),
+                         "phase": ["first", "repeated", "first", "repeated"], "k": [0, 3, 5, 6],
+                         "n": [40, 40, 10, 10]})
+    (w,) = separation(data)
+    assert "no segment of captured in the first viewing was marked" in w
+    assert separation(data.assign(k=[1, 3, 5, 6])) == []
+    assert "every segment of lstm" in separation(data.assign(k=[1, 3, 10, 6]))[0]
+    assert odds(-2000.0) == "< 1e\u2212300" and odds(2000.0) == "> 1e300" and odds(0.0) == "1.00"
