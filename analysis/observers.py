@@ -10,12 +10,16 @@ The observer model, per phase (``first``, ``repeated``):
   sd ``item_sd`` (clips differ in how visible their predicted intervals are; 0 keeps means exact);
 - a noticed interval is marked from ``start + lag`` for ``hold`` seconds, lag and hold lognormal
   with medians ``lag_median_s``, ``hold_median_s`` and log-sds ``lag_sd_log``, ``hold_sd_log``;
+  in the repeated viewing a share ``live_share`` of the stretches is set while the clip plays
+  (with the lag, as in the first viewing: both edges "live"), the rest while paused, placed where
+  the interval begins (no lag: the participant can scrub to it), within its first frame
+  (``PAUSED_FRAME_S``);
 - catch intervals are noticed with probability ``catch_hit_prob`` and marked the same way;
 - spontaneous marks arrive anywhere in the clip as a Poisson process of rate
   ``false_alarms_per_min`` (times a per-participant gamma factor of mean 1 and shape ``fa_shape``):
   those beginning outside the predicted and catch intervals (extended by the tolerance) are the
   false alarms of :func:`analysis.scoring.events`; those beginning inside one make it a hit by
-  chance, which :func:`estimate_parameters` corrects for. With ``hit_prob = 0`` predicted and
+  chance, which :func:`analysis.estimates.estimate_parameters` corrects for. With ``hit_prob = 0`` predicted and
   captured time are marked alike (the null model of a power analysis);
 - overlapping marks merge (a key cannot be pressed twice); a hold running past the clip's end is
   released there, as in the app.
@@ -42,7 +46,9 @@ from stimuli.bundle import Key, SessionSettings
 from study_app.log import LogData, SessionLog, make_record
 from study_app.session import clip_order, default_group, session_steps
 
-from .intervals import normalize
+from .scoring import RepeatedMarks
+
+PAUSED_FRAME_S = 1 / 30  # a stretch set while paused begins within this of its interval's start (s)
 
 
 @dataclass(frozen=True)
@@ -55,6 +61,7 @@ class PhaseModel:
     hold_sd_log: float = 0.4
     catch_hit_prob: float = 0.9
     condition_hit_prob: tuple[tuple[str, float], ...] = ()  # (condition, its hit_prob); others: hit_prob
+    live_share: float = 0.0  # repeated viewing: share of stretches set while the clip plays (with the lag), [0, 1]
 
     def hit_prob_of(self, condition: str) -> float:
         return dict(self.condition_hit_prob).get(condition, self.hit_prob)
@@ -63,7 +70,7 @@ class PhaseModel:
 @dataclass(frozen=True)
 class ObserverModel:
     first: PhaseModel = PhaseModel()
-    repeated: PhaseModel = PhaseModel(hit_prob=0.75, false_alarms_per_min=1.0, lag_median_s=0.4)
+    repeated: PhaseModel = PhaseModel(hit_prob=0.75, false_alarms_per_min=1.0, lag_median_s=0.4, live_share=0.5)
     hit_concentration: float = 20.0  # Beta concentration of participants' hit probabilities
     item_sd: float = 0.0  # logit sd of clip effects on noticing
     fa_shape: float = 8.0  # gamma shape of participants' false-alarm rate factors
@@ -94,21 +101,48 @@ def _lognormal(rng, median: float, sd_log: float, size=None):
 def observe(rng, model: ObserverModel, phase: str, entry, p_notice: float | dict[str, float],
             fa_factor: float) -> list[tuple[float, float]]:
     """One observer's marks (s) on one clip in one phase (see the module docstring); ``p_notice``:
-    the probability of noticing a predicted interval, or one per condition."""
+    the probability of noticing a predicted interval, or one per condition. In the repeated
+    viewing a :class:`analysis.scoring.RepeatedMarks` whose ``live`` says, per stretch, whether
+    its edges were set while the clip played."""
     m = model.phase(phase)
     dur = entry.duration_s
-    marks = []
+    repeated = phase == "repeated"
+    marks = []  # (start, end, live)
+
+    def mark(start: float, hold: float) -> None:
+        live = not repeated or bool(rng.random() < m.live_share)
+        t = start + float(_lognormal(rng, m.lag_median_s, m.lag_sd_log) if live else rng.uniform(0, PAUSED_FRAME_S))
+        marks.append((t, t + hold, live))
+
     for iv in entry.predicted:
         if rng.random() < (p_notice[iv.condition] if isinstance(p_notice, dict) else p_notice):
-            t = iv.start_s + float(_lognormal(rng, m.lag_median_s, m.lag_sd_log))
-            marks.append((t, t + float(_lognormal(rng, m.hold_median_s, m.hold_sd_log))))
+            mark(iv.start_s, float(_lognormal(rng, m.hold_median_s, m.hold_sd_log)))
     for iv in entry.catch:
         if rng.random() < m.catch_hit_prob:
-            t = iv.start_s + float(_lognormal(rng, m.lag_median_s, m.lag_sd_log))
-            marks.append((t, t + float(_lognormal(rng, m.hold_median_s, m.hold_sd_log))))
+            mark(iv.start_s, float(_lognormal(rng, m.hold_median_s, m.hold_sd_log)))
     for t in rng.uniform(0, dur, rng.poisson(m.false_alarms_per_min * fa_factor * dur / 60.0)):
-        marks.append((t, t + float(_lognormal(rng, m.hold_median_s, m.hold_sd_log))))
-    return [(a, min(b, dur)) for a, b in normalize(marks) if a < dur]
+        marks.append((t, t + float(_lognormal(rng, m.hold_median_s, m.hold_sd_log)),
+                      not repeated or bool(rng.random() < m.live_share)))
+    merged = _merge_flagged([(a, min(b, dur), live) for a, b, live in marks if a < dur])
+    if not repeated:
+        return [(a, b) for a, b, _ in merged]
+    out = RepeatedMarks((a, b) for a, b, _ in merged)
+    out.live = [(live, live) for _, _, live in merged]
+    return out
+
+
+def _merge_flagged(marks: list[tuple[float, float, bool]]) -> list[tuple[float, float, bool]]:
+    """Overlapping marks merged (a key cannot be pressed twice); a merged stretch is live when
+    its first mark was (it is set from its start)."""
+    out: list[list] = []
+    for a, b, live in sorted(marks):
+        if b <= a:
+            continue
+        if out and a <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b, live])
+    return [(a, b, live) for a, b, live in out]
 
 
 def _groups(key: Key) -> dict[int, list[str]]:
@@ -190,7 +224,8 @@ def simulate_session(key: Key, participant: str, model: ObserverModel, *, seed: 
             rec("clip_start", entry, "repeated", 0)
             clock.advance(entry.duration_s * 2)  # replaying and editing takes longer
             rec("intervals_final", entry, "repeated", None,
-                intervals_us=[[int(round(a_ * 1e6)), int(round(b_ * 1e6))] for a_, b_ in marks])
+                intervals_us=[[int(round(a_ * 1e6)), int(round(b_ * 1e6))] for a_, b_ in marks],
+                edges_live=[[bool(x), bool(y)] for x, y in getattr(marks, "live", [(True, True)] * len(marks))])
     rec("session_end", reason="completed")
     return records
 
@@ -220,7 +255,9 @@ def write_plans(key: Key, folder, codes, model: ObserverModel = ObserverModel(),
     for code in codes:
         obs = observe_session(key, code, model, seed=seed, phases=phases)
         source = {"simulated_observer": {"model": model.as_dict(), "seed": seed}, "stimulus_set": key.stimulus_set}
-        paths.append(write_plan(Path(folder) / f"{code}.json", code, obs.marks, source))
+        live = {sid: [bool(x) for x, _ in getattr(phases_.get("repeated"), "live", [])]
+                for sid, phases_ in obs.marks.items() if "repeated" in phases_}
+        paths.append(write_plan(Path(folder) / f"{code}.json", code, obs.marks, source, live=live))
     return paths
 
 
@@ -286,53 +323,3 @@ def write_logs(key: Key, folder, n_participants: int, model: ObserverModel = Obs
                           media_time_us=r["media_time_us"], monotonic_ns=r["monotonic_ns"], **r["data"])
             paths.append(log.path)
     return paths
-
-
-def estimate_parameters(scores, logs, key: Key, *, tolerance_s: float = 1.5, cond_scores=None):
-    """Per phase, the observer parameters as the data show them (and, with more than one
-    condition and ``cond_scores`` (:func:`analysis.table.condition_scores`), a row per condition
-    with its ``hit_rate`` and ``hit_prob``): ``false_alarms_per_min`` (pooled
-    event view), ``hit_rate`` (pooled event hit rate) and ``hit_prob``, the hit rate corrected for
-    spontaneous marks that begin inside an interval's window of W seconds by chance,
-    ``1 - (1 - H) / mean(exp(-f W / 60))``; ``lag_median_s`` (median hit latency) and
-    ``hold_median_s`` (median mark duration: press to release in the first viewing, the confirmed
-    intervals in the repeated one; holds closed by the clip's end left out)."""
-    import pandas as pd
-
-    t = scores[scores["excluded"] == ""]
-    holds = {"first": [], "repeated": []}
-    for log in logs:
-        press = {}
-        for r in log.records:
-            if r["event"] in ("mark_press", "mark_release") and not isinstance(r["media_time_us"], int):
-                press.pop(r["clip"], None)  # a mark without a media time (its viewing is not scored): no hold
-            elif r["event"] == "mark_press":
-                press[r["clip"]] = r["media_time_us"]
-            elif r["event"] == "mark_release" and r["clip"] in press:
-                start = press.pop(r["clip"])
-                if not r["data"].get("closed_at_clip_end") and r["media_time_us"] >= start:
-                    holds["first"].append((r["media_time_us"] - start) / 1e6)
-            elif r["event"] == "intervals_final" and not key.entries[r["clip"]].practice:
-                holds["repeated"] += [(b - a) / 1e6 for a, b in r["data"]["intervals_us"]
-                                      if b < key.entries[r["clip"]].duration_s * 1e6]
-    rows = []
-    by_condition = None
-    if cond_scores is not None and len(key.conditions) > 1:
-        by_condition = cond_scores.groupby(["phase", "condition"])[["event_hits", "event_predicted"]].sum()
-    for phase, g in t.groupby("phase"):
-        lat = [x for row in g["latencies_s"] for x in row]
-        f = g["event_false_alarms"].sum() / g["exposure_min"].sum()
-        h = g["event_hits"].sum() / max(g["event_predicted"].sum(), 1)
-        widths = [min(e.duration_s, i.end_s + tolerance_s) - i.start_s
-                  for sid in g["stimulus"] for e in (key.entries[sid],) for i in e.predicted]
-        q = float(np.mean(np.exp(-f * np.asarray(widths) / 60.0))) if widths else math.nan
-        rows.append({"phase": phase, "condition": "", "hit_rate": h, "hit_prob": 1 - (1 - h) / q,
-                     "false_alarms_per_min": f, "lag_median_s": float(np.median(lat)) if lat else math.nan,
-                     "hold_median_s": float(np.median(holds[phase])) if holds[phase] else math.nan})
-        if by_condition is not None:
-            for cond in key.conditions:
-                if (phase, cond) in by_condition.index:
-                    hc, nc = by_condition.loc[(phase, cond)]
-                    hc = hc / max(nc, 1)
-                    rows.append({"phase": phase, "condition": cond, "hit_rate": hc, "hit_prob": 1 - (1 - hc) / q})
-    return pd.DataFrame(rows)

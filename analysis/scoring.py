@@ -128,7 +128,7 @@ class Events:
     predicted: int  # predicted intervals
     false_alarms: int  # marks beginning in no predicted or catch interval (with the tolerance)
     exposure_min: float  # minutes in which a mark counts as a false alarm
-    latencies: tuple[float, ...] = ()  # per hit: onset of its first mark minus the interval's start (s)
+    latencies: tuple[float, ...] = ()  # per hit set while playing: first mark's onset - interval's start (s)
 
     @property
     def hit_rate(self) -> float:
@@ -168,13 +168,18 @@ class EventWindows:
         return cls(windows, allowed, length(free) / 60.0)
 
     def events(self, marked: list[Interval]) -> Events:
-        """The event view of these marks (as recorded: no lag shift)."""
+        """The event view of these marks (as recorded: no lag shift). A latency is a reaction's only
+        where the hit's onset was set while the clip played: a repeated viewing's edge set while
+        paused (``live`` of :class:`RepeatedMarks`) counts as a hit but gives no latency."""
         onsets = [a for a, _ in normalize(marked)]
+        flags = getattr(marked, "live", None)
+        live = None if flags is None else {a for (a, _), (on, _) in zip(marked, flags, strict=True) if on}
         hits, latencies = 0, []
         for a, b in self.windows:
             inside = [t for t in onsets if a <= t < b]
             if inside:
                 hits += 1
-                latencies.append(inside[0] - a)
+                if live is None or inside[0] in live:
+                    latencies.append(inside[0] - a)
         fas = sum(1 for t in onsets if not any(a <= t < b for a, b in self.allowed))
         return Events(hits, len(self.windows), fas, self.exposure_min, tuple(latencies))

@@ -11,11 +11,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .intervals import intersect
+import numpy as np
+
+from .intervals import intersect, intersect_normal
 from .load import Sessions
 from .scoring import (
     EventWindows,
     RateSets,
+    RepeatedMarks,
     first_viewing_marks,
     lagged,
     marked_within,
@@ -285,30 +288,198 @@ def condition_participant_table(cond_scores, scores, exclude_participants=(), co
     return out.assign(condition=out["condition"].astype(str)).reset_index(drop=True)
 
 
-def lag_sweep(sessions: Sessions, lags=(0.0, 0.25, 0.5, 0.75, 1.0, 1.5), *, exclude_transitions: bool = True,
-              exclude_catch: bool = True, exclude_participants=(), tolerance_s: float = 1.5):
-    """Pooled detection rate and ambiguity (mean over participants) per phase for each reaction lag
-    (s; in the repeated viewing it moves only the edges set while the clip played)."""
+#: The lags (s) of the report's lag-sweep figure, and those of its table of the main results.
+SWEEP_LAGS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5)
+TABLE_LAGS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+
+def lag_rows(sessions: Sessions, lags=SWEEP_LAGS, *, condition_lags=(), exclude_transitions: bool = True,
+             exclude_catch: bool = True, exclude_participants=(), tolerance_s: float = 1.5):
+    """Per lag x participant x phase x condition: |P ∩ U|, |P|, |C ∩ U|, |C| (s) summed over the
+    participant's scored clips (columns lag_s, participant, phase, condition, pm, p, cm, c), with the
+    reaction lag (s) applied as :func:`analysis.scoring.lagged` does in both viewings; condition
+    "" is every predicted interval, and at the lags in ``condition_lags`` each of the key's
+    conditions gets its own rows too (P = its intervals; C is the same captured time)."""
     import pandas as pd
 
-    rows, prepared = [], {}
+    conditions = sessions.key.conditions if len(sessions.key.conditions) > 1 else ()
+    sums: dict[tuple, list[float]] = {}  # (lag, participant, phase, condition) -> [pm, p, cm, c]
+    prepared = {}
+    all_lags = sorted(set(lags) | set(condition_lags))
+
+    def add(key, pm, p, cm, c):
+        acc = sums.get(key)
+        if acc is None:
+            sums[key] = [pm, p, cm, c]
+        else:
+            acc[0] += pm
+            acc[1] += p
+            acc[2] += cm
+            acc[3] += c
+
+    lag_arr = np.asarray(all_lags, float)
+    with_cond = np.isin(lag_arr, list(condition_lags))
     for participant, sid, e, phase, raw, _ in _viewings(sessions, skip=set(exclude_participants)):
         if raw is None:
             continue
         if sid not in prepared:
-            prepared[sid] = RateSets.of([(i.start_s, i.end_s) for i in e.predicted], e.duration_s,
-                                        _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s))
-        for lag in lags:
-            marks, shift = lagged(raw, phase, lag)
-            r = prepared[sid].rates(marked_within(marks, e.duration_s, shift))
-            rows.append((lag, participant, phase, r.predicted_marked_s, r.predicted_s, r.captured_marked_s,
-                         r.captured_s))
-    t = pd.DataFrame(rows, columns=["lag_s", "participant", "phase", "pm", "p", "cm", "c"])
-    g = t.groupby(["lag_s", "phase", "participant"])[["pm", "p", "cm", "c"]].sum()
-    g["detection"], g["ambiguity"] = g["pm"] / g["p"], g["cm"] / g["c"]
-    out = g.groupby(["lag_s", "phase"])[["detection", "ambiguity"]].mean().reset_index()
+            zones = _excluded_zones(e, exclude_transitions, exclude_catch, tolerance_s)
+            sets = RateSets.of([(i.start_s, i.end_s) for i in e.predicted], e.duration_s, zones)
+            named = [("", sets.p), (None, sets.c)]
+            for cond in conditions:
+                mine = intersect([(i.start_s, i.end_s) for i in e.predicted if i.condition == cond], sets.p)
+                if mine:
+                    named.append((cond, mine))
+            prepared[sid] = (_LagSets.of(named), sets)
+        lagsets, sets = prepared[sid]
+        marked = lagsets.marked(raw, phase, lag_arr)
+        if marked is None:  # edges moved past each other: the exact path, lag by lag
+            marked = np.array([lagsets.exact(marked_within(*_swap(lagged(raw, phase, lag), e.duration_s)))
+                               for lag in all_lags])
+        for k, lag in enumerate(all_lags):
+            pm, cm = marked[k, 0], marked[k, 1]
+            add((lag, participant, phase, ""), pm, sets.lp, cm, sets.lc)
+            if with_cond[k]:
+                for j, (cond, length) in enumerate(lagsets.conditions, start=2):
+                    add((lag, participant, phase, cond), marked[k, j], length, cm, sets.lc)
+    return pd.DataFrame([(*k, *v) for k, v in sums.items()],
+                        columns=["lag_s", "participant", "phase", "condition", "pm", "p", "cm", "c"])
+
+
+def _swap(marks_shift, duration):
+    """(marks, duration, shift) from :func:`analysis.scoring.lagged`'s (marks, shift)."""
+    marks, shift = marks_shift
+    return marks, duration, shift
+
+
+@dataclass(frozen=True)
+class _LagSets:
+    """The sets one clip version's marks are measured against at every lag at once: P (all
+    predicted intervals), C, and each condition's P, as one array of pieces (start, end, set)."""
+
+    starts: np.ndarray
+    ends: np.ndarray
+    owner: np.ndarray  # set index of each piece: 0 P, 1 C, 2... the conditions
+    n_sets: int
+    conditions: tuple  # (condition, |P_condition|) of sets 2...
+
+    @classmethod
+    def of(cls, named) -> _LagSets:
+        pieces = [(a, b, k) for k, (_, ivs) in enumerate(named) for a, b in ivs]
+        arr = np.array(pieces, float).reshape(-1, 3)
+        return cls(arr[:, 0], arr[:, 1], arr[:, 2].astype(int), len(named),
+                   tuple((name, sum(b - a for a, b in ivs)) for name, ivs in named[2:]))
+
+    def marked(self, raw, phase: str, lags: np.ndarray):
+        """(lags x sets) seconds of each set marked, the marks moved earlier by each lag as
+        :func:`analysis.scoring.lagged` moves them (every edge in the first viewing, the live
+        edges in the repeated one); None when moved edges would overlap (merging needed: the
+        caller measures those exactly)."""
+        if not len(raw):
+            return np.zeros((len(lags), self.n_sets))
+        ab = np.asarray(raw, float)
+        if phase == "repeated" and isinstance(raw, RepeatedMarks):
+            live = np.asarray(raw.live, float)
+            a = np.maximum(ab[:, 0][None, :] - lags[:, None] * live[:, 0][None, :], 0.0)
+            b = np.maximum(ab[:, 1][None, :] - lags[:, None] * live[:, 1][None, :], 0.0)
+            if np.any(b[:, :-1] > a[:, 1:]):
+                return None
+        else:
+            a, b = ab[:, 0][None, :] - lags[:, None], ab[:, 1][None, :] - lags[:, None]
+        # overlap of every (lag, mark, piece), summed per set; marks within a lag are disjoint
+        ov = np.clip(np.minimum(b[:, :, None], self.ends) - np.maximum(a[:, :, None], self.starts), 0.0, None)
+        per_piece = ov.sum(axis=1)  # (lags, pieces)
+        out = np.zeros((len(lags), self.n_sets))
+        for k in range(self.n_sets):
+            out[:, k] = per_piece[:, self.owner == k].sum(axis=1)
+        return out
+
+    def exact(self, u) -> np.ndarray:
+        """Seconds of each set inside U (a normal set), by interval arithmetic."""
+        out = np.zeros(self.n_sets)
+        for k in range(self.n_sets):
+            pieces = list(zip(self.starts[self.owner == k], self.ends[self.owner == k], strict=True))
+            out[k] = sum(y - x for x, y in intersect_normal(pieces, u))
+        return out
+
+
+def _participant_rates(rows):
+    """:func:`lag_rows` summed per lag x phase x condition x participant, as rates."""
+    g = rows.groupby(["lag_s", "phase", "condition", "participant"])[["pm", "p", "cm", "c"]].sum()
+    g["detection"] = g["pm"] / g["p"].where(g["p"] > 0)
+    g["ambiguity"] = g["cm"] / g["c"].where(g["c"] > 0)
+    g["difference"] = g["detection"] - g["ambiguity"]
+    return g.reset_index()
+
+
+def lag_sweep(sessions: Sessions, lags=SWEEP_LAGS, *, exclude_transitions: bool = True,
+              exclude_catch: bool = True, exclude_participants=(), tolerance_s: float = 1.5, rows=None):
+    """Pooled detection rate and ambiguity (mean over participants) per phase for each reaction lag
+    (s; in the repeated viewing it moves only the edges set while the clip played). ``rows``:
+    :func:`lag_rows` already computed (with these lags)."""
+    if rows is None:
+        rows = lag_rows(sessions, lags, exclude_transitions=exclude_transitions, exclude_catch=exclude_catch,
+                        exclude_participants=exclude_participants, tolerance_s=tolerance_s)
+    t = _participant_rates(rows[(rows["condition"] == "") & rows["lag_s"].isin(list(lags))])
+    out = t.groupby(["lag_s", "phase"])[["detection", "ambiguity"]].mean().reset_index()
     out["difference"] = out["detection"] - out["ambiguity"]
     return out
+
+
+def lag_table(rows, lags=TABLE_LAGS, *, margin: float, alpha: float = 0.05):
+    """The main results at each reaction lag in ``lags`` (s; :func:`lag_rows` with them as
+    ``condition_lags``): per lag x phase x condition ("" = all predicted intervals) the
+    participants, mean detection, ambiguity and difference, the paired t test's p, the TOST's 90%
+    CI and its verdict (:func:`analysis.stats.tost_verdict`) against ``margin``."""
+    import pandas as pd
+
+    from .stats import paired_t, tost_paired
+
+    t = _participant_rates(rows[rows["lag_s"].isin(list(lags))])
+    out = []
+    for (lag, phase, cond), g in t.groupby(["lag_s", "phase", "condition"], sort=True):
+        g = g.dropna(subset=["detection", "ambiguity"])
+        x, y = g["detection"].to_numpy(), g["ambiguity"].to_numpy()
+        row = {"lag_s": lag, "phase": phase, "condition": cond or "all", "n": len(g),
+               "detection": float(x.mean()) if len(x) else math.nan,
+               "ambiguity": float(y.mean()) if len(y) else math.nan}
+        row["difference"] = row["detection"] - row["ambiguity"]
+        if len(g) >= 2:
+            tt, tost = paired_t(x, y), tost_paired(x, y, margin, alpha)
+            row |= {"t_p": tt.p, "ci90_low": tost.ci90_low, "ci90_high": tost.ci90_high, "verdict": tost.verdict,
+                    "side": tost.side}
+        out.append(row)
+    cols = ["lag_s", "phase", "condition", "n", "detection", "ambiguity", "difference", "t_p", "ci90_low",
+            "ci90_high", "verdict", "side"]
+    res = pd.DataFrame(out).reindex(columns=cols)
+    order = {"first": 0, "repeated": 1}
+    return res.sort_values(["phase", "condition", "lag_s"], key=lambda c: c.map(order) if c.name == "phase" else c,
+                           kind="stable").reset_index(drop=True)
+
+
+def item_rates(scores, cond_scores, exclude_participants=(), conditions=()):
+    """Per item x phase x type: the pooled rate over every kept participant's viewings of the item
+    (``sum |P ∩ U| / sum |P|`` for a condition's intervals, ``sum |C ∩ U| / sum |C|`` for type
+    ``captured``, eq. 8) and the viewings counted; columns item, clip, phase, type, rate,
+    viewings, marked_s, scored_s. ``conditions``: the key's order of the types after ``captured``."""
+    import pandas as pd
+
+    skip = list(exclude_participants)
+    t = scores[(scores["excluded"] == "") & ~scores["participant"].isin(skip)]
+    c = cond_scores[~cond_scores["participant"].isin(skip)]
+    parts = [t.groupby(["item", "clip", "phase"]).agg(marked_s=("captured_marked_s", "sum"),
+                                                      scored_s=("captured_s", "sum"),
+                                                      viewings=("stimulus", "size")).reset_index()
+             .assign(type="captured")]
+    parts.append(c.groupby(["item", "clip", "phase", "condition"]).agg(
+        marked_s=("predicted_marked_s", "sum"), scored_s=("predicted_s", "sum"),
+        viewings=("stimulus", "size")).reset_index().rename(columns={"condition": "type"}))
+    out = pd.concat(parts, ignore_index=True)
+    out["rate"] = out["marked_s"] / out["scored_s"].where(out["scored_s"] > 0)
+    order = {name: k for k, name in enumerate(["captured", *conditions])}
+    out = out.sort_values(["item", "phase", "type"], key=lambda col: col.map(order) if col.name == "type" else col,
+                          kind="stable")
+    return out[["item", "clip", "phase", "type", "rate", "viewings", "marked_s", "scored_s"]].reset_index(drop=True)
 
 
 def catch_table(sessions: Sessions, *, tolerance_s: float = 1.5):

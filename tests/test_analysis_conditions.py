@@ -82,8 +82,9 @@ def test_hit_probability_per_condition_is_recovered(three):
     """60 observers; each condition's hit probability within +-0.05 of the model's."""
     from dataclasses import replace
 
+    from analysis.estimates import estimate_parameters
     from analysis.load import Sessions
-    from analysis.observers import ObserverModel, estimate_parameters, simulate
+    from analysis.observers import ObserverModel, simulate
     from analysis.table import condition_scores, score_table
 
     m = ObserverModel()
@@ -115,7 +116,9 @@ def test_report_tests_each_condition_and_pair_and_shows_the_figure(three, three_
     c = stats["conditions"]
     assert c["names"] == ["lstm", "ridge", "control"]
     summary = {(r["condition"], r["phase"]): r for r in c["summary"]}
-    assert summary[("control", "first")]["detection"] > summary[("lstm", "first")]["detection"] + 0.3
+    # hit probabilities 0.95 against 0.2, a mark covering about half its interval: a difference in
+    # detection of about 0.35 expected; 12 observers' sampling leaves it above 0.2
+    assert summary[("control", "first")]["detection"] > summary[("lstm", "first")]["detection"] + 0.2
     pairs = {(r["condition_x"], r["condition_y"], r["phase"]): r for r in c["pairs"]}
     assert pairs[("lstm", "control", "first")]["t_p_holm"] < 0.01
     assert len(pairs) == 6  # 3 pairs x 2 phases
@@ -123,7 +126,7 @@ def test_report_tests_each_condition_and_pair_and_shows_the_figure(three, three_
     assert [r["condition"] for r in tests] == ["lstm", "ridge", "control"]
     assert any("control vs" in t or "vs control" in t for t in c["text"])
     html = (tmp_path / "report" / "report.html").read_text()
-    assert 'id="conditions"' in html and "<h3>Conditions</h3>" in html
+    assert 'id="summary"' in html and "<h3>Conditions</h3>" in html
     import pandas as pd
 
     tidy = pd.read_csv(tmp_path / "report" / "tables" / "condition_scores.csv")
@@ -276,6 +279,12 @@ def test_mixed_model_drops_a_singular_slope_and_says_so():
     assert "(1 + type[control] || participant)" in m.formula
 
 
+def stats_doc(tmp_path):
+    import json
+
+    return json.loads((tmp_path / "report" / "stats.json").read_text())
+
+
 def test_report_states_the_random_slopes(three, three_path, tmp_path):
     import json
 
@@ -292,6 +301,10 @@ def test_report_states_the_random_slopes(three, three_path, tmp_path):
     assert set(mm["random_slopes"]) <= {"lstm", "ridge", "control"}
     assert (mm["fallback"] is None) == (len(mm["random_slopes"]) == 3)
     html = (tmp_path / "report" / "report.html").read_text()
-    assert ("The maximal model was fitted." in html) or ("Fallback: " in html)
+    assert ("The maximal model was fitted" in html) or ("Fallback: " in html)
     assert set(mm["variances_at_zero"]) <= set(mm["variance"])
-    assert ("Variances at 0" in html) == bool(mm["variances_at_zero"])
+    # a variance at 0 anywhere (an intercept too) is a singular fit, and named as one
+    assert ("<strong>Singular fit</strong>: variance at 0" in html) == bool(mm["singular"] or
+                                                                          stats_doc(tmp_path)["glmm"]["singular"])
+    for name in mm["singular"]:
+        assert name in html.split("Linear mixed model of the rates")[1].split("</p>")[0]

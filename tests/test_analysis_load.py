@@ -97,6 +97,8 @@ def test_marks_past_the_end_are_clamped_within_a_frame_and_refused_beyond(study)
 
                     end_us = int(round(read_key(key).entries[r["clip"]].duration_s * 1e6))
                     r["data"]["intervals_us"] = [[end_us - 500_000, end_us + by_us]]
+                    if "edges_live" in r["data"]:  # one pair of flags per interval
+                        r["data"]["edges_live"] = [[False, False]]
             return recs
         return edit
 

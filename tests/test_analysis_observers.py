@@ -41,15 +41,17 @@ def test_written_logs_read_back_and_pass_the_loader(tmp_path):
 
 def test_known_parameters_are_recovered(key):
     """60 observers x 10 clips x 2 phases; tolerances: hit probability +-0.04, false alarms per
-    minute +-15%, median lag +-0.05 s (frames are 1/30 s), median hold +-10%."""
+    minute +-15%, median lag +-0.05 s (frames are 1/30 s; in the repeated viewing from the half of
+    the stretches set while the clip played), median hold +-10%."""
+    from analysis.estimates import estimate_parameters
     from analysis.load import Sessions
-    from analysis.observers import ObserverModel, PhaseModel, estimate_parameters, simulate
+    from analysis.observers import ObserverModel, PhaseModel, simulate
     from analysis.table import score_table
 
     model = ObserverModel(first=PhaseModel(hit_prob=0.55, false_alarms_per_min=2.0, lag_median_s=0.8,
                                            hold_median_s=1.0),
                           repeated=PhaseModel(hit_prob=0.8, false_alarms_per_min=0.8, lag_median_s=0.35,
-                                              hold_median_s=0.7))
+                                              hold_median_s=0.7, live_share=0.5))
     logs = simulate(key, 60, model, seed=11)
     scores = score_table(Sessions(key, logs))
     est = estimate_parameters(scores, logs, key).set_index("phase")
