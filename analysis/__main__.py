@@ -32,11 +32,13 @@ def _model(args):
                                  "probabilities in [0, 1]")
         first.append((name, p1))
         repeated.append((name, p2))
+    if not 0 <= args.live_share <= 1:
+        raise InputError(f"--live-share {args.live_share:g}: a share of the repeated viewing's stretches, in [0, 1]")
     return replace(m, first=replace(m.first, hit_prob=args.hit_prob, false_alarms_per_min=args.fa_rate,
                                     lag_median_s=args.lag_median, condition_hit_prob=tuple(first)),
                    repeated=replace(m.repeated, hit_prob=args.hit_prob_repeated,
                                     false_alarms_per_min=args.fa_rate_repeated, lag_median_s=args.lag_median_repeated,
-                                    condition_hit_prob=tuple(repeated)),
+                                    condition_hit_prob=tuple(repeated), live_share=args.live_share),
                    item_sd=args.item_sd)
 
 
@@ -50,19 +52,41 @@ def _session_settings(bundle: Path | None) -> dict:
     return {"phases": tuple(session.phases), "break_every": session.break_every}
 
 
-def _report(args) -> int:
-    from .report import ReportSettings, build_report
+def _settings(args):
+    from .results import ReportSettings
 
-    s = ReportSettings(lag_s=args.lag, lag_repeated_s=args.lag_repeated,
-                       margin=args.margin, alpha=args.alpha, tolerance_s=args.tolerance,
-                       segment_s=args.segment, exclude_transitions=not args.include_transitions,
-                       exclude_catch=not args.include_catch, min_catch_hit_rate=args.min_catch_hit_rate,
-                       n_boot=args.bootstrap, seed=args.seed, strict=args.strict, include_silent=args.include_silent)
-    stats = build_report(args.key, args.logs, args.out, s, bundle=args.bundle)
+    return ReportSettings(lag_s=args.lag, lag_repeated_s=args.lag_repeated,
+                          margin=args.margin, alpha=args.alpha, tolerance_s=args.tolerance,
+                          segment_s=args.segment, exclude_transitions=not args.include_transitions,
+                          exclude_catch=not args.include_catch, min_catch_hit_rate=args.min_catch_hit_rate,
+                          n_boot=args.bootstrap, seed=args.seed, strict=args.strict,
+                          include_silent=args.include_silent)
+
+
+def _report(args) -> int:
+    from .report import build_report
+
+    stats = build_report(args.key, args.logs, args.out, _settings(args), bundle=args.bundle, plan=args.plan)
     for line in stats["text"][:3]:
         log.info("%s", line)
     log.info("report: %s (tables: %s, numbers: %s)", args.out / "report.html", args.out / "tables",
              args.out / "stats.json")
+    if "plan" in stats:
+        log.info("plan %s (SHA-256 %s): %d deviation(s)", args.plan, stats["plan"]["sha256"][:12],
+                 len(stats["plan"]["deviations"]))
+        for d in stats["plan"]["deviations"]:
+            log.info("  %s: planned %s, here %s", d["what"], d["planned"], d["actual"])
+    return 0
+
+
+def _plan(args) -> int:
+    from .plan import make_plan, write_plan
+
+    doc = make_plan(args.study, _settings(args), args.participants, rule=args.rule)
+    out = write_plan(doc, args.out)
+    log.info("analysis plan of study %s written to %s: %d participants, margin %g, alpha %g, %d test families; "
+             "give it to the report with --plan %s", doc["study"]["study_id"], out, args.participants,
+             doc["margin"], doc["alpha"], len(doc["tests"]), out)
     return 0
 
 
@@ -132,6 +156,9 @@ def _observer_args(p: argparse.ArgumentParser, *, null: bool = False) -> None:
                    help="median reaction lag (s), first viewing (default %(default)g)")
     g.add_argument("--lag-median-repeated", type=float, default=m.repeated.lag_median_s,
                    help="repeated viewing (default %(default)g)")
+    g.add_argument("--live-share", type=float, default=m.repeated.live_share,
+                   help="repeated viewing: share of stretches set while the clip plays, with the lag (the rest "
+                        "while paused; default %(default)g)")
     g.add_argument("--item-sd", type=float, default=m.item_sd,
                    help="logit sd of clip effects on noticing (default %(default)g)")
     g.add_argument("--condition-hit", action="append", metavar="NAME=P[,P_REPEATED]",
@@ -139,18 +166,11 @@ def _observer_args(p: argparse.ArgumentParser, *, null: bool = False) -> None:
                         "other conditions use --hit-prob); repeat for each condition")
 
 
-def parser() -> argparse.ArgumentParser:
+def _settings_args(r: argparse.ArgumentParser) -> None:
+    """The analysis settings' options, shared by ``report`` and ``plan`` (defaults from
+    :class:`analysis.results.ReportSettings`)."""
     from .results import ReportSettings
 
-    p = cli.parser("python -m analysis", "Turn session logs and the hidden key into "
-                                "metric reports (eqs. 7-8, detection theory, equivalence tests, mixed models); "
-                                "simulate observers; plan the number of participants.")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    r = sub.add_parser("report", help="score session logs against the key and write the report")
-    r.add_argument("--key", type=Path, required=True, help="the build's key (OUT/key or OUT/key/key.json)")
-    r.add_argument("--logs", type=Path, required=True, nargs="+", help="folder(s) of session logs (*.jsonl)")
-    r.add_argument("--out", type=Path, required=True, help="report folder (report.html, tables/, stats.json)")
-    r.add_argument("--bundle", type=Path, help="the bundle (OUT/bundle): checked to belong to the key's build")
     d = ReportSettings()
     r.add_argument("--lag", type=float, default=d.lag_s, help="first viewing's reaction lag in seconds: marks are "
                    "moved earlier by it (default %(default)g; the report sweeps 0-1.5 s)")
@@ -174,7 +194,32 @@ def parser() -> argparse.ArgumentParser:
                    "--without-audio: simulations and demos); a real study leaves them out")
     r.add_argument("--bootstrap", type=int, default=d.n_boot, help="bootstrap resamples (default %(default)d)")
     r.add_argument("--seed", type=int, default=d.seed, help="seed of every resampling (default %(default)d)")
+
+
+def parser() -> argparse.ArgumentParser:
+
+    p = cli.parser("python -m analysis", "Turn session logs and the hidden key into "
+                                "metric reports (eqs. 7-8, detection theory, equivalence tests, mixed models); "
+                                "simulate observers; plan the number of participants.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    r = sub.add_parser("report", help="score session logs against the key and write the report")
+    r.add_argument("--key", type=Path, required=True, help="the build's key (OUT/key or OUT/key/key.json)")
+    r.add_argument("--logs", type=Path, required=True, nargs="+", help="folder(s) of session logs (*.jsonl)")
+    r.add_argument("--out", type=Path, required=True, help="report folder (report.html, tables/, stats.json)")
+    r.add_argument("--bundle", type=Path, help="the bundle (OUT/bundle): checked to belong to the key's build")
+    r.add_argument("--plan", type=Path, help="the analysis plan (python -m analysis plan): the report states its "
+                   "SHA-256 and every deviation from it")
+    _settings_args(r)
     r.set_defaults(run=_report)
+    pl = sub.add_parser("plan", help="write the analysis plan before any data (margins, lags, exclusion rules, "
+                        "models, tests and their families, alpha, the planned n)")
+    pl.add_argument("study", type=Path, help="the study definition (STUDY.toml); only its design is read")
+    pl.add_argument("--out", type=Path, required=True, help="the plan file to write (plan.json; never overwritten)")
+    pl.add_argument("--participants", type=int, required=True, help="the planned number of participants")
+    pl.add_argument("--rule", default="", help="how that number was chosen (e.g. 'power 0.8 for the TOST, "
+                    "python -m analysis power ...')")
+    _settings_args(pl)
+    pl.set_defaults(run=_plan)
     s = sub.add_parser("simulate", help="write session logs of simulated observers (for checks and planning)")
     s.add_argument("--key", type=Path, required=True, help="the build's key")
     s.add_argument("--bundle", type=Path, help="the bundle, for its session settings (phases, breaks)")

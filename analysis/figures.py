@@ -7,6 +7,18 @@ import numpy as np
 PHASES = ("first", "repeated")
 COLORS = {"predicted": "#c0392b", "captured": "#2c7fb8", "catch": "#f39c12", "first": "#444444",
           "repeated": "#8e44ad"}
+#: Conditions' colours, in the key's order: the predicted red first, then colour-blind-safe ones
+#: (Okabe & Ito 2008; Tol 2021) away from the blue of the captured time and the orange of the
+#: catch intervals.
+CONDITION_COLORS = ("#c0392b", "#009e73", "#cc79a7", "#999933", "#882255", "#332288")
+
+
+def condition_colors(conditions) -> dict[str, str]:
+    """condition -> its colour (the key's order; one condition is drawn in the predicted red)."""
+    conditions = list(conditions)
+    if len(conditions) <= 1:
+        return {c: COLORS["predicted"] for c in conditions}
+    return {c: CONDITION_COLORS[k % len(CONDITION_COLORS)] for k, c in enumerate(conditions)}
 
 
 def _figure(w: float, h: float, layout: str | None = "constrained"):
@@ -61,20 +73,24 @@ def distributions(participants):
     return fig
 
 
-def timeline(entries, marks, participants: list[str]):
-    """One item: per version and phase a band (top to bottom) with the predicted (red) and catch
-    (orange) intervals (and in a dialogue the other party's turns, grey), and every participant's
-    marks as a raster row. One Axes for all bands: a report draws one of these per clip."""
+def timeline(entries, marks, participants: list[str], conditions=()):
+    """One item: per version and phase a band (top to bottom) with the predicted intervals
+    coloured by condition (``conditions``: the key's, in order; their colours in the legend), the
+    catch intervals (orange) and in a dialogue the other party's turns (grey), and every
+    participant's marks as a raster row. One Axes for all bands: a report draws one of these per clip."""
     from matplotlib.collections import LineCollection, PolyCollection
+    from matplotlib.patches import Patch
+
+    colours = condition_colors(conditions or sorted({iv.condition for e in entries for iv in e.predicted}))
 
     rows = [(e, phase) for e in entries for phase in PHASES]
-    height = 0.9 + 0.9 * len(rows)
+    height = 1.1 + 0.9 * len(rows)
     fig = _figure(8, height, layout=None)  # a fixed layout: many of these are drawn
-    fig.subplots_adjust(left=0.1, right=0.98, top=1 - 0.35 / height, bottom=0.5 / height)
+    fig.subplots_adjust(left=0.1, right=0.98, top=1 - 0.55 / height, bottom=0.5 / height)
     ax = fig.subplots()
     marks = marks[marks["stimulus"].isin({e.id for e in entries})]
     by = dict(tuple(marks.groupby(["stimulus", "phase"], sort=False)))
-    spans = {"other": [], "predicted": [], "catch": []}
+    spans = {"other": [], "catch": []} | {("predicted", c): [] for c in colours}
     duration = max(e.duration_s for e in entries)
     for k, (e, phase) in enumerate(rows):
         top = len(rows) - k  # band k is [top - 1, top), the first at the top
@@ -87,7 +103,8 @@ def timeline(entries, marks, participants: list[str]):
             if seg.get("speaker") == "other":
                 span("other", seg["start_s"], seg["end_s"])
         for iv in e.predicted:
-            span("predicted", iv.start_s, iv.end_s)
+            span(("predicted", iv.condition if iv.condition in colours else next(iter(colours))), iv.start_s,
+                 iv.end_s)
         for iv in e.catch:
             span("catch", iv.start_s, iv.end_s)
         m = by.get((e.id, phase))
@@ -98,8 +115,9 @@ def timeline(entries, marks, participants: list[str]):
             segs = np.stack([np.column_stack([m["start_s"], y]), np.column_stack([m["end_s"], y])], axis=1)
             ax.add_collection(LineCollection(segs, colors=COLORS[phase],
                                              linewidths=max(0.5, min(6.0, 60 / len(row)))))
-    for kind, color, alpha in (("other", "0.85", 0.6), ("predicted", COLORS["predicted"], 0.18),
-                               ("catch", COLORS["catch"], 0.3)):
+    layers = [("other", "0.85", 0.6), *((("predicted", c), col, 0.3) for c, col in colours.items()),
+              ("catch", COLORS["catch"], 0.3)]
+    for kind, color, alpha in layers:
         if spans[kind]:
             ax.add_collection(PolyCollection(spans[kind], facecolors=color, alpha=alpha, linewidths=0, zorder=0))
     ax.hlines(range(1, len(rows)), 0, duration, color="0.6", lw=0.8)
@@ -109,8 +127,14 @@ def timeline(entries, marks, participants: list[str]):
                   [f"v{e.version}\n{phase}" for e, phase in rows], fontsize=8)
     ax.tick_params(axis="y", length=0)
     other = any(seg.get("speaker") == "other" for e in entries for seg in e.raw.get("segments", []))
-    ax.set_title(f"{entries[0].clip} ({entries[0].item}): red predicted, orange catch"
-                 + (", grey other speaker" if other else "") + "; a row per participant", fontsize=10)
+    shown = [c for c in colours if spans[("predicted", c)]]
+    handles = [Patch(facecolor=colours[c], alpha=0.5, label=f"predicted: {c}") for c in shown]
+    handles.append(Patch(facecolor=COLORS["catch"], alpha=0.5, label="catch"))
+    if other:
+        handles.append(Patch(facecolor="0.85", label="other speaker"))
+    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(handles), fontsize=7,
+              frameon=False)
+    ax.set_title(f"{entries[0].clip} ({entries[0].item}); a row per participant", fontsize=10, pad=16)
     ax.set_xlabel("time in clip (s)")
     return fig
 
@@ -221,4 +245,64 @@ def conditions(summary):
     ax.set_xlabel("condition")
     ax.grid(axis="y", alpha=0.3)
     ax.legend(frameon=False, fontsize=8, loc="upper left")
+    return fig
+
+
+def summary(rows, margin: float):
+    """The report's first figure: per viewing, the ambiguity (captured time) and each condition's
+    detection, mean over participants with its 95% CI (rows: type, phase, mean, ci_low, ci_high;
+    type "captured" or a condition), and each condition's difference from the ambiguity against
+    the equivalence margin (rows' diff, diff_low, diff_high: the 90% CI of the TOST)."""
+    fig = _figure(8, 3.6)
+    left, right = fig.subplots(1, 2, width_ratios=[3, 2])
+    types = list(dict.fromkeys(rows["type"]))
+    conditions = [t for t in types if t != "captured"]
+    colours = {"captured": COLORS["captured"]} | condition_colors(conditions)
+    x = np.arange(len(PHASES))
+    width = 0.8 / max(len(types), 1)
+    for k, typ in enumerate(types):
+        t = rows[rows["type"] == typ].set_index("phase").reindex(list(PHASES))
+        off = (k - (len(types) - 1) / 2) * width
+        err = np.vstack([t["mean"] - t["ci_low"], t["ci_high"] - t["mean"]])
+        label = "captured time (ambiguity)" if typ == "captured" else f"{typ} (detection)"
+        left.errorbar(x + off, t["mean"], yerr=err, fmt="o", ms=6, capsize=4, color=colours[typ], label=label)
+        if typ != "captured":
+            right.errorbar(x + off, t["diff"], yerr=np.vstack([t["diff"] - t["diff_low"], t["diff_high"] - t["diff"]]),
+                           fmt="s", ms=5, capsize=4, color=colours[typ], label=typ)
+    left.set_xticks(x, [f"{p} viewing" for p in PHASES])
+    left.set_ylim(0, 1)
+    left.set_ylabel("fraction marked unnatural (95% CI)")
+    left.grid(axis="y", alpha=0.3)
+    left.legend(frameon=False, fontsize=8, loc="upper left")
+    right.axhspan(-margin, margin, color="0.85", alpha=0.6, lw=0, label=f"equivalence margin ±{margin:g}")
+    right.axhline(0, color="0.5", lw=0.8)
+    right.set_xticks(x, [f"{p} viewing" for p in PHASES])
+    right.set_ylabel("detection − ambiguity (90% CI)")
+    right.grid(axis="y", alpha=0.3)
+    right.legend(frameon=False, fontsize=8, loc="upper left")
+    return fig
+
+
+def item_rates(items, conditions):
+    """Per item and viewing: the ambiguity and each condition's detection, pooled over the
+    participants who saw it (rows of :func:`analysis.table.item_rates`)."""
+    names = list(dict.fromkeys(items["item"]))
+    fig = _figure(max(7.0, 0.22 * len(names) + 2), 5.2)
+    axes = fig.subplots(2, 1, sharex=True)
+    colours = {"captured": COLORS["captured"]} | condition_colors(conditions)
+    x = {n: k for k, n in enumerate(names)}
+    types = ["captured", *[c for c in conditions if c in set(items["type"])]]
+    for ax, phase in zip(axes, PHASES, strict=True):
+        t = items[items["phase"] == phase]
+        for j, typ in enumerate(types):
+            u = t[t["type"] == typ]
+            off = (j - (len(types) - 1) / 2) * 0.15
+            ax.scatter(u["item"].map(x) + off, u["rate"], s=14, color=colours.get(typ, "0.3"),
+                       label="captured time (ambiguity)" if typ == "captured" else typ)
+        ax.set_ylim(0, 1)
+        ax.set_ylabel(f"{phase} viewing")
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend(frameon=False, fontsize=8, ncol=len(types), loc="upper left")
+    axes[1].set_xticks(range(len(names)), names, rotation=90, fontsize=7)
+    axes[1].set_xlabel("item")
     return fig

@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import gc
 import logging
+import math
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from conventions.errors import InputError
 
@@ -24,7 +27,31 @@ from .table import DEFAULT_LAG_S
 log = logging.getLogger(__name__)
 
 #: How the p-values of each test family are adjusted (not a setting: the only method offered).
-MULTIPLE_COMPARISONS = "Holm (1979) step-down, within each test family over the three contrasts"
+MULTIPLE_COMPARISONS = "Holm (1979) step-down"
+#: The tests Holm adjusts, each on its own within a family (analysis.stats.HOLM_COLUMNS).
+ADJUSTED_TESTS = "paired t, Wilcoxon, TOST, non-inferiority and minimum-effect tests, each adjusted on its own"
+
+
+def holm_families(n_conditions: int, n_contrasts: int = 3) -> list[dict]:
+    """The test families Holm's adjustment runs within, with their sizes, for a study of
+    ``n_conditions`` conditions (the report's settings line, stats.json and the analysis plan)."""
+    pairs = n_conditions * (n_conditions - 1) // 2
+    out = [{"family": "pooled contrasts", "size": n_contrasts,
+            "members": "first viewing, repeated viewing, repeated - first (all predicted intervals)"},
+           {"family": "conditions", "size": n_conditions * n_contrasts,
+            "members": f"{n_conditions} condition(s) x {n_contrasts} contrasts, each condition against the ambiguity"}]
+    if pairs:
+        out.append({"family": "pairs of conditions", "size": pairs * 2,
+                    "members": f"{pairs} pair(s) x 2 viewings, detection of one condition against another "
+                               "(t and Wilcoxon)"})
+    return [f | {"method": MULTIPLE_COMPARISONS} for f in out]
+
+
+def families_text(families: list[dict]) -> str:
+    """The families in one sentence."""
+    parts = [f"the {f['size']} {f['family']} ({f['members']})" for f in families]
+    return (f"{MULTIPLE_COMPARISONS} within each family, {ADJUSTED_TESTS}: " + "; ".join(parts)
+            + ". The likelihood-ratio tests of the mixed models are not adjusted (each answers its own question).")
 
 
 class ReportError(InputError):
@@ -77,7 +104,7 @@ class StudyResults:
     participants: object  # participant x phase aggregates
     excluded: dict[str, str]  # participant -> why left out
     tests: object  # analysis.stats.compare
-    mixed: object | None  # analysis.mixed.MixedResult, or None when not fitted
+    mixed: object | None  # analysis.mixed.MixedResult (the LMM), or None when not fitted
     mixed_not_fitted: str | None
     bootstrap: object
     lag_sweep: object
@@ -92,6 +119,12 @@ class StudyResults:
     condition_tests: object = None  # each condition vs ambiguity (analysis.stats.compare_conditions)
     condition_pairs: object = None  # every pair of conditions (analysis.stats.condition_pairs)
     condition_bootstrap: object = None  # per condition (analysis.bootstrap.condition_bootstrap); None: one condition
+    glmm: object | None = None  # analysis.mixed.MixedResult (the binomial GLMM, the primary model), or None
+    glmm_not_fitted: str | None = None
+    lrt: object = None  # analysis.lrt.likelihood_ratio_tests
+    criteria: dict = field(default_factory=dict)  # analysis.lrt.criteria
+    lag_table: object = None  # the main results at reaction lags 0.3-0.9 s (analysis.table.lag_table)
+    items: object = None  # per item x phase x type rates (analysis.table.item_rates)
 
     @property
     def key(self):
@@ -150,9 +183,14 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
     from .bootstrap import cluster_bootstrap
     from .stats import compare, compare_conditions, condition_pairs
     from .table import (
+        SWEEP_LAGS,
+        TABLE_LAGS,
         catch_table,
         condition_participant_table,
+        item_rates,
+        lag_rows,
         lag_sweep,
+        lag_table,
         marks_table,
         participant_table,
         score_tables,
@@ -178,15 +216,17 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
     tests = compare(participants, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=s.n_boot)
     lap("paired tests")
     kept_cond = cond_scores[~cond_scores["participant"].isin(list(excluded))]
-    mixed, not_fitted = _mixed(kept, kept_cond)
-    lap("mixed model")
+    models = _models(kept, kept_cond)
+    lap("mixed models")
     boot = pd.concat([cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed)
                       for by in ("participant", "participant+item")], ignore_index=True)
-    sweep = lag_sweep(sessions, exclude_participants=excluded, tolerance_s=s.tolerance_s, **kw)
+    lags = lag_rows(sessions, SWEEP_LAGS, condition_lags=TABLE_LAGS, exclude_participants=excluded,
+                    tolerance_s=s.tolerance_s, **kw)
+    sweep = lag_sweep(sessions, rows=lags)
+    lag_results = _ordered(lag_table(lags, margin=s.margin, alpha=s.alpha), sessions.key.conditions)
     conditions = condition_participant_table(cond_scores, scores, excluded, sessions.key.conditions)
     simulated = simulated_models(sessions.logs)
     estimates = _estimates(kept, sessions, excluded, simulated, s, kept_cond)
-    power = _power(participants, s)
     lap("bootstrap, lag sweep, estimates")
     cond_tests = compare_conditions(conditions, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=s.n_boot)
     pairs = condition_pairs(conditions, seed=s.seed, n_boot=s.n_boot)
@@ -195,10 +235,63 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
         from .bootstrap import condition_bootstrap
 
         cond_boot = condition_bootstrap(kept_cond, kept, sessions.key.conditions, n_boot=s.n_boot, seed=s.seed)
+    power = _power(participants, s, conditions)
+    items = item_rates(scores, cond_scores, excluded, sessions.key.conditions)
     lap("conditions")
-    return StudyResults(s, key_file(key_path), sessions, scores, catches, participants, excluded, tests, mixed,
-                        not_fitted, boot, sweep, marks_table(sessions), estimates, simulated, power, power_curve,
-                        lap.timings, cond_scores, conditions, cond_tests, pairs, cond_boot)
+    return StudyResults(s, key_file(key_path), sessions, scores, catches, participants, excluded, tests,
+                        models["lmm"], models["lmm_why"], boot, sweep, marks_table(sessions), estimates, simulated,
+                        power, power_curve, lap.timings, cond_scores, conditions, cond_tests, pairs, cond_boot,
+                        models["glmm"], models["glmm_why"], models["lrt"], models["criteria"], lag_results, items)
+
+
+def summary_table(r: StudyResults):
+    """The report's first table: per viewing, the ambiguity and each condition's detection (mean
+    over participants, 95% t CI), and for each condition its difference from the ambiguity with
+    the TOST's 90% CI, the equivalence verdict (:func:`analysis.stats.tost_verdict`) and the
+    Holm-adjusted p-values of the planned tests (the condition family). Columns: phase, type, n,
+    mean, ci_low, ci_high, diff, diff_low, diff_high, verdict, side, t_p_holm, equivalence_p_holm
+    (TOST when equivalent or undecided, the minimum-effect test when not equivalent)."""
+    import pandas as pd
+    from scipy import stats as st
+
+    def mean_ci(x):
+        x = np.asarray(x, float)
+        x = x[np.isfinite(x)]
+        n, m = len(x), float(x.mean()) if len(x) else math.nan
+        half = float(st.t.ppf(0.975, n - 1) * x.std(ddof=1) / math.sqrt(n)) if n >= 2 else math.nan
+        return n, m, m - half, m + half
+
+    rows = []
+    tests = r.condition_tests.set_index(["condition", "contrast"]) if len(r.condition_tests) else None
+    for phase in ("first", "repeated"):
+        amb = r.participants.loc[r.participants["phase"] == phase, "ambiguity"]
+        if amb.notna().sum() == 0:
+            continue
+        n, m, lo, hi = mean_ci(amb)
+        rows.append({"phase": phase, "type": "captured", "n": n, "mean": m, "ci_low": lo, "ci_high": hi})
+        for cond in r.key.conditions:
+            t = r.conditions[(r.conditions["condition"] == cond) & (r.conditions["phase"] == phase)]
+            if t["detection"].notna().sum() == 0:
+                continue
+            n, m, lo, hi = mean_ci(t["detection"])
+            row = {"phase": phase, "type": cond, "n": n, "mean": m, "ci_low": lo, "ci_high": hi}
+            if tests is not None and (cond, phase) in tests.index:
+                x = tests.loc[(cond, phase)]
+                decided = x.get("tost_verdict") == "not equivalent"
+                row |= {"diff": x.get("t_mean_diff"), "diff_low": x.get("tost_ci90_low"),
+                        "diff_high": x.get("tost_ci90_high"), "verdict": x.get("tost_verdict"),
+                        "side": x.get("tost_side"), "t_p_holm": x.get("t_p_holm"),
+                        "equivalence_p_holm": x.get("min_effect_p_holm") if decided else x.get("tost_p_holm")}
+            rows.append(row)
+    cols = ["phase", "type", "n", "mean", "ci_low", "ci_high", "diff", "diff_low", "diff_high", "verdict", "side",
+            "t_p_holm", "equivalence_p_holm"]
+    return pd.DataFrame(rows).reindex(columns=cols)
+
+
+def _ordered(table, conditions):
+    """``table``'s rows with condition "all" first, then the key's conditions in its order."""
+    order = {c: k for k, c in enumerate(["all", *conditions])}
+    return table.sort_values("condition", key=lambda c: c.map(order), kind="stable").reset_index(drop=True)
 
 
 def _load(key_file_: Path, logs_dirs, bundle, s: ReportSettings):
@@ -233,24 +326,73 @@ def _excluded(scores, catches, s: ReportSettings) -> dict[str, str]:
             for p in sorted(scores["participant"].unique()) if p not in keep}
 
 
-def _mixed(kept, kept_cond):
-    """(MixedResult, None), or (None, why) when there are too few participants or clips, or the fit fails."""
+def _models(kept, kept_cond) -> dict:
+    """The LMM and the GLMM (:mod:`analysis.mixed`), their likelihood-ratio tests and criteria
+    (:mod:`analysis.lrt`); a model that cannot be fitted (too few participants or items, or its
+    fit fails) is None with the reason."""
+    import pandas as pd
+
+    from .lrt import criteria
+    from .mixed import check_data, design, long_rates
+
+    try:
+        data = long_rates(kept, kept_cond)
+        check_data(data)
+        X = design(data)
+    except ValueError as exc:
+        log.warning("mixed models not fitted: %s", exc)
+        why = str(exc)
+        return {"lmm": None, "lmm_why": why, "glmm": None, "glmm_why": why, "lrt": pd.DataFrame(), "criteria": {}}
+    # Thousands of small factorizations: BLAS threads cost more in start-up than they save
+    # (bench/report_speed.py: 30 s on two OpenBLAS threads, 18 s on one).
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        glmm, glmm_why, glmm_lrt = _glmm_chain(data, X)
+        lmm, lmm_why, lmm_lrt = _lmm_chain(data, X)
+    parts = [t for t in (glmm_lrt, lmm_lrt) if len(t)]
+    lrt = pd.concat(parts, ignore_index=True) if parts else glmm_lrt
+    return {"lmm": lmm, "lmm_why": lmm_why, "glmm": glmm, "glmm_why": glmm_why, "lrt": lrt,
+            "criteria": criteria(lmm, glmm, lrt)}
+
+
+_FIT_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def _glmm_chain(data, X):
+    """(the GLMM, why not, its likelihood-ratio tests)."""
+    from .lrt import likelihood_ratio_tests
+    from .mixed import binomial_model
+
+    try:
+        glmm, fit = binomial_model(None, None, data, X)
+    except _FIT_ERRORS as exc:
+        log.warning("GLMM not fitted: %s", exc)
+        return None, str(exc), likelihood_ratio_tests(data, None, None, None, X)
+    return glmm, None, likelihood_ratio_tests(data, None, glmm, fit, X)
+
+
+def _lmm_chain(data, X):
+    """(the LMM, why not, its likelihood-ratio tests)."""
+    from .lrt import likelihood_ratio_tests
     from .mixed import mixed_model
 
     try:
-        return mixed_model(kept, kept_cond), None
-    except (ValueError, ArithmeticError) as exc:
-        log.warning("mixed model not fitted: %s", exc)
-        return None, str(exc)
+        lmm = mixed_model(None, None, data, X)
+    except _FIT_ERRORS as exc:
+        log.warning("LMM not fitted: %s", exc)
+        return None, str(exc), likelihood_ratio_tests(data, None, None, None, X)
+    return lmm, None, likelihood_ratio_tests(data, lmm, None, None, X)
 
 
 def _estimates(kept, sessions, excluded: dict, simulated: dict, s: ReportSettings, cond_scores=None):
     """Observer parameters as the data show them; beside them the known ones when every simulated
     session came from one model."""
-    from .observers import estimate_parameters
+    from .estimates import estimate_parameters
 
     kept_logs = [lg for lg in sessions.logs if lg.participant not in excluded]
-    estimates = estimate_parameters(kept, kept_logs, sessions.key, tolerance_s=s.tolerance_s, cond_scores=cond_scores)
+    estimates = estimate_parameters(kept, kept_logs, sessions.key, tolerance_s=s.tolerance_s, cond_scores=cond_scores,
+                                    n_boot=s.n_boot, seed=s.seed)
     if len(simulated["models"]) == 1:
         model = simulated["models"][0]
 
@@ -293,20 +435,27 @@ def simulated_models(logs) -> dict:
     return {"count": len(sessions), "models": models}
 
 
-def _power(participants, s: ReportSettings) -> dict:
+def _power(participants, s: ReportSettings, conditions=None) -> dict:
     """Participants needed for the TOST to show equivalence within the margin (analytic), with the
-    sd of differences this study observed, assuming a true difference of 0 and the observed one."""
+    sd of differences this study observed, assuming a true difference of 0 and the observed one:
+    for all predicted intervals (condition "all") and, with several conditions, for each
+    condition with its own sd (its detection - the ambiguity, per participant)."""
     from .power import participants_needed
 
+    groups = [("all", participants)]
+    if conditions is not None and conditions["condition"].nunique() > 1:
+        groups += list(conditions.groupby("condition", sort=False))
     rows = []
-    for phase in ("first", "repeated"):
-        d = participants.loc[participants["phase"] == phase, "difference"].dropna()
-        if len(d) < 2:
-            continue
-        sd, mean = float(d.std(ddof=1)), float(d.mean())
-        for assumed, true in (("zero", 0.0), ("observed", mean)):
-            rows.append({"phase": phase, "sd_difference": sd, "assumed_true_difference": assumed,
-                         "true_difference": true, "margin": s.margin, "alpha": s.alpha, "power": s.power_target,
-                         "n_needed": participants_needed(sd, s.margin, true_diff=true, alpha=s.alpha,
-                                                         power=s.power_target)})
+    for cond, table in groups:
+        for phase in ("first", "repeated"):
+            d = table.loc[table["phase"] == phase, "difference"].dropna()
+            if len(d) < 2:
+                continue
+            sd, mean = float(d.std(ddof=1)), float(d.mean())
+            for assumed, true in (("zero", 0.0), ("observed", mean)):
+                rows.append({"condition": cond, "phase": phase, "n_observed": len(d), "sd_difference": sd,
+                             "assumed_true_difference": assumed, "true_difference": true, "margin": s.margin,
+                             "alpha": s.alpha, "power": s.power_target,
+                             "n_needed": participants_needed(sd, s.margin, true_diff=true, alpha=s.alpha,
+                                                             power=s.power_target)})
     return {"method": "analytic TOST power (statsmodels TTestPower, one-sided tests combined)", "rows": rows}

@@ -68,7 +68,8 @@ def test_report_writes_html_tables_and_stats(study, tmp_path):
     assert mm["random_slopes"] == ["model"] or mm["fallback"]  # one condition: its slope, or a stated fallback
     assert {r["resampled"] for r in stats["bootstrap"]} == {"participants", "participants and clips"}
     html = (rep / "report.html").read_text()
-    assert html.count('src="data:image/png;base64,') == 6 + 6  # six summary figures + one timeline per clip
+    # the summary, six figures of the whole study, the per-item rates, and one timeline per clip
+    assert html.count('src="data:image/png;base64,') == 1 + 6 + 1 + 6
     assert "Holm" in html and "statsmodels" in html
     assert "in 11 scored sessions" in html and "(11 log files)" in html and "incomplete sessions:\n1;" in html
     assert "Clip viewings not scored: " in html and "{" not in html.split("Clip viewings not scored: ")[1][:80]
@@ -113,7 +114,8 @@ def test_a_study_with_only_a_first_viewing_is_reported(tmp_path):
     write_logs(key, tmp_path / "logs", 6, ObserverModel(), seed=1, phases=("first",))
     stats = build_report(tmp_path / "key.json", tmp_path / "logs", tmp_path / "rep", ReportSettings(n_boot=100))
     assert [r["contrast"] for r in stats["tests"]] == ["first"]
-    assert "needs at least 2 participants, 2 clips and both phases" in stats["mixed_model"]["not_fitted"]
+    assert "needs at least 2 participants, 2 items and both phases" in stats["mixed_model"]["not_fitted"]
+    assert "needs at least 2 participants, 2 items and both phases" in stats["glmm"]["not_fitted"]
     scores = pd.read_csv(tmp_path / "rep" / "tables" / "scores.csv", keep_default_na=False)
     assert set(scores["phase"]) == {"first"} and (scores["excluded"] == "").all()  # no "repeated" rows at all
     assert json.loads((tmp_path / "rep" / "stats.json").read_text())["bootstrap"][0]["estimate"] is not None

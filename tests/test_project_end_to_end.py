@@ -50,9 +50,12 @@ def test_report_recovers_the_observers_parameters(chain):
     for phase in ("first", "repeated"):
         m = model.phase(phase)
         assert est[phase]["hit_rate"] == 1.0 and est[phase]["false_alarms_per_min"] == 0.0, phase
-        # 16 sampled lags per phase (sd_log 0.2): the median within 0.15 s; a first-viewing press
-        # comes on the first frame at or after the planned time (+ up to 1/30 s)
-        assert est[phase]["lag_median_s"] == pytest.approx(m.lag_median_s, abs=0.15), phase
+        if phase == "first":
+            # 16 sampled lags (sd_log 0.2): the median within 0.15 s; a first-viewing press comes on
+            # the first frame at or after the planned time (+ up to 1/30 s)
+            assert est[phase]["lag_median_s"] == pytest.approx(m.lag_median_s, abs=0.15), phase
+        else:  # every repeated-viewing edge set while paused (live_share 0): no reaction to time
+            assert est[phase]["lag_median_s"] is None
         assert est[phase]["hold_median_s"] == pytest.approx(m.hold_median_s, abs=0.15), phase
     first = next(r for r in stats["tests"] if r["contrast"] == "first")
     assert first["mean_x"] > first["mean_y"] and first["t_p"] < 0.05  # predicted intervals marked more
@@ -94,7 +97,8 @@ def test_reported_rates_equal_eqs_7_and_8_on_the_planned_marks(chain):
 def test_report_files_and_logs_say_they_are_simulated(chain):
     root, key, model, stats = chain
     html = (root / "report" / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 6 + 2
+    # the summary, 6 figures of the results, the per-item rates and the 2 clips' timelines
+    assert html.count("data:image/png;base64,") == 1 + 6 + 1 + 2
     log = next((root / "logs" / CODES[0]).glob("*.jsonl"))
     start = json.loads(log.read_text().splitlines()[0])
     assert start["event"] == "session_start" and start["data"]["simulated_input"]["rate"] == 8.0

@@ -83,8 +83,8 @@ def edits(draw, n_records):
 def check(root, key, folder, path):
     """What a report and a resumed session do with the forged log at ``path``: no exception but
     the project's own (the analysis excludes or scores it; the plan is a plan or a refusal)."""
+    from analysis.estimates import estimate_parameters
     from analysis.load import load_sessions
-    from analysis.observers import estimate_parameters
     from analysis.results import simulated_models
     from analysis.table import catch_table, lag_sweep, marks_table, score_tables
     from study_app.log import read_log

@@ -14,6 +14,7 @@ HEAVY = ["torch", "pyrender", "librosa", "OpenGL", "model.rigs.rig", "model.rigs
     ("stimuli.bundle", set()),  # the manifest/key readers the app and the analysis use
     ("analysis.report", set()), ("analysis.observers", set()), ("analysis.power", set()),
     ("study_app.simulate", set()),  # the input-plan format, without Qt
+    ("analysis.plan", set()), ("stimuli.design", set()),  # the analysis plan, from the study file alone
 ])
 def test_import_is_light(package, allowed):
     code = (f"import sys, {package}; assert 'numpy' not in sys.modules or {package!r} != 'stimuli.bundle'; "

@@ -1,0 +1,189 @@
+"""The analysis plan: written before any data (``python -m analysis plan STUDY.toml --out
+plan.json``), stated by the report with its SHA-256 and every deviation from it (``python -m
+analysis report --plan plan.json``). The format is owned here.
+
+**plan.json** (``format = "facestudy.analysis-plan"``, ``schema_version = 1``)::
+
+    created, facestudy (version),
+    study {file (name only), study_id, versions, conditions [...], clips (count), practice, phases,
+           break_every}   (stimuli.design: no seed, schedule or take; nothing secret),
+    participants {planned, rule (how the number was chosen, free text)},
+    settings {every field of analysis.results.ReportSettings},
+    exclusions [rules, in words], alpha, margin, lags {first_s, repeated_s, sensitivity_s [...]},
+    models {primary, glmm, lmm, fallback, singular_tolerance},
+    tests [{family, size, members, method}]   (analysis.results.holm_families),
+    model_comparison [terms tested by likelihood ratio],
+    secondary [analyses reported beside the planned tests]
+
+A plan file is never overwritten. Reading one checks its format and every field the comparison
+uses; a plan that is not one is refused with the file and the field named.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+from conventions.errors import InputError
+from conventions.files import sha256_file, write_json_atomic
+
+from .results import ReportSettings, holm_families
+
+PLAN_FORMAT = "facestudy.analysis-plan"
+PLAN_VERSION = 1
+
+
+class PlanError(InputError):
+    """An analysis plan that cannot be written (the file exists) or read (not a plan, malformed)."""
+
+
+@dataclass(frozen=True)
+class Plan:
+    path: Path
+    sha256: str
+    doc: dict
+
+
+def make_plan(study_path, settings: ReportSettings, participants: int, *, rule: str = "") -> dict:
+    """The plan document (module docstring) for the study TOML at ``study_path``."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from stimuli.design import read_design
+
+    from .lmm import SINGULAR_TOL
+    from .lrt import FIXED_TESTS, SLOPES_TEST
+    from .mixed import FORMULA, GLMM_FORMULA, PRIMARY_MODEL
+    from .table import TABLE_LAGS
+
+    settings.check()
+    if not isinstance(participants, int) or participants < 2:
+        raise PlanError(f"planned participants: {participants!r}; at least 2 are needed")
+    design = read_design(study_path)
+    try:
+        facestudy = version("facestudy")
+    except PackageNotFoundError:
+        facestudy = "unknown"
+    s = settings
+    exclusions = [
+        "a log that is unreadable, forged (hash chain broken), of another build, conflicting with another, or off "
+        "the session plan is left out with its reason (analysis.load); --strict refuses the study instead",
+        "sessions recorded without sound are left out" + (" (included: include_silent)" if s.include_silent else ""),
+        "practice clips are not scored; a first viewing interrupted or refused by the online server is not scored",
+        ("transition zones (crossfades) excluded from P and C" if s.exclude_transitions else
+         "transition zones scored"),
+        ("catch intervals and the tolerance after them excluded from P and C" if s.exclude_catch else
+         "catch intervals scored as captured time"),
+        (f"participants who mark fewer than {s.min_catch_hit_rate:g} of the catch intervals are excluded"
+         if s.min_catch_hit_rate is not None else "no participant is excluded for missing catch intervals"),
+    ]
+    return {"format": PLAN_FORMAT, "schema_version": PLAN_VERSION,
+            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"), "facestudy": facestudy,
+            "study": {"file": Path(study_path).name, "study_id": design.study_id, "versions": design.versions,
+                      "conditions": list(design.conditions), "clips": len(design.clips), "practice": design.practice,
+                      "phases": list(design.session.phases), "break_every": design.session.break_every},
+            "participants": {"planned": participants, "rule": rule},
+            "settings": asdict(s), "exclusions": exclusions, "alpha": s.alpha, "margin": s.margin,
+            "lags": {"first_s": s.lag_s, "repeated_s": s.lag_repeated_s, "sensitivity_s": list(TABLE_LAGS)},
+            "models": {"primary": PRIMARY_MODEL,
+                       "glmm": f"{GLMM_FORMULA} + (1 + type || participant) + (1 | item), binomial (logit), Laplace",
+                       "lmm": f"{FORMULA} + (1 + type || participant) + (1 | item), REML",
+                       "fallback": "slopes whose variance is at 0 are dropped; a fit that does not converge is "
+                                   "refitted with random intercepts only",
+                       "singular_tolerance": SINGULAR_TOL},
+            "tests": holm_families(len(design.conditions)),
+            "model_comparison": [*FIXED_TESTS, SLOPES_TEST],
+            "secondary": ["Wilcoxon signed-rank tests", "cluster bootstraps", "segment d' and c",
+                          "the main results at reaction lags " + ", ".join(f"{x:g}" for x in TABLE_LAGS) + " s",
+                          "per-item rates", "observer parameters with bootstrap intervals", "power per condition"]}
+
+
+def write_plan(doc: dict, out) -> Path:
+    """Write ``doc`` to ``out`` (refused if ``out`` exists: a plan is written once)."""
+    out = Path(out)
+    if out.exists():
+        raise PlanError(f"{out}: a file is already there; a plan is written once (choose another --out)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out, doc)
+    return out
+
+
+def read_plan(path) -> Plan:
+    """The plan at ``path`` with its SHA-256, checked field by field (module docstring)."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise PlanError(f"{path}: no such plan file") from None
+    try:
+        doc = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise PlanError(f"{path}: not a JSON analysis plan ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != PLAN_FORMAT:
+        raise PlanError(f"{path}: not an analysis plan (format is not {PLAN_FORMAT!r})")
+    if doc.get("schema_version") != PLAN_VERSION:
+        raise PlanError(f"{path}: schema_version {doc.get('schema_version')!r}; this version reads {PLAN_VERSION}")
+    problems = []
+    settings = doc.get("settings")
+    names = {f.name for f in fields(ReportSettings)}
+    if not isinstance(settings, dict):
+        problems.append("settings: missing or not an object")
+    else:
+        problems += [f"settings.{k}: unknown setting" for k in settings if k not in names]
+    study = doc.get("study")
+    if not isinstance(study, dict) or not isinstance(study.get("conditions"), list):
+        problems.append("study.conditions: missing or not a list")
+    planned = (doc.get("participants") or {}).get("planned") if isinstance(doc.get("participants"), dict) else None
+    if not isinstance(planned, int) or isinstance(planned, bool) or planned < 2:
+        problems.append(f"participants.planned: {planned!r}, not a whole number >= 2")
+    if not isinstance(doc.get("tests"), list):
+        problems.append("tests: missing or not a list")
+    if problems:
+        raise PlanError(f"{path}: " + "; ".join(problems))
+    return Plan(path, sha256_file(path), doc)
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        return a is not None and b is not None and math.isclose(float(a), float(b), rel_tol=1e-12, abs_tol=1e-12)
+    return a == b
+
+
+def deviations(plan: dict, r) -> list[dict]:
+    """Every way the analysis ``r`` (:class:`analysis.results.StudyResults`) departs from the plan:
+    [{what, planned, actual, note}], in the plan's order: each setting, the design (conditions,
+    phases), the number of participants analysed, the test families' sizes, and the fitted models
+    where a fallback changed them (noted as the plan's rule)."""
+    out = []
+    used = asdict(r.settings)
+    for name, planned in plan.get("settings", {}).items():
+        if name in used and not _same(planned, used[name]):
+            out.append({"what": f"setting {name}", "planned": planned, "actual": used[name], "note": ""})
+    study = plan.get("study", {})
+    if list(study.get("conditions", [])) != list(r.key.conditions):
+        out.append({"what": "conditions", "planned": study.get("conditions"), "actual": list(r.key.conditions),
+                    "note": "the key's conditions differ from the study's"})
+    phases = sorted(set(r.scores["phase"]))
+    if sorted(study.get("phases", phases)) != phases:
+        out.append({"what": "phases", "planned": study.get("phases"), "actual": phases, "note": ""})
+    n = int(r.participants["participant"].nunique())
+    planned_n = plan.get("participants", {}).get("planned")
+    if planned_n is not None and n != planned_n:
+        out.append({"what": "participants analysed", "planned": planned_n, "actual": n,
+                    "note": f"{len(r.excluded)} excluded by the rule" if r.excluded else ""})
+    sizes = {"pooled contrasts": len(r.tests), "conditions": len(r.condition_tests),
+             "pairs of conditions": len(r.condition_pairs)}
+    for fam in plan.get("tests", []):
+        if isinstance(fam, dict) and fam.get("family") in sizes and fam.get("size") != sizes[fam["family"]]:
+            out.append({"what": f"test family {fam['family']}", "planned": fam.get("size"),
+                        "actual": sizes[fam["family"]], "note": "tests in the family (Holm)"})
+    for name, m in (("GLMM", r.glmm), ("LMM", r.mixed)):
+        if m is None:
+            out.append({"what": f"{name}", "planned": "fitted", "actual": "not fitted", "note": ""})
+        elif m.fallback:
+            out.append({"what": f"{name} random part", "planned": "(1 + type || participant) + (1 | item)",
+                        "actual": m.formula.split(" + ", 1)[1] if " + " in m.formula else m.formula,
+                        "note": f"the plan's fallback rule: {m.fallback}"})
+    return out
