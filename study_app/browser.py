@@ -5,7 +5,9 @@ It passes the audio check, agrees to the consent, reads the instructions, and fo
 plan (:mod:`study_app.simulate`'s format): in a first viewing it holds the mark key from the first
 frame at or after each planned start to the first frame at or after the planned end (it waits for
 the frame with ``requestVideoFrameCallback``, then sends the key through the browser's input
-pipeline); in a repeated viewing it pauses, and for each planned stretch seeks to its start,
+pipeline); in a repeated viewing it sets the stretches the plan marks ``live`` while the clip
+plays (it seeks to just before one, lets it play and presses ``[`` on the frame at its start and
+``]`` on the frame at its end), then pauses, and for each other stretch seeks to its start,
 presses ``[``, seeks to its end, presses ``]`` (edges placed while paused), then confirms with
 Enter. Stimuli or phases the plan leaves out are watched without marking. Each screen is
 recognised by the page's ``document.body.dataset.screen`` and ``screenNo``.
@@ -57,6 +59,7 @@ class BrowserParticipant:
     driver: object
     url: str
     plan: dict = field(default_factory=dict)  # marks: {stimulus id: {phase: [[start_s, end_s], ...]}}
+    live: dict = field(default_factory=dict)  # {stimulus id: [bool per repeated stretch]}: set while playing
     mark_key: str = " "
     timeout_s: float = 120.0
     seen: list = field(default_factory=list)  # (screen, clip) in the order shown
@@ -141,15 +144,25 @@ class BrowserParticipant:
         from selenium.webdriver.common.keys import Keys
 
         self.wait_media(0.0)
+        stretches = self.plan.get(clip, {}).get("repeated", [])
+        flags = self.live.get(clip, [False] * len(stretches))
+        for (a, b), live in zip(stretches, flags, strict=True):
+            if live:  # the clip is playing: seek to just before, and press on the frames at the edges
+                self.seek(max(0.0, a - 0.3))
+                self.sent.append((clip, "[", self.wait_media(a)))
+                self.keys("[")
+                self.sent.append((clip, "]", self.wait_media(b)))
+                self.keys("]")
         self.keys(" ")  # pause
         self.driver.execute_async_script(
             "const done = arguments[0]; const v = document.getElementById('video');"
             "const check = () => v.paused ? done(true) : setTimeout(check, 10); check();")
-        for a, b in self.plan.get(clip, {}).get("repeated", []):
-            self.seek(a)
-            self.keys("[")
-            self.seek(b)
-            self.keys("]")
+        for (a, b), live in zip(stretches, flags, strict=True):
+            if not live:
+                self.seek(a)
+                self.keys("[")
+                self.seek(b)
+                self.keys("]")
         self.keys(Keys.RETURN)
 
 
@@ -168,7 +181,8 @@ def simulate_online(bundle, logs, plans: list, *, timeout_s: float = 600.0) -> l
         driver = chromium()
         try:
             for (token, code), path in zip(pairs, plans, strict=True):
-                p = BrowserParticipant(driver, f"{server.url}/s/{token}", read_plan(path)["marks"],
+                plan = read_plan(path)
+                p = BrowserParticipant(driver, f"{server.url}/s/{token}", plan["marks"], plan.get("live", {}),
                                        timeout_s=timeout_s)
                 p.run()
                 log.info("%s: a browser session following %s, %d screens", code, Path(path).name, len(p.seen))

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from PyQt6.QtCore import QEvent, QPointF, Qt
 from PyQt6.QtGui import QImage, QKeyEvent, QMouseEvent
+from PyQt6.QtMultimedia import QMediaPlayer
 from PyQt6.QtWidgets import QApplication
 
 
@@ -117,6 +118,11 @@ class Driver:
 
     def pause(self) -> None:
         self.window.player.pause()
+
+    @property
+    def playing(self) -> bool:
+        """Whether the clip is playing."""
+        return self.window.player.playbackState() == QMediaPlayer.PlaybackState.PlayingState
 
     def seek(self, seconds: float) -> None:
         """Move the playhead (as dragging the player's position would)."""

@@ -15,6 +15,9 @@ carries ``simulated_input`` (plan source or seed, rate), so the log cannot pass 
 
     participant: "P001"
     marks: {<stimulus id>: {"first": [[start_s, end_s], ...], "repeated": [[start_s, end_s], ...]}}
+    live: {<stimulus id>: [true | false, ...]}   optional: per repeated stretch, whether it is set
+          while the clip plays (its ``[`` and ``]`` pressed on the frames at its start and end) or
+          while paused (entered on the timeline); absent: every stretch while paused
     source: {...}   free-form: what produced the plan (model, parameters, seed)
 
 Stimuli or phases the plan leaves out are watched without marking.
@@ -34,13 +37,16 @@ PLAN_FORMAT = "facestudy.input-plan"
 PLAN_VERSION = 1
 
 
-def write_plan(path, participant: str, marks: dict, source: dict) -> Path:
-    """Write an input plan (module docstring; atomically); ``marks[stimulus][phase]`` lists (start, end) in s."""
+def write_plan(path, participant: str, marks: dict, source: dict, live: dict | None = None) -> Path:
+    """Write an input plan (module docstring; atomically); ``marks[stimulus][phase]`` lists (start,
+    end) in s; ``live[stimulus]``: per repeated stretch, whether it is set while the clip plays."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = {**header(PLAN_FORMAT, PLAN_VERSION), "participant": participant,
            "marks": {sid: {ph: [[round(float(a), 6), round(float(b), 6)] for a, b in ivs] for ph, ivs in phases.items()}
                      for sid, phases in marks.items()}, "source": source}
+    if live:
+        doc["live"] = {sid: [bool(x) for x in flags] for sid, flags in live.items()}
     return write_json_atomic(path, doc, indent=1)
 
 
@@ -57,6 +63,14 @@ def read_plan(path) -> dict:
             if ph not in ("first", "repeated") or any(len(iv) != 2 or not iv[0] < iv[1] for iv in ivs):
                 raise InputError(f"{path}: marks[{sid!r}][{ph!r}] must be a phase's [[start, end], ...] with "
                                  "start < end")
+    live = doc.get("live", {})
+    if not isinstance(live, dict):
+        raise InputError(f"{path}: live must be an object of stimulus -> [true | false, ...]")
+    for sid, flags in live.items():
+        stretches = doc.get("marks", {}).get(sid, {}).get("repeated", [])
+        if not isinstance(flags, list) or len(flags) != len(stretches) or not all(isinstance(x, bool) for x in flags):
+            raise InputError(f"{path}: live[{sid!r}] must hold one true or false per repeated stretch "
+                             f"({len(stretches)})")
     return doc
 
 
@@ -87,6 +101,10 @@ class _Participant:
         self.marks: dict[str, list[list[float]]] = {}  # without a plan: what was held, per clip
         self.cursor = (None, 0)  # (clip, index of the next planned mark)
         self.reviewed = None
+        self.live_jobs: list[tuple[float, float]] = []  # repeated stretches still to set while the clip plays
+        self.bracket_open = False
+        self.live_started = False  # a frame of the live part arrived (the clip is playing)
+        self.paused_jobs: list[tuple[float, float]] = []
 
     def shoot(self, name: str) -> None:
         if self.screenshots is not None and name not in self.shots:
@@ -94,7 +112,11 @@ class _Participant:
             self.d.screenshot(self.screenshots / f"app-{name}.png")
 
     def on_frame(self, frame) -> None:
-        """With a plan: press and release on the first frame at or after the planned times."""
+        """With a plan: press and release on the first frame at or after the planned times (the
+        first viewing's mark key, or a live stretch's ``[`` and ``]`` in the repeated viewing)."""
+        if self.d.state == "repeated" and self.live_jobs and frame.isValid():
+            self._live_edge(frame.startTime() / 1e6)
+            return
         if self.plan is None or self.d.state != "first" or not frame.isValid():
             return
         sid = self.d.clip.id
@@ -124,6 +146,8 @@ class _Participant:
         elif s == "repeated" and self.reviewed != self.d.step_key:
             self.reviewed = self.d.step_key
             self._review()
+        elif s == "repeated" and self.live_jobs and self.live_started and not self.d.playing:
+            self._clip_ended()
         elif s == "end":
             self.shoot("end")
             return False
@@ -143,15 +167,57 @@ class _Participant:
             spans[-1][1] = t
 
     def _review(self) -> None:
-        """The repeated viewing: the planned (or held) stretches entered on the timeline, then Enter."""
+        """The repeated viewing: the stretches the plan sets live are marked while the clip plays
+        (``[`` and ``]`` on the frames at their edges); then, paused, the others are entered on the
+        timeline, and Enter confirms."""
+        sid = self.d.clip.id
+        stretches = self.planned.get(sid, {}).get("repeated", []) if self.plan is not None else self.marks.get(sid, [])
+        flags = (self.plan or {}).get("live", {}).get(sid, [False] * len(stretches))
+        jobs = [(a, b, live) for (a, b), live in zip(stretches, flags, strict=True) if b > a]
+        self.live_jobs = [(a, b) for a, b, live in jobs if live]
+        self.paused_jobs = [(a, b) for a, b, live in jobs if not live]
+        self.bracket_open = self.live_started = False
+        if self.live_jobs:
+            self.d.seek(max(0.0, self.live_jobs[0][0] - 0.3))  # playing: from just before the first stretch
+        else:
+            self._finish_review()
+
+    def _live_edge(self, t: float) -> None:
+        from PyQt6.QtCore import Qt
+
+        self.live_started = True
+        a, b = self.live_jobs[0]
+        end = min(b, self.d.clip.duration_s - 0.1)  # the clip's last frames may not arrive
+        if not self.bracket_open and t >= a:
+            self.d.key(Qt.Key.Key_BracketLeft)
+            self.bracket_open = True
+        elif self.bracket_open and t >= end:
+            self.d.key(Qt.Key.Key_BracketRight)
+            self.bracket_open = False
+            self.live_jobs.pop(0)
+            if not self.live_jobs:
+                self._finish_review()
+            elif self.live_jobs[0][0] < t:
+                self.d.seek(max(0.0, self.live_jobs[0][0] - 0.3))
+
+    def _clip_ended(self) -> None:
+        """The clip stopped at its end before a live stretch was closed: close it there; the
+        stretches not reached are entered while paused."""
+        from PyQt6.QtCore import Qt
+
+        if self.bracket_open:
+            self.d.key(Qt.Key.Key_BracketRight)
+            self.live_jobs.pop(0)
+        self.paused_jobs += self.live_jobs
+        self.live_jobs, self.bracket_open = [], False
+        self._finish_review()
+
+    def _finish_review(self) -> None:
         from PyQt6.QtCore import Qt, QTimer
 
         self.d.pause()
-        sid = self.d.clip.id
-        stretches = self.planned.get(sid, {}).get("repeated", []) if self.plan is not None else self.marks.get(sid, [])
-        for a, b in stretches:
-            if b > a:
-                self.d.drag_interval(a, b)
+        for a, b in self.paused_jobs:
+            self.d.drag_interval(a, b)
         self.shoot("repeated-viewing")
         QTimer.singleShot(200, lambda: self.d.key(Qt.Key.Key_Return))
 

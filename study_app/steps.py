@@ -252,7 +252,11 @@ class RepeatedViewingStep(ViewingStep):
 
     def key_press(self, key: int) -> None:
         w, tl = self.window, self.window.timeline
-        player, t = w.player, w.player.position() / 1000
+        player = w.player
+        # the playhead: while playing, the frame on screen (the module's rule; position() updates
+        # only every few frames), while paused the position a seek set
+        playing = player.playbackState() == QMediaPlayer.PlaybackState.PlayingState
+        t = w.frame_us / 1e6 if playing and w.frame_us is not None else player.position() / 1000
         end_ms = int(self.stimulus.duration_s * 1000)
         if key == Qt.Key.Key_Space:
             playing = player.playbackState() == QMediaPlayer.PlaybackState.PlayingState

@@ -74,7 +74,8 @@ def online(tmp_path_factory, tiny_build):
     try:
         def page(code):
             url = links[code].replace("http://127.0.0.1:0", server.url)
-            return BrowserParticipant(driver, url, read_plan(root / "plans" / f"{code}.json")["marks"])
+            plan = read_plan(root / "plans" / f"{code}.json")
+            return BrowserParticipant(driver, url, plan["marks"], plan.get("live", {}))
 
         first = page(CODES[0])
         starts = parallel_starts(server.url, links[CODES[0]].rsplit("/", 1)[1], 200)  # a script, or many tabs

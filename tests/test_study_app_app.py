@@ -378,3 +378,26 @@ def test_repeated_viewing_records_which_edges_were_set_while_playing(qtbot, bund
     assert [[round(a / 1e6, 2), round(b / 1e6, 2)] for a, b in final["intervals_us"]][0] == [0.05, 0.25]
     assert final["intervals_us"][1][1] == round(min(live_b + 0.1, 0.99) * 1e6)
     assert final["edges_live"] == [[False, False], [True, False]]
+
+
+def test_a_simulated_participant_sets_planned_stretches_while_the_clip_plays(bundle, tmp_path):
+    """The input plan's ``live`` stretches are marked while the clip plays ([ and ] sent on the
+    frames at their edges), the others entered while paused; the log's edges_live says which."""
+    from study_app.simulate import PLAN_FORMAT, PLAN_VERSION, run_session
+
+    ids = [s.id for s in bundle.stimuli] + ([bundle.practice.id] if bundle.practice else [])
+    dur = {sid: bundle.stimulus(sid).duration_s for sid in ids}
+    plan = {"format": PLAN_FORMAT, "schema_version": PLAN_VERSION, "participant": "P014", "source": {"test": True},
+            "marks": {sid: {"repeated": [[0.4 * dur[sid], 0.6 * dur[sid]], [0.75 * dur[sid], 0.9 * dur[sid]]]}
+                      for sid in ids},
+            "live": {sid: [True, False] for sid in ids}}
+    path = run_session(bundle, tmp_path / "logs", "P014", plan=plan, rate=2.0, timeout_s=120)
+    finals = [r for r in read_log(path).records if r["event"] == "intervals_final"]
+    assert len(finals) == 4
+    for r in finals:
+        d = dur[r["clip"]]
+        assert r["data"]["edges_live"] == [[True, True], [False, False]]
+        (a, b), (c, e) = ((x / 1e6 for x in iv) for iv in r["data"]["intervals_us"])
+        # live: the key on the first frame at or after the planned time (frames at 2x speed), paused: exact
+        assert 0.4 * d - 0.02 <= a <= 0.4 * d + 0.2 and 0.6 * d - 0.02 <= b <= 0.6 * d + 0.2, (a, b)
+        assert c == pytest.approx(0.75 * d, abs=1e-3) and e == pytest.approx(0.9 * d, abs=1e-3)

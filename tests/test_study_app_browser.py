@@ -226,3 +226,27 @@ def test_two_tabs_on_one_link_give_one_session_and_one_log(served):
             driver.switch_to.window(handle)
             driver.close()
     driver.switch_to.window(first_tab)
+
+
+def test_a_plan_sets_some_repeated_stretches_while_the_clip_plays(served):
+    """A simulated participant as real ones behave: the plan's live stretch is marked while the
+    clip plays ([ and ] on the frames at its edges), the other placed while paused; the log says
+    which (edges_live) and puts both where the plan does."""
+    from study_app.browser import BrowserParticipant
+
+    root, manifest, url, driver = served
+    token, code = _new_participant(root)
+    ids = [s.id for s in manifest.stimuli] + ([manifest.practice.id] if manifest.practice else [])
+    plan = {sid: {"repeated": [[0.5, 1.1], [1.4, 1.8]]} for sid in ids}
+    page = BrowserParticipant(driver, f"{url}/s/{token}", plan, {sid: [True, False] for sid in ids})
+    page.run()
+    recs = [r for p in sorted((root / "logs" / code).glob("*.jsonl")) for r in read_log(p).records]
+    finals = [r["data"] for r in recs if r["event"] == "intervals_final"]
+    assert len(finals) >= 2
+    for f in finals:
+        assert f["edges_live"] == [[True, True], [False, False]]
+        (a, b), (c, d) = (tuple(x / 1e6 for x in iv) for iv in f["intervals_us"])
+        # live: the key comes on the frame at (within a frame of) the planned time, or a frame or two
+        # later; paused: seeked to exactly
+        assert 0.45 <= a <= 0.62 and 1.05 <= b <= 1.22, (a, b)
+        assert c == pytest.approx(1.4, abs=0.02) and d == pytest.approx(1.8, abs=0.02)
