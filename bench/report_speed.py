@@ -5,7 +5,9 @@ per-viewing functions (rates, segment_counts, events, dprime for every viewing a
 report's scoring before), with their tables checked equal; and the mixed-model fit the report
 uses (analysis.lmm: lme4's penalized least squares on sufficient statistics, random slopes
 included) vs statsmodels' MixedLM (sparse variance components, Powell then L-BFGS: the report's
-fit before; with one condition only: statsmodels takes too long with more slopes).
+fit before; with one condition only: statsmodels takes too long with more slopes); and the
+binomial GLMM's Laplace fit (analysis.glmm: L-BFGS-B on the exact gradient of the deviance) vs
+the same optimizer from the same start on finite-difference gradients of the same deviance.
 
     .venv/bin/python -m bench.report_speed [--participants 200] [--clips 40] [--runs 3]
         [--conditions 3 --duration 24]   (three conditions, one interval of each per version)
@@ -92,6 +94,7 @@ def main() -> None:
 
         scores, cond = table("scores"), table("condition_scores")
         conditions = list(dict.fromkeys(cond["condition"]))
+        glmm_side_by_side(long_rates(scores, cond), conditions)
         if len(conditions) > 1:  # statsmodels had not finished 3 slopes in 12 minutes (BENCHMARKS.md)
             print("mixed model: the statsmodels baseline is run with one condition only (--conditions 1)")
             return
@@ -106,6 +109,38 @@ def main() -> None:
               f"(REML criterion {cand.reml_criterion:.4f}), statsmodels MixedLM (sparse variance components, "
               f"Powell then L-BFGS) {t_base:.1f} s ({-2 * base.llf:.4f}); baseline / candidate = "
               f"{t_base / t_cand:.2f}x")
+
+
+def glmm_side_by_side(data, conditions) -> None:
+    """The GLMM's fit with the exact gradient against finite-difference gradients (one BLAS thread
+    for both, as the report runs it); the two must reach the same deviance."""
+    import numpy as np
+    from scipy.optimize import minimize
+    from threadpoolctl import threadpool_limits
+
+    from analysis.glmm import _glm_start, _Model
+    from analysis.mixed import design, fit_binomial, random_terms
+
+    data = data[data["n"] > 0]
+    X = design(data)
+    with threadpool_limits(limits=1, user_api="blas"):
+        t = time.perf_counter()
+        cand = fit_binomial(data, conditions, X=X)
+        t_cand = time.perf_counter() - t
+        terms = random_terms(data, conditions)
+        model = _Model(data["k"].to_numpy(float), data["n"].to_numpy(float), X.to_numpy(float), terms)
+        nt = len(terms)
+        scale = max(1.0, float(model.n.sum()) / 1e3)
+        t = time.perf_counter()
+        x0 = np.concatenate([np.ones(nt), _glm_start(model, X.shape[1])])
+        res = minimize(lambda x: model.deviance(x[:nt], x[nt:]) / scale, x0, method="L-BFGS-B",
+                       bounds=[(0.0, None)] * nt + [(None, None)] * X.shape[1],
+                       options={"maxiter": 1000, "ftol": 1e-12, "gtol": 1e-6, "maxcor": 20})
+        t_base = time.perf_counter() - t
+    print(f"GLMM (Laplace) with {len(conditions)} slope(s), {len(data)} rows: exact gradient {t_cand:.1f} s "
+          f"(deviance {cand.deviance:.4f}, Hessian and standard errors included), finite-difference "
+          f"gradient {t_base:.1f} s (deviance {res.fun * scale:.4f}, {res.nfev} evaluations, no standard "
+          f"errors); baseline / candidate = {t_base / t_cand:.2f}x")
 
 
 def score_per_viewing(sessions):
