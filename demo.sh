@@ -8,7 +8,7 @@
 # with known parameters (a predicted interval noticed with probability 0.35, 0.45 when repeated;
 # the control's with 0.9 and 0.95) run through the real participant app,
 # offscreen, writing its logs; 2 more through the online server and page in headless Chromium; the
-# analysis report. A second run reuses the rendered clips and the
+# analysis plan (before the sessions) and the report. A second run reuses the rendered clips and the
 # completed sessions.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
@@ -34,6 +34,12 @@ stage "predict from unseen speech" "$PY" -m model predict "$DATA/librispeech/198
     --out "$OUT/predict/198-209-0000.csv"
 stage "predict from unseen speech (same speaker)" "$PY" -m model predict "$DATA/facegood/wav/1114_2_06.wav" \
     --out "$OUT/predict/1114_2_06.csv"
+# the analysis plan, before any data (never overwritten: a second run keeps the first plan)
+if [ ! -e "$OUT/plan.json" ]; then
+    stage "the analysis plan, before any data" "$PY" -m analysis plan examples/demo-study.toml \
+        --out "$OUT/plan.json" --participants 14 --include-silent \
+        --rule "the demo: 12 app sessions and 2 browser sessions of simulated observers"
+fi
 stage "build the demo study (3 clips x 2 versions + practice; renders about 4,100 frames)" \
     "$PY" -m stimuli build examples/demo-study.toml --out "$OUT/study"
 stage "input plans of 12 simulated observers with known parameters" "$PY" -m analysis simulate --plans \
@@ -50,7 +56,7 @@ if [ -z "$(ls "$OUT/sessions"/W* 2>/dev/null)" ]; then
 fi
 # --include-silent: the app's simulated sessions run without sound (a real study leaves such sessions out)
 stage "analysis report" "$PY" -m analysis report --key "$OUT/study/key" --bundle "$OUT/study/bundle" \
-    --logs "$OUT/sessions" --out "$OUT/report" --include-silent
+    --logs "$OUT/sessions" --out "$OUT/report" --include-silent --plan "$OUT/plan.json"
 
 echo
 echo "Outputs:"
@@ -65,4 +71,5 @@ echo "  $OUT/study/key/                  the hidden key (key.json), schedules.cs
 echo "  $OUT/plans/P0NN.json             what each simulated observer marks (model and seed inside)"
 echo "  $OUT/sessions/P0NN/*.jsonl       the app's session logs (format: study_app/log.py)"
 echo "  $OUT/sessions/W000N/*.jsonl      two browser sessions (python -m study_app serve, headless Chromium)"
+echo "  $OUT/plan.json                    the analysis plan, written before the sessions"
 echo "  $OUT/report/report.html          the analysis report; tables/*.csv and stats.json beside it"

@@ -76,16 +76,16 @@ def online_screen(demo: Path, tmp: Path) -> None:
 
 
 def report_figures(demo: Path) -> None:
-    from analysis.report import _figures
+    from analysis.page import figures_of
     from analysis.results import ReportSettings, analyse
 
     results = analyse(demo / "study" / "key", [demo / "sessions"], ReportSettings(n_boot=200, include_silent=True))
     items = [e for e in results.key.entries.values() if not e.practice]
     dialogue = next((e.item for e in items if any(s["speaker"] != "avatar" for s in e.raw.get("segments", []))),
                     items[0].item)
-    for fid, _, png in _figures(results):
+    for fid, _, png in figures_of(results):
         name = "timeline" if fid == f"timeline-{dialogue}" else fid
-        if (IMAGES / f"report-{name}.png").exists():
+        if not fid.startswith("timeline-") or name == "timeline":
             (IMAGES / f"report-{name}.png").write_bytes(base64.b64decode(png))
 
 
