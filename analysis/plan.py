@@ -13,7 +13,9 @@ analysis report --plan plan.json``). The format is owned here.
     models {primary, glmm, lmm, fallback, singular_tolerance},
     tests [{family, size, members, method}]   (analysis.results.holm_families),
     model_comparison [terms tested by likelihood ratio],
-    secondary [analyses reported beside the planned tests]
+    secondary [analyses reported beside the planned tests],
+    perceptual_tests [{type, parameters, analysis}]   (the study's [[tests]] in their order:
+                      conventions.paradigms, analysis.paradigms)
 
 A plan file is never overwritten. Reading one checks its format and every field the comparison
 uses; a plan that is not one is refused with the file and the field named.
@@ -30,6 +32,7 @@ from pathlib import Path
 from conventions.errors import InputError
 from conventions.files import sha256_file, write_json_atomic
 
+from .paradigms import PLANS
 from .results import ReportSettings, holm_families
 
 PLAN_FORMAT = "facestudy.analysis-plan"
@@ -97,7 +100,9 @@ def make_plan(study_path, settings: ReportSettings, participants: int, *, rule: 
             "model_comparison": [*FIXED_TESTS, SLOPES_TEST],
             "secondary": ["Wilcoxon signed-rank tests", "cluster bootstraps", "segment d' and c",
                           "the main results at reaction lags " + ", ".join(f"{x:g}" for x in TABLE_LAGS) + " s",
-                          "per-item rates", "observer parameters with bootstrap intervals", "power per condition"]}
+                          "per-item rates", "observer parameters with bootstrap intervals", "power per condition"],
+            "perceptual_tests": [{"type": kind, "parameters": params, "analysis": PLANS[kind]}
+                                 for kind, params in design.tests]}
 
 
 def write_plan(doc: dict, out) -> Path:

@@ -1,6 +1,7 @@
 """The study's design as an analysis plan needs it, read from the study TOML (the format
 :mod:`stimuli.study` owns and checks in full) without opening any file it names and without the
-model or the rig: the study id, versions, conditions, clips, practice and session settings.
+model or the rig: the study id, versions, conditions, clips, practice, session settings and
+the perceptual tests with their parameters.
 
 Nothing secret is read into it: the seed (from which every schedule derives), the takes and the
 clip boundaries stay out, so a plan written from it can be published before the study runs.
@@ -9,10 +10,11 @@ clip boundaries stay out, so a plan written from it can be published before the 
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from conventions.errors import InputError
+from conventions.paradigms import parse_tests
 from conventions.settings import from_table
 
 from .bundle import DEFAULT_CONDITION, SessionSettings
@@ -30,6 +32,7 @@ class StudyDesign:
     clips: tuple[str, ...]  # the experimenter's clip names (not shown to participants)
     practice: bool
     session: SessionSettings
+    tests: tuple[tuple[str, dict], ...] = (("detection", {}),)  # the [[tests]] in order: (type, parameters)
 
 
 def read_design(path) -> StudyDesign:
@@ -58,8 +61,11 @@ def read_design(path) -> StudyDesign:
         clips = []
     session, found = from_table(SessionSettings, doc.get("session", {}), "session")
     problems += found
+    tests, found = parse_tests(doc.get("tests"))
+    problems += found
     if problems:
         raise DesignError(f"{path}: " + "; ".join(problems))
     return StudyDesign(study_id, versions, tuple(conditions), tuple(str(c.get("name", f"clip {k + 1}"))
                                                                    for k, c in enumerate(clips)),
-                       isinstance(doc.get("practice"), dict), session)
+                       isinstance(doc.get("practice"), dict), session,
+                       tuple((kind, asdict(params)) for kind, params in tests))

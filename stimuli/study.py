@@ -37,6 +37,11 @@ Top level::
                                  # condition "model", the `model` above); see ConditionSpec
     source = "model"             # "model", "ridge", "tracks", "command" or "mismatched"
 
+    [[tests]]                    # optional: the perceptual tests, in the order they run (default:
+    type = "detection"           # the paper's detection test alone); "ab", "rating", "mushra",
+                                 # "real_or_generated" with their parameters (conventions.paradigms);
+                                 # only "detection" can be built and run yet (issue 28, unfinished)
+
     [practice]                   # one clip, same keys as a [[clips]] table
     [[clips]]
     name = "monologue"           # the experimenter's label; never shown to participants
@@ -65,6 +70,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from conventions.errors import InputError
+from conventions.paradigms import TYPES as paradigm_types
+from conventions.paradigms import parse_tests
 from conventions.settings import from_table, show
 
 from .bundle import DEFAULT_CONDITION, SessionSettings, text_problems
@@ -194,6 +201,8 @@ class Study:
     data_dir: Path | None = None
     schedule: ScheduleParams = field(default_factory=ScheduleParams)
     conditions: tuple[ConditionSpec, ...] = (ConditionSpec(DEFAULT_CONDITION),)
+    # the perceptual tests in the order they run: (type, its Params) (conventions.paradigms)
+    tests: tuple[tuple[str, object], ...] = (("detection", paradigm_types["detection"].Params()),)
 
 
 def _dataclass_from(cls, table, where: str, problems: list[str], base=None):
@@ -301,7 +310,7 @@ def _clip(table: dict, where: str, default: ScheduleParams, resolve: _Resolver, 
 
 
 TOP_KEYS = {"study_id", "seed", "versions", "rig", "model", "driven_shapes", "instructions", "consent", "takes",
-            "schedule", "render", "encode", "idle", "session", "practice", "clips", "conditions"}
+            "schedule", "render", "encode", "idle", "session", "practice", "clips", "conditions", "tests"}
 TAKE_KEYS = ("facegood", "audio", "capture", "index_map", "fit_shapes", "fps")
 
 
@@ -325,11 +334,28 @@ def load_study(path, *, data_dir=None) -> Study:
     clips, practice = _clips(doc, schedule, resolve, takes, problems)
     settings = _settings(doc, problems)
     conditions = _conditions(doc.get("conditions"), resolve, takes, clips, practice, problems)
+    tests = _tests(doc.get("tests"), [c.name for c in conditions], problems)
     if problems:
         raise StudyError(path, problems)
     return Study(path=path, **top, takes=takes, clips=tuple(clips), practice=practice, **settings,
                  instructions=doc.get("instructions", ""), consent=doc.get("consent", ""), data_dir=resolve.data,
-                 schedule=schedule, conditions=conditions)
+                 schedule=schedule, conditions=conditions, tests=tuple(tests))
+
+
+def _tests(entries, conditions: list[str], problems: list[str]) -> list:
+    """The ``[[tests]]`` list (conventions.paradigms); the conditions they name must be the study's."""
+    tests, found = parse_tests(entries)
+    problems += found
+    for i, (kind, params) in enumerate(tests, 1):
+        unknown = [c for c in getattr(params, "conditions", ()) if c not in conditions]
+        if unknown:
+            problems.append(f"tests[{i}].conditions: {', '.join(map(repr, unknown))} not among the study's "
+                            f"conditions ({', '.join(conditions)})")
+        anchor = getattr(params, "anchor", "")
+        if kind == "mushra" and anchor and anchor not in conditions:
+            problems.append(f"tests[{i}].anchor = {anchor!r}: not among the study's conditions "
+                            f"({', '.join(conditions)}); \"\" for no anchor")
+    return tests
 
 
 def _conditions(tables, resolve: _Resolver, takes: dict, clips: list, practice, problems: list[str]

@@ -114,3 +114,19 @@ def test_a_file_that_is_not_a_plan_is_refused_before_any_work(study, tmp_path, d
               tmp_path / "bad.json")
     assert out.returncode == 1 and needle in out.stderr and str(tmp_path / "bad.json") in out.stderr
     assert not (tmp_path / "rep").exists()
+
+
+def test_each_perceptual_test_has_its_section_in_the_plan_in_the_study_order(tmp_path):
+    path = tmp_path / "study.toml"
+    path.write_text(STUDY + '[[tests]]\ntype = "detection"\n[[tests]]\ntype = "ab"\nquestion = "Which lips match?"\n'
+                            '[[tests]]\ntype = "mushra"\nanchor = ""\n')
+    out = run("plan", path, "--out", tmp_path / "plan.json", "--participants", 12)
+    assert out.returncode == 0, out.stderr
+    sections = json.loads((tmp_path / "plan.json").read_text())["perceptual_tests"]
+    assert [s["type"] for s in sections] == ["detection", "ab", "mushra"]
+    assert sections[1]["parameters"]["question"] == "Which lips match?"
+    assert "Bradley-Terry" in sections[1]["analysis"] and "BS.1534-3" in sections[2]["analysis"]
+    path.write_text(STUDY + '[[tests]]\ntype = "ab"\nlayout = "diagonal"\n')
+    out = run("plan", path, "--out", tmp_path / "plan2.json", "--participants", 12)
+    assert out.returncode == 1 and "tests[1].layout = 'diagonal'" in out.stderr
+    assert not (tmp_path / "plan2.json").exists()

@@ -15,6 +15,7 @@ HEAVY = ["torch", "pyrender", "librosa", "OpenGL", "model.rigs.rig", "model.rigs
     ("analysis.report", set()), ("analysis.observers", set()), ("analysis.power", set()),
     ("study_app.simulate", set()),  # the input-plan format, without Qt
     ("analysis.plan", set()), ("stimuli.design", set()),  # the analysis plan, from the study file alone
+    ("analysis.paradigms.ab", set()), ("analysis.paradigms.simulate", set()),
 ])
 def test_import_is_light(package, allowed):
     code = (f"import sys, {package}; assert 'numpy' not in sys.modules or {package!r} != 'stimuli.bundle'; "
@@ -93,3 +94,22 @@ def test_model_holds_only_its_wings_and_a_few_modules_with_reasons():
     for stem in ("datadir", "provenance", "shapes"):
         assert "belongs to no wing" in (root / f"{stem}.py").read_text().split('"""')[1], stem
     assert sorted(p.name for p in root.iterdir() if p.is_dir() and p.name != "__pycache__") == sorted(WING_LEVEL)
+
+
+def test_conventions_use_the_standard_library_only():
+    """conventions (with the test types' declarations) is the base every package imports: it may
+    import nothing outside the standard library and itself."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    outside = []
+    for path in sorted((root / "conventions").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module else []
+            for name in names:
+                top = name.split(".")[0]
+                if top not in sys.stdlib_module_names and top != "conventions":
+                    outside.append(f"{path.relative_to(root)}: {name}")
+    assert outside == []

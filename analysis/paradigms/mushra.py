@@ -1,0 +1,62 @@
+"""MUSHRA-style ratings. Responses: one row per rated stimulus with ``participant``, ``item``,
+``condition`` and ``score`` (0-100); the hidden reference's condition is ``reference``
+(captured motion), the anchor's ``anchor``.
+
+Post-screening (ITU-R BS.1534-3, 4.1.2): a participant who rated the hidden reference below
+``reference_min`` (90) on more than ``max_failed_share`` (15%) of the items is flagged, and left
+out when ``exclude`` (the study's ``exclude_flagged``). Medians come with distribution-free CIs
+(binomial order statistics: :func:`scipy.stats.quantile_test`), means with t CIs, both over
+participants' per-condition means (medians over participants' medians).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Screening:
+    rule: str  # the rule in words, for the report
+    flagged: dict[str, float]  # participant -> share of items whose hidden reference scored below the threshold
+    excluded: list[str]
+
+
+def screen(ratings, reference: str, *, reference_min: float = 90.0, max_failed_share: float = 0.15,
+           exclude: bool = True) -> Screening:
+    ref = ratings[ratings["condition"] == reference]
+    if ref.empty:
+        raise ValueError(f"no rating of the hidden reference ({reference!r}): the post-screening rule needs it")
+    per_item = ref.groupby(["participant", "item"], observed=True)["score"].min()
+    failed = (per_item < reference_min).groupby(level="participant").mean()
+    flagged = {str(p): float(s) for p, s in failed.items() if s > max_failed_share}
+    rule = (f"a participant who rated the hidden reference ({reference}) below {reference_min:g} on more than "
+            f"{max_failed_share:.0%} of the items is {'excluded' if exclude else 'flagged (kept)'} (ITU-R BS.1534-3)")
+    return Screening(rule, flagged, sorted(flagged) if exclude else [])
+
+
+def summary(ratings, conditions: list[str], screening: Screening | None = None, *, conf: float = 0.95):
+    """Per condition over the participants kept: ``participants``, ``median`` with its CI,
+    ``mean`` with its t CI."""
+    import pandas as pd
+    from scipy.stats import quantile_test
+    from scipy.stats import t as t_dist
+
+    kept = ratings[~ratings["participant"].isin(screening.excluded)] if screening else ratings
+    rows = []
+    for c in conditions:
+        g = kept[kept["condition"] == c].groupby("participant", observed=True)["score"]
+        means, medians = g.mean().to_numpy(float), g.median().to_numpy(float)
+        n = len(means)
+        row = {"condition": c, "participants": n, "median": float(np.median(medians)) if n else np.nan,
+               "mean": float(means.mean()) if n else np.nan}
+        if n >= 2:
+            ci = quantile_test(medians, q=row["median"], p=0.5).confidence_interval(conf)
+            half = float(t_dist.ppf(0.5 + conf / 2, n - 1) * np.std(means, ddof=1) / np.sqrt(n))
+            row.update(median_ci_low=float(ci.low), median_ci_high=float(ci.high), mean_ci_low=row["mean"] - half,
+                       mean_ci_high=row["mean"] + half)
+        else:
+            row.update(median_ci_low=np.nan, median_ci_high=np.nan, mean_ci_low=np.nan, mean_ci_high=np.nan)
+        rows.append(row)
+    return pd.DataFrame(rows)

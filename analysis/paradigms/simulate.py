@@ -1,0 +1,118 @@
+"""Simulated participants with known preferences and ratings, for checks and planning: one latent
+quality per condition (``quality``, logit scale), a participant's offset (sd ``participant_sd``)
+and an item's (sd ``item_sd``) on top.
+
+- A/B: ``logit P(a chosen) = side_bias + q_a - q_b + u_participant + v_item`` (the model
+  :func:`analysis.paradigms.ab.choice_glmm` fits); "no preference" with probability ``tie_prob``
+  when the study offers it.
+- Ratings (ACR 1-5): cumulative logit with cut points ``cuts`` on ``q_condition +
+  u_participant + v_item``.
+- MUSHRA: ``score = clip(100 * logistic(q + u + v) + noise)``; a participant in ``careless``
+  rates at random (uniform 0-100), so the post-screening rule has someone to find.
+- Real-or-generated: ``P("captured") = logistic(q_condition - criterion + u)``.
+
+Every draw comes from ``seed``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from conventions.paradigms import ab as ab_plan
+
+
+def _logistic(x):
+    return 1 / (1 + np.exp(-x))
+
+
+@dataclass(frozen=True)
+class Observers:
+    quality: dict[str, float]  # condition -> latent quality (logit scale)
+    participant_sd: float = 0.5
+    item_sd: float = 0.3
+    side_bias: float = 0.0  # A/B: log odds of choosing the left/first rendering
+    tie_prob: float = 0.0  # A/B: share of "no preference" answers
+    cuts: tuple[float, ...] = (-2.0, -0.7, 0.7, 2.0)  # ratings: cumulative-logit cut points of ACR 1|2 ... 4|5
+    noise: float = 8.0  # MUSHRA: sd of a score around its expectation (points)
+    careless: tuple[int, ...] = ()  # MUSHRA: participant numbers who rate at random
+    criterion: float = 0.0  # real-or-generated
+
+    def offsets(self, rng, participants: int, items: list[str]):
+        u = rng.normal(0, self.participant_sd, participants)
+        return u, dict(zip(items, rng.normal(0, self.item_sd, len(items)), strict=True))
+
+
+def ab_trials(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
+    """A/B responses of ``participants`` (planned by :func:`conventions.paradigms.ab.trials`)."""
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    u, v = obs.offsets(rng, participants, items)
+    rows = []
+    for p in range(participants):
+        for t in ab_plan.trials(conditions, items, p, seed):
+            if rng.random() < obs.tie_prob:
+                choice = "none"
+            else:
+                eta = obs.side_bias + obs.quality[t.a] - obs.quality[t.b] + u[p] + v[t.item]
+                choice = "a" if rng.random() < _logistic(eta) else "b"
+            rows.append({"participant": f"S{p + 1:03d}", "item": t.item, "trial": t.index, "a": t.a, "b": t.b,
+                         "choice": choice, "rt_ms": float(rng.lognormal(np.log(2500), 0.4))})
+    return pd.DataFrame(rows)
+
+
+def acr_probabilities(eta: float, cuts) -> np.ndarray:
+    """P(score = 1..5) under the cumulative logit ``P(score <= k) = logistic(cut_k - eta)``."""
+    cum = np.concatenate([_logistic(np.asarray(cuts, float) - eta), [1.0]])
+    return np.diff(np.concatenate([[0.0], cum]))
+
+
+def ratings(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
+    """ACR 1-5 ratings: every participant rates every condition on every item."""
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    u, v = obs.offsets(rng, participants, items)
+    rows = []
+    for p in range(participants):
+        for item in items:
+            for c in conditions:
+                probs = acr_probabilities(obs.quality[c] + u[p] + v[item], obs.cuts)
+                rows.append({"participant": f"S{p + 1:03d}", "item": item, "condition": c,
+                             "score": int(rng.choice(5, p=probs)) + 1})
+    return pd.DataFrame(rows)
+
+
+def mushra(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    u, v = obs.offsets(rng, participants, items)
+    rows = []
+    for p in range(participants):
+        for item in items:
+            for c in conditions:
+                if p in obs.careless:
+                    score = rng.uniform(0, 100)
+                else:
+                    score = 100 * _logistic(obs.quality[c] + u[p] + v[item]) + rng.normal(0, obs.noise)
+                rows.append({"participant": f"S{p + 1:03d}", "item": item, "condition": c,
+                             "score": float(np.clip(score, 0, 100))})
+    return pd.DataFrame(rows)
+
+
+def real_or_generated(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    u, v = obs.offsets(rng, participants, items)
+    rows = []
+    for p in range(participants):
+        for item in items:
+            for c in conditions:
+                real = rng.random() < _logistic(obs.quality[c] - obs.criterion + u[p] + v[item])
+                rows.append({"participant": f"S{p + 1:03d}", "item": item, "condition": c,
+                             "answer": "captured" if real else "generated"})
+    return pd.DataFrame(rows)

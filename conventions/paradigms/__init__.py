@@ -1,0 +1,77 @@
+"""The perceptual test types a study can run, each declared once, in the manner of a jsPsych
+plugin: one module per type with
+
+- ``NAME``: its ``type`` in the study file;
+- ``Params``: its parameters, a settings dataclass (:mod:`conventions.settings`), checked with the
+  rest of the study file (each bad value listed with its place: ``tests[2].question``);
+- ``RECORD`` and ``record_problems(data)``: the log record a trial ends with (one event per
+  trial, the response and its response time) and the check every such record gets on its own when
+  a log is read (a page may send anything);
+- where trials are planned from the key, the planning (``ab.trials``: pairs, sides and orders
+  counterbalanced over participants).
+
+A study's ``[[tests]]`` list (:func:`parse_tests`) names the tests in the order they run; without
+one, the study runs the paper's detection test alone (:mod:`.detection`). The steps each type runs
+in the app and on the page, and its scoring (``analysis.paradigms``), are keyed by ``NAME``.
+
+Status (issue 28): declarations, parameter checks, record checks, the A/B plan and the analysis
+are done; the app's and the page's steps for the four new types, their stimuli (whole-clip
+renderings per condition, side-by-side composition) and their place in the session state machine
+are **not yet built**: a study file naming a test other than ``detection`` is refused by
+``stimuli build`` for that reason (:data:`RUNNABLE`).
+
+Standard library only, like the rest of :mod:`conventions`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from ..settings import from_table, show
+from . import ab, detection, mushra, rating, real_or_generated
+
+#: every test type by its NAME, in the order the docs present them
+TYPES = {m.NAME: m for m in (detection, ab, rating, mushra, real_or_generated)}
+#: the types the app and the page can run today (see the module docstring)
+RUNNABLE = ("detection",)
+MAX_TESTS = 16
+
+
+def parse_tests(entries, where: str = "tests") -> tuple[list[tuple[str, object]], list[str]]:
+    """([(type name, its Params), ...], problems) from a study file's ``[[tests]]`` array of
+    tables; each entry needs ``type`` and may set its type's parameters. ``None`` (no
+    ``[[tests]]``): the detection test alone."""
+    if entries is None:
+        return [(detection.NAME, detection.Params())], []
+    if not isinstance(entries, list) or not entries:
+        return [], [f"{where}: must be a non-empty array of tables ([[tests]]), not {show(entries)}"]
+    if len(entries) > MAX_TESTS:
+        return [], [f"{where}: {len(entries)} tests; at most {MAX_TESTS}"]
+    out, problems = [], []
+    for i, entry in enumerate(entries, 1):
+        place = f"{where}[{i}]"
+        if not isinstance(entry, Mapping):
+            problems.append(f"{place}: must be a table with a type, not {show(entry)}")
+            continue
+        kind = entry.get("type")
+        if kind not in TYPES:
+            problems.append(f"{place}.type = {show(kind)}: must be one of {', '.join(map(repr, TYPES))}")
+            continue
+        params, found = from_table(TYPES[kind].Params, {k: v for k, v in entry.items() if k != "type"}, place)
+        problems += found
+        problems += [f"{place}: {p}" for p in TYPES[kind].params_problems(params)]
+        out.append((kind, params))
+    kinds = [k for k, _ in out]
+    if kinds.count(detection.NAME) > 1:
+        problems.append(f"{where}: the detection test can run once per session")
+    return out, problems
+
+
+def record_problems(kind: str, data) -> list[str]:
+    """What is wrong with one trial record's ``data`` of the test type ``kind`` (each field on its
+    own, whatever the log's checksum says)."""
+    if kind not in TYPES:
+        return [f"unknown test type {show(kind)}"]
+    if not isinstance(data, Mapping):
+        return [f"data must be an object, not {show(data)}"]
+    return TYPES[kind].record_problems(data)

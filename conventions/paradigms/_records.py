@@ -1,0 +1,49 @@
+"""Checks shared by the test types' trial records (each field on its own)."""
+
+from __future__ import annotations
+
+import math
+import re
+
+from ..settings import show
+
+ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+MAX_RT_MS = 3_600_000  # an hour: a response time beyond it is not a response time
+
+
+def trial(data, out: list[str]) -> None:
+    v = data.get("trial")
+    if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v < 100_000:
+        out.append(f"trial = {show(v)}: must be a whole number in [0, 100000)")
+
+
+def stimulus(data, key: str, out: list[str]) -> None:
+    v = data.get(key)
+    if not isinstance(v, str) or not ID.fullmatch(v):
+        out.append(f"{key} = {show(v)}: must be a stimulus id (letters, digits, - and _)")
+
+
+def rt_ms(data, out: list[str]) -> None:
+    v = data.get("rt_ms")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= MAX_RT_MS:
+        out.append(f"rt_ms = {show(v)}: must be a response time in milliseconds in [0, {MAX_RT_MS}]")
+
+
+def plays(data, out: list[str]) -> None:
+    v = data.get("plays")
+    if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= 100:
+        out.append(f"plays = {show(v)}: must be the number of times the clip was played, 1 to 100")
+
+
+def number(data, key: str, lo: float, hi: float, out: list[str], *, whole: bool = False) -> None:
+    v = data.get(key)
+    ok = (not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi
+          and (not whole or float(v).is_integer()))
+    if not ok:
+        out.append(f"{key} = {show(v)}: must be {'a whole number' if whole else 'a number'} in [{lo:g}, {hi:g}]")
+
+
+def unknown(data, known: set[str], out: list[str]) -> None:
+    extra = sorted(set(data) - known)
+    if extra:
+        out.append(f"unknown field(s) {', '.join(map(repr, extra))} (known: {', '.join(sorted(known))})")

@@ -1,0 +1,83 @@
+"""Paired comparison (A/B, two-alternative forced choice): two renderings of the same speech by
+different conditions (captured motion may be one), side by side or one after the other; the
+participant answers the study's question ("Which face moves more naturally?"), optionally with
+"no preference".
+
+Plan (:func:`trials`): every pair of the test's conditions on every item; each condition shown
+equally often on the left (first) and on the right (second): a participant's orientation of each
+(item, pair) alternates with the participant's index, so any two consecutive participants see
+every trial both ways; the trial order is shuffled per participant from the study's seed.
+
+Record ``ab_choice``: ``{trial, stimulus_a, stimulus_b, choice: "a" | "b" | "none", rt_ms,
+plays}``: ``a`` is the left (side by side) or first (sequential) rendering.
+"""
+
+from __future__ import annotations
+
+import itertools
+import random
+from dataclasses import dataclass
+
+from ..settings import setting
+from . import _records
+
+NAME = "ab"
+RECORD = "ab_choice"
+CHOICES = ("a", "b", "none")
+
+
+@dataclass(frozen=True)
+class Params:
+    question: str = setting("Which face moves more naturally?", max_len=300)
+    layout: str = setting("side_by_side", choices=("side_by_side", "sequential"))
+    no_preference: bool = setting(False)  # offer "no preference"
+    max_plays: int = setting(2, ge=1, le=10, unit="plays of each rendering, the first included")
+    conditions: tuple[str, ...] = setting((), unique=True)  # empty: every condition and captured motion
+    include_captured: bool = setting(True)  # captured motion is one of the conditions compared
+
+
+def params_problems(p: Params) -> list[str]:
+    if p.conditions and len(p.conditions) + p.include_captured < 2:
+        return ["a paired comparison needs at least two conditions (with captured motion)"]
+    return []
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One A/B trial of one participant: ``item`` (a clip's content), shown as ``a`` (left / first)
+    and ``b`` (right / second)."""
+    index: int
+    item: str
+    a: str  # condition
+    b: str
+
+
+def trials(conditions: list[str], items: list[str], participant: int, seed: int) -> list[Trial]:
+    """The trials of participant number ``participant`` (0, 1, ...): every pair of ``conditions``
+    on every item (module docstring), in an order drawn from ``seed`` and the participant number."""
+    if len(conditions) < 2 or len(set(conditions)) != len(conditions):
+        raise ValueError(f"a paired comparison needs two or more distinct conditions, got {conditions}")
+    if not items:
+        raise ValueError("a paired comparison needs at least one item")
+    out = []
+    for i, item in enumerate(items):
+        for j, (x, y) in enumerate(itertools.combinations(conditions, 2)):
+            flip = (participant + i + j) % 2 == 1
+            out.append((item, y, x) if flip else (item, x, y))
+    random.Random(f"{seed}:ab:{participant}").shuffle(out)
+    return [Trial(k, item, a, b) for k, (item, a, b) in enumerate(out)]
+
+
+def record_problems(data) -> list[str]:
+    out: list[str] = []
+    _records.unknown(data, {"trial", "stimulus_a", "stimulus_b", "choice", "rt_ms", "plays"}, out)
+    _records.trial(data, out)
+    _records.stimulus(data, "stimulus_a", out)
+    _records.stimulus(data, "stimulus_b", out)
+    if data.get("stimulus_a") is not None and data.get("stimulus_a") == data.get("stimulus_b"):
+        out.append("stimulus_a and stimulus_b are the same clip")
+    if data.get("choice") not in CHOICES:
+        out.append(f"choice = {data.get('choice')!r}: must be one of {', '.join(map(repr, CHOICES))}")
+    _records.rt_ms(data, out)
+    _records.plays(data, out)
+    return out
