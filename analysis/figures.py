@@ -253,7 +253,7 @@ def summary(rows, margin: float):
     detection, mean over participants with its 95% CI (rows: type, phase, mean, ci_low, ci_high;
     type "captured" or a condition), and each condition's difference from the ambiguity against
     the equivalence margin (rows' diff, diff_low, diff_high: the 90% CI of the TOST)."""
-    fig = _figure(8, 3.6)
+    fig = _figure(8, 4.2)
     left, right = fig.subplots(1, 2, width_ratios=[3, 2])
     types = list(dict.fromkeys(rows["type"]))
     conditions = [t for t in types if t != "captured"]
@@ -273,13 +273,14 @@ def summary(rows, margin: float):
     left.set_ylim(0, 1)
     left.set_ylabel("fraction marked unnatural (95% CI)")
     left.grid(axis="y", alpha=0.3)
-    left.legend(frameon=False, fontsize=8, loc="upper left")
+    below = {"frameon": False, "fontsize": 8, "loc": "upper center", "bbox_to_anchor": (0.5, -0.1), "ncol": 2}
+    left.legend(**below)  # below the axes: inside, a legend can hide a CI
     right.axhspan(-margin, margin, color="0.85", alpha=0.6, lw=0, label=f"equivalence margin ±{margin:g}")
     right.axhline(0, color="0.5", lw=0.8)
     right.set_xticks(x, [f"{p} viewing" for p in PHASES])
     right.set_ylabel("detection − ambiguity (90% CI)")
     right.grid(axis="y", alpha=0.3)
-    right.legend(frameon=False, fontsize=8, loc="upper left")
+    right.legend(**below)
     return fig
 
 
