@@ -8,9 +8,9 @@ number, the settings and the library versions). :func:`build_report` is
     created, versions {python, facestudy, numpy, scipy, pandas, statsmodels, matplotlib},
     inputs {key {path, sha256, stimulus_set}, logs [{path, sha256, participant}]},
     settings {lag_s, lag_repeated_s, margin, alpha, tolerance_s, segment_s, exclude_transitions, exclude_catch,
-              min_catch_hit_rate, n_boot, seed, power_target},
-    multiple_comparisons (the method: Holm within each test family; reports before it was moved
-              out of the settings carry it in settings),
+              min_catch_hit_rate, n_boot, seed, power_target, strict, include_silent},
+    multiple_comparisons {method (Holm within each family), families [{family, size, members, method}], text}
+              (reports before the families were named carry the method in settings),
     data {participants, sessions (scored), log_files, excluded_participants {id: reason},
           excluded_sessions [{session, files, reason}] (sessions and logs left out: analysis.load),
           silent_sessions (scored with --include-silent), refused_viewings [{participant, stimulus,
@@ -19,13 +19,25 @@ number, the settings and the library versions). :func:`build_report` is
           simulation_models, incomplete (sessions), truncated (files), unchained (files written
           before the hash chain), invalid_viewings [{participant, stimulus, phase, reason}],
           clamped_marks, rows_scored, rows_excluded {reason: count}},
-    tests [rows of analysis.stats.compare], mixed_model {formula, fixed [...], variance, ...},
-    bootstrap [rows], lag_sweep [rows], observer_estimates [rows], power {...}, text [APA sentences],
+    tests [rows of analysis.stats.compare: t, Wilcoxon, TOST with its verdict and minimum-effect test],
+    models {primary (which model is primary, and why)},
+    glmm, mixed_model {family, formula, method, fixed [...], variance, n_obs, n_participants, n_items,
+          converged, random_slopes, fallback, singular (every variance at 0), variances_at_zero,
+          warnings, loglik, aic, bic, dispersion, se_method}   (null with why: not fitted),
+    model_comparison {tests [likelihood-ratio tests: model, term, hypothesis, df, reference, lr, p,
+          p_naive, loglik_/aic_/bic_ full and reduced, converged], criteria {GLMM, LMM: {fit, loglik,
+          deviance, aic, bic, n_obs}}},
+    bootstrap [rows], lag_sweep [rows], lag_table [the main results at lags 0.3-0.9 s],
+    observer_estimates [rows, with *_ci_low / *_ci_high], power {method, rows (per condition)},
+    items [per item, phase and type: rate, viewings, marked_s, scored_s], text [APA sentences],
+    conditions {names, summary, tests, pairs, bootstrap, text},
+    plan {path, sha256, created, deviations [{what, planned, actual, note}]}   (with --plan; else null),
     timings_s {stage: seconds}
 
 **tables/**: ``scores.csv`` (participant x clip x phase), ``participants.csv`` (participant x
-phase), ``tests.csv``, ``mixed_model.csv``, ``bootstrap.csv``, ``lag_sweep.csv``, ``catch.csv``,
-``marks.csv``, ``observer_estimates.csv``, ``power.csv``; per condition (the key's conditions;
+phase), ``tests.csv``, ``glmm.csv`` and ``mixed_model.csv`` (fixed effects), ``model_comparison.csv``,
+``bootstrap.csv``, ``lag_sweep.csv``, ``lag_table.csv``, ``catch.csv``, ``marks.csv``,
+``observer_estimates.csv``, ``power.csv``, ``items.csv``; per condition (the key's conditions;
 one, ``model``, for a study that names none): ``condition_scores.csv`` (participant x clip x
 phase x condition), ``conditions.csv`` (participant x phase x condition), ``condition_tests.csv``
 (each condition vs ambiguity, Holm over the family), ``condition_pairs.csv`` (every pair of

@@ -31,6 +31,11 @@ PAGES = {  # page -> (title, owning modules)
     "simulated-capture": ("Simulated capture folder", ["model/fitting/simulate.py"]),
     "checkpoint": ("Audio-to-face checkpoint metadata", ["model/speech/checkpoint.py"]),
     "report": ("Analysis report (report.html, stats.json, tables)", ["analysis/report.py", "analysis/table.py"]),
+    "analysis-plan": ("Analysis plan (plan.json)", ["analysis/plan.py"]),
+    "tests": ("Perceptual tests: parameters and trial records",
+              ["conventions/paradigms/__init__.py", "conventions/paradigms/detection.py", "conventions/paradigms/ab.py",
+               "conventions/paradigms/rating.py", "conventions/paradigms/mushra.py",
+               "conventions/paradigms/real_or_generated.py"]),
 }
 
 

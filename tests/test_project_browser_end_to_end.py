@@ -127,8 +127,10 @@ def test_a_browser_session_is_scored_as_its_planned_marks(online):
         assert row.ambiguity == pytest.approx(want.ambiguity, abs=tol), (row.participant, row.stimulus, row.phase)
         checked += 1
     assert checked == 2 * 2 * 2 - 1  # the second participant's interrupted first viewing is not scored
-    # each mark is logged at the frame on screen when its key arrived: the frame the driver waited
-    # for, or the next one (the key takes a few ms through the browser's input pipeline)
+    # each mark is logged at the frame on screen when its key arrived: never before the frame the
+    # driver waited for, and within 3 frames of it (the key takes a few ms through the browser's
+    # input pipeline, more on a loaded 2-core machine: once 100 ms; the timing itself is measured
+    # by bench/browser_timing.py, BENCHMARKS.md)
     from study_app.log import read_log
 
     recs = [r for p in sorted((root / "logs" / CODES[0]).glob("*.jsonl")) for r in read_log(p).records
@@ -136,7 +138,7 @@ def test_a_browser_session_is_scored_as_its_planned_marks(online):
     assert len(recs) == len(first.sent) > 0
     for r, (clip, event, waited) in zip(recs, first.sent, strict=True):
         assert (r["clip"], r["event"], r["data"]["timing"]) == (clip, event, "frame")
-        assert 0 <= r["media_time_us"] / 1e6 - waited <= 1 / 30 + 1e-3, (r, waited)
+        assert 0 <= r["media_time_us"] / 1e6 - waited <= 3 / 30 + 1e-3, (r, waited)
 
 
 def test_a_killed_server_resumes_the_session_and_loses_nothing(online):
