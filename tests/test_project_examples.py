@@ -37,3 +37,31 @@ def test_compare_systems_template_checks_after_its_documented_steps(data_dir, tm
     assert [c.name for c in p.conditions] == ["lstm", "ridge", "theirs"]
     for s in p.stimuli:
         assert sorted(s.schedule.conditions) == [0, 1, 2]
+
+
+def test_ab_study_example_checks_and_plans_its_three_tests(data_dir, tmp_path):
+    """examples/ab-study.toml: the detection test, then A/B and ratings, on three systems and
+    captured motion. It checks and is planned (a plan section per test; the A/B plan pairs all
+    four with sides balanced); building it waits for the app's steps (issue 28)."""
+    import json
+    import subprocess
+    import sys
+    from collections import Counter
+    from pathlib import Path
+
+    from conventions.paradigms import ab
+
+    root = Path(__file__).resolve().parents[1]
+    p = plan(root / "examples" / "ab-study.toml")
+    assert [k for k, _ in p.study.tests] == ["detection", "ab", "rating"]
+    assert [c.name for c in p.conditions] == ["lstm", "ridge", "control"]
+    study = str(root / "examples" / "ab-study.toml")
+    out = subprocess.run([sys.executable, "-m", "analysis", "plan", study, "--out", str(tmp_path / "plan.json"),
+                          "--participants", "24"], capture_output=True, text=True, cwd=root)
+    assert out.returncode == 0, out.stderr
+    sections = json.loads((tmp_path / "plan.json").read_text())["perceptual_tests"]
+    assert [s["type"] for s in sections] == ["detection", "ab", "rating"]
+    compared = ["captured", *(c.name for c in p.conditions)]
+    items = sorted({s.item for s in p.stimuli if not s.practice})
+    left = Counter(t.a for k in range(24) for t in ab.trials(compared, items, k, p.study.seed))
+    assert set(left.values()) == {24 * len(items) * 3 // 2}
