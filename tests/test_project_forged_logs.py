@@ -95,12 +95,13 @@ def check(root, key, folder, path):
     assert {"S001", "S003"} <= {lg.participant for lg in s.logs}
     scored = "S002" in {lg.participant for lg in s.logs}
     assert scored or any(path in x.files for x in s.excluded)
-    scores, _ = score_tables(s, lag=0.5, segment_s=1.0, tolerance_s=1.5, lag_repeated=0.5)
-    catch_table(s, tolerance_s=1.5)
-    marks_table(s)
-    lag_sweep(s, lags=(0.0, 0.5))
-    estimate_parameters(scores[scores["excluded"] == ""], s.logs, key)
-    simulated_models(s.logs)
+    if scored:  # excluded, the forged log reaches nothing below (they read only the logs kept)
+        scores, _ = score_tables(s, lag=0.5, segment_s=1.0, tolerance_s=1.5, lag_repeated=0.5)
+        catch_table(s, tolerance_s=1.5)
+        marks_table(s)
+        lag_sweep(s, lags=(0.0, 0.5))
+        estimate_parameters(scores[scores["excluded"] == ""], s.logs, key)
+        simulated_models(s.logs)
     try:  # what the app and the server do with a participant's earlier log
         log = read_log(path)
     except FacestudyError:
