@@ -69,50 +69,35 @@ def acr_probabilities(eta: float, cuts) -> np.ndarray:
     return np.diff(np.concatenate([[0.0], cum]))
 
 
-def ratings(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
-    """ACR 1-5 ratings: every participant rates every condition on every item."""
+def _crossed(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int, respond):
+    """Every participant x item x condition once, in that order: one row each, with the fields
+    ``respond(rng, participant number, eta)`` gives (``eta = q_condition + u_participant +
+    v_item``)."""
     import pandas as pd
 
     rng = np.random.default_rng(seed)
     u, v = obs.offsets(rng, participants, items)
-    rows = []
-    for p in range(participants):
-        for item in items:
-            for c in conditions:
-                probs = acr_probabilities(obs.quality[c] + u[p] + v[item], obs.cuts)
-                rows.append({"participant": f"S{p + 1:03d}", "item": item, "condition": c,
-                             "score": int(rng.choice(5, p=probs)) + 1})
-    return pd.DataFrame(rows)
+    return pd.DataFrame([{"participant": f"S{p + 1:03d}", "item": item, "condition": c,
+                          **respond(rng, p, obs.quality[c] + u[p] + v[item])}
+                         for p in range(participants) for item in items for c in conditions])
+
+
+def ratings(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
+    """ACR 1-5 ratings: every participant rates every condition on every item."""
+    return _crossed(obs, conditions, items, participants, seed,
+                    lambda rng, p, eta: {"score": int(rng.choice(5, p=acr_probabilities(eta, obs.cuts))) + 1})
 
 
 def mushra(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
-    import pandas as pd
+    def respond(rng, p, eta):
+        score = rng.uniform(0, 100) if p in obs.careless else 100 * _logistic(eta) + rng.normal(0, obs.noise)
+        return {"score": float(np.clip(score, 0, 100))}
 
-    rng = np.random.default_rng(seed)
-    u, v = obs.offsets(rng, participants, items)
-    rows = []
-    for p in range(participants):
-        for item in items:
-            for c in conditions:
-                if p in obs.careless:
-                    score = rng.uniform(0, 100)
-                else:
-                    score = 100 * _logistic(obs.quality[c] + u[p] + v[item]) + rng.normal(0, obs.noise)
-                rows.append({"participant": f"S{p + 1:03d}", "item": item, "condition": c,
-                             "score": float(np.clip(score, 0, 100))})
-    return pd.DataFrame(rows)
+    return _crossed(obs, conditions, items, participants, seed, respond)
 
 
 def real_or_generated(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
-    import pandas as pd
+    def respond(rng, p, eta):
+        return {"answer": "captured" if rng.random() < _logistic(eta - obs.criterion) else "generated"}
 
-    rng = np.random.default_rng(seed)
-    u, v = obs.offsets(rng, participants, items)
-    rows = []
-    for p in range(participants):
-        for item in items:
-            for c in conditions:
-                real = rng.random() < _logistic(obs.quality[c] - obs.criterion + u[p] + v[item])
-                rows.append({"participant": f"S{p + 1:03d}", "item": item, "condition": c,
-                             "answer": "captured" if real else "generated"})
-    return pd.DataFrame(rows)
+    return _crossed(obs, conditions, items, participants, seed, respond)
