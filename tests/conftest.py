@@ -103,3 +103,24 @@ def tiny_build(tmp_path_factory, data_dir) -> Path:
     root = tmp_path_factory.mktemp("tiny-build")
     build(write_study(root), root / "out", progress=False, previews=False)
     return root / "out"
+
+
+@pytest.fixture(scope="session")
+def three_path(tmp_path_factory):
+    """A synthetic key of 6 clips x 3 versions (40 s) with three conditions (lstm, ridge, control),
+    one interval of each per version and a catch interval."""
+    from stimuli.schedule import ScheduleParams
+    from stimuli.synthetic import write_key
+
+    path = tmp_path_factory.mktemp("key3") / "key.json"
+    write_key(path, n_items=6, versions=3, duration_s=40.0,
+              params=ScheduleParams(count=3, catch=1, min_duration=1.5, max_duration=3.0, min_gap=1.5),
+              conditions=("lstm", "ridge", "control"))
+    return path
+
+
+@pytest.fixture(scope="session")
+def three(three_path):
+    from stimuli.bundle import read_key
+
+    return read_key(three_path)

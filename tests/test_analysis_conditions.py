@@ -13,22 +13,6 @@ from stimuli.synthetic import write_key
 PARAMS = ScheduleParams(count=2, catch=1, min_duration=1.5, max_duration=3.0, min_gap=1.5)
 
 
-@pytest.fixture(scope="module")
-def three_path(tmp_path_factory):
-    path = tmp_path_factory.mktemp("key3") / "key.json"
-    write_key(path, n_items=6, versions=3, duration_s=40.0,
-              params=ScheduleParams(count=3, catch=1, min_duration=1.5, max_duration=3.0, min_gap=1.5),
-              conditions=("lstm", "ridge", "control"))
-    return path
-
-
-@pytest.fixture(scope="module")
-def three(three_path):
-    from stimuli.bundle import read_key
-
-    return read_key(three_path)
-
-
 def _sampled(marks, intervals, excluded, lag, duration, step=1e-3):
     """|P ∩ U| and |P| by sampling every millisecond (independent of analysis.intervals)."""
     t = np.arange(0, duration, step) + step / 2

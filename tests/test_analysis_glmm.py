@@ -17,19 +17,6 @@ CBPP = """1,2,14,1 1,3,12,2 1,4,9,3 1,0,5,4 2,3,22,1 2,1,18,2 2,1,21,3 3,8,22,1 
 14,0,3,3 14,0,2,4 15,1,19,1 15,1,15,2 15,1,15,3 15,0,15,4"""
 
 
-@pytest.fixture(scope="module")
-def three(tmp_path_factory):
-    from stimuli.bundle import read_key
-    from stimuli.schedule import ScheduleParams
-    from stimuli.synthetic import write_key
-
-    path = tmp_path_factory.mktemp("key3") / "key.json"
-    write_key(path, n_items=6, versions=3, duration_s=40.0,
-              params=ScheduleParams(count=3, catch=1, min_duration=1.5, max_duration=3.0, min_gap=1.5),
-              conditions=("lstm", "ridge", "control"))
-    return read_key(path)
-
-
 def _cbpp():
     d = np.array([r.split(",") for r in CBPP.split()], int)
     herd, k, n, period = d[:, 0] - 1, d[:, 1], d[:, 2], d[:, 3]
