@@ -10,6 +10,9 @@ encoder's output size follows the motion; so every version of an item is padded 
 largest, rounded up to 4 KiB) with an ISO BMFF ``free`` box appended at the file's end, which
 players skip. File sizes then say nothing about the versions (``BENCHMARKS.md``: blinding).
 
+The judged tests' videos (:mod:`stimuli.renderings`) are padded alike: the renderings of one item
+to one size, and its pair videos to another.
+
 **Group bundles** (:func:`write_group_bundle`): a bundle holding one participant group's clips and
 the practice only, for a machine (or the browser server) that serves one group: it holds one
 version of each clip, so no two versions can be compared frame by frame. Its manifest is the full
@@ -34,6 +37,7 @@ from pathlib import Path
 from . import bundle as fmt
 from .cache import checkpoint_digest
 from .compose import transition_zones
+from .encode import probe_mp4
 from .schedule import latin_square
 
 FIXED_MTIME = 946684800  # 2000-01-01: every bundle file gets it
@@ -130,19 +134,67 @@ def key_entry(p, sha256: str, render_digest: str | None, names: tuple[str, ...] 
                                                                   for k in range(len(s.predicted))])
 
 
-def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = None) -> tuple[dict, dict]:
-    """(manifest, key) of a plan whose stimuli are rendered to ``renders[id]``."""
+def _judged(tests, paths: dict[str, Path]) -> tuple[list, list, dict]:
+    """(manifest stimuli, manifest test records, key records) of the judged tests' videos placed at
+    ``paths[id]`` (:mod:`stimuli.renderings`)."""
+    from .renderings import PairVideo
+
+    if tests is None:
+        return [], [], {}
+    records = {}
+    for v in tests.bundled():
+        m = v.a.material if isinstance(v, PairVideo) else v.material
+        info = probe_mp4(paths[v.id])
+        records[v.id] = fmt.Stimulus.from_file(v.id, v.item, paths[v.id], f"clips/{v.id}.mp4",
+                                               info.frames / info.fps, info.frames, m.fps)
+    specs, key_tests = [], []
+    for t in tests.tests:
+        by_cond = {c: s for s, c in t.slots.items()}
+        clips = []
+        for v in t.videos:
+            if isinstance(v, PairVideo):
+                clips.append(fmt.TestClip(v.id, v.item, by_cond[v.a.condition], by_cond[v.b.condition], v.a.id, v.b.id))
+            else:
+                clips.append(fmt.TestClip(v.id, v.item, by_cond[v.condition], None, v.id, None))
+        spec = fmt.TestSpec(t.type, t.params, tuple(sorted(t.slots)), tuple(clips))
+        specs.append((t.index, spec))
+        key_tests.append((t.index, {**spec.as_record(), "params": asdict(t.params), "conditions": dict(t.slots)}))
+    return list(records.values()), specs, dict(key_tests)
+
+
+def _test_records(plan_, judged_specs: list) -> tuple[list, list]:
+    """(manifest tests, key tests) in the study's order (detection's record where it runs)."""
+    by_index = dict(judged_specs[0]) if judged_specs else {}
+    key_by_index = judged_specs[1] if judged_specs else {}
+    manifest, key = [], []
+    for k, (kind, _params) in enumerate(plan_.study.tests):
+        if k in by_index:
+            manifest.append(by_index[k])
+            key.append(key_by_index[k])
+        else:
+            manifest.append(fmt.TestSpec(kind, fmt.TYPES[kind].Params()))
+            key.append({"type": kind})
+    return manifest, key
+
+
+def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = None, tests=None,
+              videos: dict[str, Path] | None = None, video_digests: dict[str, str] | None = None
+              ) -> tuple[dict, dict]:
+    """(manifest, key) of a plan whose stimuli are rendered to ``renders[id]``; ``tests``: its
+    judged tests (:class:`stimuli.renderings.TestsPlan`) whose videos are at ``videos[id]``."""
     st = plan_.study
     made = created_by()
     records = {p.id: stimulus(p, renders[p.id]) for p in plan_.stimuli}
     practice = next((records[p.id] for p in plan_.stimuli if p.practice), None)
-    clips = [records[p.id] for p in plan_.stimuli if not p.practice]
+    judged_stimuli, specs, key_specs = _judged(tests, videos or {})
+    test_specs, key_tests = _test_records(plan_, (specs, key_specs))
+    clips = [records[p.id] for p in plan_.stimuli if not p.practice] + judged_stimuli
     items = sorted({p.item for p in plan_.stimuli if not p.practice})
     square = group_rows(latin_square(len(items), st.versions), plan_.id_secret)
     groups = fmt.group_records(items, square, {(p.item, p.version): p.id for p in plan_.stimuli if not p.practice})
     manifest = fmt.manifest_document(st.study_id, clips, groups, practice=practice, instructions=st.instructions,
                                      consent=st.consent, session=st.session, created_by=made, width=st.render.width,
-                                     height=st.render.height, fps=st.render.fps)
+                                     height=st.render.height, fps=st.render.fps, tests=test_specs)
     inputs = {"model": {"path": str(plan_.checkpoint.path), "sha256": checkpoint_digest(plan_.checkpoint)},
               "rig": plan_.rig.fingerprint.as_dict(),
               "takes": {n: t.fingerprint.as_dict() for n, t in sorted(plan_.takes.items())}}
@@ -155,6 +207,15 @@ def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = 
                            driven_shapes=list(plan_.driven),
                            settings={"render": asdict(st.render), "encode": asdict(st.encode),
                                      "idle": asdict(st.idle)})
+    if tests is not None and tests.tests:
+        sizes = {r["id"]: r for r in manifest["stimuli"]}
+        key["tests"] = key_tests
+        key["renderings"] = [{"id": r.id, "item": r.item, "clip": r.planned.clip.name, "condition": r.condition,
+                              "sha256": sizes[r.id]["sha256"] if r.id in sizes else None,
+                              "render_digest": (video_digests or {}).get(r.id)} for r in tests.renderings]
+        key["pairs"] = [{"id": q.id, "item": q.item, "a": q.a.id, "b": q.b.id, "layout": q.layout,
+                         "sha256": sizes[q.id]["sha256"], "pair_digest": (video_digests or {}).get(q.id)}
+                        for q in tests.pairs]
     return manifest, key
 
 
@@ -188,25 +249,38 @@ def place_clip(source: Path, target: Path, size: int) -> None:
             f.write(gap.to_bytes(4, "big") + b"free" + bytes(gap - 8))
 
 
-def _stage_clips(plan_, renders: dict[str, Path], staging: Path) -> dict[str, Path]:
+def _stage_clips(plan_, renders: dict[str, Path], staging: Path, tests=None,
+                 videos: dict[str, Path] | None = None) -> tuple[dict[str, Path], dict[str, Path]]:
+    """(detection stimuli, judged videos) placed in ``staging/clips``, padded per item and kind."""
+    from .renderings import PairVideo
+
     (staging / "clips").mkdir(parents=True)
-    sizes = padded_sizes({p.id: p.item for p in plan_.stimuli}, {p.id: renders[p.id].stat().st_size
-                                                                 for p in plan_.stimuli})
+    groups = {p.id: p.item for p in plan_.stimuli}
+    sources = {p.id: renders[p.id] for p in plan_.stimuli}
+    judged = tests.bundled() if tests is not None else []
+    for v in judged:
+        groups[v.id] = f"{v.item}|{'pair ' + v.layout if isinstance(v, PairVideo) else 'whole'}"
+        sources[v.id] = videos[v.id]
+    sizes = padded_sizes(groups, {i: f.stat().st_size for i, f in sources.items()})
     staged = {}
-    for p in plan_.stimuli:
-        staged[p.id] = staging / "clips" / f"{p.id}.mp4"
-        place_clip(renders[p.id], staged[p.id], sizes[p.id])
-    return staged
+    for i, f in sources.items():
+        staged[i] = staging / "clips" / f"{i}.mp4"
+        place_clip(f, staged[i], sizes[i])
+    ids = {v.id for v in judged}
+    return {i: f for i, f in staged.items() if i not in ids}, {i: f for i, f in staged.items() if i in ids}
 
 
 def write_bundle(plan_, renders: dict[str, Path], out: Path, *, replace_existing: bool = False,
-                 digests: dict[str, str] | None = None) -> None:
-    """Stage ``OUT/bundle`` and ``OUT/key`` from rendered files and swap them in (module docstring)."""
+                 digests: dict[str, str] | None = None, tests=None, videos: dict[str, Path] | None = None,
+                 video_digests: dict[str, str] | None = None) -> None:
+    """Stage ``OUT/bundle`` and ``OUT/key`` from rendered files and swap them in (module docstring);
+    ``tests``, ``videos``: the judged tests and their videos' files (:func:`documents`)."""
     bundle_dir, key_dir = out / "bundle", out / "key"
     staging = out / f"bundle.{os.getpid()}.part"
     shutil.rmtree(staging, ignore_errors=True)
     try:
-        manifest, key = documents(plan_, _stage_clips(plan_, renders, staging), digests)
+        staged, staged_videos = _stage_clips(plan_, renders, staging, tests, videos)
+        manifest, key = documents(plan_, staged, digests, tests, staged_videos, video_digests)
         problems, _ = fmt.manifest_problems(manifest, "the manifest to be written")
         if problems:  # the study's checks should have caught these: the app's validator is the last word
             raise fmt.BundleError("; ".join(problems))

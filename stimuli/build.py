@@ -5,6 +5,7 @@ input, draw the schedules; one :class:`~stimuli.study.StudyError` lists every pr
 anything is rendered), :mod:`stimuli.cache` (predictions and renders stored under digests of what
 they depend on, so an unchanged clip is reused), :mod:`stimuli.compose` (what each stimulus
 shows), :mod:`stimuli.render` and :mod:`stimuli.encode` (the clip files) and
+:mod:`stimuli.renderings` (the judged tests' whole-clip renderings and A/B pairs),
 :mod:`stimuli.assemble` (bundle and key, staged and swapped in; a folder that holds another build
 is refused unless ``replace_existing``). Every file is written under a temporary name and renamed
 when complete.
@@ -33,6 +34,7 @@ from .assemble import check_replaceable, existing_id_secret, write_bundle
 from .cache import predicted_track, render_digest, render_path
 from .compose import Composed, compose_stimulus
 from .plan import Plan, Planned, plan
+from .renderings import TestsPlan, WholeClip, compose_whole, make_pair, pair_digest, pair_path, plan_tests
 from .sources import SourceError
 from .study import StudyError, load_study
 
@@ -74,9 +76,9 @@ def render_stimulus(plan_: Plan, c: Composed, path: Path, pool, *, progress: boo
         write_mp4(tmp, bar, len(w), st.render.fps, c.mix, MIX_RATE, st.encode)
 
 
-def compose_all(p: Plan, cache: Path) -> dict[str, Composed]:
-    """Every planned stimulus composed; each clip's prediction from each condition computed (or read
-    from the cache) once."""
+def compose_all(p: Plan, cache: Path, tests: TestsPlan | None = None) -> dict[str, Composed]:
+    """Every planned stimulus (and every whole-clip rendering of ``tests``) composed; each clip's
+    prediction from each condition computed (or read from the cache) once."""
     from .conditions import clip_prediction
 
     predictions = {}
@@ -88,23 +90,50 @@ def compose_all(p: Plan, cache: Path) -> dict[str, Composed]:
             else:
                 predictions[s.clip.where] = predicted_track(p.checkpoint, s.material, cache)
         composed[s.id] = compose_stimulus(p, s, predictions[s.clip.where])
+    for r in tests.renderings if tests is not None else ():
+        composed[r.id] = compose_whole(p, r, predictions[r.planned.clip.where])
     return composed
+
+
+def _what(c: Composed) -> str:
+    s = c.planned
+    return (f"{s.planned.clip.name} by {s.condition}, whole clip" if isinstance(s, WholeClip)
+            else f"{s.clip.name} version {s.version}")
 
 
 def _render_missing(p: Plan, composed: dict[str, Composed], renders: dict[str, Path], report: BuildReport,
                     progress: bool) -> None:
-    todo: list[Planned] = [s for s in p.stimuli if not renders[s.id].is_file()]
-    report.reused += [s.id for s in p.stimuli if renders[s.id].is_file()]
+    todo = [i for i in composed if not renders[i].is_file()]
+    report.reused += [i for i in composed if renders[i].is_file()]
     if not todo:
         return
     from .render import RenderPool
 
     with RenderPool(p.rig, p.study.render) as pool:
-        for s in todo:
-            log.info("rendering %s (%s version %d, %d frames)", s.id, s.clip.name, s.version, s.material.frames)
-            render_stimulus(p, composed[s.id], renders[s.id], pool, progress=progress)
-            report.rendered.append(s.id)
-            report.frames_rendered += s.material.frames
+        for i in todo:
+            c = composed[i]
+            frames = len(c.rig_weights)
+            log.info("rendering %s (%s, %d frames)", i, _what(c), frames)
+            render_stimulus(p, c, renders[i], pool, progress=progress)
+            report.rendered.append(i)
+            report.frames_rendered += frames
+
+
+def _make_pairs(p: Plan, tests: TestsPlan, renders: dict[str, Path], digests: dict[str, str], cache: Path,
+                report: BuildReport) -> dict[str, Path]:
+    """Every A/B pair video composed from its renderings (or reused from the cache); {id: file}."""
+    out = {}
+    for q in tests.pairs:
+        d = digests[q.id] = pair_digest(digests[q.a.id], digests[q.b.id], q.layout, p.study.encode)
+        out[q.id] = pair_path(cache, d)
+        if out[q.id].is_file():
+            report.reused.append(q.id)
+            continue
+        log.info("composing A/B pair %s (%s: %s | %s, %s)", q.id, q.a.planned.clip.name, q.a.condition,
+                 q.b.condition, q.layout)
+        make_pair(q, renders, out[q.id], p.study.encode)
+        report.rendered.append(q.id)
+    return out
 
 
 def build(study_path, out, *, replace_existing: bool = False, progress: bool = True, previews: bool = True,
@@ -126,16 +155,20 @@ def build(study_path, out, *, replace_existing: bool = False, progress: bool = T
     report.commands = [r for c in p.conditions for r in c.runs]
     cache = out / "cache"
     t1 = time.perf_counter()
-    composed = compose_all(p, cache)
+    tests = plan_tests(p)
+    composed = compose_all(p, cache, tests)
     report.seconds["predict+compose"] = time.perf_counter() - t1
     t2 = time.perf_counter()
-    digests = {s.id: render_digest(p.study, p.rig, composed[s.id]) for s in p.stimuli}
+    all_digests = {i: render_digest(p.study, p.rig, c) for i, c in composed.items()}
+    digests = {s.id: all_digests[s.id] for s in p.stimuli}
     check_replaceable(out, digests=digests, replace_existing=replace_existing)
-    renders = {s.id: render_path(cache, digests[s.id]) for s in p.stimuli}
+    renders = {i: render_path(cache, d) for i, d in all_digests.items()}
     _render_missing(p, composed, renders, report, progress)
+    videos = renders | _make_pairs(p, tests, renders, all_digests, cache, report)
     report.seconds["render"] = time.perf_counter() - t2
     t3 = time.perf_counter()
-    write_bundle(p, renders, out, replace_existing=replace_existing, digests=digests)
+    write_bundle(p, {s.id: renders[s.id] for s in p.stimuli}, out, replace_existing=replace_existing,
+                 digests=digests, tests=tests, videos=videos, video_digests=all_digests)
     report.seconds["bundle"] = time.perf_counter() - t3
     if previews:
         from .preview import write_previews

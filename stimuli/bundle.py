@@ -26,12 +26,26 @@ by them.
     practice: {id, item, file, duration_s, frames, fps, sha256, bytes} | null
     instructions, consent,
     session: {phases: ["first", "repeated"], break_every, mark_key}   (:class:`SessionSettings`)
+    tests: [ {type: "detection"}                                        the paper's test: groups, practice
+           | {type: "ab" | "rating" | "real_or_generated",
+              params: {the type's participant-facing parameters: conventions.paradigms.<type>.SHOWN},
+              slots: ["v1", "v2", ...]          the systems compared, as opaque labels
+              clips: [ {clip (a stimulus id), item, a (slot), b (slot; ab only),
+                        stimulus_a, stimulus_b (ab: the ids of the renderings shown left/first and
+                        right/second; else stimulus_a = clip)} ]} ]
+           in the order the session runs them (absent in bundles written before: detection alone)
     subset: {groups: [g]}    only in a group bundle (stimuli.assemble.write_group_bundle)
 
 Limits the reader enforces (so that a bundle that passes ``stimuli verify`` is one the app can
 run): at most 16 MB of manifest and 10,000 stimuli, texts of at most 20,000 characters, every
 stimulus's ``file`` = ``clips/<id>.mp4``, finite durations up to an hour, at least one group, each
 group showing every item at most once, and session settings in their ranges.
+
+A judged test's videos (whole-clip renderings, one per item and system, and A/B pairs composed
+into one video, both orders of every pair) are stimuli like the rest; their slots are assigned to
+the systems in an order drawn from the id secret, so neither a slot nor an id names a condition.
+Which trials a participant gets, in which order and orientation, follows from this record and the
+participant's code alone (``study_app.session.test_steps``).
 
 ``item`` names the clip content (``c01``, ``c02``, ... in the study's order), so the app knows which
 stimuli show the same speech; ``id`` is an HMAC of item and version under the key's secret
@@ -52,6 +66,10 @@ only)::
                 seed (the clip's SeedSequence entropy), schedule (parameters),
                 predicted: [interval], transitions: [interval], catch: [interval + kind],
                 segments: [{speaker, start_s, end_s}]} ]
+    tests: [ the manifest's record of each test, with params (all of them) and
+             conditions: {slot: condition name} ("captured": motion captured from the person) ]
+    renderings: [ {id, item, clip, condition, duration_s, frames, fps, sha256, render_digest} ]
+    pairs: [ {id, item, a, b (rendering ids, left/first and right/second), layout, sha256, pair_digest} ]
 
 An interval is ``{start_s, end_s, start_frame, end_frame}``: seconds from the clip's start, and the
 frames ``[start_frame, end_frame)`` whose times ``i / fps`` lie in ``[start_s, end_s)``; a predicted
@@ -72,6 +90,7 @@ from pathlib import Path
 from conventions.errors import InputError, NotFoundError
 from conventions.files import private_dir, sha256_file, write_json_atomic
 from conventions.formats import check_header, header
+from conventions.paradigms import JUDGED, TYPES
 from conventions.settings import from_table, setting, show
 
 MANIFEST_FORMAT = "facestudy.manifest"
@@ -79,6 +98,7 @@ KEY_FORMAT = "facestudy.key"
 SCHEMA_VERSION = 1
 PHASES = ("first", "repeated")
 DEFAULT_CONDITION = "model"  # the one condition of a study that names none
+CAPTURED = "captured"  # the condition name of motion captured from the person (judged tests)
 
 
 class BundleError(InputError):
@@ -154,6 +174,45 @@ class Stimulus:
 
 
 @dataclass(frozen=True)
+class TestClip:
+    """One video of a judged test (module docstring: ``tests[].clips``)."""
+
+    clip: str
+    item: str
+    a: str
+    b: str | None
+    stimulus_a: str
+    stimulus_b: str | None
+
+    def as_record(self) -> dict:
+        d = {"clip": self.clip, "item": self.item, "a": self.a, "stimulus_a": self.stimulus_a}
+        if self.b is not None:
+            d |= {"b": self.b, "stimulus_b": self.stimulus_b}
+        return d
+
+
+@dataclass(frozen=True)
+class TestSpec:
+    """One test of a session, as the bundle carries it: its type, the parameters shown to
+    participants (the rest at their defaults), and for a judged test its slots and videos."""
+
+    type: str
+    params: object
+    slots: tuple[str, ...] = ()
+    clips: tuple[TestClip, ...] = ()
+
+    def as_record(self) -> dict:
+        if self.type not in JUDGED:
+            return {"type": self.type}
+        shown = {k: getattr(self.params, k) for k in TYPES[self.type].SHOWN}
+        return {"type": self.type, "params": {k: list(v) if isinstance(v, tuple) else v for k, v in shown.items()},
+                "slots": list(self.slots), "clips": [c.as_record() for c in self.clips]}
+
+
+DETECTION_ONLY = (TestSpec("detection", TYPES["detection"].Params()),)
+
+
+@dataclass(frozen=True)
 class Manifest:
     root: Path  # the bundle directory
     study_id: str
@@ -165,6 +224,7 @@ class Manifest:
     consent: str
     session: SessionSettings
     raw: dict
+    tests: tuple[TestSpec, ...] = DETECTION_ONLY
 
     def stimulus(self, sid: str) -> Stimulus:
         for s in self.stimuli + ((self.practice,) if self.practice else ()):
@@ -219,6 +279,35 @@ class Key:
     entries: dict[str, KeyEntry]
     raw: dict = field(default_factory=dict)
     conditions: tuple[str, ...] = (DEFAULT_CONDITION,)  # in the study's order
+    tests: tuple[KeyTest, ...] = ()  # the session's tests (empty in keys written before them: detection)
+    renderings: dict[str, Rendering] = field(default_factory=dict)  # id -> whole-clip rendering
+    pairs: dict[str, Pair] = field(default_factory=dict)  # id -> A/B pair video
+
+
+@dataclass(frozen=True)
+class KeyTest:
+    """A test as the key records it: its manifest record, all its parameters, and which condition
+    each slot is."""
+
+    spec: TestSpec
+    params: object
+    conditions: dict[str, str]  # slot -> condition
+
+
+@dataclass(frozen=True)
+class Rendering:
+    id: str
+    item: str
+    clip: str  # the study's clip name
+    condition: str
+
+
+@dataclass(frozen=True)
+class Pair:
+    id: str
+    item: str
+    a: str  # rendering ids
+    b: str
 
 
 def stimulus_set_id(stimuli: Sequence[Mapping | Stimulus]) -> str:
@@ -246,7 +335,8 @@ def group_records(items: Sequence[str], square: Sequence[Sequence[int]],
 def manifest_document(study_id: str, stimuli: Sequence[Stimulus], groups: Sequence[Mapping], *,
                       practice: Stimulus | None = None, instructions: str = "", consent: str = "",
                       session: SessionSettings = SessionSettings(), created_by: Mapping | None = None,
-                      width: int | None = None, height: int | None = None, fps: float | None = None) -> dict:
+                      width: int | None = None, height: int | None = None, fps: float | None = None,
+                      tests: Sequence[TestSpec] = DETECTION_ONLY) -> dict:
     """A manifest (module docstring); ``stimulus_set`` is computed from the stimuli and the practice."""
     doc = {**header(MANIFEST_FORMAT, SCHEMA_VERSION), "study_id": study_id,
            "stimulus_set": stimulus_set_id([*stimuli, *([practice] if practice else [])])}
@@ -258,6 +348,8 @@ def manifest_document(study_id: str, stimuli: Sequence[Stimulus], groups: Sequen
     doc.update({"stimuli": [s.as_record() for s in sorted(stimuli, key=lambda s: s.id)],
                 "groups": [dict(g) for g in groups], "practice": practice.as_record() if practice else None,
                 "instructions": instructions, "consent": consent, "session": session.as_dict()})
+    if tuple(tests) != DETECTION_ONLY:
+        doc["tests"] = [t.as_record() for t in tests]
     return doc
 
 
@@ -403,8 +495,99 @@ def manifest_problems(doc: dict, where: str) -> tuple[list[str], dict]:
         session = SessionSettings.from_dict(doc.get("session"), f"{where}: session")
     except BundleError as exc:
         problems.append(str(exc))
+    tests = tests_from_records(doc.get("tests"), by_id, f"{where}: tests", problems)
     return problems, {"stimuli": tuple(s for s in stimuli if s is not None), "practice": practice, "groups": groups,
-                      "session": session}
+                      "session": session, "tests": tests}
+
+
+MAX_TESTS = 16
+
+
+def tests_from_records(raw, by_id: Mapping[str, Stimulus], where: str, problems: list[str]) -> tuple[TestSpec, ...]:
+    """The manifest's ``tests`` (module docstring), each checked on its own: known types the app
+    runs, parameters in range, videos that are stimuli of the bundle, slots that exist, and for
+    each item every slot once (rating, real_or_generated) or every pair of slots both ways (ab)."""
+    from conventions.paradigms import RUNNABLE
+
+    if raw is None:
+        return DETECTION_ONLY
+    if not isinstance(raw, list) or not 1 <= len(raw) <= MAX_TESTS:
+        problems.append(f"{where}: must be a list of 1 to {MAX_TESTS} tests")
+        return ()
+    out = []
+    for k, t in enumerate(raw):
+        w = f"{where}[{k}]"
+        kind = t.get("type") if isinstance(t, dict) else None
+        if kind not in RUNNABLE:
+            problems.append(f"{w}.type = {show(kind)}: must be one of {', '.join(RUNNABLE)}")
+            continue
+        if kind not in JUDGED:
+            if set(t) != {"type"}:
+                problems.append(f"{w}: the detection test takes its settings from session, not {sorted(t)}")
+            out.append(TestSpec(kind, TYPES[kind].Params()))
+            continue
+        spec = _judged_test(t, kind, by_id, w, problems)
+        if spec is not None:
+            out.append(spec)
+    if [t.type for t in out].count("detection") > 1:
+        problems.append(f"{where}: the detection test can run once per session")
+    return tuple(out)
+
+
+def _judged_test(t: dict, kind: str, by_id: Mapping[str, Stimulus], w: str, problems: list[str]) -> TestSpec | None:
+    import itertools
+
+    found: list[str] = []
+    extra = set(t) - {"type", "params", "slots", "clips"}
+    if extra:
+        found.append(f"{w}: unknown field(s) {', '.join(sorted(map(str, extra)))}")
+    raw_params = t.get("params") if isinstance(t.get("params"), dict) else None
+    if raw_params is None or set(raw_params) - set(TYPES[kind].SHOWN):
+        found.append(f"{w}.params: must be an object of {', '.join(TYPES[kind].SHOWN)}")
+        raw_params = {}
+    params, bad = from_table(TYPES[kind].Params, raw_params, f"{w}.params")
+    found += bad
+    slots = t.get("slots")
+    if not (isinstance(slots, list) and 1 <= len(slots) <= 26 and all(
+            isinstance(x, str) and re.fullmatch(ID_PATTERN, x) for x in slots) and len(set(slots)) == len(slots)):
+        found.append(f"{w}.slots: must be a list of 1 to 26 distinct labels")
+        slots = []
+    clips, seen = [], set()
+    raw_clips = t.get("clips")
+    if not isinstance(raw_clips, list) or not 1 <= len(raw_clips) <= MAX_STIMULI:
+        found.append(f"{w}.clips: must be a list of 1 to {MAX_STIMULI:,} videos")
+        raw_clips = []
+    for j, c in enumerate(raw_clips):
+        cw = f"{w}.clips[{j}]"
+        keys = {"clip", "item", "a", "stimulus_a"} | ({"b", "stimulus_b"} if kind == "ab" else set())
+        if not isinstance(c, dict) or set(c) != keys or not all(
+                isinstance(c[x], str) and re.fullmatch(ID_PATTERN, c[x]) for x in keys):
+            found.append(f"{cw}: must be {{{', '.join(sorted(keys))}}}, each an id")
+            continue
+        stim = by_id.get(c["clip"])
+        if stim is None:
+            found.append(f"{cw}.clip = {show(c['clip'])}: not a stimulus of this bundle")
+        elif stim.item != c["item"]:
+            found.append(f"{cw}.item = {show(c['item'])}: the clip shows item {stim.item}")
+        shown = (c["a"], c["b"]) if kind == "ab" else (c["a"],)
+        if any(x not in slots for x in shown) or len(set(shown)) != len(shown):
+            found.append(f"{cw}: slots {', '.join(shown)} must be distinct slots of the test")
+        if kind != "ab" and c["stimulus_a"] != c["clip"]:
+            found.append(f"{cw}.stimulus_a: must be the clip itself")
+        if (c["item"], shown) in seen:
+            found.append(f"{cw}: item {c['item']} with {'/'.join(shown)} appears twice")
+        seen.add((c["item"], shown))
+        clips.append(TestClip(c["clip"], c["item"], c["a"], c.get("b"), c["stimulus_a"], c.get("stimulus_b")))
+    items = sorted({c.item for c in clips})
+    want = {(i, p) for i in items for p in (itertools.permutations(slots, 2) if kind == "ab" else
+                                           ((x,) for x in slots))}
+    if not found and seen != want:
+        found.append(f"{w}.clips: every item needs {'every pair of slots both ways' if kind == 'ab' else 'every slot'}"
+                     f" once ({len(want - seen)} missing)")
+    if kind == "ab" and len(slots) < 2:
+        found.append(f"{w}.slots: a paired comparison needs at least two")
+    problems += found
+    return None if found else TestSpec(kind, params, tuple(slots), tuple(clips))
 
 
 def read_manifest(bundle_dir: os.PathLike | str) -> Manifest:
@@ -418,7 +601,7 @@ def read_manifest(bundle_dir: os.PathLike | str) -> Manifest:
         raise BundleError(f"{path}: {len(problems)} problem(s): " + "; ".join(problems[:20])
                           + ("; ..." if len(problems) > 20 else ""))
     return Manifest(root, doc["study_id"], doc["stimulus_set"], parts["stimuli"], parts["groups"], parts["practice"],
-                    doc.get("instructions", ""), doc.get("consent", ""), parts["session"], doc)
+                    doc.get("instructions", ""), doc.get("consent", ""), parts["session"], doc, parts["tests"])
 
 
 #: Names that belong with the experimenter, never in a bundle.
@@ -510,6 +693,36 @@ def read_key(path: os.PathLike | str) -> Key:
             if unknown:
                 raise BundleError(f"{w}: predicted interval of unknown condition(s) {', '.join(sorted(unknown))} "
                                   f"(the key's conditions: {', '.join(conditions)})")
-        return Key(str(doc["study_id"]), str(doc["stimulus_set"]), int(doc["seed"]), entries, doc, conditions)
+        tests, renderings, pairs = _key_tests(doc, path, conditions)
+        return Key(str(doc["study_id"]), str(doc["stimulus_set"]), int(doc["seed"]), entries, doc, conditions, tests,
+                   renderings, pairs)
     except KeyError as exc:
         raise BundleError(f"{path}: missing field {exc}") from None
+
+
+def _key_tests(doc: dict, path: Path, conditions: tuple[str, ...]):
+    """(tests, renderings, pairs) of a key (module docstring); absent in keys written before them."""
+    renderings = {str(r["id"]): Rendering(str(r["id"]), str(r["item"]), str(r["clip"]), str(r["condition"]))
+                  for r in doc.get("renderings") or []}
+    pairs = {str(r["id"]): Pair(str(r["id"]), str(r["item"]), str(r["a"]), str(r["b"])) for r in doc.get("pairs") or []}
+    raw = doc.get("tests")
+    if raw is None:
+        return (), renderings, pairs
+    by_id = {i: Stimulus(i, r.item, f"clips/{i}.mp4", 1.0, 1, 1.0, "0" * 64, 1) for i, r in renderings.items()}
+    by_id |= {i: Stimulus(i, r.item, f"clips/{i}.mp4", 1.0, 1, 1.0, "0" * 64, 1) for i, r in pairs.items()}
+    problems: list[str] = []
+    shown = [{k: v for k, v in t.items() if k not in ("conditions", "params")} | (
+        {"params": {k: v for k, v in t["params"].items() if k in TYPES[t["type"]].SHOWN}} if "params" in t else {})
+        for t in raw if isinstance(t, dict) and t.get("type") in TYPES]
+    specs = tests_from_records(shown, by_id, f"{path}: tests", problems)
+    if problems or len(specs) != len(raw):
+        raise BundleError("; ".join(problems) or f"{path}: tests: an unknown test type")
+    out = []
+    for spec, t in zip(specs, raw, strict=True):
+        params, bad = from_table(TYPES[spec.type].Params, t.get("params") or {}, f"{path}: tests {spec.type}.params")
+        slot_map = t.get("conditions") or {}
+        if bad or set(slot_map) != set(spec.slots) or not set(slot_map.values()) <= {*conditions, CAPTURED}:
+            raise BundleError(f"{path}: test {spec.type}: its parameters or its slots' conditions are malformed "
+                              f"({'; '.join(bad) or slot_map})")
+        out.append(KeyTest(spec, params, {str(k): str(v) for k, v in slot_map.items()}))
+    return tuple(out), renderings, pairs

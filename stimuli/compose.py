@@ -135,8 +135,6 @@ def compose_stimulus(plan_, p, predicted: WeightTrack | Sequence[WeightTrack]) -
     """The composed track of planned stimulus ``p`` (a :class:`stimuli.plan.Planned` of ``plan_``),
     with the idle layer (the same blinks and head motion in every version of the clip).
     ``predicted``: the clip's track from each condition, in the study's order (or the one track)."""
-    from .idle import blink_track, synthetic_head_motion
-
     m = p.material
     sched = p.clip.schedule
     if not isinstance(predicted, WeightTrack) and len(predicted) == 1:
@@ -147,11 +145,22 @@ def compose_stimulus(plan_, p, predicted: WeightTrack | Sequence[WeightTrack]) -
                                      p.schedule.conditions, sched.crossfade)
     shown = compose(m.captured, predicted, plan_.driven, p.schedule.predicted, sched.crossfade, p.schedule.catch,
                     shift=sched.catch_shift)
+    return with_idle(plan_, p, shown, predicted)
+
+
+def with_idle(plan_, p, shown: WeightTrack, predicted: WeightTrack, stimulus=None) -> Composed:
+    """``shown`` with the idle layer of planned stimulus ``p``'s clip (the same blinks and head
+    motion in every version and rendering of the clip: drawn from the clip's seed); ``stimulus``:
+    what the result is of (default ``p``; a whole-clip rendering: ``stimuli.renderings``)."""
+    from .idle import blink_track, synthetic_head_motion
+
+    m = p.material
     idle_rng = np.random.default_rng(np.random.SeedSequence((*p.seed, 1)))  # same for every version
     blinks = blink_track(m.frames, m.fps, plan_.study.idle, idle_rng)
     shown = overlay(shown, blinks)
     poses = m.head if m.head is not None else synthetic_head_motion(m.frames, m.fps, plan_.study.idle, idle_rng)
-    return Composed(p, m.captured, predicted, shown, poses, m.mix, rig_weights(plan_.rig, shown))
+    return Composed(stimulus if stimulus is not None else p, m.captured, predicted, shown, poses, m.mix,
+                    rig_weights(plan_.rig, shown))
 
 
 def rig_weights(rig, track: WeightTrack) -> np.ndarray:

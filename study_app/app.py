@@ -19,9 +19,12 @@ from PyQt6.QtMultimedia import QAudioOutput, QMediaDevices, QMediaPlayer, QVideo
 from PyQt6.QtWidgets import (
     QComboBox,
     QFormLayout,
+    QHBoxLayout,
     QLabel,
     QLineEdit,
     QMainWindow,
+    QPushButton,
+    QSlider,
     QSpinBox,
     QStackedWidget,
     QVBoxLayout,
@@ -204,7 +207,9 @@ class VideoView(QWidget):
 
 
 class ClipScreen(QWidget):
-    """Video, progress text and (in the repeated viewing) the timeline."""
+    """Video, progress text, (in the repeated viewing) the timeline, and (in a judged test's trial)
+    the question with its answer buttons or slider; no button takes the keyboard focus, so Enter
+    or Space never press one."""
 
     def __init__(self):
         super().__init__()
@@ -212,11 +217,25 @@ class ClipScreen(QWidget):
         self.progress = QLabel(alignment=Qt.AlignmentFlag.AlignCenter)
         self.hint = QLabel(alignment=Qt.AlignmentFlag.AlignCenter)
         self.timeline = Timeline()
+        self.question = QLabel(alignment=Qt.AlignmentFlag.AlignCenter, wordWrap=True)
+        self.question.setStyleSheet("font-size: 18px;")
+        self.answers = QWidget()
+        self.buttons = QHBoxLayout(self.answers)
+        self.slider = QSlider(Qt.Orientation.Horizontal, minimum=0, maximum=100, value=50)
+        self.slider.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        self.submit = QPushButton("S: Submit")
+        self.submit.setFocusPolicy(Qt.FocusPolicy.NoFocus)
         lay = QVBoxLayout(self)
         lay.addWidget(self.progress)
         lay.addWidget(self.video, 1)
         lay.addWidget(self.timeline)
+        lay.addWidget(self.question)
+        lay.addWidget(self.answers)
+        lay.addWidget(self.slider)
+        lay.addWidget(self.submit)
         lay.addWidget(self.hint)
+        for w in (self.question, self.answers, self.slider, self.submit):
+            w.setVisible(False)
 
 
 class StudyWindow(QMainWindow):
@@ -260,6 +279,7 @@ class StudyWindow(QMainWindow):
         self.clip.video.videoSink().videoFrameChanged.connect(self._frame)
         self.player.mediaStatusChanged.connect(self._status)
         self.frame_us: int | None = None  # startTime of the last frame delivered
+        self.slider_touched = False  # a judged trial's slider was moved by the participant
         self.log: SessionLog | None = None
         self.runner: SessionRunner | None = None
         self.stack.setCurrentWidget(self.setup)
@@ -292,7 +312,8 @@ class StudyWindow(QMainWindow):
         order, seed = clip_order(list(m.groups[group]), m.stimulus_set, participant)
         phases = tuple(m.session.phases)
         steps, plan = session_steps(order, phases, m.session.break_every,
-                                    practice=m.practice.id if m.practice else None, earlier=earlier_logs)
+                                    practice=m.practice.id if m.practice else None, earlier=earlier_logs,
+                                    tests=m.tests, participant=participant, stimulus_set=m.stimulus_set)
         self.log = SessionLog.create(self.log_dir, participant, session, m.stimulus_set)
         newly_interrupted = plan.not_yet_recorded_interrupted(earlier_logs)
         self.runner = SessionRunner(self, m, self.log, steps, order, interrupted=newly_interrupted)
@@ -328,7 +349,45 @@ class StudyWindow(QMainWindow):
         self.clip.progress.setText(progress)
         self.clip.hint.setText(hint)
         self.clip.timeline.setVisible(timeline)
+        self.show_answers("", [], slider=False, on_answer=None)
         self.stack.setCurrentWidget(self.clip)
+
+    def show_answers(self, question: str, keys, *, slider: bool, on_answer) -> None:
+        """A judged trial's question and answers (``keys``: (label, key name, value)); the
+        buttons (or the slider's Submit) call ``on_answer(value)``; no keys: nothing to answer yet."""
+        c = self.clip
+        while c.buttons.count():
+            c.buttons.takeAt(0).widget().deleteLater()
+        for label, _key, value in keys:
+            b = QPushButton(label)
+            b.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+            b.clicked.connect(lambda _=False, v=value: on_answer(v))
+            c.buttons.addWidget(b)
+        c.question.setText(question)
+        c.question.setVisible(bool(question))
+        c.answers.setVisible(bool(keys))
+        self.slider_touched = False
+        c.slider.setValue(50)
+        c.slider.setVisible(slider)
+        c.submit.setVisible(slider)
+        c.submit.setEnabled(False)
+        for signal in (c.submit.clicked, c.slider.actionTriggered):
+            try:
+                signal.disconnect()
+            except TypeError:  # nothing connected
+                pass
+        if slider:
+            c.submit.clicked.connect(lambda: on_answer(c.slider.value()))
+            c.slider.actionTriggered.connect(lambda _action: self._touched())  # a drag, a click or a wheel
+
+    def nudge_slider(self, step: int) -> None:
+        self.clip.slider.setValue(self.clip.slider.value() + step)
+        self._touched()
+
+    def _touched(self) -> None:
+        """The slider was moved: it may be submitted (its starting place is no answer)."""
+        self.slider_touched = True
+        self.clip.submit.setEnabled(True)
 
     def play(self, stimulus) -> None:
         self.frame_us = None

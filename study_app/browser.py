@@ -9,7 +9,10 @@ pipeline); in a repeated viewing it sets the stretches the plan marks ``live`` w
 plays (it seeks to just before one, lets it play and presses ``[`` on the frame at its start and
 ``]`` on the frame at its end), then pauses, and for each other stretch seeks to its start,
 presses ``[``, seeks to its end, presses ``]`` (edges placed while paused), then confirms with
-Enter. Stimuli or phases the plan leaves out are watched without marking. Each screen is
+Enter. Stimuli or phases the plan leaves out are watched without marking. A judged test's trial
+(``ab``, ``rating``, ``real_or_generated``) is watched to its end and answered as ``answers`` says
+(per test type: the keys to press, or ``click`` to press the buttons with the pointer; default:
+A, the fourth category or three steps right on the slider, C with confidence 3). Each screen is
 recognised by the page's ``document.body.dataset.screen`` and ``screenNo``.
 """
 
@@ -65,6 +68,7 @@ class BrowserParticipant:
     seen: list = field(default_factory=list)  # (screen, clip) in the order shown
     sent: list = field(default_factory=list)  # (clip, event, media time (s) of the frame waited for) per key
     completion: str | None = None
+    answers: dict = field(default_factory=dict)  # test type -> "keys" (default) or "click" (module docstring)
     _last: str = "0"
 
     def state(self) -> dict:
@@ -113,6 +117,10 @@ class BrowserParticipant:
                 self.keys("y")
             elif kind in ("instructions", "continue", "break"):
                 self.keys(Keys.RETURN)
+            elif kind == "test_intro":
+                self.keys(Keys.RETURN)
+            elif kind == "trial":
+                self.judged_trial()
             elif kind == "first":
                 self.first_viewing(s["clip"])
             elif kind == "repeated":
@@ -122,6 +130,50 @@ class BrowserParticipant:
                 return self.seen
             elif kind in ("ended", "refused", "closed"):
                 return self.seen
+
+    def _answerable(self) -> None:
+        end = time.monotonic() + self.timeout_s
+        while self.driver.execute_script("return document.body.dataset.answerable || ''") != "true":
+            if time.monotonic() > end:
+                raise TimeoutError("the trial offered no answer")
+            time.sleep(0.02)
+
+    def _buttons(self) -> list:
+        from selenium.webdriver.common.by import By
+
+        return self.driver.find_elements(By.CSS_SELECTOR, "#answer-buttons button")
+
+    def judged_trial(self) -> None:
+        """Watch the trial's clip to its end and answer (module docstring)."""
+        from selenium.webdriver.common.action_chains import ActionChains
+        from selenium.webdriver.common.by import By
+        from selenium.webdriver.common.keys import Keys
+
+        self._answerable()
+        slider = self.driver.find_element(By.ID, "slider")
+        click = self.answers.get(self._kind(), "keys") == "click"
+        if slider.is_displayed():
+            if click:  # the pointer on the slider three quarters along, then the Submit button
+                ActionChains(self.driver).move_to_element_with_offset(slider, slider.size["width"] // 4, 0) \
+                    .click().perform()
+                self.driver.find_element(By.ID, "submit").click()
+            else:
+                self.keys(Keys.ARROW_RIGHT, Keys.ARROW_RIGHT, Keys.ARROW_RIGHT, "s")
+            return
+        buttons = self._buttons()
+        choice = 3 if self._kind() == "rating" else 0  # the fourth category; A; C
+        if click:
+            buttons[choice].click()
+        else:
+            self.keys(buttons[choice].text.split(":", 1)[0].lower())
+        if self._kind() == "real_or_generated":
+            time.sleep(0.1)
+            if self.driver.execute_script("return document.body.dataset.answerable || ''") == "true":
+                confidence = self._buttons()  # confidence 3
+                (confidence[2].click() if click else self.keys("3"))
+
+    def _kind(self) -> str:
+        return self.driver.execute_script("return document.body.dataset.trialType || ''")
 
     def wait_media(self, t: float) -> float:
         return float(self.driver.execute_async_script(WAIT_MEDIA, float(t)))

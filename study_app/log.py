@@ -25,7 +25,7 @@ the format marker was unified say ``schema = "facestudy.session-log"``, and are 
     prev_sha256   the hash chain (above); absent in version 1
     event         session_start | consent | instructions | clip_start | mark_press |
                   mark_release | clip_end | clip_interrupted | intervals_final | break_start |
-                  break_end | session_end
+                  break_end | test_start | ab_choice | rating | real_or_generated | session_end
     app_version   the facestudy version that wrote it
     participant   pseudonymous id (a code of 1-4 letters and 1-6 digits, checked by the app and the
                   reader; never a name)
@@ -33,7 +33,8 @@ the format marker was unified say ``schema = "facestudy.session-log"``, and are 
     stimulus_set  the bundle's stimulus set id (manifest.json)
     clip          stimulus id, or null outside a clip
     clip_sha256   the clip file's SHA-256, or null
-    phase         "first" | "repeated" | null
+    phase         "first" | "repeated" (the detection test's viewings) | "trial" (a judged
+                  test's clip and response records) | null
     media_time_us presentation time in microseconds of the frame on screen when the event arrived
                   (QVideoFrame.startTime of the last frame delivered), or null
     monotonic_ns  time.monotonic_ns() when the event arrived
@@ -52,7 +53,10 @@ the format marker was unified say ``schema = "facestudy.session-log"``, and are 
                   intervals_final: {intervals_us: [[start, end], ...], edges_live: [[start_live,
                   end_live], ...] (per interval, whether each edge was set while the clip played;
                   absent in logs written before it was recorded)}; session_end: {reason:
-                  completed | consent declined | window closed}
+                  completed | consent declined | window closed};
+                  test_start: {test (its place in the manifest's tests), type};
+                  ab_choice, rating, real_or_generated: the judged trial's record
+                  (conventions.paradigms: {test, trial, the stimuli shown, the answer, rt_ms, plays})
 
 **Every record is checked on its own** by :func:`record_problem`, when it is made (every writer
 goes through :func:`make_record`) and when it is read, whatever the hash chain says: the types
@@ -85,8 +89,10 @@ from conventions.strictjson import StrictJSONError
 FORMAT = "facestudy.session-log"
 SCHEMA_VERSION = 2
 EVENTS = ("session_start", "consent", "instructions", "clip_start", "mark_press", "mark_release", "clip_end",
-          "clip_interrupted", "intervals_final", "break_start", "break_end", "session_end")
-PHASES = ("first", "repeated")
+          "clip_interrupted", "intervals_final", "break_start", "break_end", "test_start", "ab_choice", "rating",
+          "real_or_generated", "session_end")
+PHASES = ("first", "repeated")  # the detection test's viewing phases
+RECORD_PHASES = (*PHASES, "trial")  # a record's phase: a viewing's, or a judged test's trial
 REQUIRED = ("seq", "event", "app_version", "participant", "session", "stimulus_set", "clip", "clip_sha256", "phase",
             "media_time_us", "monotonic_ns", "wall_time", "data")
 PARTICIPANT_PATTERN = re.compile(r"^[A-Za-z]{1,4}[0-9]{1,6}$")  # e.g. P017: a code, not a name
@@ -114,7 +120,7 @@ def make_record(seq: int, event: str, *, participant: str, session: int, stimulu
     written to a file."""
     if event not in EVENTS:
         raise LogError(f"unknown event {event!r}")
-    if phase is not None and phase not in PHASES:
+    if phase is not None and phase not in RECORD_PHASES:
         raise LogError(f"unknown phase {phase!r}")
     rec = {**header(FORMAT, SCHEMA_VERSION), "seq": int(seq), "prev_sha256": prev_sha256, "event": event,
            "app_version": app_version,
@@ -133,7 +139,9 @@ def make_record(seq: int, event: str, *, participant: str, session: int, stimulu
 MAX_LOG_BYTES = 32 << 20  # a session log is at most this large (a 40-clip session writes about 0.5 MB)
 MAX_LINE_BYTES = 1 << 20  # one record (an intervals_final of 500 intervals is about 20 kB)
 MAX_ITEMS = 10_000  # clips in an order, intervals in an intervals_final, logs a start resumes
-CLIP_RECORDS = ("clip_start", "mark_press", "mark_release", "clip_end", "intervals_final", "clip_interrupted")
+RESPONSES = {"ab_choice": "ab", "rating": "rating", "real_or_generated": "real_or_generated"}  # event -> test type
+CLIP_RECORDS = ("clip_start", "mark_press", "mark_release", "clip_end", "intervals_final", "clip_interrupted",
+                *RESPONSES)
 END_REASONS = ("completed", "consent declined", "window closed")
 
 
@@ -205,7 +213,7 @@ def record_problem(rec: dict) -> str | None:
     for name in ("clip", "clip_sha256", "wall_time"):
         if rec[name] is not None and not (isinstance(rec[name], str) and len(rec[name]) <= 300):
             return f"{name} {show(rec[name])} is not text or null"
-    if rec["phase"] is not None and rec["phase"] not in PHASES:
+    if rec["phase"] is not None and rec["phase"] not in RECORD_PHASES:
         return f"unknown phase {show(rec['phase'])}"
     m = rec["media_time_us"]
     if m is not None and not _whole(m):
@@ -226,6 +234,16 @@ def record_problem(rec: dict) -> str | None:
     if rec["event"] == "intervals_final" and "edges_live" in data and len(data["edges_live"]) != len(
             data["intervals_us"]):
         return "data.edges_live must have one pair per interval"
+    if rec["event"] in RESPONSES:  # a judged trial's record: its type's own check (conventions.paradigms)
+        from conventions.paradigms import record_problems as trial_problems
+
+        found = trial_problems(RESPONSES[rec["event"]], data)
+        if found:
+            return "data: " + "; ".join(found)
+        if rec["phase"] != "trial":
+            return f"{rec['event']} must carry the phase 'trial'"
+    if rec["event"] == "test_start" and not (_whole(data.get("test"), 0) and isinstance(data.get("type"), str)):
+        return "data must be {test: its place in the session's tests, type}"
     return None
 
 

@@ -27,10 +27,18 @@ session has ended and nothing more may be written)::
     first         held       mark_release                   playing
     repeated      ready      clip_start                     open
     repeated      open       intervals_final                NEXT
+    test_intro    ready      test_start                     NEXT
+    trial         ready      clip_start                     playing
+    trial         playing    clip_end                       answer
+    trial         answer     clip_start (plays < max_plays) playing
+    trial         answer     the test's response record     NEXT
     end           ready      session_end (completed)        END
     (any but open/ready and END)  session_end (window closed)  END   an early end; a later start resumes
 
-Clip events must name the step's clip and phase. ``free_breaks`` (the analysis of logs that do
+Clip events must name the step's clip and phase. A trial's response (``ab_choice``, ``rating``,
+``real_or_generated``: ``conventions.paradigms``) must be its test's record, name the step's test,
+trial and stimuli and the plays counted here, and pass its type's check with the test's
+parameters; ``test_start`` names its test and type. ``free_breaks`` (the analysis of logs that do
 not record ``break_every``): the plan has no break steps, and a break (``break_start`` then
 ``break_end``) may come wherever a step is about to begin.
 """
@@ -43,7 +51,7 @@ from dataclasses import dataclass, field
 
 from conventions.errors import InputError
 
-from .session import Step
+from .session import RESPONSE_EVENTS, Step
 
 NEXT, END = "NEXT", "END"
 READY = "ready"
@@ -62,6 +70,10 @@ TABLE: dict[tuple[str, str], dict[str, str]] = {
     ("first", "held"): {"mark_release": "playing"},
     ("repeated", READY): {"clip_start": "open"},
     ("repeated", "open"): {"intervals_final": NEXT},
+    ("test_intro", READY): {"test_start": NEXT},
+    ("trial", READY): {"clip_start": "playing"},
+    ("trial", "playing"): {"clip_end": "answer"},
+    ("trial", "answer"): {"clip_start": "playing", **{e: NEXT for e in RESPONSE_EVENTS}},
     ("end", READY): {"session_end completed": END},
 }
 #: States left for the next step's event when the event is not theirs (they record nothing more).
@@ -70,7 +82,8 @@ PASSABLE = {("open", "opened"), ("continue", READY)}
 EARLY_END = "session_end window closed"
 #: The reasons a ``session_end`` may give.
 END_REASONS = ("completed", "consent declined", "window closed")
-CLIP_EVENTS = ("clip_start", "mark_press", "mark_release", "clip_end", "intervals_final", "clip_interrupted")
+CLIP_EVENTS = ("clip_start", "mark_press", "mark_release", "clip_end", "intervals_final", "clip_interrupted",
+               *RESPONSE_EVENTS)
 RECORD_FIELDS = ("clip", "clip_sha256", "phase", "media_time_us", "monotonic_ns")  # the rest of ``write``'s are data
 
 
@@ -105,6 +118,8 @@ class SessionMachine:
     recorded_interrupted: set = field(default_factory=set)
     in_break: bool = False  # free_breaks: a break is open
     completed: bool = False  # ended with session_end (completed)
+    tests: tuple = ()  # the manifest's tests (stimuli.bundle.TestSpec): the judged trials' parameters
+    plays: int = 0  # plays of the trial at hand so far
 
     def __post_init__(self):
         steps = [s for s in self.steps if not (self.free_breaks and s.kind == "break")]
@@ -118,6 +133,13 @@ class SessionMachine:
     @property
     def ended(self) -> bool:
         return self.state == END
+
+    def upcoming(self) -> Step | None:
+        """The step the next event belongs to (passing steps that record nothing more)."""
+        index, state = self.index, self.state
+        while index + 1 < len(self.steps) and (self.steps[index].kind, state) in PASSABLE:
+            index, state = index + 1, READY
+        return None if self.ended or index >= len(self.steps) else self.steps[index]
 
     def done_viewings(self) -> list[tuple[str, str]]:
         """(clip, phase) of the viewings completed so far in this start (practice included)."""
@@ -180,7 +202,7 @@ class SessionMachine:
                 raise PlanError(f"{event}: the plan has no step left", rule="plan")
             nxt = TABLE[(s.kind, state)].get(name)
             if nxt is not None:
-                self._check_clip(s, event, clip, phase)
+                self._check_clip(s, event, clip, phase, data)
                 break
             if (s.kind, state) in PASSABLE:
                 index, state = index + 1, READY
@@ -189,6 +211,8 @@ class SessionMachine:
         self.index, self.state = index, state
         if event == "clip_interrupted":
             self.recorded_interrupted.add(clip)
+        if s.kind == "trial" and event == "clip_start":
+            self.plays += 1
         if nxt == NEXT:
             self._advance()
         elif nxt == END:
@@ -204,7 +228,7 @@ class SessionMachine:
         return log.write(event, **fields)
 
     def _advance(self) -> None:
-        self.index, self.state = self.index + 1, READY
+        self.index, self.state, self.plays = self.index + 1, READY, 0
 
     def _free_break(self, name: str) -> bool:
         if self.in_break:
@@ -218,7 +242,32 @@ class SessionMachine:
             return True
         return False
 
-    def _check_clip(self, s: Step, event: str, clip, phase) -> None:
+    def _check_trial(self, s: Step, event: str, data: dict) -> None:
+        """A judged test's events (module docstring)."""
+        from conventions.paradigms import TYPES, record_problems
+
+        if s.kind == "test_intro":
+            if data.get("test") != s.test or data.get("type") != s.paradigm:
+                raise PlanError(f"test_start: the plan's test now is number {s.test} ({s.paradigm})", rule="plan")
+            return
+        if event == "clip_start" and self.plays >= s.max_plays:
+            raise PlanError(f"clip_start: trial {s.trial} was played {self.plays} times; the test allows "
+                            f"{s.max_plays}", rule="plays")
+        if event not in RESPONSE_EVENTS:
+            return
+        kind = TYPES[s.paradigm]
+        if event != kind.RECORD:
+            raise PlanError(f"{event}: trial {s.trial} of test {s.test} is answered by {kind.RECORD}", rule="plan")
+        params = self.tests[s.test].params if s.test < len(self.tests) else None
+        problems = record_problems(s.paradigm, data, params)
+        expected = {"test": s.test, "trial": s.trial, "plays": self.plays, **dict(zip(kind.STIMULI, s.shown))}
+        problems += [f"{k} = {data.get(k)!r}: the plan's is {v!r}" for k, v in expected.items() if data.get(k) != v]
+        if problems:
+            raise PlanError(f"{event}: " + "; ".join(problems), rule="fields")
+
+    def _check_clip(self, s: Step, event: str, clip, phase, data: dict | None = None) -> None:
+        if s.kind in ("trial", "test_intro"):
+            self._check_trial(s, event, data or {})
         if event == "clip_interrupted":
             if clip not in self.interrupted or clip in self.recorded_interrupted or phase != "first":
                 raise PlanError(f"clip_interrupted: clip {str(clip)[:40]!r} is not a first viewing this start records "

@@ -27,6 +27,11 @@ every rule below is enforced here, whatever the page does.
   only when the session plan allows it now (:class:`~study_app.machine.SessionMachine`: the plan's
   clip and phase, consent first, nothing after the end); media times whole microseconds within
   the clip; data of a bounded size.
+- **Judged tests** (``ab``, ``rating``, ``real_or_generated``): the page sends only the answer
+  (and its response time); the server fills in the test, the trial, the stimuli shown and the
+  plays it counted, and the plan checks the record (an answer before the clip has played to its
+  end, a replay beyond ``max_plays``, a value outside the test's scale: refused, naming the rule).
+  A trial's play is checked by the server's clock like a first viewing.
 - **Evidence of watching**: the server records when it served each clip and when each first
   viewing's ``clip_start`` arrived. A first-viewing event whose media time is further into the
   clip than the server's clock has moved since (more than :class:`OnlineSettings`'s tolerance),
@@ -58,16 +63,18 @@ from pathlib import Path
 from conventions.errors import InputError
 from conventions.settings import setting
 
-from .log import PHASES, SessionLog, read_log
+from .log import RECORD_PHASES, RESPONSES, SessionLog, read_log
 from .machine import PlanError, SessionMachine
 from .participants import ParticipantStore
 from .session import INTERRUPTED_RULE, clip_order, session_steps
+from .trials import page_record
 
 log = logging.getLogger("study_app.online")
 
 CLIENT_EVENTS = ("consent", "instructions", "clip_start", "mark_press", "mark_release", "clip_end",
-                 "intervals_final", "break_start", "break_end", "session_end")
-CLIP_EVENTS = ("clip_start", "mark_press", "mark_release", "clip_end", "intervals_final")
+                 "intervals_final", "break_start", "break_end", "test_start", *RESPONSES, "session_end")
+CLIP_EVENTS = ("clip_start", "mark_press", "mark_release", "clip_end", "intervals_final", *RESPONSES)
+WATCHED = ("first", "trial")  # the phases whose clip events the server's clock checks
 TIMED_EVENTS = ("clip_start", "mark_press", "mark_release", "clip_end")  # these carry the frame's media time
 EVENT_KEYS = {"seq", "event", "clip", "phase", "media_time_us", "data", "client_ms"}
 MAX_BATCH = 200  # events per request
@@ -78,7 +85,10 @@ DATA_FIELDS = {  # the data fields a page may send with each event, and their al
     "mark_press": {"before_first_frame": _FLAG, "input": ("pointer",), "timing": ("frame", "currentTime")},
     "mark_release": {"input": ("pointer",), "timing": ("frame", "currentTime"), "closed_at_clip_end": _FLAG},
     "intervals_final": {"intervals_us": None, "edges_live": None}, "break_start": {}, "break_end": {},
-    "session_end": {"reason": ("completed", "consent declined", "window closed")}}
+    "session_end": {"reason": ("completed", "consent declined", "window closed")},
+    # a judged test: the page sends the answer only; the test, trial, stimuli and plays are the plan's
+    "test_start": {}, "ab_choice": {"choice": None, "rt_ms": None}, "rating": {"score": None, "rt_ms": None},
+    "real_or_generated": {"answer": None, "confidence": None, "rt_ms": None}}
 SESSION = 1  # an online participant has one session
 END_SLACK_US = 100_000  # a media time may lie this far past a clip's end (the last frame's duration, rounding)
 
@@ -175,19 +185,21 @@ class OnlineStudy:
         order, seed = clip_order(list(m.groups[group]), m.stimulus_set, code)
         phases = tuple(m.session.phases)
         practice = m.practice.id if m.practice else None
-        steps, plan = session_steps(order, phases, m.session.break_every, practice=practice, earlier=earlier)
+        steps, plan = session_steps(order, phases, m.session.break_every, practice=practice, earlier=earlier,
+                                    tests=m.tests, participant=code, stimulus_set=m.stimulus_set)
         new_interrupted = plan.not_yet_recorded_interrupted(earlier)
         allowed = {s: m.stimulus(s) for s in order} | ({m.practice.id: m.practice} if m.practice else {})
+        allowed |= {s.clip: m.stimulus(s.clip) for s in steps if s.kind == "trial"}
         old = self.starts.pop(self.current.get(code, ""), None)
         if old is not None:
             old.closed = old.closed or "the session was opened again elsewhere"
             old.log.close()
         sid = secrets.token_urlsafe(16)
         slog = SessionLog.create(self.logs, code, SESSION, m.stimulus_set)
-        machine = SessionMachine(steps, frozenset(new_interrupted))
+        machine = SessionMachine(steps, frozenset(new_interrupted), tests=m.tests)
         reply = {"done": False, "start": sid, "next_seq": 0,
-                 "steps": [{"kind": s.kind, "clip": s.clip, "practice": s.practice, "position": s.position}
-                           for s in steps],
+                 "steps": [s.as_record() for s in steps],
+                 "tests": [page_record(t) for t in m.tests],
                  "clips": {c: {"duration_s": s.duration_s, "fps": s.fps, "frames": s.frames}
                            for c, s in allowed.items()},
                  "n_clips": len(order), "settings": {"mark_key": m.session.mark_key, "phases": list(phases)},
@@ -302,9 +314,9 @@ class OnlineStudy:
                 if seq != expected:
                     gap = expected
                     break
-                fields = self._validated(st, ev)
+                fields = _filled(trial, self._validated(st, ev))
                 self._accept(trial, ev, fields)
-                if fields["event"] == "clip_start" and fields["phase"] == "first":
+                if fields["event"] == "clip_start" and fields["phase"] in WATCHED:
                     started[fields["clip"]] = now
                 self._check_watch(st, fields, started, now)
                 pending.append((ev, fields))
@@ -352,8 +364,8 @@ class OnlineStudy:
             stim = st.allowed.get(clip) if isinstance(clip, str) else None
             if stim is None:
                 raise SessionError(f"{where}: clip {str(clip)[:40]!r} is not in this session", rule="plan")
-            if phase not in PHASES:
-                raise SessionError(f"{where}: phase must be one of {', '.join(PHASES)}")
+            if phase not in RECORD_PHASES:
+                raise SessionError(f"{where}: phase must be one of {', '.join(RECORD_PHASES)}")
             limit = _end_us(stim)
             if event in TIMED_EVENTS:
                 if isinstance(media, bool) or not isinstance(media, int) or not 0 <= media <= limit:
@@ -366,7 +378,7 @@ class OnlineStudy:
             _check_intervals(data, stim, where)
         client_ms = ev.get("client_ms")
         extra = {}
-        if client_ms is not None:
+        if client_ms is not None and event not in RESPONSES:  # a response's data is its record's, exactly
             if isinstance(client_ms, bool) or not isinstance(client_ms, int | float) or not 0 <= client_ms < 1e12:
                 raise SessionError(f"{where}: client_ms must be a number of milliseconds")
             extra = {"client_ms": round(float(client_ms), 3)}
@@ -382,17 +394,19 @@ class OnlineStudy:
     def _check_watch(self, st: Start, f: dict, started: dict, now: float) -> None:
         """Refuse a first-viewing event further into its clip than the server's clock has moved
         since the viewing's clip_start (module docstring), or the end of a clip never fetched."""
-        if f["phase"] != "first" or f["event"] not in ("mark_press", "mark_release", "clip_end"):
+        if f["phase"] not in WATCHED or f["event"] not in ("mark_press", "mark_release", "clip_end"):
             return
         s, clip = self.settings, f["clip"]
         media_s = f["media"] / 1e6
         elapsed = now - started.get(clip, now)
         why = None
         if media_s > elapsed + s.watch_tolerance_s + s.watch_tolerance_fraction * media_s:
-            why = (f"{f['event']} at {media_s:.2f} s into the clip arrived {elapsed:.2f} s after its first viewing "
-                   f"began (server time): the clip cannot have played that far")
+            why = (f"{f['event']} at {media_s:.2f} s into the clip arrived {elapsed:.2f} s after its "
+                   f"{'first viewing' if f['phase'] == 'first' else 'play'} began (server time): the clip cannot "
+                   "have played that far")
         elif f["event"] == "clip_end" and clip not in st.fetched:
-            why = "the first viewing ended, but its clip was never downloaded in this start"
+            why = f"the {'first viewing' if f['phase'] == 'first' else 'trial'} ended, but its clip was never " \
+                  "downloaded in this start"
         if why is not None:
             st.closed = why
             self.refused.setdefault(st.code, {})[clip] = why
@@ -404,9 +418,9 @@ class OnlineStudy:
         event, clip, phase, stim = f["event"], f["clip"], f["phase"], f["stim"]
         data = dict(f["data"])
         now = time.monotonic()
-        if event == "clip_start" and phase == "first":
+        if event == "clip_start" and phase in WATCHED:
             st.viewing_started[clip] = now
-        if event == "clip_end" and phase == "first":
+        if event == "clip_end" and phase in WATCHED:
             data["watch"] = {"elapsed_s": round(now - st.viewing_started[clip], 3), "fetched": clip in st.fetched}
         if event == "session_end" and data.get("reason") == "completed":
             st.completion = self._completion(st.code, st.interrupted)
@@ -425,6 +439,20 @@ class OnlineStudy:
         for st in self.starts.values():
             st.log.close()
         self.starts.clear()
+
+
+def _filled(machine: SessionMachine, f: dict) -> dict:
+    """A judged test's record as the plan says it: the page sends the answer only; the test, the
+    trial, the stimuli shown and the plays counted are filled in from the session plan."""
+    from conventions.paradigms import TYPES
+
+    s = machine.upcoming()
+    if f["event"] == "test_start" and s is not None and s.kind == "test_intro":
+        f = {**f, "data": {**f["data"], "test": s.test, "type": s.paradigm}}
+    elif f["event"] in RESPONSES and s is not None and s.kind == "trial":
+        f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, "plays": machine.plays,
+                           **dict(zip(TYPES[s.paradigm].STIMULI, s.shown))}}
+    return f
 
 
 def _digest(ev) -> str:

@@ -27,6 +27,16 @@ simulated observers (``analysis.observers``) and any other front end follow this
   again if the practice was not completed, then what is left, then the end. **Breaks**: before the
   (n+1)-th clip shown in this start of the app, when n > 0 and n is a multiple of ``break_every``
   (the practice clip does not count; 0: no breaks).
+- **Tests** (the manifest's ``tests``, in their order; :func:`test_steps`): the detection test's
+  steps are the practice and clip viewings above; each judged test (``ab``, ``rating``,
+  ``real_or_generated``) shows its question on one screen (``test_intro``), then one ``trial``
+  step per video: the clip plays, may be played again up to the test's ``max_plays``, and is
+  answered once it has played to its end. Trials: ``ab``: every pair of slots on every item in
+  the orientation and order of ``conventions.paradigms.ab.trials`` for the participant's number
+  (the code's digits minus one: P001 is 0) and the seed :func:`order_seed` of ``"test<k>"``;
+  ``rating`` and ``real_or_generated``: every video of the test, shuffled with the seed of
+  ``"<participant>:test<k>"``. A resumed session leaves out the trials answered in earlier logs;
+  a trial cut short is shown again from its start.
 """
 
 from __future__ import annotations
@@ -55,22 +65,40 @@ def clip_order(stimuli: list[str], stimulus_set: str, participant: str) -> tuple
     return order, seed
 
 
-STEP_KINDS = ("consent", "continue", "instructions", "first", "repeated", "break", "end")
+STEP_KINDS = ("consent", "continue", "instructions", "first", "repeated", "break", "test_intro", "trial", "end")
+TRIAL_PHASE = "trial"  # the phase a judged test's clip records carry
 
 
 @dataclass(frozen=True)
 class Step:
-    """One screen of a session: a viewing (``kind`` = its phase, ``clip`` = the stimulus id) or a
-    text screen (consent, continue, instructions, break, end)."""
+    """One screen of a session: a viewing (``kind`` = its phase, ``clip`` = the stimulus id), a
+    judged test's trial (``kind`` = ``trial``: ``clip`` the video, ``test`` the test's place in the
+    manifest's tests, ``trial`` its 0-based number, ``shown`` the stimulus ids its record names,
+    ``paradigm`` the test type), a test's opening screen (``test_intro``) or a text screen
+    (consent, continue, instructions, break, end)."""
 
     kind: str
     clip: str | None = None
     practice: bool = False
-    position: int = 0  # the clip's 1-based place in the order (0: practice or no clip)
+    position: int = 0  # the clip's (trial's) 1-based place in the order (0: practice or no clip)
+    test: int = 0
+    trial: int = -1
+    shown: tuple[str, ...] = ()
+    paradigm: str | None = None
+    max_plays: int = 1
+    total: int = 0  # trials of the test
 
     @property
     def phase(self) -> str | None:
-        return self.kind if self.kind in ("first", "repeated") else None
+        return self.kind if self.kind in ("first", "repeated") else TRIAL_PHASE if self.kind == "trial" else None
+
+    def as_record(self) -> dict:
+        """What a page gets of the step (``study_app.online``)."""
+        d = {"kind": self.kind, "clip": self.clip, "practice": self.practice, "position": self.position}
+        if self.kind in ("trial", "test_intro"):
+            d |= {"test": self.test, "trial": self.trial, "paradigm": self.paradigm, "max_plays": self.max_plays,
+                  "total": self.total}
+        return d
 
 
 #: What a ``clip_interrupted`` record says of the rule it follows.
@@ -146,9 +174,56 @@ def practice_done(practice: str | None, phases: tuple[str, ...], earlier: list) 
     return set(phases) <= done
 
 
+def participant_number(participant: str) -> int:
+    """0, 1, 2, ... from the code's digits (P001 -> 0); 0 without digits."""
+    digits = re.sub(r"\D", "", participant)
+    return max(int(digits) - 1, 0) if digits else 0
+
+
+RESPONSE_EVENTS = ("ab_choice", "rating", "real_or_generated")  # conventions.paradigms.<type>.RECORD
+
+
+def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -> list[Step]:
+    """The steps of the judged tests among ``tests`` (``stimuli.bundle.TestSpec``, in the session's
+    order), each test's ``test_intro`` then its trials not yet answered in ``earlier`` logs
+    (module docstring); the detection test's place is marked by one ``Step("detection")``."""
+    from conventions.paradigms import ab
+
+    answered = {(r["data"].get("test"), r["data"].get("trial")) for log in earlier for r in log.records
+                if r["event"] in RESPONSE_EVENTS}
+    out: list[Step] = []
+    for k, t in enumerate(tests):
+        if t.type == "detection":
+            out.append(Step("detection"))
+            continue
+        if t.type == "ab":
+            by_pair = {(c.item, c.a, c.b): c for c in t.clips}
+            items = sorted({c.item for c in t.clips})
+            plan = ab.trials(list(t.slots), items, participant_number(participant), order_seed(stimulus_set, f"test{k}"))
+            clips = [by_pair[(tr.item, tr.a, tr.b)] for tr in plan]
+        else:
+            clips = list(t.clips)
+            random.Random(order_seed(stimulus_set, f"{participant}:test{k}")).shuffle(clips)
+        trials = [Step("trial", c.clip, position=i + 1, test=k, trial=i, paradigm=t.type,
+                       shown=(c.stimulus_a, c.stimulus_b) if t.type == "ab" else (c.stimulus_a,),
+                       max_plays=t.params.max_plays, total=len(clips))
+                  for i, c in enumerate(clips) if (k, i) not in answered]
+        if trials:
+            out.append(Step("test_intro", test=k, paradigm=t.type, total=len(clips)))
+            out += trials
+    return out
+
+
 def session_steps(order: list[str], phases: tuple[str, ...], break_every: int, *, practice: str | None = None,
-                  earlier: list = ()) -> tuple[list[Step], ResumePlan]:
-    """Every screen of a session, in order (module docstring), and the resume plan it follows."""
+                  earlier: list = (), tests=None, participant: str = "", stimulus_set: str = ""
+                  ) -> tuple[list[Step], ResumePlan]:
+    """Every screen of a session, in order (module docstring), and the resume plan it follows.
+    ``tests``: the manifest's (default: the detection test alone); ``participant`` and
+    ``stimulus_set`` seed the judged tests' trials."""
+    judged = test_steps(tests, participant, stimulus_set, earlier) if tests is not None else [Step("detection")]
+    detection = any(s.kind == "detection" for s in judged)
+    if not detection:
+        order, practice = [], None
     resume = plan_session(order, phases, earlier)
     position = {clip: k + 1 for k, clip in enumerate(order)}
     steps: list[Step] = []
@@ -159,12 +234,15 @@ def session_steps(order: list[str], phases: tuple[str, ...], break_every: int, *
         steps += [Step("continue"), Step("instructions"), *practice_steps]
     else:
         steps.append(Step("continue"))
+    viewings = []
     shown, last = 0, None
     for s in resume.steps:
         if s.clip != last:
             if break_before(shown, break_every):
-                steps.append(Step("break"))
+                viewings.append(Step("break"))
             shown, last = shown + 1, s.clip
-        steps.append(Step(s.kind, s.clip, position=position[s.clip]))
+        viewings.append(Step(s.kind, s.clip, position=position[s.clip]))
+    for s in judged:
+        steps += viewings if s.kind == "detection" else [s]
     steps.append(Step("end"))
     return steps, resume

@@ -10,7 +10,12 @@ mark key or the left mouse button held marks from press to release; auto-repeat 
 still on at the clip's end is closed there), ``repeated`` (the repeated viewing: Space play/pause,
 Left/Right seek 1 s, Home/End to the start/end, ``[`` and ``]`` set the start and end of an
 interval at the playhead, Delete removes the interval under it, the mouse edits the timeline,
-Enter confirms), ``break`` and ``end`` (writes ``session_end``).
+Enter confirms), ``break`` and ``end`` (writes ``session_end``); for a judged test (``ab``,
+``rating``, ``real_or_generated``), ``test_intro`` (its question and keys; Enter begins) and
+``trial`` (the clip plays; once it has played to its end the answer keys or buttons answer: A / B
+(and N, no preference) for A/B, 1-5 for ACR ratings, Left/Right then S (or the button) for the
+slider, C / G then 1-5 for the confidence for real-or-generated; R plays it again up to the test's
+``max_plays``). Enter and Space never answer a trial, and no button takes the keyboard focus.
 
 Media time of an event: ``QVideoFrame.startTime()`` (microseconds) of the last frame the video
 sink delivered before the event, not ``QMediaPlayer.position()``.
@@ -26,6 +31,7 @@ from PyQt6.QtMultimedia import QMediaPlayer
 
 from .machine import SessionMachine
 from .session import Step
+from .trials import CONFIDENCE, answer_keys, intro_text
 
 ENTER = (Qt.Key.Key_Return, Qt.Key.Key_Enter)
 
@@ -287,8 +293,108 @@ class RepeatedViewingStep(ViewingStep):
         tl.update()
 
 
+class TestIntroStep(TextStep):
+    kind, records = "test_intro", ("test_start",)
+
+    def start(self) -> None:
+        t = self.runner.manifest.tests[self.step.test]
+        self.window.show_text(f"{intro_text(t.type, t.params)} {self.step.total} clips.\n\nPress Enter to begin.")
+
+    def confirmed(self) -> None:
+        self.write("test_start", test=self.step.test, type=self.step.paradigm)
+        self.finish()
+
+
+class TrialStep(ViewingStep):
+    """One trial of a judged test (module docstring): the record it ends with is its type's
+    (``conventions.paradigms``), written once, after the clip has played to its end."""
+
+    kind, records = "trial", ("clip_start", "clip_end", "ab_choice", "rating", "real_or_generated")
+
+    def __init__(self, runner, step):
+        super().__init__(runner, step)
+        self.params = runner.manifest.tests[step.test].params
+        self.plays = 0
+        self.answerable = False
+        self.ended_ns = 0
+        self.answer = None  # real_or_generated with a confidence: the answer waiting for it
+        self.keys = answer_keys(step.paradigm, self.params)
+
+    def hint(self) -> str:
+        return "Watch the clip to its end, then answer."
+
+    def start(self) -> None:
+        n = self.step.total
+        self.window.show_clip(self.stimulus, f"Clip {self.step.position} of {n}", self.hint(), timeline=False)
+        self.window.show_answers(self.params.question, [], slider=False, on_answer=None)
+        self._play()
+
+    def _play(self) -> None:
+        self.plays += 1
+        self.answerable = False
+        self.write("clip_start", **self.clip_fields(), media_time_us=0)
+        self.window.play(self.stimulus)
+
+    def media_end(self) -> None:
+        self.write("clip_end", **self.clip_fields(), media_time_us=int(round(self.stimulus.duration_s * 1e6)))
+        self.answerable, self.ended_ns = True, time.monotonic_ns()
+        self._offer(self.keys)
+
+    def _offer(self, keys) -> None:
+        slider = self.step.paradigm == "rating" and self.params.scale == "slider" and self.answer is None
+        again = f"  R: play again ({self.params.max_plays - self.plays} left)" if self.plays < self.params.max_plays \
+            else ""
+        self.window.clip.hint.setText(("Left/Right or the mouse move the slider; S submits." if slider else
+                                       "Answer with the keys or the buttons.") + again)
+        self.window.show_answers(self.params.question if self.answer is None else "How sure are you?", keys,
+                                 slider=slider, on_answer=self.answered)
+
+    def key_press(self, key: int) -> None:
+        if key == Qt.Key.Key_R and self.answerable and self.plays < self.params.max_plays and self.answer is None:
+            self.window.show_answers(self.params.question, [], slider=False, on_answer=None)
+            self._play()
+            return
+        if not self.answerable:
+            return
+        if self.window.clip.slider.isVisible():
+            if key in (Qt.Key.Key_Left, Qt.Key.Key_Right):
+                self.window.nudge_slider(-1 if key == Qt.Key.Key_Left else 1)
+            elif key == Qt.Key.Key_S and self.window.slider_touched:
+                self.answered(self.window.clip.slider.value())
+            return
+        keys = CONFIDENCE if self.answer is not None else self.keys
+        for _, name, value in keys:
+            if key == getattr(Qt.Key, f"Key_{name}"):
+                self.answered(value)
+                return
+
+    def answered(self, value) -> None:
+        if not self.answerable or self._finished:
+            return
+        rt_ms = round((time.monotonic_ns() - self.ended_ns) / 1e6, 1)
+        p = self.step.paradigm
+        if p == "real_or_generated" and self.params.confidence and self.answer is None:
+            self.answer = (value, rt_ms)
+            self._offer(CONFIDENCE)
+            return
+        fields = {"test": self.step.test, "trial": self.step.trial}
+        if p == "ab":
+            fields |= {"stimulus_a": self.step.shown[0], "stimulus_b": self.step.shown[1], "choice": value}
+        elif p == "rating":
+            fields |= {"stimulus": self.step.shown[0], "score": value}
+        else:
+            answer, rt_ms = self.answer if self.answer is not None else (value, rt_ms)
+            fields |= {"stimulus": self.step.shown[0], "answer": answer,
+                       "confidence": value if self.answer is not None else None}
+        self.answerable = False
+        self.window.show_answers("", [], slider=False, on_answer=None)
+        self.write(p if p != "ab" else "ab_choice", **self.clip_fields(), **fields, rt_ms=rt_ms, plays=self.plays)
+        self.finish()
+
+
 STEPS: dict[str, type[StepScreen]] = {cls.kind: cls for cls in (
-    ConsentStep, ContinueStep, InstructionsStep, FirstViewingStep, RepeatedViewingStep, BreakStep, EndStep)}
+    ConsentStep, ContinueStep, InstructionsStep, FirstViewingStep, RepeatedViewingStep, BreakStep, TestIntroStep,
+    TrialStep, EndStep)}
 
 
 class SessionRunner:
@@ -301,7 +407,7 @@ class SessionRunner:
         self.settings = manifest.session
         self.mark_key = getattr(Qt.Key, f"Key_{self.settings.mark_key}")
         self.steps, self.order = list(steps), list(order)
-        self.machine = SessionMachine(self.steps, frozenset(interrupted))
+        self.machine = SessionMachine(self.steps, frozenset(interrupted), tests=manifest.tests)
         self.index = -1
         self.current: StepScreen | None = None
 

@@ -106,6 +106,19 @@ def tiny_build(tmp_path_factory, data_dir) -> Path:
 
 
 @pytest.fixture(scope="session")
+def judged_build(tmp_path_factory, data_dir) -> Path:
+    """The tiny real study with the judged tests alone (tests/tiny_study.py: A/B side by side,
+    slider ratings, real-or-generated with a confidence), built once: OUT with bundle/ and key/."""
+    from tiny_study import judged_study_text, write_study
+
+    from stimuli.build import build
+
+    root = tmp_path_factory.mktemp("judged-build")
+    build(write_study(root, judged_study_text()), root / "out", progress=False, previews=False)
+    return root / "out"
+
+
+@pytest.fixture(scope="session")
 def three_path(tmp_path_factory):
     """A synthetic key of 6 clips x 3 versions (40 s) with three conditions (lstm, ridge, control),
     one interval of each per version and a catch interval."""

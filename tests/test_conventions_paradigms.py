@@ -74,8 +74,8 @@ def test_a_test_the_app_cannot_run_yet_is_refused_by_name_before_any_render(tmp_
     from stimuli.build import build
     from stimuli.study import StudyError
 
-    path = _study(tmp_path, '[[tests]]\ntype = "detection"\n[[tests]]\ntype = "ab"\n')
-    with pytest.raises(StudyError, match=r"'ab' cannot be built yet"):
+    path = _study(tmp_path, '[[tests]]\ntype = "detection"\n[[tests]]\ntype = "mushra"\n')
+    with pytest.raises(StudyError, match=r"'mushra' cannot be built yet"):
         build(path, tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists()
 
@@ -106,9 +106,24 @@ def test_an_acr_score_must_be_a_whole_category():
     from conventions.paradigms import rating
 
     ok = {"trial": 0, "stimulus": "s", "rt_ms": 1, "plays": 1}
-    assert rating.record_problems({**ok, "score": 4}, "acr5") == []
-    assert rating.record_problems({**ok, "score": 3.5}, "acr5") == ["score = 3.5: must be a whole number in [1, 5]"]
-    assert rating.record_problems({**ok, "score": 63.2}, "slider") == []
+    acr, slider = rating.Params(scale="acr5"), rating.Params(scale="slider")
+    assert rating.record_problems({**ok, "score": 4}, acr) == []
+    assert rating.record_problems({**ok, "score": 3.5}, acr) == ["score = 3.5: must be a whole number in [1, 5]"]
+    assert rating.record_problems({**ok, "score": 63.2}, slider) == []
+    assert rating.record_problems({**ok, "score": 4, "plays": 3}, acr) == ["plays = 3: the test allows at most 2"]
+
+
+def test_a_record_is_checked_against_its_tests_parameters():
+    from conventions.paradigms import ab, real_or_generated
+
+    choice = {"trial": 0, "stimulus_a": "s1", "stimulus_b": "s2", "choice": "none", "rt_ms": 900, "plays": 1}
+    assert ab.record_problems(choice, ab.Params(no_preference=True)) == []
+    assert ab.record_problems(choice, ab.Params()) == ["choice = 'none': the test does not offer no preference"]
+    judged = {"trial": 0, "stimulus": "s1", "answer": "generated", "rt_ms": 900, "plays": 1}
+    assert real_or_generated.record_problems({**judged, "confidence": 4}, real_or_generated.Params()) == [
+        "confidence: given, but the test does not ask for it"]
+    assert real_or_generated.record_problems(judged, real_or_generated.Params(confidence=True)) == [
+        "confidence: missing (the test asks for it)"]
 
 
 @settings(max_examples=60, deadline=None)

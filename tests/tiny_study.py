@@ -68,3 +68,31 @@ def write_study(folder: Path, text: str = STUDY) -> Path:
     path = folder / "study.toml"
     path.write_text(text)
     return path
+
+
+#: The judged tests alone (no detection test in the session): A/B side by side, ratings on the
+#: slider, real-or-generated with a confidence; every clip may be played twice.
+JUDGED_TESTS = """
+[[tests]]
+type = "ab"
+question = "Which face moves more naturally?"
+[[tests]]
+type = "rating"
+scale = "slider"
+[[tests]]
+type = "real_or_generated"
+confidence = true
+max_plays = 2
+"""
+
+
+def judged_study_text(tests: str = JUDGED_TESTS) -> str:
+    """The tiny study with its clips cut to 4 s, one version each (a session of judged trials stays
+    short), and ``tests``."""
+    text = STUDY.replace('start = 15.0\nend = 22.0', 'start = 15.0\nend = 19.0\nschedule = { catch = 0 }')
+    text = text.replace('versions = 2', 'versions = 1')
+    text = text.replace('turns = [{speaker = "avatar", start = 5.0, end = 8.0}, {speaker = "other", start = 0.0, '
+                        'end = 2.5},\n         {speaker = "avatar", start = 17.0, end = 20.0}]',
+                        'start = 5.0\nend = 9.0\nschedule = { catch = 0 }')
+    text = text.replace('other_audio = "data:librispeech/198-209-0000.ogg"\n', '')
+    return text + tests

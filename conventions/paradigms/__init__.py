@@ -4,9 +4,13 @@ plugin: one module per type with
 - ``NAME``: its ``type`` in the study file;
 - ``Params``: its parameters, a settings dataclass (:mod:`conventions.settings`), checked with the
   rest of the study file (each bad value listed with its place: ``tests[2].question``);
-- ``RECORD`` and ``record_problems(data)``: the log record a trial ends with (one event per
-  trial, the response and its response time) and the check every such record gets on its own when
-  a log is read (a page may send anything);
+- ``RECORD`` and ``record_problems(data, params)``: the log record a trial ends with (one event
+  per trial: ``test``, its place among the session's tests, ``trial``, what was shown, the response,
+  its response time and the plays) and the check every such record gets on its own when a log is
+  read (a page may send anything);
+- ``SHOWN``: the parameters a bundle carries to the participant's screen (never a condition);
+  ``STIMULI`` and ``RESPONSE``: the record's fields the app or server fills from the plan, and the
+  ones the participant's answer sets;
 - where trials are planned from the key, the planning (``ab.trials``: pairs, sides and orders
   counterbalanced over participants).
 
@@ -14,11 +18,9 @@ A study's ``[[tests]]`` list (:func:`parse_tests`) names the tests in the order 
 one, the study runs the paper's detection test alone (:mod:`.detection`). The steps each type runs
 in the app and on the page, and its scoring (``analysis.paradigms``), are keyed by ``NAME``.
 
-Status (issue 28): declarations, parameter checks, record checks, the A/B plan and the analysis
-are done; the app's and the page's steps for the four new types, their stimuli (whole-clip
-renderings per condition, side-by-side composition) and their place in the session state machine
-are **not yet built**: a study file naming a test other than ``detection`` is refused by
-``stimuli build`` for that reason (:data:`RUNNABLE`).
+Status (issue 28): ``ab``, ``rating`` and ``real_or_generated`` run in the app and on the page
+(:data:`RUNNABLE`); ``mushra`` (several players on one screen) is declared and analysed but has no
+step yet, and a study file naming it is refused by ``stimuli build`` for that reason.
 
 Standard library only, like the rest of :mod:`conventions`.
 """
@@ -33,7 +35,9 @@ from . import ab, detection, mushra, rating, real_or_generated
 #: every test type by its NAME, in the order the docs present them
 TYPES = {m.NAME: m for m in (detection, ab, rating, mushra, real_or_generated)}
 #: the types the app and the page can run today (see the module docstring)
-RUNNABLE = ("detection",)
+RUNNABLE = ("detection", "ab", "rating", "real_or_generated")
+#: the types that judge one video per trial (a rendering, or an A/B pair composed into one video)
+JUDGED = ("ab", "rating", "real_or_generated")
 MAX_TESTS = 16
 
 
@@ -67,11 +71,12 @@ def parse_tests(entries, where: str = "tests") -> tuple[list[tuple[str, object]]
     return out, problems
 
 
-def record_problems(kind: str, data) -> list[str]:
+def record_problems(kind: str, data, params=None) -> list[str]:
     """What is wrong with one trial record's ``data`` of the test type ``kind`` (each field on its
-    own, whatever the log's checksum says)."""
+    own, whatever the log's checksum says); ``params``: the test's parameters (its scale, whether
+    it offers no preference or asks for a confidence, its replay limit), None to accept any."""
     if kind not in TYPES:
         return [f"unknown test type {show(kind)}"]
     if not isinstance(data, Mapping):
         return [f"data must be an object, not {show(data)}"]
-    return TYPES[kind].record_problems(data)
+    return TYPES[kind].record_problems(data, params)

@@ -17,6 +17,12 @@ def trial(data, out: list[str]) -> None:
         out.append(f"trial = {show(v)}: must be a whole number in [0, 100000)")
 
 
+def test(data, out: list[str]) -> None:
+    v = data.get("test")
+    if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v < 16:
+        out.append(f"test = {show(v)}: must be the test's place in the session's tests, 0 to 15")
+
+
 def stimulus(data, key: str, out: list[str]) -> None:
     v = data.get(key)
     if not isinstance(v, str) or not ID.fullmatch(v):
@@ -33,6 +39,12 @@ def plays(data, out: list[str]) -> None:
     v = data.get("plays")
     if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= 100:
         out.append(f"plays = {show(v)}: must be the number of times the clip was played, 1 to 100")
+
+
+def max_plays(data, limit: int, out: list[str]) -> None:
+    v = data.get("plays")
+    if isinstance(v, int) and not isinstance(v, bool) and v > limit:
+        out.append(f"plays = {v}: the test allows at most {limit}")
 
 
 def number(data, key: str, lo: float, hi: float, out: list[str], *, whole: bool = False) -> None:

@@ -8,7 +8,7 @@ equally often on the left (first) and on the right (second): a participant's ori
 (item, pair) alternates with the participant's index, so any two consecutive participants see
 every trial both ways; the trial order is shuffled per participant from the study's seed.
 
-Record ``ab_choice``: ``{trial, stimulus_a, stimulus_b, choice: "a" | "b" | "none", rt_ms,
+Record ``ab_choice``: ``{test, trial, stimulus_a, stimulus_b, choice: "a" | "b" | "none", rt_ms,
 plays}``: ``a`` is the left (side by side) or first (sequential) rendering.
 """
 
@@ -24,6 +24,9 @@ from . import _records
 NAME = "ab"
 RECORD = "ab_choice"
 CHOICES = ("a", "b", "none")
+SHOWN = ("question", "layout", "no_preference", "max_plays")  # the parameters a bundle carries (no condition)
+STIMULI = ("stimulus_a", "stimulus_b")  # the record's fields naming what was shown (filled by the app / server)
+RESPONSE = ("choice", "rt_ms")  # what the participant's answer sets
 
 
 @dataclass(frozen=True)
@@ -68,9 +71,11 @@ def trials(conditions: list[str], items: list[str], participant: int, seed: int)
     return [Trial(k, item, a, b) for k, (item, a, b) in enumerate(out)]
 
 
-def record_problems(data) -> list[str]:
+def record_problems(data, params: Params | None = None) -> list[str]:
+    """``params``: the test's (a "none" choice only where it offers no preference); None: any."""
     out: list[str] = []
-    _records.unknown(data, {"trial", "stimulus_a", "stimulus_b", "choice", "rt_ms", "plays"}, out)
+    _records.unknown(data, {"test", "trial", "stimulus_a", "stimulus_b", "choice", "rt_ms", "plays"}, out)
+    _records.test(data, out)
     _records.trial(data, out)
     _records.stimulus(data, "stimulus_a", out)
     _records.stimulus(data, "stimulus_b", out)
@@ -78,6 +83,10 @@ def record_problems(data) -> list[str]:
         out.append("stimulus_a and stimulus_b are the same clip")
     if data.get("choice") not in CHOICES:
         out.append(f"choice = {data.get('choice')!r}: must be one of {', '.join(map(repr, CHOICES))}")
+    elif data.get("choice") == "none" and params is not None and not params.no_preference:
+        out.append("choice = 'none': the test does not offer no preference")
+    if params is not None:
+        _records.max_plays(data, params.max_plays, out)
     _records.rt_ms(data, out)
     _records.plays(data, out)
     return out

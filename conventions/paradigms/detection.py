@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 NAME = "detection"
 RECORD = "intervals_final"
+SHOWN = ()
 
 
 @dataclass(frozen=True)
@@ -20,5 +21,5 @@ def params_problems(params: Params) -> list[str]:
     return []
 
 
-def record_problems(data) -> list[str]:
+def record_problems(data, params=None) -> list[str]:
     return []  # checked by the session log's reader (study_app.log) and analysis.load

@@ -19,6 +19,9 @@ from . import _records
 NAME = "mushra"
 RECORD = "mushra_ratings"
 MAX_STIMULI = 12
+SHOWN = ("question",)
+STIMULI = ("stimuli",)
+RESPONSE = ("scores", "rt_ms")
 
 
 @dataclass(frozen=True)
@@ -34,7 +37,7 @@ def params_problems(p: Params) -> list[str]:
     return []
 
 
-def record_problems(data) -> list[str]:
+def record_problems(data, params: Params | None = None) -> list[str]:
     out: list[str] = []
     _records.unknown(data, {"trial", "stimuli", "scores", "rt_ms"}, out)
     _records.trial(data, out)

@@ -1,7 +1,7 @@
 """Ratings of one clip at a time: absolute category rating on ITU-T P.910's five labelled
 categories (default: 5 Excellent, 4 Good, 3 Fair, 2 Poor, 1 Bad), or a continuous slider 0-100.
 
-Record ``rating``: ``{trial, stimulus, score, rt_ms, plays}``: ``score`` a whole number 1-5 (ACR)
+Record ``rating``: ``{test, trial, stimulus, score, rt_ms, plays}``: ``score`` a whole number 1-5 (ACR)
 or a number 0-100 (slider).
 """
 
@@ -15,6 +15,9 @@ from . import _records
 NAME = "rating"
 RECORD = "rating"
 ACR_LABELS = ("Bad", "Poor", "Fair", "Good", "Excellent")  # ITU-T P.910, scores 1-5
+SHOWN = ("question", "scale", "labels", "max_plays")
+STIMULI = ("stimulus",)
+RESPONSE = ("score", "rt_ms")
 
 
 @dataclass(frozen=True)
@@ -30,10 +33,12 @@ def params_problems(p: Params) -> list[str]:
     return [f"labels: label {i} is empty" for i, x in enumerate(p.labels, 1) if not x.strip()]
 
 
-def record_problems(data, scale: str | None = None) -> list[str]:
-    """``scale``: the test's (``acr5`` or ``slider``); None accepts either range."""
+def record_problems(data, params: Params | None = None) -> list[str]:
+    """``params``: the test's (its ``scale``: 1-5 whole or 0-100); None accepts either range."""
+    scale = params.scale if params is not None else None
     out: list[str] = []
-    _records.unknown(data, {"trial", "stimulus", "score", "rt_ms", "plays"}, out)
+    _records.unknown(data, {"test", "trial", "stimulus", "score", "rt_ms", "plays"}, out)
+    _records.test(data, out)
     _records.trial(data, out)
     _records.stimulus(data, "stimulus", out)
     if scale == "acr5":
@@ -42,4 +47,6 @@ def record_problems(data, scale: str | None = None) -> list[str]:
         _records.number(data, "score", 0, 100, out)
     _records.rt_ms(data, out)
     _records.plays(data, out)
+    if params is not None:
+        _records.max_plays(data, params.max_plays, out)
     return out

@@ -2,7 +2,7 @@
 person) or "generated", optionally with a confidence 1-5; scored as detection of generated motion
 (d' and c per condition, ``analysis.sdt``).
 
-Record ``real_or_generated``: ``{trial, stimulus, answer: "captured" | "generated", confidence:
+Record ``real_or_generated``: ``{test, trial, stimulus, answer: "captured" | "generated", confidence:
 1-5 or null, rt_ms, plays}``.
 """
 
@@ -16,6 +16,9 @@ from . import _records
 NAME = "real_or_generated"
 RECORD = "real_or_generated"
 ANSWERS = ("captured", "generated")
+SHOWN = ("question", "confidence", "max_plays")
+STIMULI = ("stimulus",)
+RESPONSE = ("answer", "confidence", "rt_ms")
 
 
 @dataclass(frozen=True)
@@ -30,10 +33,12 @@ def params_problems(p: Params) -> list[str]:
     return []
 
 
-def record_problems(data, confidence: bool | None = None) -> list[str]:
-    """``confidence``: whether the test asks for it (None: either)."""
+def record_problems(data, params: Params | None = None) -> list[str]:
+    """``params``: the test's (whether it asks for a confidence); None: either."""
+    confidence = params.confidence if params is not None else None
     out: list[str] = []
-    _records.unknown(data, {"trial", "stimulus", "answer", "confidence", "rt_ms", "plays"}, out)
+    _records.unknown(data, {"test", "trial", "stimulus", "answer", "confidence", "rt_ms", "plays"}, out)
+    _records.test(data, out)
     _records.trial(data, out)
     _records.stimulus(data, "stimulus", out)
     if data.get("answer") not in ANSWERS:
@@ -48,4 +53,6 @@ def record_problems(data, confidence: bool | None = None) -> list[str]:
         _records.number(data, "confidence", 1, 5, out, whole=True)
     _records.rt_ms(data, out)
     _records.plays(data, out)
+    if params is not None:
+        _records.max_plays(data, params.max_plays, out)
     return out

@@ -1,0 +1,184 @@
+"""Stimuli of the judged tests (``conventions.paradigms.JUDGED``: ``ab``, ``rating``,
+``real_or_generated``): whole-clip renderings and A/B pairs.
+
+- **Whole-clip rendering**: one per item (a clip of the study) and system. For a condition, the
+  model-driven shapes follow that condition's track over the whole clip (no switched intervals, no
+  crossfades); for ``captured``, the captured motion. Every other shape, the idle layer (blinks)
+  and the head motion are the item's own, drawn from the same seed as its detection versions, so
+  the renderings of one item differ only in what the systems drive. Same build, rig, framing and
+  encoding as the detection clips; rendered and cached like them (:mod:`stimuli.cache`).
+- **A/B pair**: two renderings of one item composed into one video (:mod:`stimuli.pairs`), side by
+  side or one after the other as the test's ``layout`` says; both orders of every pair are made, so
+  each participant's orientation (``conventions.paradigms.ab.trials``) has its video. Cached under
+  a digest of the two renderings and the layout.
+
+Which systems a test compares: ``ab`` its ``conditions`` (default every condition) plus captured
+motion when ``include_captured``; ``rating`` every condition plus captured when
+``include_captured``; ``real_or_generated`` every condition and captured motion. The bundle names
+them by slots ``v1, v2, ...`` assigned in an order drawn from the build's id secret; the key
+holds the slots' conditions (:mod:`stimuli.bundle`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import itertools
+import random
+from dataclasses import dataclass
+from pathlib import Path
+
+from conventions.paradigms import JUDGED
+
+from .bundle import CAPTURED
+
+VERSION_OF_PAIRS = 1  # bump when a pair's composition changes
+
+
+@dataclass(frozen=True, eq=False)
+class WholeClip:
+    """One whole-clip rendering to build: ``item`` by ``condition`` (``captured`` or a condition's name);
+    ``planned``: the item's first detection version (its material and seed)."""
+
+    id: str
+    item: str
+    condition: str
+    planned: object  # stimuli.plan.Planned
+
+    @property
+    def material(self):
+        return self.planned.material
+
+
+@dataclass(frozen=True, eq=False)
+class PairVideo:
+    id: str
+    item: str
+    a: WholeClip  # left / first
+    b: WholeClip
+    layout: str
+
+
+@dataclass(frozen=True, eq=False)
+class JudgedTest:
+    """A judged test of the study as built: its place in ``[[tests]]``, type, parameters and slots."""
+
+    index: int
+    type: str
+    params: object
+    slots: dict[str, str]  # slot -> condition
+    videos: tuple  # WholeClip (rating, real_or_generated) or PairVideo (ab), in item then slot order
+
+
+@dataclass(frozen=True, eq=False)
+class TestsPlan:
+    tests: tuple[JudgedTest, ...]
+    renderings: tuple[WholeClip, ...]  # every rendering a test needs (pairs' included), once
+    pairs: tuple[PairVideo, ...]
+
+    def bundled(self) -> list:
+        """The videos that go into the bundle (renderings a test shows, and pairs), once each."""
+        seen, out = set(), []
+        for t in self.tests:
+            for v in t.videos:
+                if v.id not in seen:
+                    seen.add(v.id)
+                    out.append(v)
+        return out
+
+
+def derived_id(id_secret: str, *parts: str) -> str:
+    """An opaque stimulus id of a judged test's video: ``"s"`` + 12 hex digits of
+    HMAC-SHA256(secret, parts joined by "|") (like :func:`stimuli.plan.stimulus_id`)."""
+    msg = "|".join(parts).encode()
+    return "s" + hmac.new(bytes.fromhex(id_secret), msg, hashlib.sha256).hexdigest()[:12]
+
+
+def compared(kind: str, params, conditions: tuple[str, ...]) -> list[str]:
+    """The systems a judged test compares (module docstring), in the study's order, captured first."""
+    chosen = list(getattr(params, "conditions", ()) or conditions)
+    with_captured = kind == "real_or_generated" or getattr(params, "include_captured", True)
+    return ([CAPTURED] if with_captured else []) + chosen
+
+
+def plan_tests(plan_) -> TestsPlan:
+    """The judged tests of a plan (:class:`stimuli.plan.Plan`) with their renderings and pairs."""
+    st = plan_.study
+    names = plan_.condition_names
+    first = {}
+    for p in plan_.stimuli:
+        if not p.practice:
+            first.setdefault(p.item, p)
+    items = sorted(first)
+    renderings: dict[tuple[str, str], WholeClip] = {}
+
+    def rendering(item: str, cond: str) -> WholeClip:
+        if (item, cond) not in renderings:
+            renderings[(item, cond)] = WholeClip(derived_id(plan_.id_secret, item, "whole", cond), item, cond,
+                                                 first[item])
+        return renderings[(item, cond)]
+
+    tests, pairs = [], []
+    for k, (kind, params) in enumerate(st.tests):
+        if kind not in JUDGED:
+            continue
+        systems = compared(kind, params, names)
+        order = list(systems)
+        random.Random(derived_id(plan_.id_secret, "slots", str(k))).shuffle(order)
+        slots = {f"v{j + 1}": cond for j, cond in enumerate(order)}
+        by_cond = {c: s for s, c in slots.items()}
+        videos = []
+        for item in items:
+            if kind == "ab":
+                for x, y in itertools.permutations(sorted(slots), 2):
+                    a, b = rendering(item, slots[x]), rendering(item, slots[y])
+                    pid = derived_id(plan_.id_secret, item, "pair", params.layout, a.condition, b.condition)
+                    pair = next((q for q in pairs if q.id == pid), None) or PairVideo(pid, item, a, b, params.layout)
+                    if pair not in pairs:
+                        pairs.append(pair)
+                    videos.append(pair)
+            else:
+                videos += [rendering(item, slots[s]) for s in sorted(by_cond.values())]
+        tests.append(JudgedTest(k, kind, params, slots, tuple(videos)))
+    return TestsPlan(tuple(tests), tuple(renderings.values()), tuple(pairs))
+
+
+def compose_whole(plan_, r: WholeClip, predicted):
+    """The :class:`stimuli.compose.Composed` of a whole-clip rendering; ``predicted``: the item's
+    track from each condition in the study's order (or the one track)."""
+    from model.tracks.track import WeightTrack
+
+    from .compose import compose, with_idle
+
+    m = r.material
+    if r.condition == CAPTURED:
+        shown = m.captured
+        track = m.captured
+    else:
+        tracks = [predicted] if isinstance(predicted, WeightTrack) else list(predicted)
+        track = tracks[list(plan_.condition_names).index(r.condition)] if len(tracks) > 1 else tracks[0]
+        shown = compose(m.captured, track, plan_.driven, [(0.0, m.duration + 1.0)], 0.0)
+    return with_idle(plan_, r.planned, shown, track, stimulus=r)
+
+
+def pair_digest(a_digest: str, b_digest: str, layout: str, encode) -> str:
+    from dataclasses import asdict
+
+    from .cache import digest
+
+    return digest("pair", VERSION_OF_PAIRS, a_digest, b_digest, layout, asdict(encode))
+
+
+def pair_path(cache: Path, digest_: str) -> Path:
+    return cache / "pairs" / f"{digest_}.mp4"
+
+
+def make_pair(pair: PairVideo, renders: dict[str, Path], path: Path, encode) -> None:
+    """Compose ``pair`` from its renderings' files into ``path`` (written under a temporary name)."""
+    from conventions.files import atomic_path
+
+    from .pairs import compose_pair
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        compose_pair(renders[pair.a.id], renders[pair.b.id], tmp, layout=pair.layout, settings=encode)

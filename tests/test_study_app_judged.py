@@ -1,0 +1,113 @@
+"""The judged tests (A/B, ratings on the slider, real-or-generated with a confidence) in the
+participant app: a real window on a virtual screen, real key events (xdotool), the real tiny build
+(tests/tiny_study.py). Every answer reaches the log as its test's record, checked by the plan; Enter
+and Space never answer; a clip is answered only after it has played to its end; replays stop at
+the test's limit."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+pytest.importorskip("PyQt6.QtMultimedia")
+
+from xwindow import newest_log, wait_for  # noqa: E402
+
+from conventions.paradigms import record_problems  # noqa: E402
+from stimuli.bundle import read_key, read_manifest  # noqa: E402
+from study_app.log import read_log  # noqa: E402
+
+RESPONSES = ("ab_choice", "rating", "real_or_generated")
+
+
+def _records(logs, code):
+    path = newest_log(logs, code)
+    return read_log(path).records if path else []
+
+
+def _last(logs, code):
+    recs = _records(logs, code)
+    return recs[-1] if recs else None
+
+
+def _wait_event(logs, code, after, events, what):
+    """Wait for a record of ``events`` with a seq of at least ``after``; the record."""
+    try:
+        return wait_for(lambda: next((r for r in _records(logs, code)[after:] if r["event"] in events), None),
+                        timeout=40, what=what)
+    except AssertionError:
+        raise AssertionError(f"timed out waiting for {what}; the log: "
+                             f"{[(r['event'], r['data']) for r in _records(logs, code)][-6:]}") from None
+
+
+def test_every_judged_test_runs_in_the_app_with_real_keys(xscreen, judged_build, tmp_path):
+    manifest = read_manifest(judged_build / "bundle")
+    key = read_key(judged_build / "key")
+    logs = tmp_path / "logs"
+    code = "P002"
+    xscreen.start_app(judged_build / "bundle", logs)
+    xscreen.type(code)
+    xscreen.key("Return")
+    wait_for(lambda: _records(logs, code), what="the session's log")
+    xscreen.key("y")  # consent
+    xscreen.key("Return")  # instructions (no practice: no detection test)
+    tested_enter = tested_replay = tested_early = False
+    pos = 0  # the records up to here are dealt with
+    for spec in manifest.tests:
+        xscreen.key("Return")  # the test's opening screen
+        start = _wait_event(logs, code, pos, ("test_start",), "a test's opening screen")
+        assert start["data"]["type"] == spec.type
+        pos = start["seq"] + 1
+        for _ in range(len(spec.clips) // 2 if spec.type == "ab" else len(spec.clips)):  # ab: both orders
+            pos = _wait_event(logs, code, pos, ("clip_start",), "a trial's clip")["seq"] + 1
+            if not tested_early:  # an answer key while the clip plays answers nothing
+                xscreen.key("a", "1", "c", "s")
+                tested_early = True
+            pos = _wait_event(logs, code, pos, ("clip_end",), "the trial's clip to end")["seq"] + 1
+            if not tested_enter:  # Enter and Space never answer
+                xscreen.key("Return", "space")
+                time.sleep(0.5)
+                assert _last(logs, code)["event"] == "clip_end"
+                tested_enter = True
+            if spec.type == "rating" and not tested_replay:  # R plays it again (max_plays = 2), then no more
+                xscreen.key("r")
+                pos = _wait_event(logs, code, pos, ("clip_end",), "the replay to end")["seq"] + 1
+                xscreen.key("r")
+                time.sleep(0.8)
+                assert _last(logs, code)["event"] == "clip_end"  # a third play is not offered
+                tested_replay = True
+            if spec.type == "ab":
+                xscreen.key("b")
+            elif spec.type == "rating":
+                xscreen.key("s")  # the slider untouched: its middle is no answer
+                time.sleep(0.4)
+                assert _last(logs, code)["event"] == "clip_end"
+                xscreen.key("Right", "Right", "Right", "s")
+            else:
+                xscreen.key("g")
+                time.sleep(0.4)
+                assert _last(logs, code)["event"] == "clip_end"  # the confidence comes next
+                xscreen.key("4")
+            pos = _wait_event(logs, code, pos, RESPONSES, "the trial's answer")["seq"] + 1
+    end = _wait_event(logs, code, 0, ("session_end",), "the session's end")
+    assert end["data"]["reason"] == "completed"
+    recs = _records(logs, code)
+    answers = [r for r in recs if r["event"] in RESPONSES]
+    assert [r["event"] for r in answers] == ["ab_choice"] * 2 + ["rating"] * 4 + ["real_or_generated"] * 4
+    for r in answers:
+        spec = manifest.tests[r["data"]["test"]]
+        assert record_problems(spec.type, r["data"], spec.params) == []
+        assert r["phase"] == "trial" and r["data"]["rt_ms"] >= 0
+    assert {r["data"]["choice"] for r in answers[:2]} == {"b"}
+    assert [r["data"]["score"] for r in answers[2:6]] == [53, 53, 53, 53]
+    assert [r["data"]["plays"] for r in answers[2:6]] == [2, 1, 1, 1]
+    assert all(r["data"]["answer"] == "generated" and r["data"]["confidence"] == 4 for r in answers[6:])
+    # every item by every system once in the ratings; the A/B pairs name renderings of one item
+    rated = [key.renderings[r["data"]["stimulus"]] for r in answers[2:6]]
+    assert sorted((x.item, x.condition) for x in rated) == [("c01", "captured"), ("c01", "model"),
+                                                            ("c02", "captured"), ("c02", "model")]
+    for r in answers[:2]:
+        a, b = key.renderings[r["data"]["stimulus_a"]], key.renderings[r["data"]["stimulus_b"]]
+        assert a.item == b.item and {a.condition, b.condition} == {"captured", "model"}
+        assert key.pairs[r["clip"]].a == r["data"]["stimulus_a"]
