@@ -451,7 +451,7 @@ def _filled(machine: SessionMachine, f: dict) -> dict:
         f = {**f, "data": {**f["data"], "test": s.test, "type": s.paradigm}}
     elif f["event"] in RESPONSES and s is not None and s.kind == "trial":
         f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, "plays": machine.plays,
-                           **dict(zip(TYPES[s.paradigm].STIMULI, s.shown))}}
+                           **dict(zip(TYPES[s.paradigm].STIMULI, s.shown, strict=True))}}
     return f
 
 

@@ -199,7 +199,8 @@ def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -
         if t.type == "ab":
             by_pair = {(c.item, c.a, c.b): c for c in t.clips}
             items = sorted({c.item for c in t.clips})
-            plan = ab.trials(list(t.slots), items, participant_number(participant), order_seed(stimulus_set, f"test{k}"))
+            plan = ab.trials(list(t.slots), items, participant_number(participant),
+                             order_seed(stimulus_set, f"test{k}"))
             clips = [by_pair[(tr.item, tr.a, tr.b)] for tr in plan]
         else:
             clips = list(t.clips)

@@ -10,6 +10,7 @@ confidence 1-5 when the test asks, for real-or-generated. R plays the clip again
 
 from __future__ import annotations
 
+
 def answer_keys(paradigm: str, params) -> list[tuple[str, str, object]]:
     """(button label, key name, value) of a judged test's answers (module docstring)."""
     if paradigm == "ab":
@@ -46,4 +47,5 @@ def page_record(spec) -> dict:
     if spec.type == "detection":
         return {"type": "detection"}
     return {"type": spec.type, "params": rec["params"],
-            "answers": [list(a) for a in answer_keys(spec.type, spec.params)], "confidence": [list(a) for a in CONFIDENCE], "intro": intro_text(spec.type, spec.params)}
+            "answers": [list(a) for a in answer_keys(spec.type, spec.params)],
+            "confidence": [list(a) for a in CONFIDENCE], "intro": intro_text(spec.type, spec.params)}
