@@ -260,7 +260,8 @@ class SessionMachine:
             raise PlanError(f"{event}: trial {s.trial} of test {s.test} is answered by {kind.RECORD}", rule="plan")
         params = self.tests[s.test].params if s.test < len(self.tests) else None
         problems = record_problems(s.paradigm, data, params)
-        expected = {"test": s.test, "trial": s.trial, "plays": self.plays, **dict(zip(kind.STIMULI, s.shown, strict=True))}
+        expected = {"test": s.test, "trial": s.trial, "plays": self.plays,
+                    **dict(zip(kind.STIMULI, s.shown, strict=True))}
         problems += [f"{k} = {data.get(k)!r}: the plan's is {v!r}" for k, v in expected.items() if data.get(k) != v]
         if problems:
             raise PlanError(f"{event}: " + "; ".join(problems), rule="fields")
