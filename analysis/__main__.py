@@ -67,7 +67,7 @@ def _report(args) -> int:
     from .report import build_report
 
     stats = build_report(args.key, args.logs, args.out, _settings(args), bundle=args.bundle, plan=args.plan)
-    for line in stats["text"][:3]:
+    for line in stats.get("text", [])[:3] + [t for j in stats.get("perceptual_tests", []) for t in j["text"][:1]]:
         log.info("%s", line)
     log.info("report: %s (tables: %s, numbers: %s)", args.out / "report.html", args.out / "tables",
              args.out / "stats.json")

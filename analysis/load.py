@@ -243,7 +243,7 @@ def _check_belongs(log: LogData, key: Key) -> None:
                                      f"not this key's {key.stimulus_set[:12]}... (a log from another build)")
         clip = r.get("clip")
         if clip is not None:
-            entry = key.entries.get(clip)
+            entry = key.entries.get(clip) or key.videos.get(clip)  # a judged test's video
             if entry is None:
                 raise StudyMismatchError(f"{path}:{k + 1}: clip {clip} is not in the key")
             if entry.sha256 and r.get("clip_sha256") and r["clip_sha256"] != entry.sha256:
@@ -332,9 +332,12 @@ def _check_plan(log: LogData, earlier: list[LogData], key: Key) -> None:
                                  "and phases")
     practice = next((e.id for e in key.entries.values() if e.practice), None)
     exact = "break_every" in data  # logs that do not say where breaks fell may hold them between any two steps
+    tests = tuple(t.spec for t in key.tests) or None
     steps, plan = session_steps(data["order"], tuple(data["phases"]), data.get("break_every", 0), practice=practice,
-                                earlier=earlier)
-    machine = SessionMachine(steps, frozenset(plan.not_yet_recorded_interrupted(earlier)), free_breaks=not exact)
+                                earlier=earlier, tests=tests, participant=log.participant,
+                                stimulus_set=key.stimulus_set)
+    machine = SessionMachine(steps, frozenset(plan.not_yet_recorded_interrupted(earlier)), free_breaks=not exact,
+                             tests=tests or ())
     try:
         replay(machine, log.records, str(log.path))
     except PlanError as exc:

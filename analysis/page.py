@@ -308,13 +308,61 @@ bootstrap {s.n_boot} resamples, seed {s.seed}.</p>
         parts.append("<h3>Per-item rates</h3><p>Pooled over the participants who saw each item "
                      "(<code>tables/items.csv</code>).</p>" + table(r.items))
     parts.append("<h3>Cluster bootstrap</h3>" + table(r.bootstrap))
+    parts.append(judged_section(stats, r, figs))
     parts.append("<h2>Figures</h2>")
     parts += [f'<figure id="{i}"><img alt="{e(c)}" src="data:image/png;base64,{b}"><figcaption>{e(c)}</figcaption>'
-              f"</figure>" for i, c, b in figs if i != "summary"]
+              f"</figure>" for i, c, b in figs if i != "summary" and not i.startswith("test-")]
     parts.append(f"<h2>Provenance</h2><p>{e(versions)}. Created {stats['created']}. Key SHA-256 "
                  f"<code>{stats['inputs']['key']['sha256']}</code>; {len(stats['inputs']['logs'])} logs (SHA-256 in "
                  "stats.json). Tables: <code>tables/*.csv</code>.</p></body></html>")
     return "\n".join(parts)
+
+
+def judged_figures(r: StudyResults) -> list[tuple[str, str, str]]:
+    """(id, caption, base64 PNG) of each judged test's figure (:func:`analysis.figures.judged`)."""
+    return [(f"test-{j.name}", f"{j.title}: {figures.JUDGED_CAPTIONS[j.type]}.", png(figures.judged(j)))
+            for j in r.judged]
+
+
+def judged_section(stats: dict, r: StudyResults, figs) -> str:
+    """The judged tests' sections: each test's question, APA sentences, tables and figure."""
+    if not r.judged:
+        return ""
+    parts = ["<h2>Other perceptual tests</h2>"]
+    by_id = {i: (c, b) for i, c, b in figs}
+    for j, rec in zip(r.judged, stats.get("perceptual_tests", []), strict=True):
+        parts.append(f"<h3>{e(j.title)}</h3><p>Question: &ldquo;{e(j.params.question)}&rdquo;. Systems: "
+                     f"{e(', '.join(j.conditions))}; {rec['trials']} answers from {rec['participants']} "
+                     "participant(s).</p>")
+        parts += [f"<p>{e(t)}</p>" for t in j.text]
+        parts += [f"<p class='note'>{e(n)}.</p>" for n in j.notes]
+        just = j.values.get("rating_lmm", {}).get("justification")
+        if just:
+            parts.append(f"<p class='note'>Mixed model: score ~ condition + (1 | participant) + (1 | item), REML; "
+                         f"{e(just)}.</p>")
+        for name, t in j.tables.items():
+            parts.append(f"<h4>{e(name.replace('_', ' '))}</h4>" + table(t))
+        fig = by_id.get(f"test-{j.name}")
+        if fig is not None:
+            parts.append(f'<figure id="test-{j.name}"><img alt="{e(fig[0])}" src="data:image/png;base64,{fig[1]}">'
+                         f"<figcaption>{e(fig[0])}</figcaption></figure>")
+    return "".join(parts)
+
+
+def render_judged(stats: dict, r: StudyResults, figs) -> str:
+    """The page of a study that ran judged tests alone (no detection test)."""
+    d = stats["data"]
+    versions = ", ".join(f"{k} {v}" for k, v in stats["versions"].items())
+    return "\n".join([
+        f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
+<title>Report: {e(stats['inputs']['key']['stimulus_set'][:12])}</title><style>{STYLE}</style></head><body>
+<h1>Perception study report</h1>
+<p>Stimulus set <code>{e(stats['inputs']['key']['stimulus_set'])}</code>; {d['participants']} participants in
+{d['sessions']} sessions ({d['log_files']} log files); incomplete sessions: {len(d['incomplete'])}.</p>
+{_data_notes(d)}""", _plan_section(stats.get("plan")), judged_section(stats, r, figs),
+        f"<h2>Provenance</h2><p>{e(versions)}. Created {stats['created']}. Key SHA-256 "
+        f"<code>{stats['inputs']['key']['sha256']}</code>; {len(stats['inputs']['logs'])} logs (SHA-256 in "
+        "stats.json). Tables: <code>tables/*.csv</code>.</p></body></html>"])
 
 
 def _plan_section(plan: dict | None) -> str:

@@ -97,8 +97,9 @@ def write_report(results: StudyResults, out, plan=None) -> dict:
     timings["tables"] = round(time.perf_counter() - t, 3)
     t = time.perf_counter()
     stats = stats_document(results, plan)
-    figs = page.figures_of(results)
-    write_text_atomic(out / "report.html", page.render(stats, results, figs))
+    figs = (page.figures_of(results) if results.detection else []) + page.judged_figures(results)
+    render = page.render if results.detection else page.render_judged
+    write_text_atomic(out / "report.html", render(stats, results, figs))
     timings["figures and html"] = round(time.perf_counter() - t, 3)
     doc = _jsonable(stats | {"timings_s": timings})
     write_json_atomic(out / "stats.json", doc)
@@ -155,7 +156,11 @@ def tables(r: StudyResults) -> dict:
     """The tidy tables (module docstring), name -> DataFrame."""
     import pandas as pd
 
-    out = {"scores": r.scores.assign(latencies_s=r.scores["latencies_s"].map(
+    judged = {j.name: j.responses for j in r.judged}
+    judged |= {f"{j.name}-{name}": t for j in r.judged for name, t in j.tables.items()}
+    if not r.detection:
+        return judged
+    out = judged | {"scores": r.scores.assign(latencies_s=r.scores["latencies_s"].map(
         lambda v: " ".join(f"{x:.3f}" for x in v) if isinstance(v, list) else "")),
         "participants": r.participants, "tests": r.tests, "bootstrap": r.bootstrap, "lag_sweep": r.lag_sweep,
         "catch": r.catches, "marks": r.marks, "observer_estimates": r.estimates,
@@ -198,8 +203,43 @@ def _model_summary(mm, why: str | None) -> dict:
             "loglik": mm.loglik, "aic": mm.aic, "bic": mm.bic, "dispersion": mm.dispersion, "se_method": mm.se_method}
 
 
+def _judged_stats(r: StudyResults, plan=None) -> dict:
+    """stats.json of a study of judged tests alone (no detection test)."""
+    from .judged import stats_records
+
+    sessions = r.sessions
+    participants = sorted({lg.participant for lg in sessions.logs})
+    stats = {"format": REPORT_FORMAT, "schema_version": REPORT_VERSION,
+             "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"), "versions": _versions(),
+             "inputs": {"key": {"path": str(r.key_file), "sha256": sha256_file(r.key_file),
+                                "stimulus_set": r.key.stimulus_set},
+                        "logs": [{"path": str(lg.path), "sha256": sha256_file(lg.path), "participant": lg.participant}
+                                 for lg in sessions.logs]},
+             "settings": asdict(r.settings),
+             "data": {"participants": len(participants), "sessions": len(sessions.sessions),
+                      "log_files": sessions.files, "excluded_participants": {},
+                      "excluded_sessions": [{"session": str(sid), "files": [str(p) for p in paths], "reason": why}
+                                            for sid, paths, why in sessions.excluded],
+                      "incomplete": [str(x) for x in sessions.incomplete],
+                      "truncated": [str(p) for p in sessions.truncated],
+                      "unchained": [str(p) for p in sessions.unchained],
+                      "silent_sessions": [str(x) for x in sessions.silent], "refused_viewings": [],
+                      "shared_addresses": [{"address": a, "participants": list(ps)}
+                                           for a, ps in sessions.shared_addresses],
+                      "invalid_viewings": [], "clamped_marks": 0},
+             "perceptual_tests": stats_records(r.judged)}
+    if plan is not None:
+        stats["plan"] = {"path": str(plan.path), "sha256": plan.sha256, "created": plan.doc.get("created", ""),
+                         "deviations": []}
+    return stats
+
+
 def stats_document(r: StudyResults, plan=None) -> dict:
     """What stats.json holds (module docstring), before the timings; ``plan``: as for :func:`write_report`."""
+    if not r.detection:
+        return _judged_stats(r, plan)
+    from .judged import stats_records
+
     scores, sessions = r.scores, r.sessions
     stats = {"format": REPORT_FORMAT, "schema_version": REPORT_VERSION,
              "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -246,6 +286,8 @@ def stats_document(r: StudyResults, plan=None) -> dict:
                                "bootstrap": _records(r.condition_bootstrap) if r.condition_bootstrap is not None
                                else [],
                                "text": apa.condition_sentences(r.condition_tests, r.condition_pairs)}
+    if r.judged:
+        stats["perceptual_tests"] = stats_records(r.judged)
     if r.power_curve is not None:
         stats["power_simulated"] = {k: v for k, v in r.power_curve.items() if k != "curve"} | {
             "curve": _records(r.power_curve["curve"])}

@@ -125,6 +125,12 @@ class StudyResults:
     criteria: dict = field(default_factory=dict)  # analysis.lrt.criteria
     lag_table: object = None  # the main results at reaction lags 0.3-0.9 s (analysis.table.lag_table)
     items: object = None  # per item x phase x type rates (analysis.table.item_rates)
+    judged: list = field(default_factory=list)  # analysis.judged.JudgedResult per judged test
+
+    @property
+    def detection(self) -> bool:
+        """Whether the study ran the detection test (a study of judged tests alone did not)."""
+        return self.scores is not None
 
     @property
     def key(self):
@@ -158,8 +164,20 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
     s.check()
     lap = _Laps()
     sessions = _load(key_file(key_path), logs_dirs, bundle, s)
+    from .judged import analyse_judged
+
     with _heap_frozen():
-        return _analyse(sessions, key_path, s, lap, power_curve)
+        judged = analyse_judged(sessions, seed=s.seed, n_boot=s.n_boot)
+        lap("judged tests")
+        tests = [t.spec.type for t in sessions.key.tests]
+        if tests and "detection" not in tests:  # judged tests alone
+            if not any(len(j.responses) for j in judged):
+                raise ReportError("no answers of any test in these logs")
+            return StudyResults(s, key_file(key_path), sessions, None, None, None, {}, None, None, None, None, None,
+                                None, None, {"count": 0, "models": []}, {}, power_curve, lap.timings, judged=judged)
+        results = _analyse(sessions, key_path, s, lap, power_curve)
+        results.judged = judged
+        return results
 
 
 @contextmanager

@@ -283,6 +283,11 @@ class Key:
     renderings: dict[str, Rendering] = field(default_factory=dict)  # id -> whole-clip rendering
     pairs: dict[str, Pair] = field(default_factory=dict)  # id -> A/B pair video
 
+    @property
+    def videos(self) -> dict:
+        """The judged tests' videos that a log may name (bundled renderings and pairs), by id."""
+        return {i: v for i, v in {**self.renderings, **self.pairs}.items() if v.sha256}
+
 
 @dataclass(frozen=True)
 class KeyTest:
@@ -300,6 +305,7 @@ class Rendering:
     item: str
     clip: str  # the study's clip name
     condition: str
+    sha256: str = ""  # its file's, where the bundle holds it
 
 
 @dataclass(frozen=True)
@@ -308,6 +314,7 @@ class Pair:
     item: str
     a: str  # rendering ids
     b: str
+    sha256: str = ""
 
 
 def stimulus_set_id(stimuli: Sequence[Mapping | Stimulus]) -> str:
@@ -702,9 +709,10 @@ def read_key(path: os.PathLike | str) -> Key:
 
 def _key_tests(doc: dict, path: Path, conditions: tuple[str, ...]):
     """(tests, renderings, pairs) of a key (module docstring); absent in keys written before them."""
-    renderings = {str(r["id"]): Rendering(str(r["id"]), str(r["item"]), str(r["clip"]), str(r["condition"]))
-                  for r in doc.get("renderings") or []}
-    pairs = {str(r["id"]): Pair(str(r["id"]), str(r["item"]), str(r["a"]), str(r["b"])) for r in doc.get("pairs") or []}
+    renderings = {str(r["id"]): Rendering(str(r["id"]), str(r["item"]), str(r["clip"]), str(r["condition"]),
+                                          str(r.get("sha256") or "")) for r in doc.get("renderings") or []}
+    pairs = {str(r["id"]): Pair(str(r["id"]), str(r["item"]), str(r["a"]), str(r["b"]), str(r.get("sha256") or ""))
+             for r in doc.get("pairs") or []}
     raw = doc.get("tests")
     if raw is None:
         return (), renderings, pairs
