@@ -9,7 +9,9 @@
 # the control's with 0.9 and 0.95) run through the real participant app,
 # offscreen, writing its logs; 2 more through the online server and page in headless Chromium; the
 # analysis plan (before the sessions) and the report. A second run reuses the rendered clips and the
-# completed sessions.
+# completed sessions. DEMO_TESTS=1 adds the field's other tests (examples/ab-demo.toml: A/B, ratings,
+# real-or-generated on the model and the control against captured motion): 8 simulated judges with
+# known qualities through the app, 1 through the page, and their report.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 OUT=${1:-demo-output}
@@ -57,6 +59,24 @@ fi
 # --include-silent: the app's simulated sessions run without sound (a real study leaves such sessions out)
 stage "analysis report" "$PY" -m analysis report --key "$OUT/study/key" --bundle "$OUT/study/bundle" \
     --logs "$OUT/sessions" --out "$OUT/report" --include-silent --plan "$OUT/plan.json"
+if [ "${DEMO_TESTS:-0}" = 1 ]; then
+    stage "build the judged tests' study (examples/ab-demo.toml: A/B, ratings, real-or-generated)" \
+        "$PY" -m stimuli build examples/ab-demo.toml --out "$OUT/ab"
+    stage "input plans of 9 simulated judges (qualities: captured 1.5, lstm 0.5, control -1)" \
+        "$PY" -m analysis simulate --plans --key "$OUT/ab/key" --bundle "$OUT/ab/bundle" --participants 9 \
+        --prefix J --seed 3 --quality captured=1.5,lstm=0.5,control=-1 --out "$OUT/ab-plans"
+    stage "8 simulated judges through the participant app (offscreen, clips at 8x speed)" \
+        "$PY" -m study_app "$OUT/ab/bundle" --logs "$OUT/ab-sessions" --simulate J00{1..8} --plans "$OUT/ab-plans" \
+        --rate 8
+    if [ -z "$(ls "$OUT/ab-sessions"/W* 2>/dev/null)" ]; then
+        mkdir -p "$OUT/ab-browser-plans" && cp "$OUT/ab-plans/J009.json" "$OUT/ab-browser-plans/"
+        stage "1 simulated judge online: the real server and page in headless Chromium (real time)" \
+            "$PY" -m study_app simulate-online "$OUT/ab/bundle" --logs "$OUT/ab-sessions" \
+            --plans "$OUT/ab-browser-plans" --n 1
+    fi
+    stage "report of the judged tests" "$PY" -m analysis report --key "$OUT/ab/key" --bundle "$OUT/ab/bundle" \
+        --logs "$OUT/ab-sessions" --out "$OUT/ab-report" --include-silent
+fi
 
 echo
 echo "Outputs:"
@@ -73,3 +93,6 @@ echo "  $OUT/sessions/P0NN/*.jsonl       the app's session logs (format: study_a
 echo "  $OUT/sessions/W000N/*.jsonl      two browser sessions (python -m study_app serve, headless Chromium)"
 echo "  $OUT/plan.json                    the analysis plan, written before the sessions"
 echo "  $OUT/report/report.html          the analysis report; tables/*.csv and stats.json beside it"
+if [ "${DEMO_TESTS:-0}" = 1 ]; then
+    echo "  $OUT/ab-report/report.html       DEMO_TESTS=1: the A/B, rating and real-or-generated tests' report"
+fi

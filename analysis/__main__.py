@@ -99,7 +99,7 @@ def _simulate(args) -> int:
     codes = participant_codes(args.participants, args.first, args.prefix)
     settings = _session_settings(args.bundle)
     if args.plans:
-        paths = write_plans(key, args.out, codes, _model(args), seed=args.seed,
+        paths = write_plans(key, args.out, codes, _model(args), seed=args.seed, judges=_judges(args.quality),
                             **({"phases": settings["phases"]} if settings else {}))
         log.info("wrote %d input plans to %s (participants %s-%s, seed %d); run them through the app with: "
                  "python -m study_app BUNDLE --simulate %s --plans %s", len(paths), args.out, codes[0], codes[-1],
@@ -135,6 +135,22 @@ def _power(args) -> int:
         write_json_atomic(args.out, doc, allow_nan=True)
         log.info("wrote %s", args.out)
     return 0
+
+
+def _judges(text: str | None):
+    """The simulated judges of ``--quality NAME=Q,...`` (None: the default)."""
+    if not text:
+        return None
+    from .paradigms.simulate import Observers
+
+    quality = {}
+    for part in text.split(","):
+        name, _, value = part.partition("=")
+        try:
+            quality[name.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"--quality {text!r}: each entry is NAME=NUMBER (e.g. captured=1,model=0.3)") from None
+    return Observers(quality)
 
 
 def _observer_args(p: argparse.ArgumentParser, *, null: bool = False) -> None:
@@ -232,6 +248,9 @@ def parser() -> argparse.ArgumentParser:
                    "plan folder with --plans")
     s.add_argument("--seed", type=int, default=0, help="seed (recorded in every log)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--quality", metavar="NAME=Q,...", help="with --plans, for a key with judged tests (A/B, ratings, "
+                   "real-or-generated): each system's latent quality on the logit scale (analysis/paradigms/"
+                   "simulate.py; default captured=1, every condition 0)")
     _observer_args(s)
     s.set_defaults(run=_simulate)
     w = sub.add_parser("power", help="participants needed for the equivalence test, by simulation and analytically")

@@ -246,18 +246,26 @@ def _first_viewing(rec, clock: _Clock, entry, marks) -> None:
 
 
 def write_plans(key: Key, folder, codes, model: ObserverModel = ObserverModel(), *, seed: int = 0,
-                phases=SessionSettings.phases) -> list[Path]:
+                phases=SessionSettings.phases, judges=None) -> list[Path]:
     """Input plans (``study_app.simulate``'s format) with these observers' marks, ``FOLDER/<code>.json``,
-    for simulated participants in the real app (``python -m study_app BUNDLE --simulate CODE --plans``)."""
+    for simulated participants in the real app (``python -m study_app BUNDLE --simulate CODE --plans``);
+    ``judges``: an :class:`analysis.paradigms.simulate.Observers` answering the key's judged tests
+    (their answers in the plans; default: qualities captured 1, every condition 0)."""
     from study_app.simulate import write_plan
 
+    from .paradigms.simulate import Observers, plan_answers
+
+    judges = judges or Observers({"captured": 1.0})
     paths = []
     for code in codes:
         obs = observe_session(key, code, model, seed=seed, phases=phases)
         source = {"simulated_observer": {"model": model.as_dict(), "seed": seed}, "stimulus_set": key.stimulus_set}
         live = {sid: [bool(x) for x, _ in getattr(phases_.get("repeated"), "live", [])]
                 for sid, phases_ in obs.marks.items() if "repeated" in phases_}
-        paths.append(write_plan(Path(folder) / f"{code}.json", code, obs.marks, source, live=live))
+        answers = plan_answers(key, code, judges, seed) if key.tests else None
+        if answers:
+            source["judges"] = {"quality": judges.quality, "seed": seed}
+        paths.append(write_plan(Path(folder) / f"{code}.json", code, obs.marks, source, live=live, answers=answers))
     return paths
 
 

@@ -32,7 +32,15 @@ number, the settings and the library versions). :func:`build_report` is
     items [per item, phase and type: rate, viewings, marked_s, scored_s], text [APA sentences],
     conditions {names, summary, tests, pairs, bootstrap, text},
     plan {path, sha256, created, deviations [{what, planned, actual, note}]}   (with --plan; else null),
+    perceptual_tests [per judged test (analysis.judged): test (1-based place), type, params,
+          conditions, participants, trials, notes, text, values {side_bias, bradley_terry,
+          choice_glmm, rating_lmm}, and its tables: preferences, bradley_terry, choice_glmm | mos,
+          contrasts, rating_lmm | sdt],
     timings_s {stage: seconds}
+
+A study of judged tests alone (no detection test) has none of the detection test's fields: its
+stats.json holds created, versions, inputs, settings, data (participants, sessions, log files,
+exclusions), perceptual_tests and plan.
 
 **tables/**: ``scores.csv`` (participant x clip x phase), ``participants.csv`` (participant x
 phase), ``tests.csv``, ``glmm.csv`` and ``mixed_model.csv`` (fixed effects), ``model_comparison.csv``,
@@ -42,7 +50,8 @@ one, ``model``, for a study that names none): ``condition_scores.csv`` (particip
 phase x condition), ``conditions.csv`` (participant x phase x condition), ``condition_tests.csv``
 (each condition vs ambiguity, Holm over the family), ``condition_pairs.csv`` (every pair of
 conditions on detection, per phase) and, with more than one condition, ``condition_bootstrap.csv``
-(each condition's detection - ambiguity, both resampling schemes).
+(each condition's detection - ambiguity, both resampling schemes). Judged tests: ``<type>-<k>.csv``
+(the responses) and ``<type>-<k>-<table>.csv`` (their analyses; :mod:`analysis.judged`).
 
 A report folder is rewritten as a whole; a non-empty folder that holds no earlier report is
 refused, so a mistyped ``--out`` cannot overwrite other files. Every file is written atomically.

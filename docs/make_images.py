@@ -5,7 +5,10 @@ what the code does today:
   one simulated session on the demo bundle (its input plan P001's, at 8x speed);
 - ``online-repeated.png``: the participant page's repeated viewing in headless Chromium;
 - ``report-*.png``: the report's figures for the demo's sessions (the timeline: the dialogue clip);
-- ``avatars-files.png``: one frame of each kind of avatar file (``docs/make_avatar_sheet.py``).
+- ``avatars-files.png``: one frame of each kind of avatar file (``docs/make_avatar_sheet.py``);
+- with ``--judged OUT`` (a build of a study with judged tests, e.g. ``tests/tiny_study.py``'s or
+  ``examples/ab-study.toml``): ``app-test-*.png`` and ``online-test-*.png``, each judged test's
+  answer screen in the app (offscreen Qt) and on the page (headless Chromium).
 
 Not redrawn (made once, by hand, from the stimulus pipeline): ``stimuli-*.png``.
 
@@ -75,6 +78,92 @@ def online_screen(demo: Path, tmp: Path) -> None:
             driver.quit()
 
 
+def judged_screens(build: Path, tmp: Path) -> list[Path]:
+    """Each judged test's answer screen, in the app and on the page (module docstring)."""
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    from PyQt6.QtCore import QCoreApplication, Qt
+    from PyQt6.QtWidgets import QApplication
+
+    from stimuli.bundle import read_manifest
+    from study_app.app import StudyWindow
+    from study_app.driver import Driver
+
+    manifest = read_manifest(build / "bundle")
+    app = QApplication.instance() or QApplication([])
+    window = StudyWindow(manifest, tmp / "app-logs", require_audio=False)
+    window.resize(1000, 760)
+    window.show()
+    d = Driver(window)
+    d.fill_setup("P001")
+    d.key(Qt.Key.Key_Return)
+    d.key(Qt.Key.Key_Y)
+    d.key(Qt.Key.Key_Return)
+    written, shot = [], set()
+
+    def wait(pred, what):
+        import time
+
+        end = time.monotonic() + 60
+        while not pred():
+            if time.monotonic() > end:
+                raise SystemExit(f"the app did not reach {what}")
+            QCoreApplication.processEvents()
+            time.sleep(0.01)
+
+    while d.state != "end":
+        if d.state == "test_intro":
+            d.key(Qt.Key.Key_Return)
+            continue
+        wait(lambda: getattr(window.step, "answerable", False), "a trial's answer")
+        kind = window.step.step.paradigm
+        if kind == "rating":
+            for _ in range(20):
+                d.key(Qt.Key.Key_Right)
+        if kind not in shot:
+            shot.add(kind)
+            written.append(d.screenshot(IMAGES / f"app-test-{kind}.png"))
+        keys = {"ab": [Qt.Key.Key_A], "rating": [Qt.Key.Key_S], "real_or_generated": [Qt.Key.Key_G, Qt.Key.Key_4]}
+        for k in keys[kind]:
+            d.key(k)
+    window.close()
+    app.processEvents()
+    written += online_judged(build, tmp)
+    return written
+
+
+def online_judged(build: Path, tmp: Path) -> list[Path]:
+    from study_app.browser import BrowserParticipant, chromium
+    from study_app.participants import ParticipantStore
+    from study_app.server import ServerProcess
+
+    logs = tmp / "online-logs"
+    [(token, _code)] = ParticipantStore.in_logs(logs).new_tokens(1)
+    server = ServerProcess(build / "bundle", logs).start()
+    driver = chromium()
+    written = []
+    try:
+        page = BrowserParticipant(driver, f"{server.url}/s/{token}")
+        shot = set()
+        original = page.judged_trial
+
+        def trial():
+            page._answerable()
+            kind = page._kind()
+            if kind not in shot:
+                shot.add(kind)
+                path = IMAGES / f"online-test-{kind}.png"
+                driver.save_screenshot(str(path))
+                written.append(path)
+            original()
+
+        page.judged_trial = trial
+        page.run()
+    finally:
+        driver.quit()
+        server.stop()
+    return written
+
+
 def report_figures(demo: Path) -> None:
     from analysis.page import figures_of
     from analysis.results import ReportSettings, analyse
@@ -92,7 +181,12 @@ def report_figures(demo: Path) -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--demo", type=Path, default=ROOT / "demo-output", help="a finished demo (bash demo.sh)")
+    p.add_argument("--judged", type=Path, metavar="OUT", help="only the judged tests' screens, from this build")
     a = p.parse_args()
+    if a.judged is not None:
+        with tempfile.TemporaryDirectory() as tmp:
+            print("drawn:", ", ".join(x.name for x in judged_screens(a.judged, Path(tmp))))
+        return
     if not (a.demo / "study" / "bundle" / "manifest.json").is_file():
         raise SystemExit(f"{a.demo}: no demo here; run bash demo.sh first")
     with tempfile.TemporaryDirectory() as tmp:

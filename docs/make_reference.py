@@ -30,12 +30,14 @@ PAGES = {  # page -> (title, owning modules)
     "fit-outputs": ("Fit outputs and the fit report TRACK.fit.json", ["model/fitting/fit_files.py"]),
     "simulated-capture": ("Simulated capture folder", ["model/fitting/simulate.py"]),
     "checkpoint": ("Audio-to-face checkpoint metadata", ["model/speech/checkpoint.py"]),
-    "report": ("Analysis report (report.html, stats.json, tables)", ["analysis/report.py", "analysis/table.py"]),
+    "report": ("Analysis report (report.html, stats.json, tables)", ["analysis/report.py", "analysis/table.py",
+                                                                      "analysis/judged.py"]),
     "analysis-plan": ("Analysis plan (plan.json)", ["analysis/plan.py"]),
     "tests": ("Perceptual tests: parameters and trial records",
               ["conventions/paradigms/__init__.py", "conventions/paradigms/detection.py", "conventions/paradigms/ab.py",
                "conventions/paradigms/rating.py", "conventions/paradigms/mushra.py",
-               "conventions/paradigms/real_or_generated.py"]),
+               "conventions/paradigms/real_or_generated.py", "stimuli/renderings.py", "study_app/trials.py",
+               "analysis/judged.py"]),
 }
 
 

@@ -8,8 +8,7 @@ must also have the same number of frames. The audio is ``a``'s (both renderings 
 speech); sequentially, each rendering keeps its own audio with silence in the gap. The result is
 written with :func:`stimuli.encode.write_mp4` (H.264 yuv420p + AAC 48 kHz mono, no tags).
 
-Status (issue 28): these compose files; the build does not call them yet (the A/B test's stimuli
-are not planned into bundles).
+The build composes every A/B test's pairs with them (:mod:`stimuli.renderings`).
 """
 
 from __future__ import annotations

@@ -223,6 +223,8 @@ class ClipScreen(QWidget):
         self.buttons = QHBoxLayout(self.answers)
         self.slider = QSlider(Qt.Orientation.Horizontal, minimum=0, maximum=100, value=50)
         self.slider.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        self.anchors = QWidget()  # the slider's labels, lowest on the left (the test's labels)
+        QHBoxLayout(self.anchors)
         self.submit = QPushButton("S: Submit")
         self.submit.setFocusPolicy(Qt.FocusPolicy.NoFocus)
         lay = QVBoxLayout(self)
@@ -232,9 +234,10 @@ class ClipScreen(QWidget):
         lay.addWidget(self.question)
         lay.addWidget(self.answers)
         lay.addWidget(self.slider)
+        lay.addWidget(self.anchors)
         lay.addWidget(self.submit)
         lay.addWidget(self.hint)
-        for w in (self.question, self.answers, self.slider, self.submit):
+        for w in (self.question, self.answers, self.slider, self.anchors, self.submit):
             w.setVisible(False)
 
 
@@ -352,10 +355,19 @@ class StudyWindow(QMainWindow):
         self.show_answers("", [], slider=False, on_answer=None)
         self.stack.setCurrentWidget(self.clip)
 
-    def show_answers(self, question: str, keys, *, slider: bool, on_answer) -> None:
+    def show_answers(self, question: str, keys, *, slider: bool, on_answer, anchors=()) -> None:
         """A judged trial's question and answers (``keys``: (label, key name, value)); the
-        buttons (or the slider's Submit) call ``on_answer(value)``; no keys: nothing to answer yet."""
+        buttons (or the slider's Submit) call ``on_answer(value)``; no keys: nothing to answer yet.
+        ``anchors``: the slider's labels, spread from 0 to 100."""
         c = self.clip
+        row = c.anchors.layout()
+        while row.count():
+            row.takeAt(0).widget().deleteLater()
+        for k, text in enumerate(anchors):
+            align = Qt.AlignmentFlag.AlignLeft if k == 0 else Qt.AlignmentFlag.AlignRight \
+                if k == len(anchors) - 1 else Qt.AlignmentFlag.AlignCenter
+            row.addWidget(QLabel(text, alignment=align), 1)
+        c.anchors.setVisible(slider and bool(anchors))
         while c.buttons.count():
             c.buttons.takeAt(0).widget().deleteLater()
         for label, _key, value in keys:

@@ -69,6 +69,7 @@ class BrowserParticipant:
     sent: list = field(default_factory=list)  # (clip, event, media time (s) of the frame waited for) per key
     completion: str | None = None
     answers: dict = field(default_factory=dict)  # test type -> "keys" (default) or "click" (module docstring)
+    planned_answers: dict = field(default_factory=dict)  # an input plan's answers: {test: {clip: answer}}
     _last: str = "0"
 
     def state(self) -> dict:
@@ -152,6 +153,9 @@ class BrowserParticipant:
         self._answerable()
         slider = self.driver.find_element(By.ID, "slider")
         click = self.answers.get(self._kind(), "keys") == "click"
+        planned = self._planned()
+        if planned is not None:
+            return self._planned_keys(planned, slider.is_displayed())
         if slider.is_displayed():
             if click:  # the pointer on the slider three quarters along, then the Submit button
                 ActionChains(self.driver).move_to_element_with_offset(slider, slider.size["width"] // 4, 0) \
@@ -171,6 +175,30 @@ class BrowserParticipant:
             if self.driver.execute_script("return document.body.dataset.answerable || ''") == "true":
                 confidence = self._buttons()  # confidence 3
                 (confidence[2].click() if click else self.keys("3"))
+
+    def _planned(self):
+        d = self.driver.execute_script("return [document.body.dataset.test || '', document.body.dataset.clip || '']")
+        return self.planned_answers.get(d[0], {}).get(d[1])
+
+    def _planned_keys(self, answer, slider: bool) -> None:
+        """The plan's answer, with the keys a participant would press (module docstring)."""
+        from selenium.webdriver.common.keys import Keys
+
+        kind = self._kind()
+        if kind == "ab":
+            self.keys("n" if answer == "none" else answer)
+        elif kind == "rating" and slider:
+            steps = int(answer) - 50
+            self.keys(*([Keys.ARROW_RIGHT if steps > 0 else Keys.ARROW_LEFT] * abs(steps)
+                        or [Keys.ARROW_RIGHT, Keys.ARROW_LEFT]), "s")
+        elif kind == "rating":
+            self.keys(str(int(answer)))
+        else:
+            said, confidence = answer
+            self.keys("c" if said == "captured" else "g")
+            if confidence is not None:
+                time.sleep(0.1)
+                self.keys(str(int(confidence)))
 
     def _kind(self) -> str:
         return self.driver.execute_script("return document.body.dataset.trialType || ''")
@@ -235,7 +263,7 @@ def simulate_online(bundle, logs, plans: list, *, timeout_s: float = 600.0) -> l
             for (token, code), path in zip(pairs, plans, strict=True):
                 plan = read_plan(path)
                 p = BrowserParticipant(driver, f"{server.url}/s/{token}", plan["marks"], plan.get("live", {}),
-                                       timeout_s=timeout_s)
+                                       timeout_s=timeout_s, planned_answers=plan.get("answers", {}))
                 p.run()
                 log.info("%s: a browser session following %s, %d screens", code, Path(path).name, len(p.seen))
         finally:

@@ -42,6 +42,19 @@ class Driver:
         return (self.state, self.clip.id if self.clip else None, r.index if r else -1)
 
     @property
+    def answerable(self) -> bool:
+        """A judged trial's clip has played to its end and its answer is awaited."""
+        return bool(getattr(self.window.step, "answerable", False))
+
+    @property
+    def trial(self) -> tuple[int, str, str, object] | None:
+        """(test, stimulus id, test type, its parameters) of the judged trial on screen, else None."""
+        step = self.window.step
+        if getattr(step, "kind", "") != "trial":
+            return None
+        return step.step.test, step.step.clip, step.step.paradigm, step.params
+
+    @property
     def held(self) -> bool:
         """Whether a first-viewing mark is being held."""
         return bool(getattr(self.window.step, "held", False))

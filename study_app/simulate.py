@@ -18,9 +18,13 @@ carries ``simulated_input`` (plan source or seed, rate), so the log cannot pass 
     live: {<stimulus id>: [true | false, ...]}   optional: per repeated stretch, whether it is set
           while the clip plays (its ``[`` and ``]`` pressed on the frames at its start and end) or
           while paused (entered on the timeline); absent: every stretch while paused
+    answers: {<test>: {<stimulus id>: answer}}   optional: a judged test's answers (test: its place
+          in the session's tests, "0", "1", ...): "a" | "b" | "none" (A/B), a score (ratings), or
+          [answer, confidence or null] (real-or-generated)
     source: {...}   free-form: what produced the plan (model, parameters, seed)
 
-Stimuli or phases the plan leaves out are watched without marking.
+Stimuli or phases the plan leaves out are watched without marking; a judged trial the plan does
+not answer gets a seeded random answer.
 """
 
 from __future__ import annotations
@@ -37,7 +41,8 @@ PLAN_FORMAT = "facestudy.input-plan"
 PLAN_VERSION = 1
 
 
-def write_plan(path, participant: str, marks: dict, source: dict, live: dict | None = None) -> Path:
+def write_plan(path, participant: str, marks: dict, source: dict, live: dict | None = None,
+               answers: dict | None = None) -> Path:
     """Write an input plan (module docstring; atomically); ``marks[stimulus][phase]`` lists (start,
     end) in s; ``live[stimulus]``: per repeated stretch, whether it is set while the clip plays."""
     path = Path(path)
@@ -47,6 +52,8 @@ def write_plan(path, participant: str, marks: dict, source: dict, live: dict | N
                      for sid, phases in marks.items()}, "source": source}
     if live:
         doc["live"] = {sid: [bool(x) for x in flags] for sid, flags in live.items()}
+    if answers:
+        doc["answers"] = answers
     return write_json_atomic(path, doc, indent=1)
 
 
@@ -138,9 +145,11 @@ class _Participant:
         from PyQt6.QtCore import Qt
 
         s = self.d.state
-        if s in ("consent", "instructions", "continue", "break"):
+        if s in ("consent", "instructions", "continue", "break", "test_intro"):
             self.shoot(s)
             self.d.key(Qt.Key.Key_Y if s == "consent" else Qt.Key.Key_Return)
+        elif s == "trial" and self.d.answerable:
+            self._answer()
         elif s == "first" and self.plan is None:
             self._random_marks()
         elif s == "repeated" and self.reviewed != self.d.step_key:
@@ -152,6 +161,36 @@ class _Participant:
             self.shoot("end")
             return False
         return True
+
+    def _answer(self) -> None:
+        """A judged trial: the plan's answer (or a seeded random one), with the keys a participant
+        would press (the slider moved step by step from its middle)."""
+        from PyQt6.QtCore import Qt
+
+        test, clip, kind, params = self.d.trial
+        answer = (self.plan or {}).get("answers", {}).get(str(test), {}).get(clip)
+        if answer is None:
+            answer = {"ab": lambda: self.rng.choice("ab"),
+                      "rating": lambda: self.rng.randint(1, 5) if params.scale == "acr5" else self.rng.randint(0, 100),
+                      "real_or_generated": lambda: [self.rng.choice(("captured", "generated")),
+                                                    self.rng.randint(1, 5) if params.confidence else None]}[kind]()
+        self.shoot(f"test-{kind}")
+        if kind == "ab":
+            self.d.key(getattr(Qt.Key, f"Key_{'N' if answer == 'none' else answer.upper()}"))
+        elif kind == "rating" and params.scale == "slider":
+            for _ in range(abs(int(answer) - 50)):
+                self.d.key(Qt.Key.Key_Right if answer > 50 else Qt.Key.Key_Left)
+            if answer == 50:  # moved away and back: the slider counts as touched
+                self.d.key(Qt.Key.Key_Right)
+                self.d.key(Qt.Key.Key_Left)
+            self.d.key(Qt.Key.Key_S)
+        elif kind == "rating":
+            self.d.key(getattr(Qt.Key, f"Key_{int(answer)}"))
+        else:
+            said, confidence = answer
+            self.d.key(Qt.Key.Key_C if said == "captured" else Qt.Key.Key_G)
+            if confidence is not None:
+                self.d.key(getattr(Qt.Key, f"Key_{int(confidence)}"))
 
     def _random_marks(self) -> None:
         t = (self.d.frame_us or 0) / 1e6

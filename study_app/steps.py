@@ -31,7 +31,7 @@ from PyQt6.QtMultimedia import QMediaPlayer
 
 from .machine import SessionMachine
 from .session import Step
-from .trials import CONFIDENCE, answer_keys, intro_text
+from .trials import CONFIDENCE, answer_keys, intro_text, slider_anchors
 
 ENTER = (Qt.Key.Key_Return, Qt.Key.Key_Enter)
 
@@ -347,7 +347,8 @@ class TrialStep(ViewingStep):
         self.window.clip.hint.setText(("Left/Right or the mouse move the slider; S submits." if slider else
                                        "Answer with the keys or the buttons.") + again)
         self.window.show_answers(self.params.question if self.answer is None else "How sure are you?", keys,
-                                 slider=slider, on_answer=self.answered)
+                                 slider=slider, on_answer=self.answered,
+                                 anchors=slider_anchors(self.params) if slider else ())
 
     def key_press(self, key: int) -> None:
         if key == Qt.Key.Key_R and self.answerable and self.plays < self.params.max_plays and self.answer is None:

@@ -40,6 +40,13 @@ def intro_text(paradigm: str, params) -> str:
             f"(up to {params.max_plays} plays).")
 
 
+def slider_anchors(params) -> list[str]:
+    """The slider's labels, spread evenly from 0 (the first) to 100 (the last): the test's labels
+    with their scores ("0 Bad", "25 Poor", ..., "100 Excellent")."""
+    n = len(params.labels)
+    return [f"{round(100 * k / (n - 1))} {label}" for k, label in enumerate(params.labels)]
+
+
 def page_record(spec) -> dict:
     """What the page gets of a test (``stimuli.bundle.TestSpec``): its type, shown parameters,
     opening text and answers (label, key name, value)."""
@@ -48,4 +55,5 @@ def page_record(spec) -> dict:
         return {"type": "detection"}
     return {"type": spec.type, "params": rec["params"],
             "answers": [list(a) for a in answer_keys(spec.type, spec.params)],
-            "confidence": [list(a) for a in CONFIDENCE], "intro": intro_text(spec.type, spec.params)}
+            "confidence": [list(a) for a in CONFIDENCE], "intro": intro_text(spec.type, spec.params),
+            "anchors": slider_anchors(spec.params) if spec.type == "rating" and spec.params.scale == "slider" else []}

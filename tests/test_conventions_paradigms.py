@@ -81,21 +81,22 @@ def test_a_test_the_app_cannot_run_yet_is_refused_by_name_before_any_render(tmp_
 
 
 @pytest.mark.parametrize("kind,data,expected", [
-    ("ab", {"trial": 1, "stimulus_a": "s1", "stimulus_b": "s1", "choice": "left", "rt_ms": float("nan"), "plays": 1,
+    ("ab", {"test": 0, "trial": 1, "stimulus_a": "s1", "stimulus_b": "s1", "choice": "left", "rt_ms": float("nan"), "plays": 1,
             "x": 1},
-     ["unknown field(s) 'x' (known: choice, plays, rt_ms, stimulus_a, stimulus_b, trial)",
+     ["unknown field(s) 'x' (known: choice, plays, rt_ms, stimulus_a, stimulus_b, test, trial)",
       "stimulus_a and stimulus_b are the same clip", "choice = 'left': must be one of 'a', 'b', 'none'",
       "rt_ms = nan: must be a response time in milliseconds in [0, 3600000]"]),
-    ("rating", {"trial": -1, "stimulus": "../etc", "score": 6, "rt_ms": 10, "plays": 0},
-     ["trial = -1: must be a whole number in [0, 100000)",
+    ("rating", {"test": 16, "trial": -1, "stimulus": "../etc", "score": 6, "rt_ms": 10, "plays": 0},
+     ["test = 16: must be the test's place in the session's tests, 0 to 15",
+      "trial = -1: must be a whole number in [0, 100000)",
       "stimulus = '../etc': must be a stimulus id (letters, digits, - and _)",
       "plays = 0: must be the number of times the clip was played, 1 to 100"]),
     ("mushra", {"trial": 0, "stimuli": ["a", "a"], "scores": [10], "rt_ms": 1e12},
      ["stimuli: a clip is listed twice", "scores: must be a list of one score per stimulus",
       "rt_ms = 1000000000000.0: must be a response time in milliseconds in [0, 3600000]"]),
-    ("real_or_generated", {"trial": 0, "stimulus": "s", "answer": "real", "rt_ms": 5, "plays": 1, "confidence": 9},
+    ("real_or_generated", {"test": 2, "trial": 0, "stimulus": "s", "answer": "real", "rt_ms": 5, "plays": 1, "confidence": 9},
      ["answer = 'real': must be one of 'captured', 'generated'", "confidence = 9: must be a whole number in [1, 5]"]),
-    ("ab", {"trial": 3, "stimulus_a": "s1", "stimulus_b": "s2", "choice": "none", "rt_ms": 812.5, "plays": 2}, []),
+    ("ab", {"test": 1, "trial": 3, "stimulus_a": "s1", "stimulus_b": "s2", "choice": "none", "rt_ms": 812.5, "plays": 2}, []),
 ])
 def test_each_trial_record_is_checked_on_its_own(kind, data, expected):
     assert record_problems(kind, data) == expected
@@ -105,7 +106,7 @@ def test_each_trial_record_is_checked_on_its_own(kind, data, expected):
 def test_an_acr_score_must_be_a_whole_category():
     from conventions.paradigms import rating
 
-    ok = {"trial": 0, "stimulus": "s", "rt_ms": 1, "plays": 1}
+    ok = {"test": 0, "trial": 0, "stimulus": "s", "rt_ms": 1, "plays": 1}
     acr, slider = rating.Params(scale="acr5"), rating.Params(scale="slider")
     assert rating.record_problems({**ok, "score": 4}, acr) == []
     assert rating.record_problems({**ok, "score": 3.5}, acr) == ["score = 3.5: must be a whole number in [1, 5]"]
@@ -116,10 +117,10 @@ def test_an_acr_score_must_be_a_whole_category():
 def test_a_record_is_checked_against_its_tests_parameters():
     from conventions.paradigms import ab, real_or_generated
 
-    choice = {"trial": 0, "stimulus_a": "s1", "stimulus_b": "s2", "choice": "none", "rt_ms": 900, "plays": 1}
+    choice = {"test": 0, "trial": 0, "stimulus_a": "s1", "stimulus_b": "s2", "choice": "none", "rt_ms": 900, "plays": 1}
     assert ab.record_problems(choice, ab.Params(no_preference=True)) == []
     assert ab.record_problems(choice, ab.Params()) == ["choice = 'none': the test does not offer no preference"]
-    judged = {"trial": 0, "stimulus": "s1", "answer": "generated", "rt_ms": 900, "plays": 1}
+    judged = {"test": 0, "trial": 0, "stimulus": "s1", "answer": "generated", "rt_ms": 900, "plays": 1}
     assert real_or_generated.record_problems({**judged, "confidence": 4}, real_or_generated.Params()) == [
         "confidence: given, but the test does not ask for it"]
     assert real_or_generated.record_problems(judged, real_or_generated.Params(confidence=True)) == [

@@ -13,9 +13,8 @@ table of responses, one row per trial:
 :mod:`.simulate` draws responses of simulated participants with known preferences and ratings,
 from which each analysis recovers them (``tests/test_analysis_paradigms.py``).
 
-Status (issue 28): these analyses are done and tested on simulated participants and published
-reference data; reading the responses from session logs and placing them in the report wait for
-the app's and the page's steps (unfinished).
+Reading the responses from the session logs and placing them in the report: :mod:`analysis.judged`
+(``ab``, ``rating``, ``real_or_generated``; ``mushra`` has no screen yet, so no log holds it).
 """
 
 #: each test type's analysis as a plan states it (analysis.plan)

@@ -101,3 +101,46 @@ def real_or_generated(obs: Observers, conditions: list[str], items: list[str], p
         return {"answer": "captured" if rng.random() < _logistic(eta - obs.criterion) else "generated"}
 
     return _crossed(obs, conditions, items, participants, seed, respond)
+
+
+def plan_answers(key, code: str, obs: Observers, seed: int) -> dict[str, dict[str, object]]:
+    """What participant ``code`` answers in every judged trial its session shows (the key's tests,
+    planned as :func:`study_app.session.test_steps` plans them), drawn from the models above with
+    the conditions the key gives each stimulus: ``{test: {clip: answer}}`` with ``"a" | "b" |
+    "none"`` (A/B), a score (ratings: ACR 1-5 or the slider's 0-100) or ``[answer, confidence or
+    None]`` (real-or-generated; the confidence grows with the evidence, 1-5). The item offsets are
+    drawn from ``seed`` alone (one per item for everybody), the participant's from ``seed`` and the
+    code's number."""
+    from study_app.session import participant_number, test_steps
+
+    steps = [s for s in test_steps(tuple(t.spec for t in key.tests), code, key.stimulus_set) if s.kind == "trial"]
+    items = sorted({r.item for r in key.renderings.values()})
+    v = dict(zip(items, np.random.default_rng([seed, 0]).normal(0, obs.item_sd, len(items)), strict=True))
+    rng = np.random.default_rng([seed, 1, participant_number(code)])
+    u = rng.normal(0, obs.participant_sd)
+
+    def q(stim):
+        return obs.quality.get(key.renderings[stim].condition, 0.0)
+
+    out: dict[str, dict[str, object]] = {}
+    for s in steps:
+        params = key.tests[s.test].params
+        item = key.renderings[s.shown[0]].item
+        if s.paradigm == "ab":
+            if params.no_preference and rng.random() < obs.tie_prob:
+                answer = "none"
+            else:
+                eta = obs.side_bias + q(s.shown[0]) - q(s.shown[1]) + u + v[item]
+                answer = "a" if rng.random() < _logistic(eta) else "b"
+        elif s.paradigm == "rating":
+            eta = q(s.shown[0]) + u + v[item]
+            if params.scale == "acr5":
+                answer = int(rng.choice(5, p=acr_probabilities(eta, obs.cuts))) + 1
+            else:
+                answer = round(float(np.clip(100 * _logistic(eta) + rng.normal(0, obs.noise), 0, 100)))
+        else:
+            eta = q(s.shown[0]) - obs.criterion + u
+            said = "captured" if rng.random() < _logistic(eta) else "generated"
+            answer = [said, int(min(5, 1 + abs(eta) * 2)) if params.confidence else None]
+        out.setdefault(str(s.test), {})[s.clip] = answer
+    return out

@@ -418,6 +418,7 @@ function judgedTrial(step, mine) {
   const fields = { clip: step.clip, phase: "trial" };
   screenShown("trial", step.clip);
   document.body.dataset.trialType = spec.type;
+  document.body.dataset.test = String(step.test);
   $("text-screen").hidden = true;
   $("clip-screen").hidden = false;
   $("timeline").hidden = $("controls").hidden = true;
@@ -441,7 +442,9 @@ function judgedTrial(step, mine) {
         box.appendChild(b);
       }
       const onSlider = slider && first === null;
-      $("slider").hidden = $("submit").hidden = !onSlider;
+      $("slider").hidden = $("submit").hidden = $("anchors").hidden = !onSlider;
+      $("anchors").replaceChildren(...(spec.anchors || []).map((t) => Object.assign(document.createElement("span"),
+                                                                                    { textContent: t })));
       $("answers").hidden = false;
       document.body.dataset.answerable = "true";
       const again = plays < step.max_plays ? `  R: play again (${step.max_plays - plays} left)` : "";
