@@ -81,8 +81,8 @@ def test_a_test_the_app_cannot_run_yet_is_refused_by_name_before_any_render(tmp_
 
 
 @pytest.mark.parametrize("kind,data,expected", [
-    ("ab", {"test": 0, "trial": 1, "stimulus_a": "s1", "stimulus_b": "s1", "choice": "left", "rt_ms": float("nan"), "plays": 1,
-            "x": 1},
+    ("ab", {"test": 0, "trial": 1, "stimulus_a": "s1", "stimulus_b": "s1", "choice": "left", "rt_ms": float("nan"),
+            "plays": 1, "x": 1},
      ["unknown field(s) 'x' (known: choice, plays, rt_ms, stimulus_a, stimulus_b, test, trial)",
       "stimulus_a and stimulus_b are the same clip", "choice = 'left': must be one of 'a', 'b', 'none'",
       "rt_ms = nan: must be a response time in milliseconds in [0, 3600000]"]),
@@ -94,9 +94,11 @@ def test_a_test_the_app_cannot_run_yet_is_refused_by_name_before_any_render(tmp_
     ("mushra", {"trial": 0, "stimuli": ["a", "a"], "scores": [10], "rt_ms": 1e12},
      ["stimuli: a clip is listed twice", "scores: must be a list of one score per stimulus",
       "rt_ms = 1000000000000.0: must be a response time in milliseconds in [0, 3600000]"]),
-    ("real_or_generated", {"test": 2, "trial": 0, "stimulus": "s", "answer": "real", "rt_ms": 5, "plays": 1, "confidence": 9},
+    ("real_or_generated", {"test": 2, "trial": 0, "stimulus": "s", "answer": "real", "rt_ms": 5, "plays": 1,
+                           "confidence": 9},
      ["answer = 'real': must be one of 'captured', 'generated'", "confidence = 9: must be a whole number in [1, 5]"]),
-    ("ab", {"test": 1, "trial": 3, "stimulus_a": "s1", "stimulus_b": "s2", "choice": "none", "rt_ms": 812.5, "plays": 2}, []),
+    ("ab", {"test": 1, "trial": 3, "stimulus_a": "s1", "stimulus_b": "s2", "choice": "none", "rt_ms": 812.5,
+            "plays": 2}, []),
 ])
 def test_each_trial_record_is_checked_on_its_own(kind, data, expected):
     assert record_problems(kind, data) == expected
