@@ -340,8 +340,13 @@ def judged_section(stats: dict, r: StudyResults, figs) -> str:
         if just:
             parts.append(f"<p class='note'>Mixed model: score ~ condition + (1 | participant) + (1 | item), REML; "
                          f"{e(just)}.</p>")
+        notes = {"bradley_terry": f"Bradley-Terry abilities (log odds of being preferred), {e(j.conditions[0])} = 0.",
+                 "choice_glmm": f"logit P(a chosen) = side + &lambda;<sub>a</sub> &minus; &lambda;<sub>b</sub>, "
+                                f"&lambda; of {e(j.conditions[0])} = 0, participant and item random intercepts "
+                                "(Laplace); each term is a system's &lambda;."}
         for name, t in j.tables.items():
-            parts.append(f"<h4>{e(name.replace('_', ' '))}</h4>" + table(t))
+            note = f"<p class='note'>{notes[name]}</p>" if name in notes else ""
+            parts.append(f"<h4>{e(name.replace('_', ' '))}</h4>{note}" + table(t))
         fig = by_id.get(f"test-{j.name}")
         if fig is not None:
             parts.append(f'<figure id="test-{j.name}"><img alt="{e(fig[0])}" src="data:image/png;base64,{fig[1]}">'

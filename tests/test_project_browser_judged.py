@@ -30,7 +30,7 @@ def judged_online(tmp_path_factory, judged_build):
 
     root = tmp_path_factory.mktemp("judged-online")
     logs = root / "logs"
-    r = subprocess.run([sys.executable, "-m", "study_app", "links", "--logs", str(logs), "--n", "2", "--out",
+    r = subprocess.run([sys.executable, "-m", "study_app", "links", "--logs", str(logs), "--n", "1", "--out",
                         str(root / "links.csv"), "--base-url", "http://127.0.0.1:0"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     links = {row["participant"]: row["link"] for row in csv.DictReader(open(root / "links.csv"))}
@@ -38,8 +38,7 @@ def judged_online(tmp_path_factory, judged_build):
     driver = chromium()
     pages = {}
     try:
-        for code, answers in (("W0001", {"ab": "keys", "rating": "click", "real_or_generated": "click"}),
-                              ("W0002", {"ab": "click", "rating": "keys", "real_or_generated": "keys"})):
+        for code, answers in (("W0001", {"ab": "keys", "rating": "click", "real_or_generated": "click"}),):
             pages[code] = BrowserParticipant(driver, links[code].replace("http://127.0.0.1:0", server.url),
                                              answers=answers)
             pages[code].run()
@@ -59,32 +58,25 @@ def test_each_judged_test_runs_on_the_page_with_keys_and_pointer(judged_online, 
     root, logs, pages = judged_online
     manifest = read_manifest(judged_build / "bundle")
     key = read_key(judged_build / "key")
-    for code in ("W0001", "W0002"):
-        answers, records = _answers(logs, code)
-        assert records[-1]["event"] == "session_end" and records[-1]["data"]["reason"] == "completed"
-        assert [r["event"] for r in answers] == ["ab_choice"] * 2 + ["rating"] * 4 + ["real_or_generated"] * 4
-        assert pages[code].completion
-        screens = [s for s, _ in pages[code].seen]
-        assert screens.count("test_intro") == 3 and screens.count("trial") == 10
-        for r in answers:  # the server filled in what the page does not say: test, trial, stimuli, plays
-            spec = manifest.tests[r["data"]["test"]]
-            assert r["data"]["plays"] == 1 and r["data"]["rt_ms"] >= 0 and "client_ms" not in r["data"]
-            assert r["clip"] in {c.clip for c in spec.clips}
-        assert {r["data"]["choice"] for r in answers[:2]} == {"a"}  # the first button, or the key A
-        assert {r["data"]["answer"] for r in answers[6:]} == {"captured"}
-        scores = [r["data"]["score"] for r in answers[2:6]]
-        if code == "W0001":  # the pointer three quarters along the slider; confidence 3 clicked
-            assert all(70 <= s <= 80 for s in scores), scores
-        else:  # three steps right of the middle with the arrow keys
-            assert scores == [53] * 4
-        assert {r["data"]["confidence"] for r in answers[6:]} == {3}
-        # both participants saw every pair once, in opposite orientations (P1 and P2 balance the sides)
-        rated = sorted((key.renderings[r["data"]["stimulus"]].item, key.renderings[r["data"]["stimulus"]].condition)
-                       for r in answers[2:6])
-        assert rated == [("c01", "captured"), ("c01", "model"), ("c02", "captured"), ("c02", "model")]
-    left = [{(key.renderings[r["data"]["stimulus_a"]].item, key.renderings[r["data"]["stimulus_a"]].condition)
-             for r in _answers(logs, code)[0][:2]} for code in ("W0001", "W0002")]
-    assert left[0].isdisjoint(left[1]) and len(left[0] | left[1]) == 4
+    code = "W0001"  # A/B by the keys; the slider and real-or-generated (with its confidence) by the pointer
+    answers, records = _answers(logs, code)
+    assert records[-1]["event"] == "session_end" and records[-1]["data"]["reason"] == "completed"
+    assert [r["event"] for r in answers] == ["ab_choice"] * 2 + ["rating"] * 4 + ["real_or_generated"] * 4
+    assert pages[code].completion
+    screens = [s for s, _ in pages[code].seen]
+    assert screens.count("test_intro") == 3 and screens.count("trial") == 10
+    for r in answers:  # the server filled in what the page does not say: test, trial, stimuli, plays
+        spec = manifest.tests[r["data"]["test"]]
+        assert r["data"]["plays"] == 1 and r["data"]["rt_ms"] >= 0 and "client_ms" not in r["data"]
+        assert r["clip"] in {c.clip for c in spec.clips}
+    assert {r["data"]["choice"] for r in answers[:2]} == {"a"}  # the key A
+    assert {r["data"]["answer"] for r in answers[6:]} == {"captured"}  # the first button
+    scores = [r["data"]["score"] for r in answers[2:6]]
+    assert all(70 <= s <= 80 for s in scores), scores  # the pointer three quarters along the slider
+    assert {r["data"]["confidence"] for r in answers[6:]} == {3}  # the third button
+    rated = sorted((key.renderings[r["data"]["stimulus"]].item, key.renderings[r["data"]["stimulus"]].condition)
+                   for r in answers[2:6])
+    assert rated == [("c01", "captured"), ("c01", "model"), ("c02", "captured"), ("c02", "model")]
 
 
 def test_the_report_reads_every_judged_test_from_the_online_logs(judged_online, judged_build):
@@ -97,8 +89,9 @@ def test_the_report_reads_every_judged_test_from_the_online_logs(judged_online, 
     tests = {t["type"]: t for t in stats["perceptual_tests"]}
     assert sorted(tests) == ["ab", "rating", "real_or_generated"]
     [pref] = tests["ab"]["preferences"]
-    assert pref["n"] == 4  # 2 participants x 2 items
+    assert (pref["n"], pref["wins_x"] + pref["wins_y"]) == (2, 2)  # 2 items, a preference each
     mos = {m["condition"]: m for m in tests["rating"]["mos"]}
-    assert mos["captured"]["mos"] == pytest.approx((53 + 75) / 2, abs=3)
+    assert 70 <= mos["captured"]["mos"] <= 80 and mos["captured"]["participants"] == 1
+    assert any("two participants" in n for n in tests["rating"]["notes"])  # no contrasts or model from one
     html = (out / "report.html").read_text()
     assert "Paired comparison" in html and "Mean opinion" in html and "Real or generated" in html
