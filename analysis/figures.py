@@ -313,6 +313,7 @@ JUDGED_CAPTIONS = {
     "ab": "each pair's share of answers preferring its first condition, with exact 95% CIs (dashed: 50%, no "
           "preference)",
     "rating": "mean opinion score per condition with t 95% CIs over participants (drawn to the scale's ends)",
+    "mushra": "per system the median score over the participants kept by the post-screening, with its 95% CI",
     "real_or_generated": "d' of each generated condition against captured motion, mean over participants with t 95% "
                          "CIs (dashed: 0, indistinguishable)"}
 
@@ -334,6 +335,11 @@ def judged(res):
         scale = (1, 5) if res.params.scale == "acr5" else (0, 100)
         ax.set_xlim(*scale)
         ax.set_xlabel("mean opinion score, t 95% CI over participants")
+    elif res.type == "mushra" and "summary" in res.tables:
+        t = res.tables["summary"]
+        labels, mid, lo, hi = list(t["condition"]), t["median"], t["median_ci_low"], t["median_ci_high"]
+        ax.set_xlim(0, 100)
+        ax.set_xlabel("median of participants' medians, order-statistic 95% CI (after post-screening)")
     elif res.type == "real_or_generated" and "sdt" in res.tables:
         t = res.tables["sdt"]
         labels, mid, lo, hi = list(t["condition"]), t["d_mean"], t["d_ci_low"], t["d_ci_high"]

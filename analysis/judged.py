@@ -8,8 +8,9 @@ which checked every record against its trial: the stimuli shown, the plays, the 
 participant's first session counts, as for the detection test. Tables (one row per trial, in
 ``tables/``): ``ab-<k>.csv`` (participant, item, a and b: the conditions shown left/first and
 right/second, choice, rt_ms, plays), ``rating-<k>.csv`` and ``real_or_generated-<k>.csv``
-(participant, item, condition, score or answer and confidence, rt_ms, plays); ``<k>``: the test's
-place in the session (1, 2, ...).
+(participant, item, condition, score or answer and confidence, rt_ms, plays), ``mushra-<k>.csv``
+(participant, item, condition, score, rt_ms: one row per sample rated); ``<k>``: the test's place
+in the session (1, 2, ...).
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ from stimuli.bundle import CAPTURED
 
 from . import apa
 
-RECORDS = {"ab": "ab_choice", "rating": "rating", "real_or_generated": "real_or_generated"}
+RECORDS = {"ab": "ab_choice", "rating": "rating", "real_or_generated": "real_or_generated",
+           "mushra": "mushra_ratings"}
 TITLES = {"ab": "Paired comparison (A/B)", "rating": "Mean opinion scores (ratings)",
-          "real_or_generated": "Real or generated"}
+          "real_or_generated": "Real or generated", "mushra": "MUSHRA-style ratings"}
 
 
 @dataclass
@@ -60,6 +62,12 @@ def responses(sessions, index: int, kind: str):
             d = r["data"]
             if r["event"] != RECORDS[kind] or d.get("test") != index:
                 continue
+            if kind == "mushra":
+                for stim, score in zip(d["stimuli"], d["scores"], strict=True):
+                    r_ = key.renderings[stim]
+                    rows.append({"participant": log.participant, "trial": d["trial"], "item": r_.item,
+                                 "condition": r_.condition, "score": score, "rt_ms": d["rt_ms"]})
+                continue
             row = {"participant": log.participant, "trial": d["trial"], "rt_ms": d["rt_ms"], "plays": d["plays"]}
             if kind == "ab":
                 a, b = key.renderings[d["stimulus_a"]], key.renderings[d["stimulus_b"]]
@@ -71,8 +79,8 @@ def responses(sessions, index: int, kind: str):
                                                                        "confidence": d.get("confidence")}
             rows.append(row)
     columns = ["participant", "trial", "item"] + (["a", "b", "choice"] if kind == "ab" else ["condition"]) + (
-        ["score"] if kind == "rating" else ["answer", "confidence"] if kind == "real_or_generated" else []) + [
-        "rt_ms", "plays"]
+        ["score"] if kind in ("rating", "mushra") else ["answer", "confidence"] if kind == "real_or_generated"
+        else []) + ["rt_ms"] + ([] if kind == "mushra" else ["plays"])
     return pd.DataFrame(rows, columns=columns).sort_values(["participant", "trial"], ignore_index=True)
 
 
@@ -87,7 +95,8 @@ def analyse_judged(sessions, *, seed: int = 0, n_boot: int = 2000) -> list[Judge
         if res.responses.empty:
             res.notes.append("no answers in these logs")
         else:
-            {"ab": _ab, "rating": _rating, "real_or_generated": _real_or_generated}[res.type](res, seed, n_boot)
+            {"ab": _ab, "rating": _rating, "real_or_generated": _real_or_generated,
+             "mushra": _mushra}[res.type](res, seed, n_boot)
         out.append(res)
     return out
 
@@ -174,6 +183,32 @@ def _real_or_generated(res: JudgedResult, seed: int, n_boot: int) -> None:
     for r in table.to_dict(orient="records"):
         res.text.append(f"{r['condition']}: d' = {apa.num(r['d'])}, c = {apa.num(r['c'])} (pooled, log-linear "
                         f"correction); taken for captured in {apa.num(100 * r['share_captured'], 1)}% of its clips.")
+
+
+def _mushra(res: JudgedResult, seed: int, n_boot: int) -> None:
+    from .paradigms import mushra
+
+    p = res.params
+    try:
+        screening = mushra.screen(res.responses, CAPTURED, reference_min=p.reference_min,
+                                  max_failed_share=p.max_failed_share, exclude=p.exclude_flagged)
+    except ValueError as exc:
+        res.notes.append(str(exc))
+        screening = None
+    if screening is not None:
+        res.values["screening"] = {"rule": screening.rule, "flagged": screening.flagged,
+                                   "excluded": screening.excluded}
+        flagged = ", ".join(f"{k} ({apa.num(100 * v, 0)}% of items)" for k, v in screening.flagged.items())
+        res.text.append(f"Post-screening (ITU-R BS.1534-3): {screening.rule}. Flagged: {flagged or 'none'}; left "
+                        f"out: {', '.join(screening.excluded) or 'none'}.")
+    table = mushra.summary(res.responses, res.conditions, screening)
+    res.tables["summary"] = table
+    for r in table.to_dict(orient="records"):
+        res.text.append(f"{r['condition']}{' (hidden reference)' if r['condition'] == CAPTURED else ''}"
+                        f"{' (anchor)' if r['condition'] == p.anchor else ''}: median {apa.num(r['median'], 1)}, "
+                        f"{apa.ci(r['median_ci_low'], r['median_ci_high'], digits=1)}; mean {apa.num(r['mean'], 1)}, "
+                        f"{apa.ci(r['mean_ci_low'], r['mean_ci_high'], digits=1)} over {r['participants']} "
+                        "participant(s).")
 
 
 def _fit(res: JudgedResult, what: str, fn):

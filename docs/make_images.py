@@ -114,6 +114,18 @@ def judged_screens(build: Path, tmp: Path) -> list[Path]:
         if d.state == "test_intro":
             d.key(Qt.Key.Key_Return)
             continue
+        if d.state == "mushra":
+            step = window.step
+            for k in range(1, len(step.step.shown) + 1):
+                d.key(getattr(Qt.Key, f"Key_{k}"))
+                wait(lambda k=k: step.playing is None and step.step.shown[k - 1] in step.ended, "a sample's end")
+                for _ in range(10 * k):
+                    d.key(Qt.Key.Key_Up)
+            if "mushra" not in shot:
+                shot.add("mushra")
+                written.append(d.screenshot(IMAGES / "app-test-mushra.png"))
+            d.key(Qt.Key.Key_S)
+            continue
         wait(lambda: getattr(window.step, "answerable", False), "a trial's answer")
         kind = window.step.step.paradigm
         if kind == "rating":
@@ -157,11 +169,34 @@ def online_judged(build: Path, tmp: Path) -> list[Path]:
             original()
 
         page.judged_trial = trial
+        original_mushra = page.mushra_screen
+
+        def mushra():
+            original_mushra_done = {"shot": "mushra" in shot}
+            page.keys = _shoot_before_submit(page, driver, written, original_mushra_done)
+            original_mushra()
+            shot.add("mushra")
+
+        page.mushra_screen = mushra
         page.run()
     finally:
         driver.quit()
         server.stop()
     return written
+
+
+def _shoot_before_submit(page, driver, written, done):
+    """The page's key sender, saving a screenshot of the MUSHRA screen just before its S (once)."""
+    send = type(page).keys.__get__(page)
+
+    def keys(*k):
+        if k == ("s",) and not done["shot"]:
+            path = IMAGES / "online-test-mushra.png"
+            driver.save_screenshot(str(path))
+            written.append(path)
+            done["shot"] = True
+        send(*k)
+    return keys
 
 
 def report_figures(demo: Path) -> None:

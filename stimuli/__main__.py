@@ -35,13 +35,7 @@ def _check(args) -> int:
              len(p.stimuli), len(p.study.clips), p.study.versions, ", ".join(p.driven))
     if len(p.conditions) > 1:
         log.info("conditions: %s", "; ".join(f"{c.name} ({c.spec.source})" for c in p.conditions))
-    from conventions.paradigms import RUNNABLE
-
-    kinds = [k for k, _ in p.study.tests]
-    log.info("tests, in order: %s", ", ".join(kinds))
-    if any(k not in RUNNABLE for k in kinds):
-        log.warning("%s cannot be built yet (the app and the page run only %s)",
-                    ", ".join(k for k in kinds if k not in RUNNABLE), ", ".join(RUNNABLE))
+    log.info("tests, in order: %s", ", ".join(k for k, _ in p.study.tests))
     by_clip: dict = {}
     for s in p.stimuli:
         by_clip.setdefault(s.clip.where, []).append(s)

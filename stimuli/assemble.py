@@ -156,7 +156,9 @@ def _judged(tests, paths: dict[str, Path]) -> tuple[list, list, dict]:
                 clips.append(fmt.TestClip(v.id, v.item, by_cond[v.a.condition], by_cond[v.b.condition], v.a.id, v.b.id))
             else:
                 clips.append(fmt.TestClip(v.id, v.item, by_cond[v.condition], None, v.id, None))
-        spec = fmt.TestSpec(t.type, t.params, tuple(sorted(t.slots)), tuple(clips))
+        reference = {v.item: v.id for v in t.videos if getattr(v, "condition", None) == fmt.CAPTURED} \
+            if t.type == "mushra" else {}
+        spec = fmt.TestSpec(t.type, t.params, tuple(sorted(t.slots)), tuple(clips), reference)
         specs.append((t.index, spec))
         key_tests.append((t.index, {**spec.as_record(), "params": asdict(t.params), "conditions": dict(t.slots)}))
     return list(records.values()), specs, dict(key_tests)

@@ -28,7 +28,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from conventions.files import atomic_path
-from conventions.paradigms import RUNNABLE
 
 from .assemble import check_replaceable, existing_id_secret, write_bundle
 from .cache import predicted_track, render_digest, render_path
@@ -143,11 +142,6 @@ def build(study_path, out, *, replace_existing: bool = False, progress: bool = T
     report = BuildReport(out)
     t0 = time.perf_counter()
     study = load_study(study_path)
-    not_yet = [kind for kind, _ in study.tests if kind not in RUNNABLE]
-    if not_yet:
-        raise StudyError(study.path, [f"tests: {', '.join(map(repr, not_yet))} cannot be built yet: the app and the "
-                                      f"page run only {', '.join(map(repr, RUNNABLE))} (their steps and stimuli are "
-                                      "unfinished; conventions/paradigms)"])
     if workers is not None:
         study = replace(study, render=replace(study.render, workers=workers))
     p = plan(study, id_secret=existing_id_secret(out, study.study_id), cache=out / "cache")

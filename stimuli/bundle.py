@@ -32,7 +32,9 @@ by them.
               slots: ["v1", "v2", ...]          the systems compared, as opaque labels
               clips: [ {clip (a stimulus id), item, a (slot), b (slot; ab only),
                         stimulus_a, stimulus_b (ab: the ids of the renderings shown left/first and
-                        right/second; else stimulus_a = clip)} ]} ]
+                        right/second; else stimulus_a = clip)} ],
+              reference: {item: clip}   mushra only: the labelled reference (captured motion; the
+                                        same clip is among the samples: the hidden reference)} ]
            in the order the session runs them (absent in bundles written before: detection alone)
     subset: {groups: [g]}    only in a group bundle (stimuli.assemble.write_group_bundle)
 
@@ -200,13 +202,17 @@ class TestSpec:
     params: object
     slots: tuple[str, ...] = ()
     clips: tuple[TestClip, ...] = ()
+    reference: dict = field(default_factory=dict)  # mushra: item -> the labelled reference's clip
 
     def as_record(self) -> dict:
         if self.type not in JUDGED:
             return {"type": self.type}
         shown = {k: getattr(self.params, k) for k in TYPES[self.type].SHOWN}
-        return {"type": self.type, "params": {k: list(v) if isinstance(v, tuple) else v for k, v in shown.items()},
-                "slots": list(self.slots), "clips": [c.as_record() for c in self.clips]}
+        out = {"type": self.type, "params": {k: list(v) if isinstance(v, tuple) else v for k, v in shown.items()},
+               "slots": list(self.slots), "clips": [c.as_record() for c in self.clips]}
+        if self.type == "mushra":
+            out["reference"] = dict(self.reference)
+        return out
 
 
 DETECTION_ONLY = (TestSpec("detection", TYPES["detection"].Params()),)
@@ -545,7 +551,7 @@ def _judged_test(t: dict, kind: str, by_id: Mapping[str, Stimulus], w: str, prob
     import itertools
 
     found: list[str] = []
-    extra = set(t) - {"type", "params", "slots", "clips"}
+    extra = set(t) - {"type", "params", "slots", "clips"} - ({"reference"} if kind == "mushra" else set())
     if extra:
         found.append(f"{w}: unknown field(s) {', '.join(sorted(map(str, extra)))}")
     raw_params = t.get("params") if isinstance(t.get("params"), dict) else None
@@ -593,8 +599,12 @@ def _judged_test(t: dict, kind: str, by_id: Mapping[str, Stimulus], w: str, prob
                      f" once ({len(want - seen)} missing)")
     if kind == "ab" and len(slots) < 2:
         found.append(f"{w}.slots: a paired comparison needs at least two")
+    reference = t.get("reference") if kind == "mushra" else {}
+    if kind == "mushra" and not (isinstance(reference, dict) and set(reference) == set(items) and all(
+            (i, c) in {(x.item, x.clip) for x in clips} for i, c in reference.items())):
+        found.append(f"{w}.reference: must name, for each item, one of its clips")
     problems += found
-    return None if found else TestSpec(kind, params, tuple(slots), tuple(clips))
+    return None if found else TestSpec(kind, params, tuple(slots), tuple(clips), dict(reference))
 
 
 def read_manifest(bundle_dir: os.PathLike | str) -> Manifest:

@@ -19,6 +19,7 @@ from PyQt6.QtMultimedia import QAudioOutput, QMediaDevices, QMediaPlayer, QVideo
 from PyQt6.QtWidgets import (
     QComboBox,
     QFormLayout,
+    QGridLayout,
     QHBoxLayout,
     QLabel,
     QLineEdit,
@@ -235,9 +236,12 @@ class ClipScreen(QWidget):
         lay.addWidget(self.answers)
         lay.addWidget(self.slider)
         lay.addWidget(self.anchors)
+        self.mushra = QWidget()  # MUSHRA: a row per sample (play button, slider, score)
+        QGridLayout(self.mushra)
+        lay.addWidget(self.mushra)
         lay.addWidget(self.submit)
         lay.addWidget(self.hint)
-        for w in (self.question, self.answers, self.slider, self.anchors, self.submit):
+        for w in (self.question, self.answers, self.slider, self.anchors, self.mushra, self.submit):
             w.setVisible(False)
 
 
@@ -283,6 +287,8 @@ class StudyWindow(QMainWindow):
         self.player.mediaStatusChanged.connect(self._status)
         self.frame_us: int | None = None  # startTime of the last frame delivered
         self.slider_touched = False  # a judged trial's slider was moved by the participant
+        self.mushra_sliders: list = []
+        self.mushra_touched: set = set()  # MUSHRA: the samples (1-based) whose slider was moved
         self.log: SessionLog | None = None
         self.runner: SessionRunner | None = None
         self.stack.setCurrentWidget(self.setup)
@@ -353,6 +359,7 @@ class StudyWindow(QMainWindow):
         self.clip.hint.setText(hint)
         self.clip.timeline.setVisible(timeline)
         self.show_answers("", [], slider=False, on_answer=None)
+        self.clip.mushra.setVisible(False)
         self.stack.setCurrentWidget(self.clip)
 
     def show_answers(self, question: str, keys, *, slider: bool, on_answer, anchors=()) -> None:
@@ -391,6 +398,57 @@ class StudyWindow(QMainWindow):
         if slider:
             c.submit.clicked.connect(lambda: on_answer(c.slider.value()))
             c.slider.actionTriggered.connect(lambda _action: self._touched())  # a drag, a click or a wheel
+
+    def show_mushra(self, question: str, n: int, *, on_play, on_submit, anchors=()) -> None:
+        """MUSHRA's screen: the reference's button, then per sample a play button, a slider 0-100
+        and its score; ``on_play(k)`` (k = 0 for the reference, 1..n the samples), ``on_submit()``."""
+        c = self.clip
+        grid = c.mushra.layout()
+        while grid.count():
+            grid.takeAt(0).widget().deleteLater()
+        self.mushra_sliders, self.mushra_touched = [], set()
+        ref = QPushButton("R: the reference")
+        ref.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        ref.clicked.connect(lambda: on_play(0))
+        grid.addWidget(ref, 0, 0)
+        grid.addWidget(QLabel("   ".join(anchors)), 0, 1)
+        for k in range(1, n + 1):
+            b = QPushButton(f"{k}: sample {k}")
+            b.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+            b.clicked.connect(lambda _=False, k=k: on_play(k))
+            slider = QSlider(Qt.Orientation.Horizontal, minimum=0, maximum=100, value=50)
+            slider.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+            value = QLabel("-")
+            slider.actionTriggered.connect(lambda _a, k=k, v=value, sl=slider: self._mushra_moved(k, v, sl))
+            slider.valueChanged.connect(lambda x, v=value, k=k: v.setText(str(x) if k in self.mushra_touched else "-"))
+            grid.addWidget(b, k, 0)
+            grid.addWidget(slider, k, 1)
+            grid.addWidget(value, k, 2)
+            self.mushra_sliders.append(slider)
+        c.question.setText(question)
+        c.question.setVisible(True)
+        c.mushra.setVisible(True)
+        c.submit.setVisible(True)
+        c.submit.setEnabled(True)
+        try:
+            c.submit.clicked.disconnect()
+        except TypeError:
+            pass
+        c.submit.clicked.connect(on_submit)
+
+    def _mushra_moved(self, k: int, label, slider) -> None:
+        self.mushra_touched.add(k)
+        label.setText(str(slider.sliderPosition()))
+
+    def nudge_mushra(self, k: int, step: int) -> None:
+        """Move sample ``k``'s slider (1-based) by ``step`` (the keyboard's Up/Down, PageUp/PageDown)."""
+        slider = self.mushra_sliders[k - 1]
+        self.mushra_touched.add(k)
+        slider.setValue(slider.value() + step)
+        self.clip.mushra.layout().itemAtPosition(k, 2).widget().setText(str(slider.value()))
+
+    def mushra_scores(self) -> list[int]:
+        return [s.value() for s in self.mushra_sliders]
 
     def nudge_slider(self, step: int) -> None:
         self.clip.slider.setValue(self.clip.slider.value() + step)

@@ -122,6 +122,8 @@ class BrowserParticipant:
                 self.keys(Keys.RETURN)
             elif kind == "trial":
                 self.judged_trial()
+            elif kind == "mushra":
+                self.mushra_screen()
             elif kind == "first":
                 self.first_viewing(s["clip"])
             elif kind == "repeated":
@@ -175,6 +177,37 @@ class BrowserParticipant:
             if self.driver.execute_script("return document.body.dataset.answerable || ''") == "true":
                 confidence = self._buttons()  # confidence 3
                 (confidence[2].click() if click else self.keys("3"))
+
+    def mushra_screen(self) -> None:
+        """Each sample played to its end (its digit), its slider moved with Up/Down to the plan's
+        score (or, with ``answers["mushra"] == "click"``, clicked at three quarters), then S."""
+        from selenium.webdriver.common.action_chains import ActionChains
+        from selenium.webdriver.common.by import By
+        from selenium.webdriver.common.keys import Keys
+
+        test, n = self.driver.execute_script(
+            "return [document.body.dataset.test, document.querySelectorAll('#mushra input').length]")
+        samples = self.driver.execute_script("return window.__mushraSamples || []")
+        planned = self.planned_answers.get(test, {})
+        for k in range(1, n + 1):
+            left = int(self.driver.execute_script("return document.body.dataset.left"))
+            self.keys(str(k))
+            end = time.monotonic() + self.timeout_s
+            while int(self.driver.execute_script("return document.body.dataset.left")) >= left:
+                if time.monotonic() > end:
+                    raise TimeoutError(f"MUSHRA sample {k} did not play to its end")
+                time.sleep(0.05)
+            score = planned.get(samples[k - 1]) if k - 1 < len(samples) else None
+            if self.answers.get("mushra") == "click" and score is None:
+                slider = self.driver.find_elements(By.CSS_SELECTOR, "#mushra input")[k - 1]
+                ActionChains(self.driver).move_to_element_with_offset(slider, slider.size["width"] // 4, 0) \
+                    .click().perform()
+                continue
+            score = 60 if score is None else int(score)
+            steps = score - 50
+            self.keys(*([Keys.ARROW_UP if steps > 0 else Keys.ARROW_DOWN] * abs(steps)
+                        or [Keys.ARROW_UP, Keys.ARROW_DOWN]))
+        self.keys("s")
 
     def _planned(self):
         d = self.driver.execute_script("return [document.body.dataset.test || '', document.body.dataset.clip || '']")

@@ -25,7 +25,8 @@ the format marker was unified say ``schema = "facestudy.session-log"``, and are 
     prev_sha256   the hash chain (above); absent in version 1
     event         session_start | consent | instructions | clip_start | mark_press |
                   mark_release | clip_end | clip_interrupted | intervals_final | break_start |
-                  break_end | test_start | ab_choice | rating | real_or_generated | session_end
+                  break_end | test_start | ab_choice | rating | real_or_generated |
+                  mushra_ratings | session_end
     app_version   the facestudy version that wrote it
     participant   pseudonymous id (a code of 1-4 letters and 1-6 digits, checked by the app and the
                   reader; never a name)
@@ -55,7 +56,7 @@ the format marker was unified say ``schema = "facestudy.session-log"``, and are 
                   absent in logs written before it was recorded)}; session_end: {reason:
                   completed | consent declined | window closed};
                   test_start: {test (its place in the manifest's tests), type};
-                  ab_choice, rating, real_or_generated: the judged trial's record
+                  ab_choice, rating, real_or_generated, mushra_ratings: the judged trial's record
                   (conventions.paradigms: {test, trial, the stimuli shown, the answer, rt_ms, plays})
 
 **Every record is checked on its own** by :func:`record_problem`, when it is made (every writer
@@ -90,7 +91,7 @@ FORMAT = "facestudy.session-log"
 SCHEMA_VERSION = 2
 EVENTS = ("session_start", "consent", "instructions", "clip_start", "mark_press", "mark_release", "clip_end",
           "clip_interrupted", "intervals_final", "break_start", "break_end", "test_start", "ab_choice", "rating",
-          "real_or_generated", "session_end")
+          "real_or_generated", "mushra_ratings", "session_end")
 PHASES = ("first", "repeated")  # the detection test's viewing phases
 RECORD_PHASES = (*PHASES, "trial")  # a record's phase: a viewing's, or a judged test's trial
 REQUIRED = ("seq", "event", "app_version", "participant", "session", "stimulus_set", "clip", "clip_sha256", "phase",
@@ -139,7 +140,8 @@ def make_record(seq: int, event: str, *, participant: str, session: int, stimulu
 MAX_LOG_BYTES = 32 << 20  # a session log is at most this large (a 40-clip session writes about 0.5 MB)
 MAX_LINE_BYTES = 1 << 20  # one record (an intervals_final of 500 intervals is about 20 kB)
 MAX_ITEMS = 10_000  # clips in an order, intervals in an intervals_final, logs a start resumes
-RESPONSES = {"ab_choice": "ab", "rating": "rating", "real_or_generated": "real_or_generated"}  # event -> test type
+RESPONSES = {"ab_choice": "ab", "rating": "rating", "real_or_generated": "real_or_generated",
+             "mushra_ratings": "mushra"}  # event -> test type
 CLIP_RECORDS = ("clip_start", "mark_press", "mark_release", "clip_end", "intervals_final", "clip_interrupted",
                 *RESPONSES)
 END_REASONS = ("completed", "consent declined", "window closed")

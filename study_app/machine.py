@@ -32,6 +32,11 @@ session has ended and nothing more may be written)::
     trial         playing    clip_end                       answer
     trial         answer     clip_start (plays < max_plays) playing
     trial         answer     the test's response record     NEXT
+    mushra        ready      clip_start (a sample or the reference)   playing
+    mushra        playing    clip_start (another)           playing     (the one playing is stopped)
+    mushra        playing    clip_end (of the one playing)  open
+    mushra        open       clip_start                     playing
+    mushra        open       mushra_ratings (every sample played to its end)   NEXT
     end           ready      session_end (completed)        END
     (any but open/ready and END)  session_end (window closed)  END   an early end; a later start resumes
 
@@ -74,6 +79,9 @@ TABLE: dict[tuple[str, str], dict[str, str]] = {
     ("trial", READY): {"clip_start": "playing"},
     ("trial", "playing"): {"clip_end": "answer"},
     ("trial", "answer"): {"clip_start": "playing", **{e: NEXT for e in RESPONSE_EVENTS}},
+    ("mushra", READY): {"clip_start": "playing"},
+    ("mushra", "playing"): {"clip_start": "playing", "clip_end": "open"},
+    ("mushra", "open"): {"clip_start": "playing", "mushra_ratings": NEXT},
     ("end", READY): {"session_end completed": END},
 }
 #: States left for the next step's event when the event is not theirs (they record nothing more).
@@ -120,6 +128,8 @@ class SessionMachine:
     completed: bool = False  # ended with session_end (completed)
     tests: tuple = ()  # the manifest's tests (stimuli.bundle.TestSpec): the judged trials' parameters
     plays: int = 0  # plays of the trial at hand so far
+    playing: str | None = None  # mushra: the clip playing
+    played_out: set = field(default_factory=set)  # mushra: the clips played to their end on this screen
 
     def __post_init__(self):
         steps = [s for s in self.steps if not (self.free_breaks and s.kind == "break")]
@@ -177,6 +187,7 @@ class SessionMachine:
         """An independent copy (to try events on before they are recorded)."""
         out = copy.copy(self)
         out.recorded_interrupted = set(self.recorded_interrupted)
+        out.played_out = set(self.played_out)
         return out
 
     def check(self, event: str, clip: str | None = None, phase: str | None = None, data: dict | None = None) -> None:
@@ -211,8 +222,12 @@ class SessionMachine:
         self.index, self.state = index, state
         if event == "clip_interrupted":
             self.recorded_interrupted.add(clip)
-        if s.kind == "trial" and event == "clip_start":
+        if s.kind in ("trial", "mushra") and event == "clip_start":
             self.plays += 1
+            self.playing = clip
+        elif s.kind == "mushra" and event == "clip_end":
+            self.played_out.add(clip)
+            self.playing = None
         if nxt == NEXT:
             self._advance()
         elif nxt == END:
@@ -229,6 +244,7 @@ class SessionMachine:
 
     def _advance(self) -> None:
         self.index, self.state, self.plays = self.index + 1, READY, 0
+        self.playing, self.played_out = None, set()
 
     def _free_break(self, name: str) -> bool:
         if self.in_break:
@@ -266,7 +282,30 @@ class SessionMachine:
         if problems:
             raise PlanError(f"{event}: " + "; ".join(problems), rule="fields")
 
+    def _check_mushra(self, s: Step, event: str, clip, phase, data: dict) -> None:
+        from conventions.paradigms import record_problems
+
+        if event in CLIP_EVENTS and (phase != "trial" or (clip not in s.shown and clip != s.clip)):
+            raise PlanError(f"{event}: clip {str(clip)[:40]!r} ({phase}) is not on this MUSHRA screen", rule="plan")
+        if event == "clip_end" and clip != self.playing:
+            raise PlanError(f"clip_end: clip {str(clip)[:40]!r} is not the one playing", rule="plan")
+        if event == "clip_start" and self.plays >= s.max_plays:
+            raise PlanError(f"clip_start: {self.plays} plays on this screen; at most {s.max_plays}", rule="plays")
+        if event != "mushra_ratings":
+            return
+        params = self.tests[s.test].params if s.test < len(self.tests) else None
+        problems = record_problems("mushra", data, params)
+        expected = {"test": s.test, "trial": s.trial, "stimuli": list(s.shown)}
+        problems += [f"{k} = {data.get(k)!r}: the plan's is {v!r}" for k, v in expected.items() if data.get(k) != v]
+        unplayed = [c for c in s.shown if c not in self.played_out]
+        if unplayed:
+            problems.append(f"{len(unplayed)} sample(s) not played to their end: {', '.join(unplayed)}")
+        if problems:
+            raise PlanError("mushra_ratings: " + "; ".join(problems), rule="fields")
+
     def _check_clip(self, s: Step, event: str, clip, phase, data: dict | None = None) -> None:
+        if s.kind == "mushra":
+            return self._check_mushra(s, event, clip, phase, data or {})
         if s.kind in ("trial", "test_intro"):
             self._check_trial(s, event, data or {})
         if event == "clip_interrupted":

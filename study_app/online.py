@@ -88,7 +88,8 @@ DATA_FIELDS = {  # the data fields a page may send with each event, and their al
     "session_end": {"reason": ("completed", "consent declined", "window closed")},
     # a judged test: the page sends the answer only; the test, trial, stimuli and plays are the plan's
     "test_start": {}, "ab_choice": {"choice": None, "rt_ms": None}, "rating": {"score": None, "rt_ms": None},
-    "real_or_generated": {"answer": None, "confidence": None, "rt_ms": None}}
+    "real_or_generated": {"answer": None, "confidence": None, "rt_ms": None},
+    "mushra_ratings": {"scores": None, "rt_ms": None}}
 SESSION = 1  # an online participant has one session
 END_SLACK_US = 100_000  # a media time may lie this far past a clip's end (the last frame's duration, rounding)
 
@@ -189,7 +190,9 @@ class OnlineStudy:
                                     tests=m.tests, participant=code, stimulus_set=m.stimulus_set)
         new_interrupted = plan.not_yet_recorded_interrupted(earlier)
         allowed = {s: m.stimulus(s) for s in order} | ({m.practice.id: m.practice} if m.practice else {})
-        allowed |= {s.clip: m.stimulus(s.clip) for s in steps if s.kind == "trial"}
+        files = {x.id for x in m.stimuli}
+        allowed |= {c: m.stimulus(c) for s in steps if s.kind in ("trial", "mushra") for c in (s.clip, *s.shown)
+                    if c in files}
         old = self.starts.pop(self.current.get(code, ""), None)
         if old is not None:
             old.closed = old.closed or "the session was opened again elsewhere"
@@ -260,7 +263,7 @@ class OnlineStudy:
         if st is None or st.closed is not None or clip not in st.allowed:
             return False
         step = st.machine.next_viewing()
-        if step is None or step.clip != clip:
+        if step is None or (clip != step.clip and not (step.kind == "mushra" and clip in step.shown)):
             return False
         st.fetched.setdefault(clip, time.monotonic())
         return True
@@ -449,6 +452,8 @@ def _filled(machine: SessionMachine, f: dict) -> dict:
     s = machine.upcoming()
     if f["event"] == "test_start" and s is not None and s.kind == "test_intro":
         f = {**f, "data": {**f["data"], "test": s.test, "type": s.paradigm}}
+    elif f["event"] == "mushra_ratings" and s is not None and s.kind == "mushra":
+        f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, "stimuli": list(s.shown)}}
     elif f["event"] in RESPONSES and s is not None and s.kind == "trial":
         f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, "plays": machine.plays,
                            **dict(zip(TYPES[s.paradigm].STIMULI, s.shown, strict=True))}}

@@ -35,8 +35,10 @@ simulated observers (``analysis.observers``) and any other front end follow this
   the orientation and order of ``conventions.paradigms.ab.trials`` for the participant's number
   (the code's digits minus one: P001 is 0) and the seed :func:`order_seed` of ``"test<k>"``;
   ``rating`` and ``real_or_generated``: every video of the test, shuffled with the seed of
-  ``"<participant>:test<k>"``. A resumed session leaves out the trials answered in earlier logs;
-  a trial cut short is shown again from its start.
+  ``"<participant>:test<k>"``; ``mushra``: one screen (``Step("mushra")``) per item, the items
+  shuffled with that seed, the samples with the seed of ``"<participant>:test<k>:<item>"``. A
+  resumed session leaves out the trials answered in earlier logs; a trial cut short is shown
+  again from its start.
 """
 
 from __future__ import annotations
@@ -65,8 +67,11 @@ def clip_order(stimuli: list[str], stimulus_set: str, participant: str) -> tuple
     return order, seed
 
 
-STEP_KINDS = ("consent", "continue", "instructions", "first", "repeated", "break", "test_intro", "trial", "end")
+STEP_KINDS = ("consent", "continue", "instructions", "first", "repeated", "break", "test_intro", "trial", "mushra",
+              "end")
 TRIAL_PHASE = "trial"  # the phase a judged test's clip records carry
+JUDGED_KINDS = ("trial", "mushra")  # a judged test's trial: one video, or MUSHRA's screen of several
+MUSHRA_PLAYS = 100  # plays of a MUSHRA screen's clips, all together
 
 
 @dataclass(frozen=True)
@@ -90,14 +95,16 @@ class Step:
 
     @property
     def phase(self) -> str | None:
-        return self.kind if self.kind in ("first", "repeated") else TRIAL_PHASE if self.kind == "trial" else None
+        return self.kind if self.kind in ("first", "repeated") else TRIAL_PHASE if self.kind in JUDGED_KINDS else None
 
     def as_record(self) -> dict:
         """What a page gets of the step (``study_app.online``)."""
         d = {"kind": self.kind, "clip": self.clip, "practice": self.practice, "position": self.position}
-        if self.kind in ("trial", "test_intro"):
+        if self.kind in ("trial", "mushra", "test_intro"):
             d |= {"test": self.test, "trial": self.trial, "paradigm": self.paradigm, "max_plays": self.max_plays,
                   "total": self.total}
+        if self.kind == "mushra":
+            d["samples"] = list(self.shown)
         return d
 
 
@@ -180,7 +187,8 @@ def participant_number(participant: str) -> int:
     return max(int(digits) - 1, 0) if digits else 0
 
 
-RESPONSE_EVENTS = ("ab_choice", "rating", "real_or_generated")  # conventions.paradigms.<type>.RECORD
+#: the judged tests' records (conventions.paradigms.<type>.RECORD)
+RESPONSE_EVENTS = ("ab_choice", "rating", "real_or_generated", "mushra_ratings")
 
 
 def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -> list[Step]:
@@ -195,6 +203,19 @@ def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -
     for k, t in enumerate(tests):
         if t.type == "detection":
             out.append(Step("detection"))
+            continue
+        if t.type == "mushra":
+            items = sorted({c.item for c in t.clips})
+            random.Random(order_seed(stimulus_set, f"{participant}:test{k}")).shuffle(items)
+            trials = []
+            for i, item in enumerate(items):
+                samples = [c.clip for c in t.clips if c.item == item]
+                random.Random(order_seed(stimulus_set, f"{participant}:test{k}:{item}")).shuffle(samples)
+                if (k, i) not in answered:
+                    trials.append(Step("mushra", t.reference[item], position=i + 1, test=k, trial=i, paradigm="mushra",
+                                       shown=tuple(samples), max_plays=MUSHRA_PLAYS, total=len(items)))
+            if trials:
+                out += [Step("test_intro", test=k, paradigm=t.type, total=len(items)), *trials]
             continue
         if t.type == "ab":
             by_pair = {(c.item, c.a, c.b): c for c in t.clips}

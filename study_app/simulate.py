@@ -150,6 +150,8 @@ class _Participant:
             self.d.key(Qt.Key.Key_Y if s == "consent" else Qt.Key.Key_Return)
         elif s == "trial" and self.d.answerable:
             self._answer()
+        elif s == "mushra":
+            self._mushra()
         elif s == "first" and self.plan is None:
             self._random_marks()
         elif s == "repeated" and self.reviewed != self.d.step_key:
@@ -191,6 +193,32 @@ class _Participant:
             self.d.key(Qt.Key.Key_C if said == "captured" else Qt.Key.Key_G)
             if confidence is not None:
                 self.d.key(getattr(Qt.Key, f"Key_{int(confidence)}"))
+
+    def _mushra(self) -> None:
+        """MUSHRA: each sample in turn played to its end, then its slider moved to the planned
+        score (Up/Down from the middle: they move the last sample played), then S."""
+        from PyQt6.QtCore import Qt
+
+        step = self.d.window.step
+        if step.playing is not None:
+            return
+        touched = self.d.window.mushra_touched
+        for k, clip in enumerate(step.step.shown, 1):
+            if k in touched:
+                continue
+            if clip not in step.ended or step.selected != k:
+                self.d.key(getattr(Qt.Key, f"Key_{k}"))  # play it (again, to select it)
+                return
+            planned = (self.plan or {}).get("answers", {}).get(str(step.step.test), {}).get(clip)
+            score = int(planned) if planned is not None else self.rng.randint(0, 100)
+            for _ in range(abs(score - 50)):
+                self.d.key(Qt.Key.Key_Up if score > 50 else Qt.Key.Key_Down)
+            if score == 50:  # moved away and back: the slider counts as moved
+                self.d.key(Qt.Key.Key_Up)
+                self.d.key(Qt.Key.Key_Down)
+            return
+        self.shoot("test-mushra")
+        self.d.key(Qt.Key.Key_S)
 
     def _random_marks(self) -> None:
         t = (self.d.frame_us or 0) / 1e6

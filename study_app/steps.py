@@ -298,7 +298,8 @@ class TestIntroStep(TextStep):
 
     def start(self) -> None:
         t = self.runner.manifest.tests[self.step.test]
-        self.window.show_text(f"{intro_text(t.type, t.params)} {self.step.total} clips.\n\nPress Enter to begin.")
+        unit = "screens" if t.type == "mushra" else "clips"
+        self.window.show_text(f"{intro_text(t.type, t.params)} {self.step.total} {unit}.\n\nPress Enter to begin.")
 
     def confirmed(self) -> None:
         self.write("test_start", test=self.step.test, type=self.step.paradigm)
@@ -393,9 +394,94 @@ class TrialStep(ViewingStep):
         self.finish()
 
 
+class MushraStep(StepScreen):
+    """MUSHRA's screen for one item (``conventions.paradigms.mushra``): R plays the reference, 1-9
+    a sample, Up/Down (PageUp/PageDown: 10) move the last sample played's slider, the pointer
+    plays and moves any; S (or Submit) records ``mushra_ratings`` once every sample has played to
+    its end and every slider was moved."""
+
+    kind, records = "mushra", ("clip_start", "clip_end", "mushra_ratings")
+
+    def __init__(self, runner, step):
+        super().__init__(runner, step)
+        self.manifest = runner.manifest
+        self.params = runner.manifest.tests[step.test].params
+        self.samples = [runner.manifest.stimulus(c) for c in step.shown]
+        self.reference = runner.manifest.stimulus(step.clip)
+        self.playing = None
+        self.selected = 1
+        self.ended: set[str] = set()
+        self.started_ns = 0
+
+    def _fields(self, stim) -> dict:
+        return {"clip": stim.id, "clip_sha256": stim.sha256, "phase": "trial"}
+
+    def start(self) -> None:
+        self.window.show_clip(self.reference, f"Screen {self.step.position} of {self.step.total}", "", timeline=False)
+        self.window.show_mushra(self.params.question, len(self.samples), on_play=self.play, on_submit=self.submit,
+                                anchors=mushra_anchors())
+        self._hint()
+        self.started_ns = time.monotonic_ns()
+
+    def _hint(self, extra: str = "") -> None:
+        left = len([s for s in self.samples if s.id not in self.ended])
+        self.window.clip.hint.setText(f"R: reference  1-{len(self.samples)}: play a sample  Up/Down: its score  "
+                                      f"S: submit ({left} sample(s) still to play to the end){extra}")
+
+    def play(self, k: int) -> None:
+        stim = self.reference if k == 0 else self.samples[k - 1]
+        if k:
+            self.selected = k
+        if self.step.max_plays <= self.runner.machine.plays:
+            return
+        self.playing = stim
+        self.write("clip_start", **self._fields(stim), media_time_us=0)
+        self.window.play(stim)
+
+    def media_end(self) -> None:
+        if self.playing is None:
+            return
+        stim, self.playing = self.playing, None
+        self.write("clip_end", **self._fields(stim), media_time_us=int(round(stim.duration_s * 1e6)))
+        self.ended.add(stim.id)
+        self._hint()
+
+    def key_press(self, key: int) -> None:
+        n = len(self.samples)
+        if key == Qt.Key.Key_R:
+            self.play(0)
+        elif Qt.Key.Key_1 <= key <= Qt.Key.Key_9 and key - Qt.Key.Key_0 <= n:
+            self.play(key - Qt.Key.Key_0)
+        elif key in (Qt.Key.Key_Up, Qt.Key.Key_Down, Qt.Key.Key_PageUp, Qt.Key.Key_PageDown):
+            step = {Qt.Key.Key_Up: 1, Qt.Key.Key_Down: -1, Qt.Key.Key_PageUp: 10, Qt.Key.Key_PageDown: -10}[key]
+            self.window.nudge_mushra(self.selected, step)
+        elif key == Qt.Key.Key_S:
+            self.submit()
+
+    def submit(self) -> None:
+        unplayed = [k + 1 for k, s in enumerate(self.samples) if s.id not in self.ended]
+        unrated = [k for k in range(1, len(self.samples) + 1) if k not in self.window.mushra_touched]
+        if unplayed or unrated or self.playing is not None or self._finished:
+            self._hint(f"; still to play: {', '.join(map(str, unplayed)) or 'none'}, to rate: "
+                       f"{', '.join(map(str, unrated)) or 'none'}")
+            return
+        self.window.player.pause()
+        self.write("mushra_ratings", **self._fields(self.reference), test=self.step.test, trial=self.step.trial,
+                   stimuli=[s.id for s in self.samples], scores=self.window.mushra_scores(),
+                   rt_ms=round((time.monotonic_ns() - self.started_ns) / 1e6, 1))
+        self.finish()
+
+
+def mushra_anchors() -> list[str]:
+    """The labels MUSHRA's sliders show (ITU-T P.910's five, 0-100)."""
+    from .trials import _acr, slider_anchors
+
+    return slider_anchors(_acr())
+
+
 STEPS: dict[str, type[StepScreen]] = {cls.kind: cls for cls in (
     ConsentStep, ContinueStep, InstructionsStep, FirstViewingStep, RepeatedViewingStep, BreakStep, TestIntroStep,
-    TrialStep, EndStep)}
+    TrialStep, MushraStep, EndStep)}
 
 
 class SessionRunner:

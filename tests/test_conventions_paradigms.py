@@ -70,16 +70,6 @@ def test_a_study_file_names_its_tests_and_their_conditions_are_checked(tmp_path,
     assert "tests[2].anchor = 'nobody': not among the study's conditions" in text
 
 
-def test_a_test_the_app_cannot_run_yet_is_refused_by_name_before_any_render(tmp_path, data_dir):
-    from stimuli.build import build
-    from stimuli.study import StudyError
-
-    path = _study(tmp_path, '[[tests]]\ntype = "detection"\n[[tests]]\ntype = "mushra"\n')
-    with pytest.raises(StudyError, match=r"'mushra' cannot be built yet"):
-        build(path, tmp_path / "out", progress=False)
-    assert not (tmp_path / "out").exists()
-
-
 @pytest.mark.parametrize("kind,data,expected", [
     ("ab", {"test": 0, "trial": 1, "stimulus_a": "s1", "stimulus_b": "s1", "choice": "left", "rt_ms": float("nan"),
             "plays": 1, "x": 1},

@@ -19,7 +19,7 @@ from conftest import need_tool  # noqa: E402
 from stimuli.bundle import read_key, read_manifest  # noqa: E402
 from study_app.log import read_log  # noqa: E402
 
-RESPONSES = ("ab_choice", "rating", "real_or_generated")
+RESPONSES = ("ab_choice", "rating", "real_or_generated", "mushra_ratings")
 
 
 @pytest.fixture(scope="module")
@@ -61,10 +61,14 @@ def test_each_judged_test_runs_on_the_page_with_keys_and_pointer(judged_online, 
     code = "W0001"  # A/B by the keys; the slider and real-or-generated (with its confidence) by the pointer
     answers, records = _answers(logs, code)
     assert records[-1]["event"] == "session_end" and records[-1]["data"]["reason"] == "completed"
-    assert [r["event"] for r in answers] == ["ab_choice"] * 2 + ["rating"] * 4 + ["real_or_generated"] * 4
+    assert [r["event"] for r in answers] == ["ab_choice"] * 2 + ["rating"] * 4 + ["real_or_generated"] * 4 + [
+        "mushra_ratings"] * 2
     assert pages[code].completion
     screens = [s for s, _ in pages[code].seen]
-    assert screens.count("test_intro") == 3 and screens.count("trial") == 10
+    assert screens.count("test_intro") == 4 and screens.count("trial") == 10 and screens.count("mushra") == 2
+    for r in answers[10:]:  # MUSHRA by the keys: each sample played, then Up ten times from the middle
+        assert r["data"]["scores"] == [60, 60] and len(set(r["data"]["stimuli"])) == 2
+    answers = answers[:10]
     for r in answers:  # the server filled in what the page does not say: test, trial, stimuli, plays
         spec = manifest.tests[r["data"]["test"]]
         assert r["data"]["plays"] == 1 and r["data"]["rt_ms"] >= 0 and "client_ms" not in r["data"]
@@ -87,7 +91,7 @@ def test_the_report_reads_every_judged_test_from_the_online_logs(judged_online, 
     assert r.returncode == 0, r.stderr[-3000:]
     stats = json.loads((out / "stats.json").read_text())
     tests = {t["type"]: t for t in stats["perceptual_tests"]}
-    assert sorted(tests) == ["ab", "rating", "real_or_generated"]
+    assert sorted(tests) == ["ab", "mushra", "rating", "real_or_generated"]
     [pref] = tests["ab"]["preferences"]
     assert (pref["n"], pref["wins_x"] + pref["wins_y"]) == (2, 2)  # 2 items, a preference each
     mos = {m["condition"]: m for m in tests["rating"]["mos"]}
@@ -95,3 +99,4 @@ def test_the_report_reads_every_judged_test_from_the_online_logs(judged_online, 
     assert any("two participants" in n for n in tests["rating"]["notes"])  # no contrasts or model from one
     html = (out / "report.html").read_text()
     assert "Paired comparison" in html and "Mean opinion" in html and "Real or generated" in html
+    assert "MUSHRA-style ratings" in html and "Post-screening" in html

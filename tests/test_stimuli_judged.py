@@ -37,7 +37,8 @@ def test_the_bundle_names_no_condition(judged_build):
                     "duration_s", "frames", "sha256", "bytes", "groups", "group", "practice", "instructions",
                     "consent", "session", "phases", "break_every", "mark_key",
                     "tests", "type", "params", "question", "layout", "no_preference", "max_plays", "scale", "labels",
-                    "confidence", "slots", "clips", "clip", "a", "b", "stimulus_a", "stimulus_b"}
+                    "confidence", "slots", "clips", "clip", "a", "b", "stimulus_a", "stimulus_b", "reference",
+                    "c01", "c02"}
     shown = [v for p, v in values if not p.endswith(".question")]  # the questions are the experimenter's words
     for word in ("captured", "model", "mono", "dia", "whole", "pair", "condition", "ridge", "control"):
         assert not any(word in v for v in shown), word

@@ -18,7 +18,11 @@ from conventions.paradigms import record_problems  # noqa: E402
 from stimuli.bundle import read_key, read_manifest  # noqa: E402
 from study_app.log import read_log  # noqa: E402
 
-RESPONSES = ("ab_choice", "rating", "real_or_generated")
+RESPONSES = ("ab_choice", "rating", "real_or_generated", "mushra_ratings")
+
+
+def spec_reference(manifest) -> set[str]:
+    return set(next(t for t in manifest.tests if t.type == "mushra").reference.values())
 
 
 def _records(logs, code):
@@ -41,6 +45,25 @@ def _wait_event(logs, code, after, events, what):
                              f"{[(r['event'], r['data']) for r in _records(logs, code)][-6:]}") from None
 
 
+def _mushra_screens(xscreen, logs, code, pos, spec) -> int:
+    """Each MUSHRA screen: S before every sample has played answers nothing; R plays the
+    reference; each sample played to its end with its digit, then Up five times (score 55)."""
+    for screen in range(len({c.item for c in spec.clips})):
+        for k in (1, 2):
+            xscreen.key(str(k))
+            pos = _wait_event(logs, code, pos, ("clip_end",), f"sample {k} to end")["seq"] + 1
+            xscreen.key(*["Up"] * 5)
+            if screen == 0 and k == 1:
+                xscreen.key("s")  # one sample still unplayed: nothing is recorded
+                time.sleep(0.5)
+                assert _last(logs, code)["event"] == "clip_end"
+                xscreen.key("r")  # the reference, played to its end
+                pos = _wait_event(logs, code, pos, ("clip_end",), "the reference to end")["seq"] + 1
+        xscreen.key("s")
+        pos = _wait_event(logs, code, pos, ("mushra_ratings",), "the screen's ratings")["seq"] + 1
+    return pos
+
+
 def test_every_judged_test_runs_in_the_app_with_real_keys(xscreen, judged_build, tmp_path):
     manifest = read_manifest(judged_build / "bundle")
     key = read_key(judged_build / "key")
@@ -59,6 +82,9 @@ def test_every_judged_test_runs_in_the_app_with_real_keys(xscreen, judged_build,
         start = _wait_event(logs, code, pos, ("test_start",), "a test's opening screen")
         assert start["data"]["type"] == spec.type
         pos = start["seq"] + 1
+        if spec.type == "mushra":
+            pos = _mushra_screens(xscreen, logs, code, pos, spec)
+            continue
         for _ in range(len(spec.clips) // 2 if spec.type == "ab" else len(spec.clips)):  # ab: both orders
             pos = _wait_event(logs, code, pos, ("clip_start",), "a trial's clip")["seq"] + 1
             if not tested_early:  # an answer key while the clip plays answers nothing
@@ -94,11 +120,21 @@ def test_every_judged_test_runs_in_the_app_with_real_keys(xscreen, judged_build,
     assert end["data"]["reason"] == "completed"
     recs = _records(logs, code)
     answers = [r for r in recs if r["event"] in RESPONSES]
-    assert [r["event"] for r in answers] == ["ab_choice"] * 2 + ["rating"] * 4 + ["real_or_generated"] * 4
+    assert [r["event"] for r in answers] == ["ab_choice"] * 2 + ["rating"] * 4 + ["real_or_generated"] * 4 + [
+        "mushra_ratings"] * 2
+    screens = answers[10:]
+    began = next(r["seq"] for r in recs if r["event"] == "test_start" and r["data"]["type"] == "mushra")
+    ref_plays = [r for r in recs[began:] if r["event"] == "clip_start" and r["clip"] in spec_reference(manifest)]
+    assert len(ref_plays) == 3  # R once, and the hidden reference (the same clip) as a sample on each screen
+    for r in screens:  # every sample of the item, the hidden reference (captured) among them
+        assert r["data"]["scores"] == [55, 55]
+        assert sorted(key.renderings[c].condition for c in r["data"]["stimuli"]) == ["captured", "model"]
+        assert len({key.renderings[c].item for c in r["data"]["stimuli"]}) == 1
     for r in answers:
         spec = manifest.tests[r["data"]["test"]]
         assert record_problems(spec.type, r["data"], spec.params) == []
         assert r["phase"] == "trial" and r["data"]["rt_ms"] >= 0
+    answers = answers[:10]
     assert {r["data"]["choice"] for r in answers[:2]} == {"b"}
     assert [r["data"]["score"] for r in answers[2:6]] == [53, 53, 53, 53]
     assert [r["data"]["plays"] for r in answers[2:6]] == [2, 1, 1, 1]

@@ -53,7 +53,7 @@ def test_the_server_enforces_each_judged_trials_rules(study):
     page = Page(study, "W0001")
     steps = page.reply["steps"]
     assert [s["kind"] for s in steps[:3]] == ["consent", "instructions", "test_intro"]
-    assert [t["type"] for t in page.reply["tests"]] == ["ab", "rating", "real_or_generated"]
+    assert [t["type"] for t in page.reply["tests"]] == ["ab", "rating", "real_or_generated", "mushra"]
     assert "conditions" not in json.dumps(page.reply["tests"])  # blinded: no condition, no slot's system
     page.send("consent", data={"accepted": True})
     page.send("instructions")
@@ -108,7 +108,7 @@ def read_manifest_pair(study, clip):
 
 
 def run_session(study, code, answer) -> None:
-    """A whole session through the server; ``answer(kind, step) -> data`` gives each answer."""
+    """A whole session through the server; ``answer(kind, step, code) -> data`` gives each answer."""
     page = Page(study, code)
     page.send("consent", data={"accepted": True})
     page.send("instructions")
@@ -118,14 +118,23 @@ def run_session(study, code, answer) -> None:
         elif step["kind"] == "trial":
             page.trial_clip(step)
             page.send({"ab": "ab_choice"}.get(step["paradigm"], step["paradigm"]), clip=step["clip"], phase="trial",
-                      data=answer(step["paradigm"], step))
+                      data=answer(step["paradigm"], step, code))
+        elif step["kind"] == "mushra":
+            for i, clip in enumerate(step["samples"]):
+                page.trial_clip({**step, "clip": clip})
+                if i == 0:  # a sample still to play: the ratings are refused
+                    e = page.refused("mushra_ratings", clip=step["clip"], phase="trial",
+                                     data={"scores": [50] * len(step["samples"]), "rt_ms": 9})
+                    assert "not played to their end" in str(e)
+            page.send("mushra_ratings", clip=step["clip"], phase="trial", data=answer("mushra", step, code))
         elif step["kind"] == "end":
             assert page.send("session_end", data={"reason": "completed"})["completion"]
 
 
 def test_known_answers_come_out_of_the_report(study, judged_build, tmp_path):
     """Four participants who always prefer captured motion, rate it 80 and the model 40 (on the
-    slider), and always tell captured from generated: the report says exactly that."""
+    slider), always tell captured from generated, and score it 95 and the model 40 in MUSHRA (but
+    W0004 scores the hidden reference 20): the report says exactly that."""
     from analysis.report import build_report
     from analysis.results import ReportSettings
 
@@ -134,12 +143,15 @@ def test_known_answers_come_out_of_the_report(study, judged_build, tmp_path):
     def condition(clip):
         return key.renderings[clip].condition
 
-    def answer(kind, step):
+    def answer(kind, step, code):
         if kind == "ab":
             a, _ = read_manifest_pair(study, step["clip"])
             return {"choice": "a" if condition(a) == "captured" else "b", "rt_ms": 500}
         if kind == "rating":
             return {"score": 80 if condition(step["clip"]) == "captured" else 40, "rt_ms": 700}
+        if kind == "mushra":  # W0004 misses the hidden reference: the post-screening flags them
+            return {"scores": [(20 if code == "W0004" else 95) if condition(c) == "captured" else 40
+                               for c in step["samples"]], "rt_ms": 20000}
         return {"answer": condition(step["clip"]) if condition(step["clip"]) == "captured" else "generated",
                 "confidence": 5, "rt_ms": 900}
 
@@ -160,6 +172,10 @@ def test_known_answers_come_out_of_the_report(study, judged_build, tmp_path):
     assert (sdt["condition"], sdt["hits"], sdt["signals"], sdt["false_alarms"], sdt["noises"]) == (
         "model", 8, 8, 0, 8)
     assert sdt["share_captured"] == 0
+    mushra = tests["mushra"]
+    assert mushra["values"]["screening"]["excluded"] == ["W0004"]  # rated the hidden reference 20, not >= 90
+    med = {m["condition"]: (m["median"], m["participants"]) for m in mushra["summary"]}
+    assert med == {"captured": (95, 3), "model": (40, 3)}
     html = (tmp_path / "report" / "report.html").read_text()
     assert "captured was preferred to model in 8 of 8 comparisons" in html
     for name in ("ab-1", "rating-2", "real_or_generated-3", "ab-1-preferences", "rating-2-mos"):

@@ -71,7 +71,8 @@ def write_study(folder: Path, text: str = STUDY) -> Path:
 
 
 #: The judged tests alone (no detection test in the session): A/B side by side, ratings on the
-#: slider, real-or-generated with a confidence; every clip may be played twice.
+#: slider, real-or-generated with a confidence (every clip may be played twice), and MUSHRA (no
+#: anchor: the study has one condition).
 JUDGED_TESTS = """
 [[tests]]
 type = "ab"
@@ -83,6 +84,9 @@ scale = "slider"
 type = "real_or_generated"
 confidence = true
 max_plays = 2
+[[tests]]
+type = "mushra"
+anchor = ""
 """
 
 

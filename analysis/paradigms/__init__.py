@@ -13,8 +13,7 @@ table of responses, one row per trial:
 :mod:`.simulate` draws responses of simulated participants with known preferences and ratings,
 from which each analysis recovers them (``tests/test_analysis_paradigms.py``).
 
-Reading the responses from the session logs and placing them in the report: :mod:`analysis.judged`
-(``ab``, ``rating``, ``real_or_generated``; ``mushra`` has no screen yet, so no log holds it).
+Reading the responses from the session logs and placing them in the report: :mod:`analysis.judged`.
 """
 
 #: each test type's analysis as a plan states it (analysis.plan)

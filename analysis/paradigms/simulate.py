@@ -107,13 +107,15 @@ def plan_answers(key, code: str, obs: Observers, seed: int) -> dict[str, dict[st
     """What participant ``code`` answers in every judged trial its session shows (the key's tests,
     planned as :func:`study_app.session.test_steps` plans them), drawn from the models above with
     the conditions the key gives each stimulus: ``{test: {clip: answer}}`` with ``"a" | "b" |
-    "none"`` (A/B), a score (ratings: ACR 1-5 or the slider's 0-100) or ``[answer, confidence or
-    None]`` (real-or-generated; the confidence grows with the evidence, 1-5). The item offsets are
+    "none"`` (A/B), a score (ratings: ACR 1-5 or the slider's 0-100; MUSHRA: one per sample, keyed
+    by the sample's clip) or ``[answer, confidence or None]`` (real-or-generated; the confidence
+    grows with the evidence, 1-5). The item offsets are
     drawn from ``seed`` alone (one per item for everybody), the participant's from ``seed`` and the
     code's number."""
     from study_app.session import participant_number, test_steps
 
-    steps = [s for s in test_steps(tuple(t.spec for t in key.tests), code, key.stimulus_set) if s.kind == "trial"]
+    steps = [s for s in test_steps(tuple(t.spec for t in key.tests), code, key.stimulus_set)
+             if s.kind in ("trial", "mushra")]
     items = sorted({r.item for r in key.renderings.values()})
     v = dict(zip(items, np.random.default_rng([seed, 0]).normal(0, obs.item_sd, len(items)), strict=True))
     rng = np.random.default_rng([seed, 1, participant_number(code)])
@@ -126,6 +128,11 @@ def plan_answers(key, code: str, obs: Observers, seed: int) -> dict[str, dict[st
     for s in steps:
         params = key.tests[s.test].params
         item = key.renderings[s.shown[0]].item
+        if s.paradigm == "mushra":  # a score per sample (the screen's clips)
+            for clip in s.shown:
+                score = 100 * _logistic(q(clip) + u + v[item]) + rng.normal(0, obs.noise)
+                out.setdefault(str(s.test), {})[clip] = round(float(np.clip(score, 0, 100)))
+            continue
         if s.paradigm == "ab":
             if params.no_preference and rng.random() < obs.tie_prob:
                 answer = "none"

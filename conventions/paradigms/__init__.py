@@ -18,9 +18,7 @@ A study's ``[[tests]]`` list (:func:`parse_tests`) names the tests in the order 
 one, the study runs the paper's detection test alone (:mod:`.detection`). The steps each type runs
 in the app and on the page, and its scoring (``analysis.paradigms``), are keyed by ``NAME``.
 
-Status (issue 28): ``ab``, ``rating`` and ``real_or_generated`` run in the app and on the page
-(:data:`RUNNABLE`); ``mushra`` (several players on one screen) is declared and analysed but has no
-step yet, and a study file naming it is refused by ``stimuli build`` for that reason.
+Every type runs in the app and on the page (:data:`RUNNABLE`).
 
 Standard library only, like the rest of :mod:`conventions`.
 """
@@ -35,9 +33,10 @@ from . import ab, detection, mushra, rating, real_or_generated
 #: every test type by its NAME, in the order the docs present them
 TYPES = {m.NAME: m for m in (detection, ab, rating, mushra, real_or_generated)}
 #: the types the app and the page can run today (see the module docstring)
-RUNNABLE = ("detection", "ab", "rating", "real_or_generated")
-#: the types that judge one video per trial (a rendering, or an A/B pair composed into one video)
-JUDGED = ("ab", "rating", "real_or_generated")
+RUNNABLE = ("detection", "ab", "rating", "real_or_generated", "mushra")
+#: the types whose trials judge videos of the build's whole-clip renderings (an A/B pair composed
+#: into one video; MUSHRA: every system's rendering of one item on one screen)
+JUDGED = ("ab", "rating", "real_or_generated", "mushra")
 MAX_TESTS = 16
 
 

@@ -6,7 +6,13 @@ Post-screening (BS.1534-3, section 4.1.2): a participant who rates the hidden re
 ``reference_min`` for more than ``max_failed_share`` of the items is flagged and, with
 ``exclude_flagged``, left out of the analysis; the rule is stated in the report.
 
-Record ``mushra_ratings``: ``{trial, stimuli: [ids], scores: [0-100 each], rt_ms}``.
+Screen: the item's reference (captured motion, labelled) and its samples (every system, the
+hidden reference and the anchor among them, in an order shuffled per participant), each with a
+slider 0-100; every sample must be played to its end at least once before the ratings are
+submitted.
+
+Record ``mushra_ratings``: ``{test, trial, stimuli: [ids, in the order shown], scores: [0-100 each],
+rt_ms}``.
 """
 
 from __future__ import annotations
@@ -39,7 +45,8 @@ def params_problems(p: Params) -> list[str]:
 
 def record_problems(data, params: Params | None = None) -> list[str]:
     out: list[str] = []
-    _records.unknown(data, {"trial", "stimuli", "scores", "rt_ms"}, out)
+    _records.unknown(data, {"test", "trial", "stimuli", "scores", "rt_ms"}, out)
+    _records.test(data, out)
     _records.trial(data, out)
     stimuli, scores = data.get("stimuli"), data.get("scores")
     if not isinstance(stimuli, list) or not 2 <= len(stimuli) <= MAX_STIMULI:
