@@ -118,7 +118,7 @@ def judged_screens(build: Path, tmp: Path) -> list[Path]:
             step = window.step
             for k in range(1, len(step.step.shown) + 1):
                 d.key(getattr(Qt.Key, f"Key_{k}"))
-                wait(lambda k=k: step.playing is None and step.step.shown[k - 1] in step.ended, "a sample's end")
+                wait(lambda k=k, s=step: s.playing is None and s.step.shown[k - 1] in s.ended, "a sample's end")
                 for _ in range(10 * k):
                     d.key(Qt.Key.Key_Up)
             if "mushra" not in shot:
