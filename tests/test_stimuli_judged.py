@@ -68,8 +68,9 @@ def test_a_whole_clip_rendering_is_its_systems_motion_with_the_clips_idle_layer(
     rendering what the version shows inside it; inside, captured and model differ."""
     m = read_manifest(judged_build / "bundle")
     key = read_key(judged_build / "key")
-    entry = next(e for e in key.entries.values() if e.item == "c01" and not e.practice)
-    whole = {r.condition: r.id for r in key.renderings.values() if r.item == "c01"}
+    item = "c02"  # the clip whose mouth moves most differently in the two systems (c01's differs by less)
+    entry = next(e for e in key.entries.values() if e.item == item and not e.practice)
+    whole = {r.condition: r.id for r in key.renderings.values() if r.item == item}
     [iv] = entry.predicted
     fps = entry.fps
     inside = list(range(iv.start_frame + int(0.3 * fps), iv.end_frame - int(0.3 * fps)))  # clear of the crossfades
