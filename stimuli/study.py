@@ -39,8 +39,8 @@ Top level::
 
     [[tests]]                    # optional: the perceptual tests, in the order they run (default:
     type = "detection"           # the paper's detection test alone); "ab", "rating", "mushra",
-                                 # "real_or_generated" with their parameters (conventions.paradigms);
-                                 # only "detection" can be built and run yet (issue 28, unfinished)
+                                 # "real_or_generated" with their parameters (conventions.paradigms;
+                                 # their stimuli: stimuli.renderings)
 
     [practice]                   # one clip, same keys as a [[clips]] table
     [[clips]]

@@ -42,7 +42,8 @@ def test_compare_systems_template_checks_after_its_documented_steps(data_dir, tm
 def test_ab_study_example_checks_and_plans_its_three_tests(data_dir, tmp_path):
     """examples/ab-study.toml: the detection test, then A/B and ratings, on three systems and
     captured motion. It checks and is planned (a plan section per test; the A/B plan pairs all
-    four with sides balanced); building it waits for the app's steps (issue 28)."""
+    four with sides balanced). Its short version for the demo, examples/ab-demo.toml, checks too
+    (both build: the demo builds the short one)."""
     import json
     import subprocess
     import sys
@@ -65,3 +66,6 @@ def test_ab_study_example_checks_and_plans_its_three_tests(data_dir, tmp_path):
     items = sorted({s.item for s in p.stimuli if not s.practice})
     left = Counter(t.a for k in range(24) for t in ab.trials(compared, items, k, p.study.seed))
     assert set(left.values()) == {24 * len(items) * 3 // 2}
+    short = plan(root / "examples" / "ab-demo.toml")
+    assert [k for k, _ in short.study.tests] == ["ab", "rating", "real_or_generated"]
+    assert [c.name for c in short.conditions] == ["lstm", "control"]
