@@ -156,47 +156,20 @@ def online_judged(build: Path, tmp: Path) -> list[Path]:
     try:
         page = BrowserParticipant(driver, f"{server.url}/s/{token}")
         shot = set()
-        original = page.judged_trial
 
-        def trial():
-            page._answerable()
-            kind = page._kind()
+        def answering(kind):  # each test's screen, the first time it is about to be answered
             if kind not in shot:
                 shot.add(kind)
                 path = IMAGES / f"online-test-{kind}.png"
                 driver.save_screenshot(str(path))
                 written.append(path)
-            original()
 
-        page.judged_trial = trial
-        original_mushra = page.mushra_screen
-
-        def mushra():
-            original_mushra_done = {"shot": "mushra" in shot}
-            page.keys = _shoot_before_submit(page, driver, written, original_mushra_done)
-            original_mushra()
-            shot.add("mushra")
-
-        page.mushra_screen = mushra
+        page.on_answer = answering
         page.run()
     finally:
         driver.quit()
         server.stop()
     return written
-
-
-def _shoot_before_submit(page, driver, written, done):
-    """The page's key sender, saving a screenshot of the MUSHRA screen just before its S (once)."""
-    send = type(page).keys.__get__(page)
-
-    def keys(*k):
-        if k == ("s",) and not done["shot"]:
-            path = IMAGES / "online-test-mushra.png"
-            driver.save_screenshot(str(path))
-            written.append(path)
-            done["shot"] = True
-        send(*k)
-    return keys
 
 
 def report_figures(demo: Path) -> None:

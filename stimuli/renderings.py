@@ -118,7 +118,7 @@ def plan_tests(plan_) -> TestsPlan:
                                                  first[item])
         return renderings[(item, cond)]
 
-    tests, pairs = [], []
+    tests, pairs = [], {}  # pairs by id: two A/B tests of one layout share their videos
     for k, (kind, params) in enumerate(st.tests):
         if kind not in JUDGED:
             continue
@@ -133,14 +133,11 @@ def plan_tests(plan_) -> TestsPlan:
                 for x, y in itertools.permutations(sorted(slots), 2):
                     a, b = rendering(item, slots[x]), rendering(item, slots[y])
                     pid = derived_id(plan_.id_secret, item, "pair", params.layout, a.condition, b.condition)
-                    pair = next((q for q in pairs if q.id == pid), None) or PairVideo(pid, item, a, b, params.layout)
-                    if pair not in pairs:
-                        pairs.append(pair)
-                    videos.append(pair)
+                    videos.append(pairs.setdefault(pid, PairVideo(pid, item, a, b, params.layout)))
             else:
                 videos += [rendering(item, slots[s]) for s in sorted(by_cond.values())]
         tests.append(JudgedTest(k, kind, params, slots, tuple(videos)))
-    return TestsPlan(tuple(tests), tuple(renderings.values()), tuple(pairs))
+    return TestsPlan(tuple(tests), tuple(renderings.values()), tuple(pairs.values()))
 
 
 def compose_whole(plan_, r: WholeClip, predicted):
@@ -152,8 +149,7 @@ def compose_whole(plan_, r: WholeClip, predicted):
 
     m = r.material
     if r.condition == CAPTURED:
-        shown = m.captured
-        track = m.captured
+        shown = track = m.captured
     else:
         tracks = [predicted] if isinstance(predicted, WeightTrack) else list(predicted)
         track = tracks[list(plan_.condition_names).index(r.condition)] if len(tracks) > 1 else tracks[0]

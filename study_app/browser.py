@@ -70,6 +70,7 @@ class BrowserParticipant:
     completion: str | None = None
     answers: dict = field(default_factory=dict)  # test type -> "keys" (default) or "click" (module docstring)
     planned_answers: dict = field(default_factory=dict)  # an input plan's answers: {test: {clip: answer}}
+    on_answer: object = None  # called with the test type just before each judged answer (screenshots)
     _last: str = "0"
 
     def state(self) -> dict:
@@ -153,6 +154,8 @@ class BrowserParticipant:
         from selenium.webdriver.common.keys import Keys
 
         self._answerable()
+        if self.on_answer is not None:
+            self.on_answer(self._kind())
         slider = self.driver.find_element(By.ID, "slider")
         click = self.answers.get(self._kind(), "keys") == "click"
         planned = self._planned()
@@ -207,6 +210,8 @@ class BrowserParticipant:
             steps = score - 50
             self.keys(*([Keys.ARROW_UP if steps > 0 else Keys.ARROW_DOWN] * abs(steps)
                         or [Keys.ARROW_UP, Keys.ARROW_DOWN]))
+        if self.on_answer is not None:
+            self.on_answer("mushra")
         self.keys("s")
 
     def _planned(self):

@@ -35,6 +35,21 @@ def need_data(path: Path, what: str) -> Path:
     return path
 
 
+def write_links(logs: Path, n: int, out: Path) -> dict[str, str]:
+    """``python -m study_app links`` for ``n`` participants (base URL http://127.0.0.1:0, to be
+    replaced by the test server's): {participant code: link}; the file must be private (0600)."""
+    import csv
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "study_app", "links", "--logs", str(logs), "--n", str(n), "--out",
+                        str(out), "--base-url", "http://127.0.0.1:0"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert oct(os.stat(out).st_mode & 0o777) == "0o600"
+    with open(out) as f:
+        return {row["participant"]: row["link"] for row in csv.DictReader(f)}
+
+
 def need_tool(*names: str) -> None:
     """Skip (fail under CI) unless every program in ``names`` is installed (setup.sh installs them)."""
     import shutil

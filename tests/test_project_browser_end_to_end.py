@@ -8,9 +8,7 @@ starts of one link before its page opens, after which there is one session with 
 
 from __future__ import annotations
 
-import csv
 import json
-import os
 import subprocess
 import sys
 import time
@@ -21,7 +19,7 @@ import pytest
 pytest.importorskip("aiohttp")
 pytest.importorskip("selenium")
 
-from conftest import need_tool  # noqa: E402
+from conftest import need_tool, write_links  # noqa: E402
 
 CODES = ["W0001", "W0002"]
 
@@ -56,11 +54,8 @@ def online(tmp_path_factory, tiny_build):
 
     root = tmp_path_factory.mktemp("online")
     logs = root / "logs"
-    r = subprocess.run([sys.executable, "-m", "study_app", "links", "--logs", str(logs), "--n", "2", "--out",
-                        str(root / "links.csv"), "--base-url", "http://127.0.0.1:0"], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    links = {row["participant"]: row["link"] for row in csv.DictReader(open(root / "links.csv"))}
-    assert sorted(links) == CODES and oct(os.stat(root / "links.csv").st_mode & 0o777) == "0o600"
+    links = write_links(logs, 2, root / "links.csv")
+    assert sorted(links) == CODES
     key = read_key(tiny_build / "key")
     model = ObserverModel(first=PhaseModel(hit_prob=1.0, false_alarms_per_min=0.0, lag_median_s=0.5, lag_sd_log=0.2,
                                            hold_median_s=0.6, hold_sd_log=0.2, catch_hit_prob=1.0),

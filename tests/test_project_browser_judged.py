@@ -4,7 +4,6 @@ study's judged build (tests/tiny_study.py); then the logs into ``python -m analy
 
 from __future__ import annotations
 
-import csv
 import json
 import subprocess
 import sys
@@ -14,7 +13,7 @@ import pytest
 pytest.importorskip("aiohttp")
 pytest.importorskip("selenium")
 
-from conftest import need_tool  # noqa: E402
+from conftest import need_tool, write_links  # noqa: E402
 
 from stimuli.bundle import read_key, read_manifest  # noqa: E402
 from study_app.log import read_log  # noqa: E402
@@ -30,10 +29,7 @@ def judged_online(tmp_path_factory, judged_build):
 
     root = tmp_path_factory.mktemp("judged-online")
     logs = root / "logs"
-    r = subprocess.run([sys.executable, "-m", "study_app", "links", "--logs", str(logs), "--n", "1", "--out",
-                        str(root / "links.csv"), "--base-url", "http://127.0.0.1:0"], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    links = {row["participant"]: row["link"] for row in csv.DictReader(open(root / "links.csv"))}
+    links = write_links(logs, 1, root / "links.csv")
     server = ServerProcess(judged_build / "bundle", logs).start()
     driver = chromium()
     pages = {}
