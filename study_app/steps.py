@@ -187,6 +187,7 @@ class FirstViewingStep(ViewingStep):
     def __init__(self, runner, step):
         super().__init__(runner, step)
         self.held = False
+        self.ended = False  # the clip played to its end: later key events wait for the next screen
         self.early: list[tuple[str, int, dict]] = []  # key events before the clip's first frame was shown
 
     def hint(self) -> str:
@@ -195,7 +196,10 @@ class FirstViewingStep(ViewingStep):
     def _mark(self, event: str, media_us: int | None = None, **data) -> None:
         """Log a press or release at the media time of the frame on screen; before the clip's
         first frame is shown the event waits for it, and is then logged with that frame's time
-        (``before_first_frame``) and the moment the key moved (``monotonic_ns``)."""
+        (``before_first_frame``) and the moment the key moved (``monotonic_ns``). After the
+        clip's end nothing is logged: a key that moves as the clip ends belongs to no viewing."""
+        if self.ended:
+            return
         self.held = event == "mark_press"
         if media_us is None and self.window.frame_us is None:
             self.early.append((event, time.monotonic_ns(), data))
@@ -226,12 +230,15 @@ class FirstViewingStep(ViewingStep):
             self._mark("mark_release", input="mouse")
 
     def media_end(self) -> None:
+        if self.ended:
+            return
         end_us = int(round(self.stimulus.duration_s * 1e6))
         if self.early:  # no frame was ever shown (an empty clip): the early events are at its start
             self.frame(0)
         if self.held:
             self._mark("mark_release", media_us=end_us, closed_at_clip_end=True)
         self.write("clip_end", **self.clip_fields(), media_time_us=end_us)
+        self.ended = True
         QTimer.singleShot(0, self.finish)
 
 

@@ -98,6 +98,35 @@ def test_a_complete_session_with_both_phases_practice_and_a_break(qtbot, bundle,
         assert q["monotonic_ns"] - p["monotonic_ns"] > 150e6  # held about 200 ms
 
 
+def test_a_key_pressed_as_the_first_viewing_ends_is_ignored(qtbot, bundle, tmp_path):
+    """Space pressed in the instant between a clip's end and the next screen (the end-of-media
+    signal handled, the step not yet left): nothing is recorded for it, and the session goes on.
+    Before the fix the press was written after clip_end, the state machine refused it and the
+    app aborted (seen in CI as a driven session that stopped at the practice)."""
+    from PyQt6.QtMultimedia import QMediaPlayer
+
+    w, d = window(qtbot, bundle, tmp_path, show=True)
+    d.fill_setup("P009")
+    for k in (Qt.Key.Key_Return, Qt.Key.Key_Y, Qt.Key.Key_Return):
+        key(qtbot, w, k)
+    pressed = []
+
+    def at_end(status):  # runs right after the window's own handler, before the step is left
+        if status == QMediaPlayer.MediaStatus.EndOfMedia and d.state == "first" and not pressed:
+            pressed.append(d.clip.id)
+            qtbot.keyPress(w, Qt.Key.Key_Space)
+            qtbot.keyRelease(w, Qt.Key.Key_Space)
+
+    w.player.mediaStatusChanged.connect(at_end)
+    qtbot.waitUntil(lambda: d.state == "repeated", timeout=10000)
+    assert pressed == [bundle.practice.id]
+    ev = events(d)
+    assert ev[-2:] == ["clip_end", "clip_start"], ev  # the practice's repeated viewing began
+    assert "mark_press" not in ev and "mark_release" not in ev
+    key(qtbot, w, Qt.Key.Key_Return)  # the session goes on: the repeated viewing is confirmed
+    qtbot.waitUntil(lambda: "intervals_final" in events(d), timeout=5000)
+
+
 def test_declining_consent_records_only_the_refusal(qtbot, bundle, tmp_path):
     w, d = window(qtbot, bundle, tmp_path)
     d.fill_setup("P003")
@@ -179,7 +208,7 @@ def test_kill_mid_clip_then_resume(qtbot, tmp_path):
     try:
         deadline = time.monotonic() + 60
         target = None
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and proc.poll() is None:
             files = list((logs / "P004").glob("*.jsonl")) if (logs / "P004").exists() else []
             if files:
                 recs = read_log(files[0]).records
@@ -190,7 +219,8 @@ def test_kill_mid_clip_then_resume(qtbot, tmp_path):
                     target = starts[2]["clip"]
                     break
             time.sleep(0.02)
-        assert target is not None, "the driven session did not reach the third clip"
+        assert target is not None, ("the driven session did not reach the third clip"
+                                    + (f" (its app exited with {proc.returncode})" if proc.poll() is not None else ""))
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
