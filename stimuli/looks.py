@@ -105,7 +105,10 @@ def _ict_groups(rig, eye_layers: bool) -> list[DrawGroup]:
             base, r = ICT_LOOK.get(name, SKIN)
             color[used], rough[used] = (*base, 1.0), r
             opaque.append(faces)
-    out = [DrawGroup("opaque", np.concatenate(opaque), color, rough, double_sided=True)]
+    # ICT's opaque surfaces are closed or seen from outside only: their back faces are culled (a
+    # render with them drawn differs by at most 1 level in a handful of pixels across extreme
+    # expressions and head turns; tests/test_stimuli_render.py), which saves 12% of a frame
+    out = [DrawGroup("opaque", np.concatenate(opaque), color, rough, double_sided=False)]
     layers = list(clear)
     if eye_layers:
         layers += _ict_eye_layers(rig, groups, names, color, rough, coat)

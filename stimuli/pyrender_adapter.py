@@ -5,8 +5,9 @@ each OpenGL platform behind one interface).
 The renderer (:mod:`stimuli.render`) needs five things pyrender does not offer publicly:
 
 - its own shaders (:func:`use_shaders`: the renderer's ``_program_cache``);
-- reading back only the colour buffer (:func:`read_color_only`: stands in for
-  ``Renderer._read_main_framebuffer``, which also reads and linearises depth);
+- reading back only the colour buffer, as OpenGL holds it (:func:`read_color_only`: stands in
+  for ``Renderer._read_main_framebuffer``, which also reads and linearises depth, and copies a
+  buffer that is not multisampled once more before reading it);
 - rewriting a primitive's vertex buffer in place each frame (:func:`upload_vertices`: the
   primitive's ``_vaid`` and ``_buffers``; pyrender uploads a mesh only once);
 - a chosen MSAA sample count (:func:`render_with_msaa`: pyrender hard-codes 4 in the first
@@ -67,7 +68,10 @@ def use_shaders(renderer, shader_dir: str) -> None:
 
 
 def read_color_only(renderer) -> None:
-    """Make ``renderer.render`` resolve and read the colour buffer only (returns (color, None))."""
+    """Make ``renderer.render`` read the colour buffer only, as OpenGL holds it: returns
+    ((height, width, 4) uint8 RGBA with its rows bottom to top, None). A multisampled buffer is
+    resolved first; one that is not is read as it is (pyrender always blits it to a second
+    framebuffer first, a copy of every pixel)."""
     renderer._renderer._read_main_framebuffer = types.MethodType(_read_color, renderer._renderer)
 
 
@@ -77,7 +81,7 @@ def _read_color(renderer, scene, flags):
         GL_DRAW_FRAMEBUFFER,
         GL_LINEAR,
         GL_READ_FRAMEBUFFER,
-        GL_RGB,
+        GL_RGBA,
         GL_UNSIGNED_BYTE,
         glBindFramebuffer,
         glBlitFramebuffer,
@@ -86,11 +90,12 @@ def _read_color(renderer, scene, flags):
 
     width, height = renderer._main_fb_dims
     glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
-    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, renderer._main_fb)
-    glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_LINEAR)
-    glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb)
-    buf = glReadPixels(0, 0, width, height, GL_RGB, GL_UNSIGNED_BYTE)
-    return np.flip(np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3), axis=0), None
+    if getattr(renderer, "_msaa_samples", 4):
+        glBindFramebuffer(GL_DRAW_FRAMEBUFFER, renderer._main_fb)
+        glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_LINEAR)
+        glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb)
+    buf = glReadPixels(0, 0, width, height, GL_RGBA, GL_UNSIGNED_BYTE)
+    return np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 4), None
 
 
 def make_current(renderer) -> None:
@@ -117,6 +122,7 @@ def render_with_msaa(renderer, scene, samples: int) -> np.ndarray:
 
     original = pr.glRenderbufferStorageMultisample
     pr.glRenderbufferStorageMultisample = lambda target, _samples, *rest: original(target, samples, *rest)
+    renderer._renderer._msaa_samples = samples  # read by _read_color
     try:
         return renderer.render(scene)[0]
     finally:

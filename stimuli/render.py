@@ -5,17 +5,19 @@ primitive (one draw call) whose per-vertex colours give each material (skin, tee
 lashes) its look, a perspective camera framing head and neck, soft three-point lighting (key,
 fill, rim) over a neutral background, a plain skin shader (``stimuli/shaders``: wrapped Lambert
 plus a broad highlight, cheaper than pyrender's PBR shader on a CPU rasteriser), and
-anti-aliasing by supersampling (render ``supersample`` times larger, box-filter down) and/or
-MSAA. pyrender always asks for 4x MSAA, which Mesa's llvmpipe runs 3x slower than no MSAA;
-``msaa`` sets the sample count it gets. Per frame it evaluates the rig, recomputes
-smooth vertex normals on the welded mesh and writes positions and normals into the primitive's
-existing GPU vertex buffer: pyrender itself uploads a mesh only once. Every use of pyrender's
-private names is in :mod:`stimuli.pyrender_adapter`.
+anti-aliasing by supersampling (render ``supersample`` times larger, then an area-weighted box
+filter down, :mod:`stimuli.kernels`) and/or MSAA. pyrender always asks for 4x MSAA, which Mesa's
+llvmpipe runs 3x slower than no MSAA; ``msaa`` sets the sample count it gets. Per frame it
+evaluates the rig, recomputes smooth vertex normals on the welded mesh (:mod:`stimuli.kernels`)
+and writes positions and normals into the primitive's existing GPU vertex buffer: pyrender
+itself uploads a mesh only once. Every use of pyrender's private names is in
+:mod:`stimuli.pyrender_adapter`.
 
-:func:`render_frames` renders a whole clip, in this process (``workers = 1``, the default: Mesa's
-llvmpipe spreads the rasterising over the cores itself) or in worker processes (one context
-each), and yields the frames in order with a bounded number in flight, so memory does not grow
-with the clip's length.
+:func:`render_frames` renders a whole clip, in worker processes (``workers``, 2 by default: one
+context and one rasteriser thread each) or in this process (``workers = 1``: Mesa's llvmpipe
+then spreads the rasterising over the cores itself), and yields the frames in order with a
+bounded number in flight, so memory does not grow with the clip's length. A build keeps one
+pool for all its clips (:class:`RenderPool`), so the workers' start-up (about 2 s) is paid once.
 
 Head pose: a (frames, 4, 4) rigid transform in the rig's units, applied about :data:`PIVOT`.
 """
@@ -31,7 +33,6 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from conventions.errors import InputError
 from conventions.settings import problems, setting
@@ -58,10 +59,11 @@ class RenderSettings:
     frame_top: float | None = setting(None, ge=-1e4, le=1e4, unit="rig units")  # rig y at the frame's top
     frame_bottom: float | None = setting(None, ge=-1e4, le=1e4, unit="rig units")  # rig y at its bottom
     pivot: tuple[float, float, float] | None = setting(None, ge=-1e4, le=1e4, unit="rig units")  # head turns here
-    # rendering processes; 1 renders in the calling process, where Mesa's llvmpipe already spreads
-    # the rasterising over the cores (bench/render_scaling.py: on 2 cores a pool is no faster and
-    # costs 30% more CPU per frame); more pays off on machines with many cores
-    workers: int = setting(1, ge=1, le=64)
+    # rendering processes, one GL context and one rasteriser thread each, started once per build;
+    # 1 renders in the calling process, where llvmpipe spreads the rasterising over the cores
+    # itself (bench/render_scaling.py, 2 cores: 33 frames/s with 2 workers against 27 in-process);
+    # set it to the number of cores on a bigger machine
+    workers: int = setting(2, ge=1, le=64)
 
     def validate(self, where: str = "render") -> None:
         """Raise InputError naming every setting out of its type or range."""
@@ -70,23 +72,6 @@ class RenderSettings:
             bad.append(f"{where}: frame_top ({self.frame_top:g}) must be above frame_bottom ({self.frame_bottom:g})")
         if bad:
             raise InputError("; ".join(bad))
-
-
-def vertex_normal_operator(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
-    """Sparse (V, F) incidence matrix A: A @ face_normals sums each vertex's adjacent faces."""
-    f = np.asarray(faces, np.int64)
-    rows = f.ravel()
-    cols = np.repeat(np.arange(len(f)), 3)
-    return sp.csr_matrix((np.ones(len(rows), np.float32), (rows, cols)), shape=(n_vertices, len(f)))
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray, operator: sp.csr_matrix) -> np.ndarray:
-    """Unit area-weighted vertex normals (V, 3) float32 of a triangle mesh."""
-    v = vertices
-    fn = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
-    n = operator @ fn
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    return n.astype(np.float32)
 
 
 def rotation_about(pose: np.ndarray, pivot) -> np.ndarray:
@@ -107,13 +92,13 @@ class FaceRenderer:
 
         from . import pyrender_adapter as adapter
         from .framing import framing
+        from .kernels import BoxFilter
         from .looks import draw_groups
 
         adapter.check()
         settings.validate()
         self.rig, self.settings = rig, settings
         self.framing = framing(rig, settings)
-        self._normal_op = vertex_normal_operator(rig.faces, rig.n_vertices)
         self._deltas = rig.deltas.reshape(rig.n_shapes, -1)
         self.scene = pyrender.Scene(bg_color=(*settings.background, 1.0), ambient_light=(0.12, 0.12, 0.12))
         self._head = pyrender.Node(name="head", matrix=np.eye(4))
@@ -124,6 +109,8 @@ class FaceRenderer:
         self._size = (int(round(settings.width * settings.supersample)),
                       int(round(settings.height * settings.supersample)))
         self.renderer = pyrender.OffscreenRenderer(*self._size)
+        out = (settings.width, settings.height)
+        self._downsample = BoxFilter(self._size, out) if self._size != out else None
         adapter.use_shaders(self.renderer, SHADER_DIR)
         adapter.read_color_only(self.renderer)
         self._framebuffer_ready = False
@@ -138,7 +125,9 @@ class FaceRenderer:
         vertex_ids = render.vertex[used]
         data = np.zeros((len(used), 14), np.float32)
         data[:, 0:3] = self.rig.neutral[vertex_ids]
-        data[:, 3:6] = vertex_normals(self.rig.neutral, self.rig.faces, self._normal_op)[vertex_ids]
+        from .kernels import vertex_normals
+
+        data[:, 3:6] = vertex_normals(self.rig.neutral, self.rig.faces)[vertex_ids]
         if render.uv is not None:
             data[:, 6:8] = render.uv[used]
         data[:, 8] = group.roughness[used]
@@ -178,22 +167,20 @@ class FaceRenderer:
     def render(self, rig_weights: np.ndarray, pose: np.ndarray | None = None) -> np.ndarray:
         """One frame, (height, width, 3) uint8 RGB, for rig weights (S,) and a 4x4 head pose."""
         from . import pyrender_adapter as adapter
+        from .kernels import vertex_normals
 
         v = self.vertices(rig_weights)
-        n = vertex_normals(v, self.rig.faces, self._normal_op)
+        n = vertex_normals(v, self.rig.faces)
         adapter.make_current(self.renderer)
         for prim, vertex_ids, data in self._parts:
             data[:, 0:3] = v[vertex_ids]
             data[:, 3:6] = n[vertex_ids]
             adapter.upload_vertices(prim, data)
         self.scene.set_pose(self._head, rotation_about(pose, self.framing.pivot) if pose is not None else np.eye(4))
-        color = self._render_scene()
-        if self._size != (self.settings.width, self.settings.height):
-            from PIL import Image
-
-            color = np.asarray(Image.fromarray(color).resize((self.settings.width, self.settings.height),
-                                                             Image.Resampling.BOX))
-        return color
+        gl = self._render_scene()  # RGBA, rows bottom to top
+        if self._downsample is not None:
+            return self._downsample(gl, flip=True)
+        return np.ascontiguousarray(gl[::-1, :, :3])
 
     def _render_scene(self) -> np.ndarray:
         from . import pyrender_adapter as adapter

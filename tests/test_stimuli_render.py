@@ -69,6 +69,37 @@ def test_head_pose_moves_the_head(ict_rig, renderer):
     assert np.abs(a.astype(int) - b).max(axis=2).astype(bool).sum() > 300
 
 
+def test_culling_the_icts_back_faces_changes_nothing_a_viewer_sees(ict_rig, monkeypatch):
+    """ICT's opaque surfaces are drawn with their back faces culled (stimuli.looks): against the
+    same frames with both sides drawn, open-mouthed and pursed, with the head turned and tilted
+    (the inside of the mouth and the neck in view), at most a handful of edge pixels move by 1 level."""
+    from dataclasses import replace
+
+    from scipy.spatial.transform import Rotation
+
+    import stimuli.looks as looks
+
+    st = RenderSettings(width=320, height=240, workers=1)
+    faces = [_weights(ict_rig, jawOpen=1.0), _weights(ict_rig, jawOpen=0.6, mouthFunnel=1.0),
+             _weights(ict_rig, mouthStretchLeft=1.0, mouthRollLower=1.0)]
+    poses = []
+    for axis, deg in (("y", 35), ("y", -35), ("x", -25), ("x", 25)):
+        pose = np.eye(4)
+        pose[:3, :3] = Rotation.from_euler(axis, deg, degrees=True).as_matrix()
+        poses.append(pose)
+
+    groups = looks._ict_groups
+    assert not looks.draw_groups(ict_rig)[0].double_sided  # the opaque group
+    with FaceRenderer(ict_rig, st) as r:
+        culled = np.stack([r.render(w, p) for w in faces for p in poses]).astype(int)
+    monkeypatch.setattr(looks, "_ict_groups", lambda rig, eye: [replace(g, double_sided=True)
+                                                                 for g in groups(rig, eye)])
+    with FaceRenderer(ict_rig, st) as r:
+        both = np.stack([r.render(w, p) for w in faces for p in poses]).astype(int)
+    d = np.abs(culled - both).max(axis=3)
+    assert d.max() <= 1 and (d > 0).sum(axis=(1, 2)).max() <= 10
+
+
 def test_supersampling_renders_at_the_configured_size(ict_rig):
     from dataclasses import replace
 
