@@ -1,10 +1,13 @@
-"""Benchmark: why two render workers are no faster than one on this machine. Renders the same
-real clip (the ICT rig driven by FACEGOOD take 1114_2_01, 640x480, the pipeline's look) four ways,
-in turn, several times, and measures wall time and the CPU time of every process involved:
+"""Benchmark: how rendering scales with worker processes and rasteriser threads. Renders the
+same real clip (the ICT rig driven by FACEGOOD take 1114_2_01, 640x480, the pipeline's look)
+four ways, in turn, several times, each in a fresh process with a :class:`~stimuli.render.RenderPool`
+started once and warmed up (as a build keeps it for all its clips; the start-up is timed apart),
+and measures the steady state's wall time and the CPU time of every process involved (from
+``/proc``, over that phase only):
 
-- one process, Mesa llvmpipe with 2 rasteriser threads (``workers = 1``: the default there);
+- one process, Mesa llvmpipe with 2 rasteriser threads (``workers = 1``);
 - one process, 1 rasteriser thread;
-- two worker processes, 1 rasteriser thread each (``workers = 2``, as the pool sets them);
+- two worker processes, 1 rasteriser thread each (``workers = 2``, the default, as the pool sets them);
 - two worker processes, 2 threads each.
 
 It also measures the machine itself: the same pure-Python loop, and the same numpy loop, in one
@@ -23,6 +26,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -32,23 +36,40 @@ CHILD = r"""
 import os, sys, time, resource, json
 os.environ["PYOPENGL_PLATFORM"] = "egl"
 os.environ["LP_NUM_THREADS"] = sys.argv[2]
-from dataclasses import replace
 from model import load_rig
 from bench.render_speed import weights_for
-from stimuli.render import RenderSettings, render_frames
-rig = load_rig()
-w, poses = weights_for(rig, int(sys.argv[3]))
-st = RenderSettings(width=640, height=480, workers=int(sys.argv[1]))
-list(render_frames(rig, w[:4], poses[:4], replace(st, workers=1)))  # warm the caches
-t0, c0 = time.perf_counter(), time.process_time()
-n = sum(1 for _ in render_frames(rig, w, poses, st))
-wall = time.perf_counter() - t0
-own = resource.getrusage(resource.RUSAGE_SELF)
-kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-workers = int(sys.argv[1])
-print(json.dumps({"frames": n, "wall": wall, "cpu_self": time.process_time() - c0,
-                  "cpu_children": kids.ru_utime + kids.ru_stime,
-                  "peak_mb": (own.ru_maxrss + (workers * kids.ru_maxrss if workers > 1 else 0)) / 1024}))
+from stimuli.render import RenderPool, RenderSettings
+
+def cpu_of(pids):  # seconds of CPU (user + system) of these processes so far, from /proc
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for pid in pids:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+def main():
+    rig = load_rig()
+    workers, frames = int(sys.argv[1]), int(sys.argv[3])
+    w, poses = weights_for(rig, frames + 16)
+    st = RenderSettings(width=640, height=480, workers=workers)
+    t0 = time.perf_counter()
+    with RenderPool(rig, st) as pool:  # started once, as a build starts it for all its clips
+        for _ in pool.frames(w[:16], poses[:16]):  # start-up: contexts, shaders, a first chunk each
+            pass
+        startup = time.perf_counter() - t0
+        pids = [os.getpid()] + (list(pool._pool._processes) if pool._pool is not None else [])
+        t, c = time.perf_counter(), cpu_of(pids)
+        n = sum(1 for _ in pool.frames(w[16:], poses[16:]))
+        wall, cpu = time.perf_counter() - t, cpu_of(pids) - c
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    print(json.dumps({"frames": n, "wall": wall, "cpu": cpu, "startup": startup,
+                      "peak_mb": (own.ru_maxrss + (workers * kids.ru_maxrss if workers > 1 else 0)) / 1024}))
+
+if __name__ == "__main__":
+    main()
 """
 
 
@@ -56,8 +77,13 @@ def _child(workers: int, lp: int, frames: int) -> dict:
     import json
 
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    out = subprocess.run([sys.executable, "-c", CHILD, str(workers), str(lp), str(frames)], capture_output=True,
-                         text=True, env=env, cwd=ROOT, check=True, timeout=1800)
+    with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as f:  # spawned workers re-import it
+        f.write(CHILD)
+    try:
+        out = subprocess.run([sys.executable, f.name, str(workers), str(lp), str(frames)], capture_output=True,
+                             text=True, env=env, cwd=ROOT, check=True, timeout=1800)
+    finally:
+        os.unlink(f.name)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -102,7 +128,8 @@ def stages(frames: int) -> dict[str, float]:
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     from model import load_rig
     from stimuli import pyrender_adapter as adapter
-    from stimuli.render import FaceRenderer, RenderSettings, vertex_normals
+    from stimuli.kernels import vertex_normals
+    from stimuli.render import FaceRenderer, RenderSettings
 
     from .render_speed import weights_for
 
@@ -122,7 +149,7 @@ def stages(frames: int) -> dict[str, float]:
             if ss == 1.0:
                 out["rig (weights to vertices)"] = per_frame(lambda k: r.vertices(w[k]))
                 v = r.vertices(w[0])
-                out["vertex normals"] = per_frame(lambda k, v=v: vertex_normals(v, rig.faces, r._normal_op))
+                out["vertex normals"] = per_frame(lambda k, v=v: vertex_normals(v, rig.faces))
 
                 def upload(k, v=v):
                     adapter.make_current(r.renderer)
@@ -131,6 +158,9 @@ def stages(frames: int) -> dict[str, float]:
                         adapter.upload_vertices(prim, data)
                 out["vertex upload"] = per_frame(upload)
             out[f"scene, drawn and read back at {ss:g}x"] = per_frame(lambda k: r._render_scene())
+            if r._downsample is not None:
+                gl = r._render_scene()
+                out[f"box filter from {ss:g}x"] = per_frame(lambda k, gl=gl: r._downsample(gl, flip=True))
             out[f"whole frame at {ss:g}x"] = per_frame(lambda k: r.render(w[k], poses[k]))
     return out
 
@@ -151,10 +181,11 @@ def main() -> None:
             res[(workers, lp)].append(_child(workers, lp, a.frames))
     for (workers, lp), runs in res.items():
         fps = statistics.median(r["frames"] / r["wall"] for r in runs)
-        cpu = statistics.median((r["cpu_self"] + r["cpu_children"]) / r["frames"] for r in runs)
+        cpu = statistics.median(r["cpu"] / r["frames"] for r in runs)
         peak = statistics.median(r["peak_mb"] for r in runs)
+        startup = statistics.median(r["startup"] for r in runs)
         print(f"{workers} process(es) x {lp} rasteriser thread(s): {fps:5.1f} frames/s, "
-              f"{1000 * cpu:6.1f} ms CPU per frame (all processes), peak RSS {peak:.0f} MB")
+              f"{1000 * cpu:6.1f} ms CPU per frame (all processes), start-up {startup:.1f} s, peak RSS {peak:.0f} MB")
     for name, ms in stages(min(a.frames, 30)).items():
         print(f"stage: {name}: {ms:.1f} ms")
 

@@ -1,14 +1,16 @@
 """Benchmark: render + encode throughput (frames/s) of the stimulus pipeline vs a naive baseline,
 side by side in one process, at 640x480 and 1280x720; and peak memory against clip length.
 
-- candidate: ``stimuli.render.render_frames`` (worker processes, one GL context each, vertex
-  buffers updated in place, the project's skin shader, 1.5x supersampling) streamed into
-  ``stimuli.encode.write_mp4`` in the main process;
+- candidate: a :class:`stimuli.render.RenderPool` of 2 worker processes (one GL context each,
+  one rasteriser thread each, vertex buffers updated in place, the project's skin shader, back
+  faces culled, 1.5x supersampling and the compiled box filter), streamed into
+  ``stimuli.encode.write_mp4`` in the main process. The pool is started once and kept warm, as a
+  build keeps it for all its clips; its start-up is timed apart;
 - baseline (the issue's naive pipeline): one process, a new pyrender mesh per frame with pyrender's
   default shader and 4x MSAA, each frame written as a PNG, then the PNGs encoded;
 - also the candidate with one worker (same look, no parallelism), to separate the two gains.
 
-Target: candidate >= 2x the baseline and >= 20 frames/s at 640x480 on 2 cores. Memory: the
+Targets: candidate >= 2x the baseline and >= 30 frames/s at 640x480 on 2 cores (issue 25). Memory: the
 candidate's peak RSS (main process + workers) for clips of 150 and 600 frames. And what ICT's eye
 layers (cornea, lacrimal fluid, eye blend, occlusion, lashes: transparent, blended) cost: one
 :class:`stimuli.render.FaceRenderer` with them and one without, rendering the same frames in
@@ -48,14 +50,27 @@ def weights_for(rig, frames: int) -> tuple[np.ndarray, np.ndarray]:
     return rig_weights(rig, track), poses
 
 
-def candidate(rig, w, poses, settings, out: Path) -> float:
+def candidate(pool, w, poses, settings, out: Path) -> float:
+    """Seconds to render and encode one clip with a started ``pool``."""
     from stimuli.encode import write_mp4
-    from stimuli.render import render_frames
 
     audio = np.zeros(int(len(w) / settings.fps * 48000), np.float32)
     t = time.perf_counter()
-    write_mp4(out, render_frames(rig, w, poses, settings), len(w), settings.fps, audio, 48000)
+    write_mp4(out, pool.frames(w, poses), len(w), settings.fps, audio, 48000)
     return time.perf_counter() - t
+
+
+def started_pool(rig, w, poses, settings):
+    """A :class:`~stimuli.render.RenderPool`, entered and warmed up (a first chunk per worker
+    rendered); and the seconds that took."""
+    from stimuli.render import RenderPool
+
+    t = time.perf_counter()
+    pool = RenderPool(rig, settings).__enter__()
+    n = 8 * max(1, settings.workers)
+    for _ in pool.frames(w[:n], poses[:n]):
+        pass
+    return pool, time.perf_counter() - t
 
 
 def baseline(rig, w, poses, settings, out: Path) -> float:
@@ -94,7 +109,9 @@ def baseline(rig, w, poses, settings, out: Path) -> float:
                 img = np.asarray(Image.open(Path(tmp) / f"{i:06d}.png").convert("RGB"))
                 c.mux(s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")))
             c.mux(s.encode(None))
-    r.delete()
+    from stimuli.pyrender_adapter import release
+
+    release(r)  # not r.delete(): that ends the process's EGL display, and the 1-worker pool's context with it
     return time.perf_counter() - t
 
 
@@ -112,8 +129,11 @@ def _memory_child(frames: int) -> None:
 
     rig = load_rig()
     w, poses = weights_for(rig, frames)
+    st = RenderSettings(width=640, height=480, workers=2)
+    pool, _ = started_pool(rig, w, poses, st)
     with tempfile.TemporaryDirectory() as tmp:
-        candidate(rig, w, poses, RenderSettings(width=640, height=480, workers=2), Path(tmp) / "m.mp4")
+        candidate(pool, w, poses, st, Path(tmp) / "m.mp4")
+    pool.__exit__(None, None, None)
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     print(f"{(own + 2 * kids) / 1024:.1f}")  # workers: two children, each at most ru_maxrss
@@ -153,16 +173,21 @@ def main() -> None:
         for size in args.sizes.split(","):
             width, height = map(int, size.split("x"))
             st = RenderSettings(width=width, height=height, workers=2)
+            two, start2 = started_pool(rig, w, poses, st)
+            one, start1 = started_pool(rig, w, poses, replace(st, workers=1))
             res = {"candidate (2 workers)": [], "candidate (1 worker)": [], "baseline (naive)": []}
             for _ in range(args.runs):
-                res["candidate (2 workers)"].append(candidate(rig, w, poses, st, Path(tmp) / "a.mp4"))
-                res["candidate (1 worker)"].append(candidate(rig, w, poses, replace(st, workers=1),
-                                                             Path(tmp) / "b.mp4"))
+                res["candidate (2 workers)"].append(candidate(two, w, poses, st, Path(tmp) / "a.mp4"))
+                res["candidate (1 worker)"].append(candidate(one, w, poses, st, Path(tmp) / "b.mp4"))
                 res["baseline (naive)"].append(baseline(rig, w, poses, st, Path(tmp) / "c.mp4"))
+            two.__exit__(None, None, None)
+            one.__exit__(None, None, None)
             fps = {k: args.frames / statistics.median(v) for k, v in res.items()}
             for k, v in fps.items():
                 runs = ", ".join(f"{args.frames / x:.1f}" for x in res[k])
                 print(f"{size} {k:24s} {v:6.1f} frames/s  (runs: {runs})")
+            print(f"{size} start-up, once per build (warm-up chunk included): 2 workers {start2:.1f} s, "
+                  f"1 worker {start1:.1f} s")
             print(f"{size} ratio candidate / baseline: {fps['candidate (2 workers)'] / fps['baseline (naive)']:.2f}x")
         for size in args.sizes.split(","):
             width, height = map(int, size.split("x"))
