@@ -91,14 +91,15 @@ anchor = ""
 
 
 def judged_study_text(tests: str = JUDGED_TESTS) -> str:
-    """The tiny study with its clips cut to 3 s, one version each and no practice (a session of
+    """The tiny study with its clips cut to 2 s, one version each and no practice (a session of
     judged trials stays short), and ``tests``."""
-    short = "schedule = { catch = 0, min_duration = 1.0, max_duration = 1.2, margin_start = 0.5, margin_end = 0.3 }"
-    text = STUDY.replace('start = 15.0\nend = 22.0', f'start = 15.0\nend = 18.0\n{short}')
+    short = ("schedule = { catch = 0, min_duration = 0.6, max_duration = 0.8, min_gap = 0.5, margin_start = 0.3, "
+             "margin_end = 0.2 }")
+    text = STUDY.replace('start = 15.0\nend = 22.0', f'start = 15.0\nend = 17.0\n{short}')
     text = text.replace('versions = 2', 'versions = 1')
     text = text.replace('turns = [{speaker = "avatar", start = 5.0, end = 8.0}, {speaker = "other", start = 0.0, '
                         'end = 2.5},\n         {speaker = "avatar", start = 17.0, end = 20.0}]',
-                        'start = 5.0\nend = 8.0\n' + short)
+                        'start = 5.0\nend = 7.0\n' + short)
     text = text.replace('other_audio = "data:librispeech/198-209-0000.ogg"\n', '')
     practice = '[practice]\nname = "practice"\ntake = "a"\nstart = 40.0\nend = 44.0\nschedule = { catch = 0 }\n'
     text = text.replace(practice, '')  # judged tests alone show no practice
