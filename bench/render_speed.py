@@ -22,6 +22,7 @@ turn in this process; target at most 15% more time per frame.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import platform
 import resource
@@ -60,17 +61,18 @@ def candidate(pool, w, poses, settings, out: Path) -> float:
     return time.perf_counter() - t
 
 
+@contextlib.contextmanager
 def started_pool(rig, w, poses, settings):
-    """A :class:`~stimuli.render.RenderPool`, entered and warmed up (a first chunk per worker
-    rendered); and the seconds that took."""
+    """A :class:`~stimuli.render.RenderPool`, started and warmed up (a first chunk per worker
+    rendered), with the seconds that took: ``with started_pool(...) as (pool, seconds)``."""
     from stimuli.render import RenderPool
 
     t = time.perf_counter()
-    pool = RenderPool(rig, settings).__enter__()
-    n = 8 * max(1, settings.workers)
-    for _ in pool.frames(w[:n], poses[:n]):
-        pass
-    return pool, time.perf_counter() - t
+    with RenderPool(rig, settings) as pool:
+        n = 8 * max(1, settings.workers)
+        for _ in pool.frames(w[:n], poses[:n]):
+            pass
+        yield pool, time.perf_counter() - t
 
 
 def baseline(rig, w, poses, settings, out: Path) -> float:
@@ -130,10 +132,8 @@ def _memory_child(frames: int) -> None:
     rig = load_rig()
     w, poses = weights_for(rig, frames)
     st = RenderSettings(width=640, height=480, workers=2)
-    pool, _ = started_pool(rig, w, poses, st)
-    with tempfile.TemporaryDirectory() as tmp:
+    with started_pool(rig, w, poses, st) as (pool, _), tempfile.TemporaryDirectory() as tmp:
         candidate(pool, w, poses, st, Path(tmp) / "m.mp4")
-    pool.__exit__(None, None, None)
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     print(f"{(own + 2 * kids) / 1024:.1f}")  # workers: two children, each at most ru_maxrss
@@ -173,15 +173,13 @@ def main() -> None:
         for size in args.sizes.split(","):
             width, height = map(int, size.split("x"))
             st = RenderSettings(width=width, height=height, workers=2)
-            two, start2 = started_pool(rig, w, poses, st)
-            one, start1 = started_pool(rig, w, poses, replace(st, workers=1))
-            res = {"candidate (2 workers)": [], "candidate (1 worker)": [], "baseline (naive)": []}
-            for _ in range(args.runs):
-                res["candidate (2 workers)"].append(candidate(two, w, poses, st, Path(tmp) / "a.mp4"))
-                res["candidate (1 worker)"].append(candidate(one, w, poses, st, Path(tmp) / "b.mp4"))
-                res["baseline (naive)"].append(baseline(rig, w, poses, st, Path(tmp) / "c.mp4"))
-            two.__exit__(None, None, None)
-            one.__exit__(None, None, None)
+            with started_pool(rig, w, poses, st) as (two, start2), \
+                    started_pool(rig, w, poses, replace(st, workers=1)) as (one, start1):
+                res = {"candidate (2 workers)": [], "candidate (1 worker)": [], "baseline (naive)": []}
+                for _ in range(args.runs):
+                    res["candidate (2 workers)"].append(candidate(two, w, poses, st, Path(tmp) / "a.mp4"))
+                    res["candidate (1 worker)"].append(candidate(one, w, poses, st, Path(tmp) / "b.mp4"))
+                    res["baseline (naive)"].append(baseline(rig, w, poses, st, Path(tmp) / "c.mp4"))
             fps = {k: args.frames / statistics.median(v) for k, v in res.items()}
             for k, v in fps.items():
                 runs = ", ".join(f"{args.frames / x:.1f}" for x in res[k])

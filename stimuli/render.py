@@ -13,11 +13,11 @@ and writes positions and normals into the primitive's existing GPU vertex buffer
 itself uploads a mesh only once. Every use of pyrender's private names is in
 :mod:`stimuli.pyrender_adapter`.
 
-:func:`render_frames` renders a whole clip, in worker processes (``workers``, 2 by default: one
-context and one rasteriser thread each) or in this process (``workers = 1``: Mesa's llvmpipe
-then spreads the rasterising over the cores itself), and yields the frames in order with a
+:class:`RenderPool` renders clips in worker processes (``workers``, 2 by default: one context
+and one rasteriser thread each) or in this process (``workers = 1``: Mesa's llvmpipe then
+spreads the rasterising over the cores itself), and yields each clip's frames in order with a
 bounded number in flight, so memory does not grow with the clip's length. A build keeps one
-pool for all its clips (:class:`RenderPool`), so the workers' start-up (about 2 s) is paid once.
+pool for all its clips, so the workers' start-up (about 2 s) is paid once.
 
 Head pose: a (frames, 4, 4) rigid transform in the rig's units, applied about :data:`PIVOT`.
 """
@@ -408,9 +408,3 @@ def visible_parts(rig, settings: RenderSettings = RenderSettings(), rig_weights:
         adapter.release(r)
     return PartImage(names, seg[:, :, 0].astype(int))
 
-
-def render_frames(rig, rig_weights: np.ndarray, poses: np.ndarray, settings: RenderSettings, *,
-                  chunk: int = 8) -> Iterator[np.ndarray]:
-    """Render one clip's frames with a :class:`RenderPool` of its own (see there)."""
-    with RenderPool(rig, settings) as pool:
-        yield from pool.frames(rig_weights, poses, chunk=chunk)
