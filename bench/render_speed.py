@@ -140,7 +140,8 @@ def _memory_child(frames: int) -> None:
 
 
 def eye_layer_cost(rig, w, poses, settings, runs: int) -> tuple[float, float]:
-    """Median seconds per frame with and without ICT's eye layers, one renderer each, in turn."""
+    """Median seconds per frame with and without ICT's eye layers, one renderer each, taking
+    turns frame by frame (so that this machine's drift falls on both alike)."""
     from stimuli.render import FaceRenderer
 
     times = {True: [], False: []}
@@ -148,11 +149,11 @@ def eye_layer_cost(rig, w, poses, settings, runs: int) -> tuple[float, float]:
         for r in (on, off):
             r.render(w[0], poses[0])  # warm up
         for _ in range(runs):
-            for layers, r in ((True, on), (False, off)):
-                t = time.perf_counter()
-                for wi, pose in zip(w, poses, strict=True):
+            for wi, pose in zip(w, poses, strict=True):
+                for layers, r in ((True, on), (False, off)):
+                    t = time.perf_counter()
                     r.render(wi, pose)
-                times[layers].append((time.perf_counter() - t) / len(w))
+                    times[layers].append(time.perf_counter() - t)
     return statistics.median(times[True]), statistics.median(times[False])
 
 

@@ -21,8 +21,10 @@ import numpy as np
 from model.tracks.track import WeightTrack, load_npz, save_npz
 
 #: Bump when rendering or encoding changes what a clip looks like, so cached renders are redone.
-RENDERER_VERSION = 3  # 2: ICT eyes with their layers; framing derived from the avatar; 3: an area-weighted
-# box filter (PIL's BOX at 1.5x averaged every other pair of pixels and sampled the rest), culled back faces
+RENDERER_VERSION = 4  # 2: ICT eyes with their layers; framing derived from the avatar; 3: an area-weighted
+# box filter (PIL's BOX at 1.5x averaged every other pair of pixels and sampled the rest), culled back faces;
+# 4: the lights compiled into the shader (a few values in a million 1 level apart, so a build from scratch
+# and one from the cache still give the same bytes)
 
 
 def digest(*parts) -> str:

@@ -4,7 +4,7 @@ each OpenGL platform behind one interface).
 
 The renderer (:mod:`stimuli.render`) needs five things pyrender does not offer publicly:
 
-- its own shaders (:func:`use_shaders`: the renderer's ``_program_cache``);
+- its own shaders, with constants of its own (:func:`use_shaders`: the renderer's ``_program_cache``);
 - reading back only the colour buffer, as OpenGL holds it (:func:`read_color_only`: stands in
   for ``Renderer._read_main_framebuffer``, which also reads and linearises depth, and copies a
   buffer that is not multisampled once more before reading it);
@@ -60,11 +60,20 @@ def check() -> None:
     _checked = True
 
 
-def use_shaders(renderer, shader_dir: str) -> None:
-    """Make an ``OffscreenRenderer`` compile its shaders from ``shader_dir`` (``mesh.vert``, ``mesh.frag``)."""
+def use_shaders(renderer, shader_dir: str, constants: dict[str, str] | None = None) -> None:
+    """Make an ``OffscreenRenderer`` compile its shaders from ``shader_dir`` (``mesh.vert``,
+    ``mesh.frag``), with each name in ``constants`` replaced by its GLSL text. That is how
+    pyrender applies its own defines (a plain text substitution, after its own), so a name must
+    occur in the shader only where its text belongs and must not contain one of pyrender's."""
     import pyrender.shader_program
 
-    renderer._renderer._program_cache = pyrender.shader_program.ShaderProgramCache(shader_dir=shader_dir)
+    extra = dict(constants or {})
+
+    class _Cache(pyrender.shader_program.ShaderProgramCache):
+        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+            return super().get_program(vertex_shader, fragment_shader, geometry_shader, {**(defines or {}), **extra})
+
+    renderer._renderer._program_cache = _Cache(shader_dir=shader_dir)
 
 
 def read_color_only(renderer) -> None:

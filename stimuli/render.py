@@ -3,8 +3,9 @@
 :class:`FaceRenderer` owns one OpenGL context and one scene: the rig's render mesh as one
 primitive (one draw call) whose per-vertex colours give each material (skin, teeth, gums, eyes,
 lashes) its look, a perspective camera framing head and neck, soft three-point lighting (key,
-fill, rim) over a neutral background, a plain skin shader (``stimuli/shaders``: wrapped Lambert
-plus a broad highlight, cheaper than pyrender's PBR shader on a CPU rasteriser), and
+fill, rim: :data:`LIGHTS`) over a neutral background, a plain skin shader (``stimuli/shaders``:
+wrapped Lambert plus a broad highlight, cheaper than pyrender's PBR shader on a CPU rasteriser,
+with the lights compiled in as constants, :func:`lights_glsl`), and
 anti-aliasing by supersampling (render ``supersample`` times larger, then an area-weighted box
 filter down, :mod:`stimuli.kernels`) and/or MSAA. pyrender always asks for 4x MSAA, which Mesa's
 llvmpipe runs 3x slower than no MSAA; ``msaa`` sets the sample count it gets. Per frame it
@@ -111,7 +112,7 @@ class FaceRenderer:
         self.renderer = pyrender.OffscreenRenderer(*self._size)
         out = (settings.width, settings.height)
         self._downsample = BoxFilter(self._size, out) if self._size != out else None
-        adapter.use_shaders(self.renderer, SHADER_DIR)
+        adapter.use_shaders(self.renderer, SHADER_DIR, {"SCENE_LIGHTS": lights_glsl(LIGHTS)})
         adapter.read_color_only(self.renderer)
         self._framebuffer_ready = False
 
@@ -142,10 +143,11 @@ class FaceRenderer:
         return prim, vertex_ids, data
 
     def _add_camera_and_lights(self, pyrender) -> None:
+        """The camera, and :data:`LIGHTS` as pyrender lights (for pyrender's own shaders: the
+        renderer's shader has them compiled in, :func:`lights_glsl`)."""
         cam, pose = _camera(pyrender, self.rig, self.framing, self.settings)
         self.scene.add(cam, pose=pose)
-        # soft three-point lighting: key upper left front, fill right, rim from behind above
-        for intensity, yaw, pitch in ((2.6, -35, -25), (1.1, 45, -5), (1.8, 160, -35)):
+        for intensity, yaw, pitch in LIGHTS:
             self.scene.add(pyrender.DirectionalLight(color=np.ones(3), intensity=intensity),
                            pose=_light_pose(yaw, pitch))
 
@@ -220,6 +222,38 @@ def _camera(pyrender, rig, f, settings: RenderSettings):
     pose = np.eye(4)
     pose[:3, 3] = (float(f.pivot[0]), 0.5 * (f.top + f.bottom), float(rig.neutral[:, 2].max()) + distance)
     return cam, pose
+
+
+#: Soft three-point lighting, white directional lights (intensity, yaw and pitch in degrees,
+#: :func:`_light_pose`): key upper left front, fill right, rim from behind above. They never move.
+LIGHTS = ((2.6, -35.0, -25.0), (1.1, 45.0, -5.0), (1.8, 160.0, -35.0))
+
+
+def lights_glsl(lights) -> str:
+    """GLSL constants for the shader's ``SCENE_LIGHTS`` from lights like :data:`LIGHTS`:
+    ``N_LIGHTS``, and per light the unit vector toward it (``LIGHT_TOWARD``, world space), its
+    radiance (``LIGHT_RADIANCE``, RGB) and its intensity (``LIGHT_INTENSITY``), as float32
+    literals, in the order given."""
+    if not lights:
+        raise ValueError("the renderer's shader needs at least one directional light")
+
+    def lit(x) -> str:
+        return repr(float(np.float32(x)))
+
+    def vec3(v) -> str:
+        return f"vec3({', '.join(lit(x) for x in v)})"
+
+    toward, radiance, intensity = [], [], []
+    for i, yaw, pitch in lights:
+        z = _light_pose(yaw, pitch)[:3, 2]  # a directional light shines along its -z
+        toward.append(vec3(z / np.linalg.norm(z)))
+        radiance.append(vec3(np.full(3, i)))
+        intensity.append(lit(i))
+    n = len(lights)
+    return (f"const int N_LIGHTS = {n};\n"
+            f"const vec3 LIGHT_TOWARD[{n}] = vec3[{n}]({', '.join(toward)});\n"
+            f"const vec3 LIGHT_RADIANCE[{n}] = vec3[{n}]({', '.join(radiance)});\n"
+            f"const float LIGHT_INTENSITY[{n}] = float[{n}]({', '.join(intensity)});")
 
 
 def _light_pose(yaw_deg: float, pitch_deg: float) -> np.ndarray:

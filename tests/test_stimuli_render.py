@@ -100,6 +100,51 @@ def test_culling_the_icts_back_faces_changes_nothing_a_viewer_sees(ict_rig, monk
     assert d.max() <= 1 and (d > 0).sum(axis=(1, 2)).max() <= 10
 
 
+def test_the_shaders_compiled_in_lights_are_the_scenes_lights(ict_rig, renderer):
+    """The constants compiled into the shader (stimuli.render.lights_glsl) are pyrender's lights
+    in the same scene: a unit vector toward each (a directional light shines along its node's -z,
+    in pyrender's convention) and its colour times intensity."""
+    import re
+
+    import stimuli.render as render
+
+    text = render.lights_glsl(render.LIGHTS)
+    arrays = {name: [float(x) for x in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", body)]
+              for name, body in re.findall(r"const \w+ (\w+)\[\d+\] = \w+\[\d+\]\((.*)\);", text)}
+    toward = np.array(arrays["LIGHT_TOWARD"]).reshape(-1, 3)
+    radiance = np.array(arrays["LIGHT_RADIANCE"]).reshape(-1, 3)
+    scene = sorted(((renderer.scene.get_pose(n)[:3, 2], n.light.color * n.light.intensity, n.light.intensity)
+                    for n in renderer.scene.directional_light_nodes), key=lambda t: -t[2])
+    ours = sorted(zip(toward, radiance, arrays["LIGHT_INTENSITY"], strict=True), key=lambda t: -t[2])
+    assert f"N_LIGHTS = {len(scene)};" in text and len(ours) == len(scene) == 3
+    for (z, rgb, i), (t, r, j) in zip(scene, ours, strict=True):
+        assert np.allclose(t, z, atol=1e-6) and np.allclose(r, rgb, atol=1e-6) and abs(i - j) < 1e-6
+
+
+@pytest.mark.parametrize("yaw, lit", [(-70.0, "left"), (70.0, "right")])
+def test_a_light_from_one_side_lights_that_side_of_the_face(ict_rig, monkeypatch, yaw, lit):
+    """One light, from the viewer's left (yaw < 0) or right: that half of the face is the
+    brighter, and the face is far darker lit from behind (a flipped direction would swap them)."""
+    import stimuli.render as render
+
+    st = RenderSettings(width=160, height=120, workers=1)
+
+    def face_halves(lights):
+        monkeypatch.setattr(render, "LIGHTS", lights)
+        with FaceRenderer(ict_rig, st) as r:
+            img = r.render(_weights(ict_rig)).astype(float).mean(axis=2)
+        head = np.abs(img - img[0, 0]) > 4
+        cols = np.indices(img.shape)[1]
+        mid = cols[head].mean()
+        return img[head & (cols < mid - 5)].mean(), img[head & (cols > mid + 5)].mean()
+
+    left, right = face_halves(((2.5, yaw, 0.0),))
+    assert (left > right + 15) if lit == "left" else (right > left + 15), (left, right)
+    front = np.mean(face_halves(((2.5, 0.0, 0.0),)))
+    behind = np.mean(face_halves(((2.5, 180.0, 0.0),)))
+    assert front > behind + 40, (front, behind)
+
+
 def test_supersampling_renders_at_the_configured_size(ict_rig):
     from dataclasses import replace
 

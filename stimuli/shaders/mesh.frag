@@ -7,11 +7,10 @@
 // it has one; a normal map perturbs the normal in a cotangent frame built from screen-space
 // derivatives (no tangents needed). A transparent layer's light is weighted by its alpha; a clear
 // coat (frag_coat 1: a cornea, a tear film) shows its highlight even where its alpha is 0.
-struct DirectionalLight {
-    vec3 color;
-    float intensity;
-    vec3 direction;
-};
+// The scene's directional lights never move, so the renderer compiles them in as constants
+// (stimuli.render.lights_glsl: N_LIGHTS, LIGHT_TOWARD, LIGHT_RADIANCE, LIGHT_INTENSITY) in place
+// of pyrender's uniform array: llvmpipe then unrolls the loop and folds the lights' arithmetic,
+// which makes this shader about 1.4x faster there, with the same result.
 struct Material {
     vec3 emissive_factor;
 #ifdef USE_METALLIC_MATERIAL
@@ -27,8 +26,6 @@ struct Material {
 #endif
 };
 uniform Material material;
-uniform DirectionalLight directional_lights[MAX_DIRECTIONAL_LIGHTS];
-uniform int n_directional_lights;
 uniform vec3 cam_pos;
 uniform vec3 ambient_light;
 
@@ -41,6 +38,7 @@ in float frag_coat;
 out vec4 frag_color;
 
 const float WRAP = 0.35;
+SCENE_LIGHTS
 
 void main()
 {
@@ -68,14 +66,14 @@ void main()
     vec3 color = ambient_light * base.rgb * base.a;
     float highlight = 0.0;
     float spec_weight = max(base.a, frag_coat);
-    for (int i = 0; i < n_directional_lights; i++) {
-        vec3 l = normalize(-directional_lights[i].direction);
-        vec3 radiance = directional_lights[i].intensity * directional_lights[i].color;
+    for (int i = 0; i < N_LIGHTS; i++) {
+        vec3 l = LIGHT_TOWARD[i];
+        vec3 radiance = LIGHT_RADIANCE[i];
         float diffuse = max((dot(n, l) + WRAP) / (1.0 + WRAP), 0.0);
         vec3 h = normalize(l + v);
         float spec = spec_gain * pow(max(dot(n, h), 0.0), shininess) * step(0.0, dot(n, l));
         color += radiance * (base.rgb * diffuse / 3.14159265) * base.a + radiance * spec * spec_weight;
-        highlight += spec * directional_lights[i].intensity;
+        highlight += spec * LIGHT_INTENSITY[i];
     }
     float alpha = clamp(base.a + frag_coat * highlight, 0.0, 1.0);
     vec3 shaded = base.a >= 1.0 ? color : color / max(alpha, 1e-4);  // blended with alpha by pyrender
