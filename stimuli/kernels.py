@@ -1,5 +1,6 @@
 """The renderer's per-frame CPU work as compiled kernels (numba, ``nogil``): smooth vertex
-normals, and the area-weighted box filter that brings a supersampled frame down to its size.
+normals, the gather of positions and normals into a vertex buffer, and the area-weighted box
+filter that brings a supersampled frame down to its size.
 
 Kept apart so that importing :mod:`stimuli` does not import numba; compiled on first use and
 cached on disk. Both are serial loops in a fixed order, so their results do not depend on the
@@ -42,6 +43,27 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return out
 
 
+@numba.njit(cache=True, nogil=True)
+def _gather(vertices, normals, ids, data):
+    for k in range(ids.shape[0]):
+        i = ids[k]
+        for c in range(3):
+            data[k, c] = vertices[i, c]
+            data[k, 3 + c] = normals[i, c]
+
+
+def gather_vertices(data: np.ndarray, vertices: np.ndarray, normals: np.ndarray, ids: np.ndarray) -> None:
+    """Write ``vertices[ids]`` and ``normals[ids]`` (float32 (V, 3)) into columns 0-2 and 3-5 of
+    ``data`` (an interleaved (len(ids), C) float32 vertex buffer), in place."""
+    if data.dtype != np.float32 or data.ndim != 2 or data.shape[0] != len(ids) or data.shape[1] < 6:
+        raise ValueError(f"a vertex buffer of {len(ids)} rows and at least 6 float32 columns is needed, "
+                         f"not {data.shape} {data.dtype}")
+    if vertices.shape != normals.shape or (len(ids) and not 0 <= ids.min() <= ids.max() < len(vertices)):
+        raise ValueError(f"vertex ids must index the {len(vertices)} vertices and normals")  # numba does not check
+    _gather(np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(normals, np.float32),
+            np.ascontiguousarray(ids), data)
+
+
 @dataclass(frozen=True)
 class BoxTaps:
     """One axis of an area-weighted box filter from ``n_in`` to ``n_out`` samples: output ``i``
@@ -71,22 +93,32 @@ def box_taps(n_in: int, n_out: int) -> BoxTaps:
 
 @numba.njit(cache=True, nogil=True)
 def _box(img, flip, yi, yw, xi, xw, tmp, out):
-    h_in, row, ch = img.shape[0], img.shape[1] * img.shape[2], img.shape[2]
+    h_in, w_in, ch = img.shape
+    row = w_in * ch
     flat = img.reshape(h_in, row)
     for i in range(out.shape[0]):
-        for m in range(row):  # along y, a whole row at a time, into float32
-            tmp[m] = 0.0
-        for t in range(yi.shape[1]):
+        # along y, a whole row at a time (every channel, so the loop runs over contiguous memory),
+        # into float32: the first tap sets the row, the others add to it
+        src = flat[h_in - 1 - yi[i, 0] if flip else yi[i, 0]]
+        w = yw[i, 0]
+        for m in range(row):
+            tmp[m] = w * np.float32(src[m])
+        for t in range(1, yi.shape[1]):
+            src = flat[h_in - 1 - yi[i, t] if flip else yi[i, t]]
             w = yw[i, t]
-            src = h_in - 1 - yi[i, t] if flip else yi[i, t]
             for m in range(row):
-                tmp[m] += w * np.float32(flat[src, m])
-        for j in range(out.shape[1]):  # then along x, rounded to the nearest level
-            for c in range(3):
-                acc = np.float32(0.0)
-                for t in range(xi.shape[1]):
-                    acc += xw[j, t] * tmp[xi[j, t] * ch + c]
-                out[i, j, c] = np.uint8(min(np.float32(255.0), acc + np.float32(0.5)))
+                tmp[m] += w * np.float32(src[m])
+        o = out[i]
+        for j in range(out.shape[1]):  # then along x, the three colour channels at once, rounded
+            r = g = b = np.float32(0.0)
+            for t in range(xi.shape[1]):
+                w, k = xw[j, t], xi[j, t] * ch
+                r += w * tmp[k]
+                g += w * tmp[k + 1]
+                b += w * tmp[k + 2]
+            o[j, 0] = np.uint8(min(np.float32(255.0), r + np.float32(0.5)))
+            o[j, 1] = np.uint8(min(np.float32(255.0), g + np.float32(0.5)))
+            o[j, 2] = np.uint8(min(np.float32(255.0), b + np.float32(0.5)))
 
 
 class BoxFilter:

@@ -169,14 +169,13 @@ class FaceRenderer:
     def render(self, rig_weights: np.ndarray, pose: np.ndarray | None = None) -> np.ndarray:
         """One frame, (height, width, 3) uint8 RGB, for rig weights (S,) and a 4x4 head pose."""
         from . import pyrender_adapter as adapter
-        from .kernels import vertex_normals
+        from .kernels import gather_vertices, vertex_normals
 
         v = self.vertices(rig_weights)
         n = vertex_normals(v, self.rig.faces)
         adapter.make_current(self.renderer)
         for prim, vertex_ids, data in self._parts:
-            data[:, 0:3] = v[vertex_ids]
-            data[:, 3:6] = n[vertex_ids]
+            gather_vertices(data, v, n, vertex_ids)
             adapter.upload_vertices(prim, data)
         self.scene.set_pose(self._head, rotation_about(pose, self.framing.pivot) if pose is not None else np.eye(4))
         gl = self._render_scene()  # RGBA, rows bottom to top

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stimuli.kernels import BoxFilter, box_taps, vertex_normals
+from stimuli.kernels import BoxFilter, box_taps, gather_vertices, vertex_normals
 
 
 def test_vertex_normals_of_a_flat_grid_point_up_and_match_a_scatter_add():
@@ -63,3 +63,18 @@ def test_box_filter_weighs_an_impulse_as_its_area():
     img[1, 1] = 90  # the middle input pixel is shared by both output pixels, a third of each
     out = BoxFilter((3, 3), (2, 2))(img)
     assert out[..., 0].tolist() == [[10, 10], [10, 10]]  # 90 * (1/3 * 1/3)
+
+
+def test_gather_vertices_writes_positions_and_normals_and_leaves_the_other_columns():
+    rng = np.random.default_rng(2)
+    v, n = rng.normal(size=(50, 3)).astype(np.float32), rng.normal(size=(50, 3)).astype(np.float32)
+    ids = np.array([7, 0, 49, 7, 3], np.int32)
+    data = rng.normal(size=(5, 14)).astype(np.float32)
+    rest = data[:, 6:].copy()
+    gather_vertices(data, v, n, ids)
+    assert np.array_equal(data[:, 0:3], v[ids]) and np.array_equal(data[:, 3:6], n[ids])
+    assert np.array_equal(data[:, 6:], rest)
+    with pytest.raises(ValueError, match="index the 50 vertices"):
+        gather_vertices(data, v, n, np.array([0, 1, 2, 3, 50]))
+    with pytest.raises(ValueError, match="5 rows"):
+        gather_vertices(data.astype(np.float64), v, n, ids)
