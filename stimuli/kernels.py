@@ -3,7 +3,7 @@ normals, the gather of positions and normals into a vertex buffer, and the area-
 filter that brings a supersampled frame down to its size.
 
 Kept apart so that importing :mod:`stimuli` does not import numba; compiled on first use and
-cached on disk. Both are serial loops in a fixed order, so their results do not depend on the
+cached on disk. All are serial loops in a fixed order, so their results do not depend on the
 machine's threads (a frame is a pure function of its weights and pose).
 """
 
