@@ -230,9 +230,8 @@ LIGHTS = ((2.6, -35.0, -25.0), (1.1, 45.0, -5.0), (1.8, 160.0, -35.0))
 
 def lights_glsl(lights) -> str:
     """GLSL constants for the shader's ``SCENE_LIGHTS`` from lights like :data:`LIGHTS`:
-    ``N_LIGHTS``, and per light the unit vector toward it (``LIGHT_TOWARD``, world space), its
-    radiance (``LIGHT_RADIANCE``, RGB) and its intensity (``LIGHT_INTENSITY``), as float32
-    literals, in the order given."""
+    ``N_LIGHTS``, and per light the unit vector toward it (``LIGHT_TOWARD``, world space) and its
+    intensity (``LIGHT_INTENSITY``; the lights are white), as float32 literals, in the order given."""
     if not lights:
         raise ValueError("the renderer's shader needs at least one directional light")
 
@@ -242,16 +241,14 @@ def lights_glsl(lights) -> str:
     def vec3(v) -> str:
         return f"vec3({', '.join(lit(x) for x in v)})"
 
-    toward, radiance, intensity = [], [], []
+    toward, intensity = [], []
     for i, yaw, pitch in lights:
         z = _light_pose(yaw, pitch)[:3, 2]  # a directional light shines along its -z
         toward.append(vec3(z / np.linalg.norm(z)))
-        radiance.append(vec3(np.full(3, i)))
         intensity.append(lit(i))
     n = len(lights)
     return (f"const int N_LIGHTS = {n};\n"
             f"const vec3 LIGHT_TOWARD[{n}] = vec3[{n}]({', '.join(toward)});\n"
-            f"const vec3 LIGHT_RADIANCE[{n}] = vec3[{n}]({', '.join(radiance)});\n"
             f"const float LIGHT_INTENSITY[{n}] = float[{n}]({', '.join(intensity)});")
 
 

@@ -103,7 +103,7 @@ def test_culling_the_icts_back_faces_changes_nothing_a_viewer_sees(ict_rig, monk
 def test_the_shaders_compiled_in_lights_are_the_scenes_lights(ict_rig, renderer):
     """The constants compiled into the shader (stimuli.render.lights_glsl) are pyrender's lights
     in the same scene: a unit vector toward each (a directional light shines along its node's -z,
-    in pyrender's convention) and its colour times intensity."""
+    in pyrender's convention) and its intensity, the lights white."""
     import re
 
     import stimuli.render as render
@@ -112,13 +112,12 @@ def test_the_shaders_compiled_in_lights_are_the_scenes_lights(ict_rig, renderer)
     arrays = {name: [float(x) for x in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", body)]
               for name, body in re.findall(r"const \w+ (\w+)\[\d+\] = \w+\[\d+\]\((.*)\);", text)}
     toward = np.array(arrays["LIGHT_TOWARD"]).reshape(-1, 3)
-    radiance = np.array(arrays["LIGHT_RADIANCE"]).reshape(-1, 3)
-    scene = sorted(((renderer.scene.get_pose(n)[:3, 2], n.light.color * n.light.intensity, n.light.intensity)
+    scene = sorted(((renderer.scene.get_pose(n)[:3, 2], n.light.color, n.light.intensity)
                     for n in renderer.scene.directional_light_nodes), key=lambda t: -t[2])
-    ours = sorted(zip(toward, radiance, arrays["LIGHT_INTENSITY"], strict=True), key=lambda t: -t[2])
+    ours = sorted(zip(toward, arrays["LIGHT_INTENSITY"], strict=True), key=lambda t: -t[1])
     assert f"N_LIGHTS = {len(scene)};" in text and len(ours) == len(scene) == 3
-    for (z, rgb, i), (t, r, j) in zip(scene, ours, strict=True):
-        assert np.allclose(t, z, atol=1e-6) and np.allclose(r, rgb, atol=1e-6) and abs(i - j) < 1e-6
+    for (z, rgb, i), (t, j) in zip(scene, ours, strict=True):
+        assert np.allclose(t, z, atol=1e-6) and np.allclose(rgb, 1.0) and abs(i - j) < 1e-6
 
 
 @pytest.mark.parametrize("yaw, lit", [(-70.0, "left"), (70.0, "right")])

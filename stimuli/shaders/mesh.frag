@@ -8,7 +8,7 @@
 // derivatives (no tangents needed). A transparent layer's light is weighted by its alpha; a clear
 // coat (frag_coat 1: a cornea, a tear film) shows its highlight even where its alpha is 0.
 // The scene's directional lights never move, so the renderer compiles them in as constants
-// (stimuli.render.lights_glsl: N_LIGHTS, LIGHT_TOWARD, LIGHT_RADIANCE, LIGHT_INTENSITY) in place
+// (stimuli.render.lights_glsl: N_LIGHTS, LIGHT_TOWARD, LIGHT_INTENSITY; white lights) in place
 // of pyrender's uniform array: llvmpipe then unrolls the loop and folds the lights' arithmetic,
 // which makes this shader about 1.4x faster there, with the same result.
 struct Material {
@@ -68,7 +68,7 @@ void main()
     float spec_weight = max(base.a, frag_coat);
     for (int i = 0; i < N_LIGHTS; i++) {
         vec3 l = LIGHT_TOWARD[i];
-        vec3 radiance = LIGHT_RADIANCE[i];
+        vec3 radiance = vec3(LIGHT_INTENSITY[i]);
         float diffuse = max((dot(n, l) + WRAP) / (1.0 + WRAP), 0.0);
         vec3 h = normalize(l + v);
         float spec = spec_gain * pow(max(dot(n, h), 0.0), shininess) * step(0.0, dot(n, l));
