@@ -169,6 +169,9 @@ def lrt_sentences(lrt) -> list[str]:
     """Each likelihood-ratio test (rows of :func:`analysis.lrt.likelihood_ratio_tests`)."""
     out = []
     for r in lrt.to_dict(orient="records"):
+        if r.get("note"):
+            out.append(f"Likelihood-ratio test ({r['model']}), {r['term']} (H0: {r['hypothesis']}): {r['note']}.")
+            continue
         boundary = r["reference"].startswith("chi-bar")
         ref = (f"chi-bar-squared mixture of chi2(0..{r['df']}) for variances on their boundary; "
                f"naive chi2({r['df']}) {p(r['p_naive'])}" if boundary else "")

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import expit, gammaln
 
-from .lmm import SINGULAR_TOL, _blocked
+from .lmm import SINGULAR_TOL, _blocked, as_float_array
 
 #: lme4's ``check.conv.grad`` tolerance on the Hessian-scaled gradient.
 CONVERGENCE_TOL = 2e-3
@@ -286,7 +286,7 @@ class _Mode:
 
 class _Model:
     def __init__(self, k, n, X, terms):
-        self.k, self.n, self.X = np.asarray(k, float), np.asarray(n, float), np.asarray(X, float)
+        self.k, self.n, self.X = as_float_array(k), as_float_array(n), as_float_array(X)
         self.terms = list(terms)
         self.d = _Design(terms, len(self.k))
         self.u_p = np.zeros((self.d.levels, self.d.m))
@@ -417,7 +417,7 @@ def fit_laplace(k, n, X, names: list[str], terms: dict[str, tuple[np.ndarray, np
 
     if se not in ("hessian", "schur"):
         raise ValueError(f"se must be 'hessian' or 'schur', got {se!r}")
-    X = np.asarray(X, float)
+    X = as_float_array(X)
     model = _Model(k, n, X, terms)
     t, p = len(terms), X.shape[1]
     theta0 = np.array([start.get(name, 1.0) if isinstance(start, dict) else start for name in terms], float)

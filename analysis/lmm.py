@@ -97,6 +97,13 @@ class LMMFit:
         return out
 
 
+def as_float_array(a) -> np.ndarray:
+    """``a`` as a C-ordered float64 array: the fits' sums then run in one order whatever made the
+    array (pandas 3's ``DataFrame.to_numpy`` returns Fortran order where pandas 2 returned C order,
+    and a different order of summation moves the last bits, and with them an optimizer's path)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 def random_design(terms: dict[str, tuple[np.ndarray, np.ndarray | None]], n: int):
     """The sparse Z (n x q) and the term of each column, from term -> (level codes 0..L-1 per
     row, multiplier per row or None for 1: a slope's covariate)."""
@@ -170,7 +177,8 @@ class _Profiled:
         bp = bp[..., None] if vec else bp
         bd = bd[:, None] if vec else bd
         xp = np.linalg.solve(Lp, bp) if Lp.shape[1] else bp
-        xd = solve_triangular(Ld, bd - np.einsum("jmd,jmk->dk", W, xp), lower=True)
+        rd = bd - np.einsum("jmd,jmk->dk", W, xp)
+        xd = solve_triangular(Ld, rd, lower=True) if len(rd) else rd  # scipy < 1.12 refuses an empty one
         return (xp[..., 0], xd[:, 0]) if vec else (xp, xd)
 
     def solve(self, T, theta_d):
@@ -225,7 +233,7 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
     from scipy.linalg import cho_solve
     from scipy.optimize import minimize
 
-    y, X = np.asarray(y, float), np.asarray(X, float)
+    y, X = as_float_array(y), as_float_array(X)
     Z, owner = random_design(terms, len(y))
     blocked = _blocked(terms)
     prof = _Profiled(y, X, Z, owner, list(terms), blocked)
@@ -245,7 +253,13 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
         return T, np.asarray(x[n_block:], float)
 
     def criterion(x):
-        return prof.criterion_at(*unpack(x), reml)
+        # far from the optimum (a relative sd of 1e8, where a line search can step) the factor loses
+        # its precision and is no longer positive definite: +inf makes the search step back
+        try:
+            value = prof.criterion_at(*unpack(x), reml)
+        except (np.linalg.LinAlgError, ValueError, OverflowError):
+            return math.inf
+        return value if math.isfinite(value) else math.inf
 
     def first(name):  # a term's relative sd to start from (``start``: one for all, or per term)
         return float(start.get(name, 1.0)) if isinstance(start, dict) else float(start)
@@ -255,13 +269,14 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
                          np.array([first(t) for t in prof.dense_terms])])
     bounds = [(0.0, None) if (not correlated or rows[i] == cols[i]) else (None, None) for i in range(n_block)]
     bounds += [(0.0, None)] * len(d_index)
-    res = minimize(criterion, x0, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": max_iter, "ftol": 1e-12, "gtol": 1e-7})
-    # polished by a bounded simplex from there (the criterion is flat along a factor with few
-    # levels); its tolerance on the criterion is relative to the criterion's size
-    polish = minimize(criterion, res.x, method="Nelder-Mead", bounds=bounds,
-                      options={"xatol": 1e-6, "fatol": 1e-11 * max(1.0, abs(res.fun)),
-                               "maxiter": max_iter // 2 * len(x0), "initial_simplex": _simplex(res.x)})
+    with np.errstate(invalid="ignore"):  # inf - inf in a finite difference next to where the factor fails
+        res = minimize(criterion, x0, method="L-BFGS-B", bounds=bounds,
+                       options={"maxiter": max_iter, "ftol": 1e-12, "gtol": 1e-7})
+        # polished by a bounded simplex from there (the criterion is flat along a factor with few
+        # levels); its tolerance on the criterion is relative to the criterion's size
+        polish = minimize(criterion, res.x, method="Nelder-Mead", bounds=bounds,
+                          options={"xatol": 1e-6, "fatol": 1e-11 * max(1.0, abs(res.fun)),
+                                   "maxiter": max_iter // 2 * len(x0), "initial_simplex": _simplex(res.x)})
     # converged: the simplex found no lower point within its tolerance around the optimum kept
     x, converged = (polish.x, bool(polish.success)) if polish.fun <= res.fun else (res.x, res.success or polish.success)
     message = f"L-BFGS-B: {res.message}; Nelder-Mead: {polish.message}"

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .mixed import conditions_of, design, fit_binomial, fit_model, reduced_design
 
 #: term -> (the reduced model's fixed effects, what its null hypothesis says)
@@ -47,30 +49,54 @@ def chibar_p(lr: float, k: int) -> float:
     return float(sum(math.comb(k, i) / 2 ** k * chi2.sf(lr, i) for i in range(1, k + 1)))
 
 
+#: What a fit can raise on data it cannot be fitted to (a singular design, a factor that is not
+#: positive definite, a non-finite criterion): the test is then reported as not computed.
+FIT_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+COLUMNS = ["model", "term", "hypothesis", "df", "reference", "lr", "p", "p_naive", "loglik_full", "loglik_reduced",
+           "aic_full", "aic_reduced", "bic_full", "bic_reduced", "converged", "note"]
+
+
+def _attempt(fit):
+    """(the fit ``fit()`` returns, "") or (None, why it could not be fitted)."""
+    try:
+        return fit(), ""
+    except FIT_ERRORS as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+
+
 def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
     """One row per model (``GLMM``, ``LMM``) x test (module docstring): model, term, hypothesis
     (the null), df, reference (the null distribution), lr, p, p_naive (chi-square with df, for
-    the boundary tests), and each model's loglik, aic and bic (full and reduced), converged.
-    ``lmm``, ``glmm``: :class:`analysis.mixed.MixedResult` (either may be None: not fitted);
-    ``glmm_fit``: the GLMM's :class:`analysis.glmm.GLMMFit`, whose estimates start the reduced
-    fits. ``data``: :func:`analysis.mixed.long_rates`; ``X``: its design (:func:`analysis.mixed.design`)."""
+    the boundary tests), and each model's loglik, aic and bic (full and reduced), converged, note
+    (why a test was not computed: a model of it could not be fitted; "" otherwise: the report
+    goes on without that test). ``lmm``, ``glmm``: :class:`analysis.mixed.MixedResult` (either
+    may be None: not fitted); ``glmm_fit``: the GLMM's :class:`analysis.glmm.GLMMFit`, whose
+    estimates start the reduced fits. ``data``: :func:`analysis.mixed.long_rates`; ``X``: its
+    design (:func:`analysis.mixed.design`)."""
     import pandas as pd
     from scipy.stats import chi2
 
     conditions = conditions_of(data)
     X = design(data) if X is None else X
     rows = []
+    nan4 = (math.nan, math.nan, math.nan, False)
 
-    def row(model, term, hypothesis, df, lr, full, reduced, boundary=False):
-        lr = max(float(lr), 0.0)
-        p_naive = float(chi2.sf(lr, df)) if df > 0 else math.nan
+    def row(model, term, hypothesis, df, full, reduced, boundary=False, note=""):
+        """``full``, ``reduced``: (loglik, aic, bic, converged) of each model, or None: not fitted."""
+        computed = full is not None and reduced is not None
+        lr = max(2.0 * (full[0] - reduced[0]), 0.0) if computed else math.nan
+        p_naive = float(chi2.sf(lr, df)) if df > 0 and computed else math.nan
+        full, reduced = full or nan4, reduced or nan4
         rows.append({"model": model, "term": term, "hypothesis": hypothesis, "df": df,
                      "reference": (f"chi-bar-squared mixture of chi2(0..{df})" if boundary else f"chi2({df})"),
-                     "lr": lr, "p": chibar_p(lr, df) if boundary else p_naive,
+                     "lr": lr, "p": (chibar_p(lr, df) if boundary else p_naive) if computed else math.nan,
                      "p_naive": p_naive if boundary else math.nan, "loglik_full": full[0], "loglik_reduced": reduced[0],
                      "aic_full": full[1], "aic_reduced": reduced[1], "bic_full": full[2], "bic_reduced": reduced[2],
-                     "converged": bool(full[3] and reduced[3])})
+                     "converged": bool(full[3] and reduced[3]),
+                     "note": "" if computed else f"not computed: {note or 'a model could not be fitted'}"})
 
+    slopes_h = "no by-participant variance in any type's difference from the captured time"
     tests = {t: v for t, v in FIXED_TESTS.items() if t != "condition" or len(conditions) > 1}
     if glmm is not None and glmm_fit is not None:
         mask = (data["n"] > 0).to_numpy()
@@ -78,38 +104,43 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
         n_var = len(glmm.variance)
         full = (glmm.loglik, glmm.aic, glmm.bic, glmm.converged)
 
-        def crit(fit, n_fixed):
-            k = n_fixed + n_var
+        def crit(fit, n_fixed, n_variances=n_var):
+            k = n_fixed + n_variances
             return fit.loglik, fit.deviance + 2 * k, fit.deviance + math.log(fit.n_obs) * k, fit.converged
 
         for term, (_, hypothesis) in tests.items():
-            fit = fit_binomial(counted, glmm.slopes, X=reduced_design(Xc, conditions, term),
-                               start=_start(glmm_fit, term, conditions), se="schur")
-            red = crit(fit, len(fit.beta))
-            row("GLMM", term, hypothesis, len(glmm_fit.beta) - len(fit.beta), 2 * (glmm.loglik - fit.loglik), full, red)
+            Xr = reduced_design(Xc, conditions, term)
+            fit, why = _attempt(lambda Xr=Xr, term=term: fit_binomial(
+                counted, glmm.slopes, X=Xr, start=_start(glmm_fit, term, conditions), se="schur"))
+            row("GLMM", term, hypothesis, len(glmm_fit.beta) - Xr.shape[1], full,
+                crit(fit, len(fit.beta)) if fit is not None else None, note=f"the reduced model: {why}")
         if glmm.slopes:
-            fit = fit_binomial(counted, [], X=Xc, se="schur",
-                               start={k: v for k, v in glmm_fit.theta.items() if not k.startswith("slope")})
-            k = len(fit.beta) + 2
-            red = fit.loglik, fit.deviance + 2 * k, fit.deviance + math.log(fit.n_obs) * k, fit.converged
-            row("GLMM", SLOPES_TEST, "no by-participant variance in any type's difference from the captured time",
-                len(glmm.slopes), 2 * (glmm.loglik - fit.loglik), full, red, boundary=True)
+            fit, why = _attempt(lambda: fit_binomial(
+                counted, [], X=Xc, se="schur", start={k: v for k, v in glmm_fit.theta.items()
+                                                       if not k.startswith("slope")}))
+            row("GLMM", SLOPES_TEST, slopes_h, len(glmm.slopes), full,
+                crit(fit, len(fit.beta), 2) if fit is not None else None, boundary=True,
+                note=f"the reduced model: {why}")
     if lmm is not None:
         start = lmm.theta  # the REML estimates: the ML ones lie close
-        ml = fit_model(data, lmm.slopes, X=X, reml=False, start=start)
-        full = (ml.loglik, ml.aic, ml.bic, ml.converged)
+        ml, why_full = _attempt(lambda: fit_model(data, lmm.slopes, X=X, reml=False, start=start))
+        full = (ml.loglik, ml.aic, ml.bic, ml.converged) if ml is not None else None
+
+        def reduced(Xr, slopes):
+            if ml is None:
+                return None, f"the full model's ML fit: {why_full}"
+            fit, why = _attempt(lambda: fit_model(data, slopes, X=Xr, reml=False, start=start))
+            return ((fit.loglik, fit.aic, fit.bic, fit.converged) if fit is not None else None,
+                    f"the reduced model: {why}")
+
         for term, (_, hypothesis) in tests.items():
-            fit = fit_model(data, lmm.slopes, X=reduced_design(X, conditions, term), reml=False, start=start)
-            row("LMM", term, hypothesis, len(ml.beta) - len(fit.beta), 2 * (ml.loglik - fit.loglik), full,
-                (fit.loglik, fit.aic, fit.bic, fit.converged))
+            Xr = reduced_design(X, conditions, term)
+            red, why = reduced(Xr, lmm.slopes)
+            row("LMM", term, hypothesis, X.shape[1] - Xr.shape[1], full, red, note=why)
         if lmm.slopes:
-            fit = fit_model(data, [], X=X, reml=False, start=start)
-            row("LMM", SLOPES_TEST, "no by-participant variance in any type's difference from the captured time",
-                len(lmm.slopes), 2 * (ml.loglik - fit.loglik), full, (fit.loglik, fit.aic, fit.bic, fit.converged),
-                boundary=True)
-    cols = ["model", "term", "hypothesis", "df", "reference", "lr", "p", "p_naive", "loglik_full", "loglik_reduced",
-            "aic_full", "aic_reduced", "bic_full", "bic_reduced", "converged"]
-    return pd.DataFrame(rows, columns=cols)
+            red, why = reduced(X, [])
+            row("LMM", SLOPES_TEST, slopes_h, len(lmm.slopes), full, red, boundary=True, note=why)
+    return pd.DataFrame(rows, columns=COLUMNS)
 
 
 def _start(fit, term: str, conditions) -> dict[str, float]:
@@ -133,7 +164,7 @@ def criteria(lmm, glmm, lrts) -> dict:
         out["GLMM"] = {"fit": "Laplace", "loglik": glmm.loglik, "deviance": -2 * glmm.loglik, "aic": glmm.aic,
                        "bic": glmm.bic, "n_obs": glmm.n_obs}
     if lmm is not None:
-        ml = lrts[lrts["model"] == "LMM"]
+        ml = lrts[(lrts["model"] == "LMM") & lrts["loglik_full"].notna()]
         first = ml.iloc[0] if len(ml) else None
         out["LMM"] = {"fit": "ML (for comparison; the estimates are REML)", "reml_criterion": lmm.reml_criterion,
                       "n_obs": lmm.n_obs} | (

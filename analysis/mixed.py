@@ -109,16 +109,22 @@ class MixedResult:
         return bool(self.singular)
 
 
+#: :func:`long_rates`' columns and dtypes (``type`` is categorical, its categories in the key's
+#: order); the segment counts are float64 since a table without them leaves them missing.
+LONG_DTYPES = {"participant": "object", "item": "object", "stimulus": "object", "phase": "object",
+               "type": "category", "rate": "float64", "k": "float64", "n": "float64"}
+
+
 def long_rates(scores, cond_scores=None):
-    """One observation per participant x clip x phase x type (columns participant, item, stimulus,
-    phase, type, rate, and the segment counts k of n): ``captured`` from ``scores``
-    (:func:`analysis.table.score_table`, scored rows: its ambiguity, and its marked noise segments
-    of all noise segments), and each condition from ``cond_scores``
-    (:func:`analysis.table.condition_scores`: its detection, its marked signal segments); without
-    it, type ``predicted`` from ``scores``' detection and signal segments."""
+    """One observation per participant x clip x phase x type (columns and dtypes
+    :data:`LONG_DTYPES`: participant, item, stimulus, phase, type, rate, and the segment counts k
+    of n): ``captured`` from ``scores`` (:func:`analysis.table.score_table`, scored rows: its
+    ambiguity, and its marked noise segments of all noise segments), and each condition from
+    ``cond_scores`` (:func:`analysis.table.condition_scores`: its detection, its marked signal
+    segments); without it, type ``predicted`` from ``scores``' detection and signal segments."""
     import pandas as pd
 
-    cols = ["participant", "item", "stimulus", "phase", "type", "rate", "k", "n"]
+    cols = list(LONG_DTYPES)
 
     def rows(t, type_, rate, k, n):  # counts left NaN for tables without them (rates only: no GLMM)
         return t.assign(type=type_, rate=t[rate], k=t[k] if k in t else np.nan, n=t[n] if n in t else np.nan)[cols]
@@ -131,8 +137,9 @@ def long_rates(scores, cond_scores=None):
         if (cond_scores["condition"] == CAPTURED).any():
             raise ValueError(f"a condition is named {CAPTURED!r}, the mixed model's name for the captured time")
         parts.append(rows(cond_scores, cond_scores["condition"], "detection", "hits", "signals"))
-    out = pd.concat(parts, ignore_index=True)
-    out["type"] = pd.Categorical(out["type"], list(dict.fromkeys(out["type"])))  # the key's order of conditions
+    out = pd.concat([p.astype({c: d for c, d in LONG_DTYPES.items() if c != "type"}) for p in parts],
+                    ignore_index=True)
+    out["type"] = pd.Categorical(out["type"].astype(object), list(dict.fromkeys(out["type"])))  # the key's order
     return out[out["rate"].notna()].reset_index(drop=True)
 
 

@@ -97,13 +97,36 @@ def _excluded_zones(e, exclude_transitions: bool, exclude_catch: bool, tolerance
     return zones
 
 
-SCORE_COLUMNS = ["participant", "stimulus", "item", "clip", "version", "phase", "detection", "ambiguity",
-                 "predicted_s", "captured_s", "marked_s", "predicted_marked_s", "captured_marked_s", "hits",
-                 "signals", "false_alarms", "noises", "dprime", "criterion", "event_hits", "event_predicted",
-                 "event_false_alarms", "exposure_min", "false_alarms_per_min", "latency_median_s", "latencies_s",
-                 "excluded"]
-CONDITION_COLUMNS = ["participant", "stimulus", "item", "clip", "version", "phase", "condition", "detection",
-                     "predicted_s", "predicted_marked_s", "hits", "signals", "event_hits", "event_predicted"]
+#: The score table's columns and their dtypes, written out so that a table is the same under pandas
+#: 2 and 3 (pandas 3 would make text columns its ``str`` dtype, pandas 2 ``object``; counts of an
+#: unscored row are missing, so they are float64 here as in the data of a study with one).
+TEXT, FLOAT, INT, LIST = "object", "float64", "int64", "object"
+SCORE_DTYPES = {"participant": TEXT, "stimulus": TEXT, "item": TEXT, "clip": TEXT, "version": INT, "phase": TEXT,
+                "detection": FLOAT, "ambiguity": FLOAT, "predicted_s": FLOAT, "captured_s": FLOAT,
+                "marked_s": FLOAT, "predicted_marked_s": FLOAT, "captured_marked_s": FLOAT, "hits": FLOAT,
+                "signals": FLOAT, "false_alarms": FLOAT, "noises": FLOAT, "dprime": FLOAT, "criterion": FLOAT,
+                "event_hits": FLOAT, "event_predicted": FLOAT, "event_false_alarms": FLOAT, "exposure_min": FLOAT,
+                "false_alarms_per_min": FLOAT, "latency_median_s": FLOAT, "latencies_s": LIST, "excluded": TEXT}
+SCORE_COLUMNS = list(SCORE_DTYPES)
+#: The per-condition scores (scored viewings only, so their counts are whole numbers).
+CONDITION_DTYPES = {"participant": TEXT, "stimulus": TEXT, "item": TEXT, "clip": TEXT, "version": INT,
+                    "phase": TEXT, "condition": TEXT, "detection": FLOAT, "predicted_s": FLOAT,
+                    "predicted_marked_s": FLOAT, "hits": INT, "signals": INT, "event_hits": INT,
+                    "event_predicted": INT}
+CONDITION_COLUMNS = list(CONDITION_DTYPES)
+#: Per participant x phase (:func:`participant_table`), and per condition too
+#: (:func:`condition_participant_table`).
+PARTICIPANT_DTYPES = {"participant": TEXT, "phase": TEXT, "n_clips": INT, "detection": FLOAT, "ambiguity": FLOAT,
+                      "difference": FLOAT, "dprime": FLOAT, "criterion": FLOAT, "event_hit_rate": FLOAT,
+                      "false_alarms_per_min": FLOAT, "latency_median_s": FLOAT}
+CONDITION_PARTICIPANT_DTYPES = {"participant": TEXT, "phase": TEXT, "condition": TEXT, "n_clips": INT,
+                                "detection": FLOAT, "event_hit_rate": FLOAT, "hits": INT, "signals": INT,
+                                "ambiguity": FLOAT, "difference": FLOAT, "dprime": FLOAT, "criterion": FLOAT}
+
+
+def typed(df, dtypes: dict):
+    """``df`` with exactly the columns of ``dtypes``, in its order and of its dtypes."""
+    return df[list(dtypes)].astype(dtypes)
 
 
 @dataclass(frozen=True)
@@ -174,8 +197,8 @@ def score_tables(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_tran
     d, c = dprimes(*(scores.loc[scored, k].to_numpy(float) for k in ("hits", "signals", "false_alarms", "noises")))
     scores["dprime"], scores["criterion"] = np.nan, np.nan
     scores.loc[scored, "dprime"], scores.loc[scored, "criterion"] = d, c
-    scores = scores[SCORE_COLUMNS]
-    return scores, pd.DataFrame(cond_rows, columns=CONDITION_COLUMNS) if by_condition else None
+    cond = typed(pd.DataFrame(cond_rows, columns=CONDITION_COLUMNS), CONDITION_DTYPES) if by_condition else None
+    return typed(scores, SCORE_DTYPES), cond
 
 
 _ROW_COLUMNS = ["participant", "stimulus", "item", "clip", "version", "phase", "excluded", "detection", "ambiguity",
@@ -213,7 +236,6 @@ def participant_table(scores, exclude_participants=()):
     """Per participant x phase (scored rows only): n_clips, detection and ambiguity pooled over
     clips (see the module docstring), difference = detection - ambiguity, d' and c from pooled
     segment counts, event hit rate, false alarms per minute, median hit latency (s)."""
-    import numpy as np
     import pandas as pd
 
     t = scores[(scores["excluded"] == "") & ~scores["participant"].isin(list(exclude_participants))]
@@ -231,8 +253,8 @@ def participant_table(scores, exclude_participants=()):
     out["latency_median_s"] = g["latencies_s"].agg(lambda col: _median([x for row in col for x in row]))
     out = out.reset_index()
     out["phase"] = pd.Categorical(out["phase"], PHASES)
-    return out.sort_values(["participant", "phase"]).reset_index(drop=True).assign(
-        phase=lambda d: d["phase"].astype(str)).astype({"n_clips": np.int64})
+    out = out.sort_values(["participant", "phase"]).reset_index(drop=True)
+    return typed(out.assign(phase=out["phase"].astype(object)), PARTICIPANT_DTYPES)
 
 
 def condition_scores(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_transitions: bool = True,
@@ -255,8 +277,7 @@ def single_condition_scores(scores, condition: str):
             "predicted_marked_s", "hits", "signals", "event_hits", "event_predicted"]
     t = scores[(scores["excluded"] == "") & (scores["predicted_s"] > 0)][cols].copy()
     t.insert(6, "condition", condition)
-    return t.reset_index(drop=True).astype({"hits": "int64", "signals": "int64", "event_hits": "int64",
-                                            "event_predicted": "int64"})
+    return typed(t.reset_index(drop=True), CONDITION_DTYPES)
 
 
 def condition_participant_table(cond_scores, scores, exclude_participants=(), conditions=None):
@@ -285,7 +306,8 @@ def condition_participant_table(cond_scores, scores, exclude_participants=(), co
     order = list(conditions) if conditions is not None else sorted(out["condition"].unique())
     out["condition"] = pd.Categorical(out["condition"], order)
     out = out.drop(columns=["false_alarms", "noises"]).sort_values(["condition", "participant", "phase"])
-    return out.assign(condition=out["condition"].astype(str)).reset_index(drop=True)
+    return typed(out.assign(condition=out["condition"].astype(object)).reset_index(drop=True),
+                 CONDITION_PARTICIPANT_DTYPES)
 
 
 #: The lags (s) of the report's lag-sweep figure, and those of its table of the main results.
