@@ -50,6 +50,17 @@ def write_links(logs: Path, n: int, out: Path) -> dict[str, str]:
         return {row["participant"]: row["link"] for row in csv.DictReader(f)}
 
 
+def need_module(name: str):
+    """``pytest.importorskip``, except under CI (CI=true), where a missing module fails the test
+    module (setup.sh installs every extra the tests use)."""
+    import importlib
+
+    try:
+        return importlib.import_module(name)
+    except ImportError as exc:
+        unavailable(f"the module {name} cannot be imported ({exc}); setup.sh installs it")
+
+
 def need_tool(*names: str) -> None:
     """Skip (fail under CI) unless every program in ``names`` is installed (setup.sh installs them)."""
     import shutil

@@ -15,11 +15,11 @@ import time
 
 import pandas as pd
 import pytest
+from conftest import need_module, need_tool, write_links
 
-pytest.importorskip("aiohttp")
-pytest.importorskip("selenium")
+need_module("aiohttp")
+need_module("selenium")
 
-from conftest import need_tool, write_links  # noqa: E402
 
 CODES = ["W0001", "W0002"]
 

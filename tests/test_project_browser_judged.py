@@ -9,11 +9,11 @@ import subprocess
 import sys
 
 import pytest
+from conftest import need_module, need_tool, write_links
 
-pytest.importorskip("aiohttp")
-pytest.importorskip("selenium")
+need_module("aiohttp")
+need_module("selenium")
 
-from conftest import need_tool, write_links  # noqa: E402
 
 from stimuli.bundle import read_key, read_manifest  # noqa: E402
 from study_app.log import read_log  # noqa: E402

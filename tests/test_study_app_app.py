@@ -7,8 +7,9 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import need_module
 
-pytest.importorskip("PyQt6.QtMultimedia")
+need_module("PyQt6.QtMultimedia")
 
 from PyQt6.QtCore import Qt  # noqa: E402
 from tiny_bundle import FPS, make_bundle  # noqa: E402

@@ -9,11 +9,11 @@ from __future__ import annotations
 import time
 
 import pytest
+from conftest import need_module, need_tool
 
-pytest.importorskip("aiohttp")
-pytest.importorskip("selenium")
+need_module("aiohttp")
+need_module("selenium")
 
-from conftest import need_tool  # noqa: E402
 from tiny_bundle import make_bundle  # noqa: E402
 
 from study_app.log import read_log  # noqa: E402

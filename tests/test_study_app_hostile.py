@@ -14,8 +14,9 @@ import urllib.request
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
+from conftest import need_module
 
-pytest.importorskip("aiohttp")
+need_module("aiohttp")
 
 from tiny_bundle import make_bundle  # noqa: E402
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import time
 
-import pytest
+from conftest import need_module
 
-pytest.importorskip("PyQt6.QtMultimedia")
+need_module("PyQt6.QtMultimedia")
 
 from xwindow import newest_log, wait_for  # noqa: E402
 

@@ -9,8 +9,9 @@ import json
 from contextlib import asynccontextmanager
 
 import pytest
+from conftest import need_module
 
-pytest.importorskip("aiohttp")
+need_module("aiohttp")
 
 from tiny_bundle import make_bundle  # noqa: E402
 

@@ -8,8 +8,9 @@ from __future__ import annotations
 import time
 
 import pytest
+from conftest import need_module
 
-pytest.importorskip("PyQt6.QtMultimedia")
+need_module("PyQt6.QtMultimedia")
 
 from tiny_bundle import make_bundle  # noqa: E402
 from xwindow import events, newest_log, wait_for  # noqa: E402
