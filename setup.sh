@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs everything the project needs on a fresh Debian/Ubuntu machine: the system libraries
 # (headless OpenGL for pyrender, Qt's runtime libraries, Xvfb for screenshots of real windows)
-# and a virtual environment in .venv with the project, all its extras and the test tools.
+# and a virtual environment in .venv with the project, all its extras and the test tools, at the
+# exact versions of the lock (FACESTUDY_LATEST=1: the newest ones; see below and README.md).
 # Run as root or as a user with sudo. Re-running it is harmless.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
@@ -37,14 +38,34 @@ if ! command -v npm >/dev/null; then
 fi
 (cd tests/tools && npm ci --no-audit --no-fund --loglevel=error)
 
-if [ ! -x .venv/bin/python ]; then
-    "$PYTHON" -m venv .venv
+# The Python environment: by default the lock's exact versions, checked against their hashes
+# (requirements/py311-linux.txt, made by requirements/lock.sh); FACESTUDY_LATEST=1 instead takes
+# the newest releases that pyproject.toml's ranges allow (what a new user's pip would choose),
+# FACESTUDY_VENV another folder than .venv (CI keeps both side by side).
+VENV=${FACESTUDY_VENV:-.venv}
+LOCK=requirements/py311-linux.txt
+LATEST=${FACESTUDY_LATEST:-0}
+if [ "$LATEST" != 1 ] && ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+    echo "setup.sh: the lock ($LOCK) is for Python 3.11; $PYTHON is $("$PYTHON" --version 2>&1):" \
+         "installing the newest versions pyproject.toml allows instead (as FACESTUDY_LATEST=1 does)" >&2
+    LATEST=1
 fi
-.venv/bin/python -m pip install --upgrade pip
-# The CPU build of torch (the machine's wheel when it has one); pinned here, not in pyproject,
-# so that a GPU machine can install its own build of a compatible version.
-.venv/bin/python -m pip install "torch==2.13.0"
+if [ ! -x "$VENV/bin/python" ]; then
+    "$PYTHON" -m venv "$VENV"
+fi
+"$VENV/bin/python" -m pip install --upgrade pip
 # pyrender (0.1.45) and its fork pyrender2 install the same module: drop the old one if present
-.venv/bin/python -m pip uninstall -y -q pyrender 2>/dev/null || true
-.venv/bin/python -m pip install -e ".[all,test]"
-echo "setup.sh: done; the environment is .venv (activate with: source .venv/bin/activate)"
+"$VENV/bin/python" -m pip uninstall -y -q pyrender 2>/dev/null || true
+if [ "$LATEST" = 1 ]; then
+    # torch stays at the CPU build of requirements/torch.txt (an unpinned torch is a CUDA build of
+    # several GB); everything else is upgraded to its newest release
+    "$VENV/bin/python" -m pip install -c requirements/torch.txt torch
+    "$VENV/bin/python" -m pip install --upgrade --upgrade-strategy eager -c requirements/torch.txt -e ".[all,test]"
+else
+    "$VENV/bin/python" -m pip install --require-hashes -r "$LOCK"
+    "$VENV/bin/python" -m pip install --no-deps -e .
+fi
+"$VENV/bin/python" -m pip check
+echo "setup.sh: done ($([ "$LATEST" = 1 ] && echo "newest versions" || echo "the lock, $LOCK")):" \
+     "$("$VENV/bin/python" .ci/versions.py)"
+echo "setup.sh: the environment is $VENV (activate with: source $VENV/bin/activate)"

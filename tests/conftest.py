@@ -13,6 +13,18 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 
+#: The modules whose tests check numbers that numpy, scipy, pandas, statsmodels, librosa or torch
+#: compute (marked ``numerical``): CI runs them again on the newest releases, and the analysis'
+#: ones on the lowest versions pyproject.toml allows (.ci/run).
+NUMERICAL = ("test_analysis_", "test_model_fitting_", "test_model_tracks_", "test_model_speech_")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name.startswith(NUMERICAL):
+            item.add_marker(pytest.mark.numerical)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _private_cache(tmp_path_factory):
     """Rig caches and hash memos go to a per-run folder, never the user's cache."""
@@ -79,7 +91,7 @@ def xscreen():
 
     if shutil.which("Xvfb") is None or shutil.which("xdotool") is None:
         unavailable("Xvfb and xdotool are needed (Debian packages xvfb, xdotool; setup.sh installs them)")
-    screen = XScreen(90 + os.getpid() % 100)
+    screen = XScreen()
     yield screen
     screen.close()
 

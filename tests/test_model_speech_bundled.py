@@ -30,15 +30,26 @@ def test_shipped_and_documented(bundled):
     assert len(bundled.shapes) == 27 and bundled.features.feature_set == "aweight"
 
 
-def test_beats_both_baselines_on_the_validation_take(bundled, corpus):
-    from model.speech.evaluate import evaluate
+@pytest.fixture(scope="module")
+def evaluated(data_dir, tmp_path_factory):
+    """``python -m model evaluate`` of the bundled model on the validation take, run once: (its
+    result, its output folder); both tests below read what it wrote."""
+    out = tmp_path_factory.mktemp("evaluate") / "eval"
+    run = subprocess.run([sys.executable, "-m", "model", "evaluate", str(bundled_path()), "--takes", "1114_2_05",
+                          "--out", str(out)], capture_output=True, text=True, timeout=600)
+    return run, out
 
-    summary, per_shape = evaluate(bundled, corpus, ["1114_2_05"])
-    s = summary.set_index("method")
+
+def test_beats_both_baselines_on_the_validation_take(evaluated):
+    import pandas as pd
+
+    run, out = evaluated
+    assert run.returncode == 0, run.stderr
+    s = pd.read_csv(out / "summary.csv").set_index("method")
     assert s.loc["model", "mse"] < s.loc["mean_pose", "mse"]
     assert s.loc["model", "mse"] < s.loc["ridge", "mse"]
     assert s.loc["model", "jaw_r"] > s.loc["ridge", "jaw_r"]
-    assert set(per_shape["method"]) == {"model", "mean_pose", "ridge"}
+    assert set(pd.read_csv(out / "per_shape.csv")["method"]) == {"model", "mean_pose", "ridge"}
 
 
 def test_streaming_equals_offline_for_the_bundled_model(bundled, data_dir):
@@ -59,9 +70,8 @@ def test_predict_command_on_unseen_english_speech(data_dir, tmp_path):
     assert track.column("jawOpen").max() > 0.1  # the mouth moves on speech
 
 
-def test_evaluate_command(data_dir, tmp_path):
-    out = subprocess.run([sys.executable, "-m", "model", "evaluate", str(bundled_path()), "--takes", "1114_2_05",
-                          "--out", str(tmp_path / "eval")], capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stderr
-    assert (tmp_path / "eval" / "summary.csv").is_file() and (tmp_path / "eval" / "1114_2_05.png").is_file()
-    assert "ridge" in out.stdout and "mean_pose" in out.stdout
+def test_evaluate_command(evaluated):
+    run, out = evaluated
+    assert run.returncode == 0, run.stderr
+    assert (out / "summary.csv").is_file() and (out / "1114_2_05.png").is_file()
+    assert "ridge" in run.stdout and "mean_pose" in run.stdout

@@ -16,10 +16,19 @@ from study_app.log import read_log
 class XScreen:
     """An Xvfb display; :meth:`start_app` runs ``python -m study_app`` on it."""
 
-    def __init__(self, display: int):
-        self.display = f":{display}"
-        self.proc = subprocess.Popen(["Xvfb", self.display, "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    def __init__(self):
+        # Xvfb picks a free display and writes its number to the pipe (-displayfd): parallel test
+        # workers never share one
+        read, write = os.pipe()
+        self.proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1280x1024x24", "-nolisten",
+                                      "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, pass_fds=(write,))
+        os.close(write)
+        with os.fdopen(read) as f:
+            number = f.readline().strip()
+        if not number.isdigit():
+            self.proc.kill()
+            raise RuntimeError("Xvfb did not start (it named no display)")
+        self.display = f":{number}"
         self.env = {**os.environ, "DISPLAY": self.display, "QT_QPA_PLATFORM": "xcb"}
         deadline = time.monotonic() + 20
         while subprocess.run(["xdotool", "getmouselocation"], env=self.env, capture_output=True).returncode:
