@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # Refreshes the locks of exact versions, with hashes, for Python 3.11 on x86-64 Linux
-# (manylinux_2_28), made by uv (https://docs.astral.sh/uv/, `pip install uv`):
+# (manylinux_2_36: glibc 2.36, Debian 12), made by uv (https://docs.astral.sh/uv/, `pip install uv`):
 #   requirements/py311-linux.txt    the project with all its extras and the test tools: what
 #                                   setup.sh installs by default;
 #   requirements/py311-lowest.txt   the analysis at the lowest versions pyproject.toml allows
 #                                   (uv's --resolution lowest-direct): CI runs the analysis on it.
 #
-#     bash requirements/lock.sh             # the newest versions pyproject.toml's ranges allow
-#     bash requirements/lock.sh --upgrade-package pandas    # one package only (uv's options)
+#     bash requirements/lock.sh --upgrade   # every package to the newest version the ranges allow
+#     bash requirements/lock.sh --upgrade-package pandas    # one package only
+#     bash requirements/lock.sh             # keep the locked versions; lock only what pyproject.toml added
+#
+# (uv's options pass through; without --upgrade uv keeps what the lock already pins.)
 #
 # torch is held at the CPU build that setup.sh has always installed (requirements/torch.txt); uv
 # finds it in $PIP_FIND_LINKS (a local wheel folder) when that is set, otherwise on PyTorch's CPU
@@ -25,7 +28,7 @@ if [ -n "${PIP_FIND_LINKS:-}" ]; then
 else
     SOURCE=(--extra-index-url https://download.pytorch.org/whl/cpu --index-strategy unsafe-best-match)
 fi
-COMMON=(--python-version 3.11 --python-platform x86_64-manylinux_2_28 --generate-hashes
+COMMON=(--python-version 3.11 --python-platform x86_64-manylinux_2_36 --generate-hashes
         --custom-compile-command "bash requirements/lock.sh")
 "$UV" pip compile pyproject.toml --extra all --extra test --constraint requirements/torch.txt "${COMMON[@]}" \
     "${SOURCE[@]}" "$@" --output-file requirements/py311-linux.txt
