@@ -14,20 +14,25 @@ deviance is
     D(theta, beta) = 2 f(u*) + log |A|,   A = Lambda Z' W Z Lambda + I,   W = diag(n mu (1 - mu)) at u*
 
 (the binomial coefficients included, as in lme4's ``logLik``). D is minimized over (theta >= 0,
-beta) by bounded L-BFGS-B with its exact gradient: at u* the gradient of f in u is zero, so the
-first part's derivative is that at fixed u, and ``d log|A| = tr(A^-1 dA)`` needs only the diagonal
-of ``Z Lambda A^-1 Lambda Z'`` (one leverage per row) and the derivative of u* by implicit
-differentiation (:meth:`_Model.gradient`). lme4 instead runs Nelder-Mead and BOBYQA without
-derivatives; on a report's data (64 000 rows, 13 parameters) that takes minutes where this takes
-seconds, and both reach the same optimum (tests: lme4's ``cbpp`` fit; the gradient against
-finite differences).
+beta) by :func:`analysis.optimum.search`: bounded L-BFGS-B with its exact gradient from several
+starts, a probe of every sd at 0 (D is even in each theta, so its derivative there is 0 and a
+gradient method cannot leave the bound; the probe evaluates D off it), and a derivative-free
+polish (NLopt's Nelder-Mead, then BOBYQA, as lme4 runs them). At the mode u* the gradient of f in
+u is zero, so the first part's derivative is that at fixed u, and ``d log|A| = tr(A^-1 dA)`` needs
+only the diagonal of ``Z Lambda A^-1 Lambda Z'`` (one leverage per row) and the derivative of u* by
+implicit differentiation (:meth:`_Model.gradient`). lme4 runs Nelder-Mead and BOBYQA without
+derivatives alone; on a report's data (64 000 rows, 13 parameters) that takes minutes where the
+gradient method takes seconds. Checked against lme4's ``cbpp`` fit, the gradient against finite
+differences, and on 100 simulated studies against an independent dense Laplace fit
+(tests/test_analysis_fit_property.py).
 
 The fixed effects' covariance is, as lme4's default ``use.hessian = TRUE``, from the Hessian of D
-over (theta, beta) (central differences of the exact gradient; the variances on their bound 0 are
+over (theta, beta) (forward differences of the exact gradient; the variances on their bound 0 are
 held there), ``cov(beta) = 2 H^-1``; with ``se="schur"`` it is the inverse of the Schur complement
 ``X' W X - X' W Z Lambda A^-1 Lambda Z' W X`` at the optimum (lme4's ``use.hessian = FALSE``).
 Convergence is judged as lme4's ``checkConv`` does: the largest component of ``H^-1 g`` (the
-gradient scaled by the Hessian) below 0.002.
+gradient scaled by the Hessian) below 0.002; and, beyond lme4's check, no sd at 0 may lower D by
+leaving its bound (the probe).
 
 Random-effect terms that share one grouping factor (a participant's intercept and slopes) are
 factored block by block, the others (the items) by a dense Cholesky of their Schur complement, so
@@ -62,6 +67,8 @@ class GLMMFit:
     se_method: str = "hessian"
     warnings: list[str] = field(default_factory=list)
     pearson_dispersion: float = math.nan  # sum of squared Pearson residuals / (rows - parameters)
+    starts: list = field(default_factory=list)  # analysis.optimum.StartResult: what each start reached
+    disagreement: str | None = None  # why the starts disagree, or None
 
     @property
     def se(self) -> np.ndarray:
@@ -404,39 +411,60 @@ def _glm_start(model_fixed: _Model, p: int, max_iter: int = 50) -> np.ndarray:
     return beta
 
 
+#: Generic starts of every fit (sds on the logit scale, all terms alike), beside the caller's.
+STARTS = (1.0, 0.25)
+
+
+def start_points(terms, start, generic=STARTS) -> list[np.ndarray]:
+    """The sds to start from: the caller's ``start`` (one for all, or per term, 1.0 where a term is
+    not named), then each of ``generic`` for all terms, without repeats."""
+    first = np.array([start.get(name, 1.0) if isinstance(start, dict) else start for name in terms], float)
+    out = [first]
+    for g in generic:
+        cand = np.full(len(terms), float(g))
+        if not any(np.array_equal(cand, o) for o in out):
+            out.append(cand)
+    return out
+
+
 def fit_laplace(k, n, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarray | None]], *,
                 start: float | dict[str, float] = 1.0, beta_start=None, max_iter: int = 1000,
-                se: str = "hessian") -> GLMMFit:
+                se: str = "hessian", starts=STARTS, polish: bool = True) -> GLMMFit:
     """Laplace fit of the binomial GLMM (module docstring); ``k`` successes of ``n`` trials per row,
-    ``terms`` as for :func:`analysis.lmm.fit_reml`. ``start``: the sds to start from (one for all,
-    or per term); ``beta_start``: the fixed effects to start from (default: the logistic regression
-    without random effects). ``se``: ``"hessian"`` (lme4's default; the Hessian also judges
-    convergence) or ``"schur"`` (module docstring; no Hessian is formed and convergence is
-    L-BFGS-B's own test: for fits whose likelihood alone is wanted)."""
-    from scipy.optimize import minimize
+    ``terms`` as for :func:`analysis.lmm.fit_reml`. The optimum is searched for by
+    :func:`analysis.optimum.search`: L-BFGS-B on the exact gradient from ``start`` (the sds, one for
+    all or per term) and from each generic start in ``starts``, a probe of every sd at 0 (the
+    gradient is 0 there by symmetry), and a derivative-free polish (Nelder-Mead, then BOBYQA; off
+    with ``polish=False``). ``beta_start``: the fixed effects to start from (default: the logistic
+    regression without random effects). ``se``: ``"hessian"`` (lme4's default; the Hessian also
+    judges convergence) or ``"schur"`` (module docstring; no Hessian is formed: for fits whose
+    likelihood alone is wanted). Either way the fit has converged only if no sd at 0 can leave
+    its bound and lower the deviance."""
+    from .optimum import search
 
     if se not in ("hessian", "schur"):
         raise ValueError(f"se must be 'hessian' or 'schur', got {se!r}")
     X = as_float_array(X)
     model = _Model(k, n, X, terms)
     t, p = len(terms), X.shape[1]
-    theta0 = np.array([start.get(name, 1.0) if isinstance(start, dict) else start for name in terms], float)
     beta0 = _glm_start(model, p) if beta_start is None else np.asarray(beta_start, float)
     scale = max(1.0, float(model.n.sum()) / 1e3)  # keeps L-BFGS-B's tolerances relative to the data's size
 
     def fun(x):
-        dev, g = model.gradient(x[:t], x[t:])
-        return dev / scale, g / scale
+        return model.gradient(x[:t], x[t:])
 
-    x0 = np.concatenate([theta0, beta0])
-    bounds = [(0.0, None)] * t + [(None, None)] * p
-    res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": max_iter, "ftol": 1e-12, "gtol": 1e-6, "maxcor": 20})
-    x = res.x.copy()
-    x[:t] = np.where(x[:t] < 1e-6, 0.0, x[:t])  # the boundary, where the optimizer stopped within its step
+    points = [np.concatenate([theta0, beta0]) for theta0 in start_points(terms, start, starts)]
+    found = search(fun, points, np.arange(t + p) < t, jac=True, max_iter=max_iter, ftol=1e-12, gtol=1e-6,
+                   scale=scale, polish=polish, value=lambda x: model.deviance(x[:t], x[t:]))
+    x = found.x
     s = model.mode(x[:t], x[t:])
     dev, g = model.gradient(x[:t], x[t:], s)
     warnings = []
+    if found.disagreement:
+        warnings.append(found.disagreement)
+    stuck = [list(terms)[k] for k in found.off_bound]
+    if stuck:
+        warnings.append(f"not converged: moving {', '.join(stuck)} off 0 lowers the deviance")
     if se == "hessian":
         free = np.concatenate([x[:t] > 0, np.ones(p, bool)])  # parameters off their bound
         H = _hessian(model, x, free, t, g)
@@ -449,20 +477,26 @@ def fit_laplace(k, n, X, names: list[str], terms: dict[str, tuple[np.ndarray, np
         if not pd_ok:
             warnings.append("the Hessian of the deviance is not positive definite at the optimum: standard errors "
                             "from the Schur complement instead")
-        converged = bool(scaled < CONVERGENCE_TOL)
-        if not converged:
+        converged = bool(scaled < CONVERGENCE_TOL) and not stuck
+        if scaled >= CONVERGENCE_TOL:
             warnings.append(f"not converged: the Hessian-scaled gradient's largest component is {scaled:.3g} "
                             f"(tolerance {CONVERGENCE_TOL:g})")
         cov, se_method = (2.0 * Hinv[-p:, -p:], "hessian") if pd_ok else (model.schur_cov(s), "schur")
-    else:  # no Hessian: L-BFGS-B's own test, and the Schur complement's standard errors
-        scaled, converged = math.nan, bool(res.success)
-        if not converged:
-            warnings.append(f"not converged: {res.message}")
+    else:  # no Hessian: the projected gradient, and the Schur complement's standard errors
+        free = np.concatenate([x[:t] > 0, np.ones(p, bool)])
+        scaled = math.nan
+        gmax = float(np.abs(g[free]).max(initial=0.0)) / scale
+        converged = gmax < 1e-3 and not stuck
+        if gmax >= 1e-3:
+            warnings.append(f"not converged: the gradient's largest free component is {gmax:.3g} (per 1000 trials)")
         cov, se_method = model.schur_cov(s), "schur"
     theta = dict(zip(terms, map(float, x[:t]), strict=True))
-    return GLMMFit(list(names), x[t:], cov, theta, float(dev), converged, f"L-BFGS-B: {res.message} "
-                   f"({res.nit} iterations, {res.nfev} evaluations)", len(model.k), scaled, se_method, warnings,
-                   model.pearson_dispersion(s, t + p))
+    how = f"{len(found.starts)} start(s), {found.evaluations} evaluations"
+    if found.polished:
+        how += f", polished by {' and '.join(found.polished)}"
+    return GLMMFit(list(names), x[t:], cov, theta, float(dev), converged, f"L-BFGS-B with boundary probes ({how})",
+                   len(model.k), scaled, se_method, warnings, model.pearson_dispersion(s, t + p),
+                   starts=found.starts, disagreement=found.disagreement)
 
 
 def _hessian(model: _Model, x: np.ndarray, free: np.ndarray, t: int, g0: np.ndarray) -> np.ndarray:

@@ -11,9 +11,12 @@ of ``Lambda Z'Z Lambda + I`` and the fixed-effects block R_X give the profiled R
 
     d(theta) = log|L|^2 + log|R_X|^2 + (n - p) (1 + log(2 pi r^2 / (n - p)))
 
-(r^2 the penalized residual sum of squares), minimized over theta >= 0 by bounded L-BFGS-B (lme4
-uses BOBYQA; both reach a variance of exactly 0 on the boundary, which is what lme4's
-``isSingular`` tests). Z'Z, Z'X, Z'y, X'X, X'y and y'y are formed once, so an evaluation costs one
+(r^2 the penalized residual sum of squares), minimized over theta >= 0 by
+:func:`analysis.optimum.search`: bounded L-BFGS-B from several starts, a probe of every theta at 0
+(the criterion is even in theta, so a gradient method cannot leave 0 once there) and a
+derivative-free polish (NLopt's Nelder-Mead and BOBYQA; lme4 uses BOBYQA). A variance can end at
+exactly 0 on the boundary, which is what lme4's ``isSingular`` tests.
+Z'Z, Z'X, Z'y, X'X, X'y and y'y are formed once, so an evaluation costs one
 dense Cholesky of q x q (q = random-effect levels, a few hundred here) whatever n is. Checked against
 lme4 on its Penicillin (crossed intercepts) and sleepstudy (uncorrelated slopes) fits.
 """
@@ -25,6 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: Generic starts of every fit (relative sds, all terms alike), beside the caller's.
+STARTS = (1.0, 0.25)
 #: A relative parameter (a random effect's sd / the residual sd, or a diagonal element of the
 #: block's covariance factor) below this is on its bound: the fit is singular (lme4's isSingular).
 SINGULAR_TOL = 1e-4
@@ -44,6 +49,8 @@ class LMMFit:
     block: list[str] = field(default_factory=list)  # the terms sharing the largest grouping factor
     block_factor: np.ndarray | None = None  # their relative covariance factor T (correlated fits only)
     reml: bool = True  # False: a maximum-likelihood fit
+    starts: list = field(default_factory=list)  # analysis.optimum.StartResult: what each start reached
+    disagreement: str | None = None  # why the starts disagree, or None
 
     @property
     def n_params(self) -> int:
@@ -222,7 +229,7 @@ def _blocked(terms: dict) -> list[str]:
 
 def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarray | None]],
              start: float | dict[str, float] = 1.0, correlated: bool = False, max_iter: int = 400,
-             reml: bool = True) -> LMMFit:
+             reml: bool = True, starts=STARTS, polish: bool = True) -> LMMFit:
     """REML fit of ``y = X beta + Z b + e`` (module docstring); ``terms``: see :func:`random_design`.
     ``correlated``: the terms that share the largest grouping factor get a full covariance matrix
     (lme4's ``(1 + x | g)``) instead of independent variances (``(1 + x || g)``). ``max_iter``:
@@ -231,7 +238,8 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
     ``reml=False``: maximum likelihood instead (lme4's ``REML = FALSE``;
     the fit to compare models that differ in their fixed effects by likelihood ratio)."""
     from scipy.linalg import cho_solve
-    from scipy.optimize import minimize
+
+    from .optimum import search
 
     y, X = as_float_array(y), as_float_array(X)
     Z, owner = random_design(terms, len(y))
@@ -264,24 +272,18 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
     def first(name):  # a term's relative sd to start from (``start``: one for all, or per term)
         return float(start.get(name, 1.0)) if isinstance(start, dict) else float(start)
 
-    block_start = np.array([first(t) for t in blocked])
-    x0 = np.concatenate([(np.diag(block_start)[rows, cols] if correlated else block_start),
-                         np.array([first(t) for t in prof.dense_terms])])
-    bounds = [(0.0, None) if (not correlated or rows[i] == cols[i]) else (None, None) for i in range(n_block)]
-    bounds += [(0.0, None)] * len(d_index)
-    with np.errstate(invalid="ignore"):  # inf - inf in a finite difference next to where the factor fails
-        res = minimize(criterion, x0, method="L-BFGS-B", bounds=bounds,
-                       options={"maxiter": max_iter, "ftol": 1e-12, "gtol": 1e-7})
-        # polished by a bounded simplex from there (the criterion is flat along a factor with few
-        # levels); its tolerance on the criterion is relative to the criterion's size
-        polish = minimize(criterion, res.x, method="Nelder-Mead", bounds=bounds,
-                          options={"xatol": 1e-6, "fatol": 1e-11 * max(1.0, abs(res.fun)),
-                                   "maxiter": max_iter // 2 * len(x0), "initial_simplex": _simplex(res.x)})
-    # converged: the simplex found no lower point within its tolerance around the optimum kept
-    x, converged = (polish.x, bool(polish.success)) if polish.fun <= res.fun else (res.x, res.success or polish.success)
-    message = f"L-BFGS-B: {res.message}; Nelder-Mead: {polish.message}"
-    on_bound = np.array([b[0] == 0.0 for b in bounds]) & (x < 1e-8)
-    x = np.where(on_bound, 0.0, x)  # the boundary, where the optimizer stopped within its step
+    def point(values):  # the parameter vector of relative sds (term -> sd), off-diagonals 0
+        b = np.array([values(t) for t in blocked])
+        return np.concatenate([(np.diag(b)[rows, cols] if correlated else b), [values(t) for t in prof.dense_terms]])
+
+    points = [point(first)] + [point(lambda _t, g=g: g) for g in starts if not np.all(point(first) == g)]
+    bounded = np.array([(not correlated or rows[i] == cols[i]) for i in range(n_block)] + [True] * len(d_index))
+    found = search(criterion, points, bounded, max_iter=max_iter, ftol=1e-12, gtol=1e-7, polish=polish)
+    x, converged = found.x, found.converged
+    message = f"L-BFGS-B with boundary probes ({len(found.starts)} start(s), {found.evaluations} evaluations" + (
+        f", polished by {' and '.join(found.polished)})" if found.polished else ")")
+    if found.disagreement:
+        message += f"; {found.disagreement}"
     T, theta_d = unpack(x)
     beta, r2, ld_l, ld_x, RX = prof.solve(T, theta_d)
     df = len(y) - X.shape[1] if reml else len(y)
@@ -293,10 +295,5 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
     for k, t in zip(d_index, theta_d, strict=True):
         theta[list(terms)[k]] = float(t)
     return LMMFit(list(names), beta, cov, float(sigma2), theta, prof.criterion_at(T, theta_d, reml), converged, message,
-                  len(y), block=list(blocked), block_factor=T if correlated else None, reml=reml)
-
-
-def _simplex(x: np.ndarray) -> np.ndarray:
-    """A small simplex around ``x`` (1% of each coordinate, at least 1e-3), inside theta >= 0."""
-    steps = np.maximum(np.abs(x) * 0.01, 1e-3)
-    return np.vstack([x, x + np.diag(steps)])
+                  len(y), block=list(blocked), block_factor=T if correlated else None, reml=reml, starts=found.starts,
+                  disagreement=found.disagreement)

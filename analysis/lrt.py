@@ -54,7 +54,14 @@ def chibar_p(lr: float, k: int) -> float:
 FIT_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
 
 COLUMNS = ["model", "term", "hypothesis", "df", "reference", "lr", "p", "p_naive", "loglik_full", "loglik_reduced",
-           "aic_full", "aic_reduced", "bic_full", "bic_reduced", "converged", "note"]
+           "aic_full", "aic_reduced", "bic_full", "bic_reduced", "converged", "note", "starts"]
+
+
+def _agreement(full, reduced) -> str:
+    """Where the starts of the full or the reduced model disagree (analysis.optimum), what they say."""
+    parts = [f"{name}: {fit.disagreement}" for name, fit in (("full", full), ("reduced", reduced))
+             if fit is not None and getattr(fit, "disagreement", None)]
+    return "; ".join(parts) or "agree"
 
 
 def _attempt(fit):
@@ -82,8 +89,9 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
     rows = []
     nan4 = (math.nan, math.nan, math.nan, False)
 
-    def row(model, term, hypothesis, df, full, reduced, boundary=False, note=""):
-        """``full``, ``reduced``: (loglik, aic, bic, converged) of each model, or None: not fitted."""
+    def row(model, term, hypothesis, df, full, reduced, boundary=False, note="", starts="agree"):
+        """``full``, ``reduced``: (loglik, aic, bic, converged) of each model, or None: not fitted;
+        ``starts``: whether each model's starts reached one optimum ("agree"), or what they reached."""
         computed = full is not None and reduced is not None
         lr = max(2.0 * (full[0] - reduced[0]), 0.0) if computed else math.nan
         p_naive = float(chi2.sf(lr, df)) if df > 0 and computed else math.nan
@@ -94,7 +102,8 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
                      "p_naive": p_naive if boundary else math.nan, "loglik_full": full[0], "loglik_reduced": reduced[0],
                      "aic_full": full[1], "aic_reduced": reduced[1], "bic_full": full[2], "bic_reduced": reduced[2],
                      "converged": bool(full[3] and reduced[3]),
-                     "note": "" if computed else f"not computed: {note or 'a model could not be fitted'}"})
+                     "note": "" if computed else f"not computed: {note or 'a model could not be fitted'}",
+                     "starts": starts})
 
     slopes_h = "no by-participant variance in any type's difference from the captured time"
     tests = {t: v for t, v in FIXED_TESTS.items() if t != "condition" or len(conditions) > 1}
@@ -113,14 +122,15 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
             fit, why = _attempt(lambda Xr=Xr, term=term: fit_binomial(
                 counted, glmm.slopes, X=Xr, start=_start(glmm_fit, term, conditions), se="schur"))
             row("GLMM", term, hypothesis, len(glmm_fit.beta) - Xr.shape[1], full,
-                crit(fit, len(fit.beta)) if fit is not None else None, note=f"the reduced model: {why}")
+                crit(fit, len(fit.beta)) if fit is not None else None, note=f"the reduced model: {why}",
+                starts=_agreement(glmm_fit, fit))
         if glmm.slopes:
             fit, why = _attempt(lambda: fit_binomial(
                 counted, [], X=Xc, se="schur", start={k: v for k, v in glmm_fit.theta.items()
                                                        if not k.startswith("slope")}))
             row("GLMM", SLOPES_TEST, slopes_h, len(glmm.slopes), full,
                 crit(fit, len(fit.beta), 2) if fit is not None else None, boundary=True,
-                note=f"the reduced model: {why}")
+                note=f"the reduced model: {why}", starts=_agreement(glmm_fit, fit))
     if lmm is not None:
         start = lmm.theta  # the REML estimates: the ML ones lie close
         ml, why_full = _attempt(lambda: fit_model(data, lmm.slopes, X=X, reml=False, start=start))
@@ -128,18 +138,18 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
 
         def reduced(Xr, slopes):
             if ml is None:
-                return None, f"the full model's ML fit: {why_full}"
+                return None, f"the full model's ML fit: {why_full}", "agree"
             fit, why = _attempt(lambda: fit_model(data, slopes, X=Xr, reml=False, start=start))
             return ((fit.loglik, fit.aic, fit.bic, fit.converged) if fit is not None else None,
-                    f"the reduced model: {why}")
+                    f"the reduced model: {why}", _agreement(ml, fit))
 
         for term, (_, hypothesis) in tests.items():
             Xr = reduced_design(X, conditions, term)
-            red, why = reduced(Xr, lmm.slopes)
-            row("LMM", term, hypothesis, X.shape[1] - Xr.shape[1], full, red, note=why)
+            red, why, agree = reduced(Xr, lmm.slopes)
+            row("LMM", term, hypothesis, X.shape[1] - Xr.shape[1], full, red, note=why, starts=agree)
         if lmm.slopes:
-            red, why = reduced(X, [])
-            row("LMM", SLOPES_TEST, slopes_h, len(lmm.slopes), full, red, boundary=True, note=why)
+            red, why, agree = reduced(X, [])
+            row("LMM", SLOPES_TEST, slopes_h, len(lmm.slopes), full, red, boundary=True, note=why, starts=agree)
     return pd.DataFrame(rows, columns=COLUMNS)
 
 

@@ -103,6 +103,9 @@ class MixedResult:
     dispersion: float = float("nan")  # GLMM: Pearson chi-square / residual df
     se_method: str = ""
     theta: dict[str, float] = field(default_factory=dict)  # relative sds (LMM) or sds (GLMM) of the final fit
+    starts: list[dict] = field(default_factory=list)  # each start of the final fit: its sds and the deviance it reached
+    disagreement: str | None = None  # why the starts disagree (analysis.optimum), or None
+    maximal_criterion: float = float("nan")  # reml_criterion of the maximal model's fit (before any fallback)
 
     @property
     def is_singular(self) -> bool:
@@ -256,6 +259,7 @@ def mixed_model(scores, cond_scores=None, data=None, X=None) -> MixedResult:
     conditions = conditions_of(data)
     slopes, fallback = list(conditions), None
     r = fit_model(data, slopes, X=X)
+    maximal = r.reml_criterion
     singular = list(r.singular)
     flat = [c for c in slopes if _slope_name(c) in r.singular]
     if flat:
@@ -269,13 +273,23 @@ def mixed_model(scores, cond_scores=None, data=None, X=None) -> MixedResult:
     if fallback is not None:
         r = fit_model(data, slopes, X=X)
         singular += [k for k in r.singular if k not in singular]
-    caught = [] if r.converged else [f"the optimizer stopped before convergence: {r.message}"]
+    caught = ([] if r.converged else [f"the optimizer stopped before convergence: {r.message}"]) + (
+        [r.disagreement] if r.disagreement else [])
     return MixedResult(_fixed(r.names, r.beta, r.se, conditions), r.variances | {"residual": r.sigma2}, r.n_obs,
                        int(data["participant"].nunique()), int(data["item"].nunique()), r.converged, slopes=slopes,
                        fallback=fallback, formula=f"{FORMULA} + {_random_formula(slopes, conditions)}",
                        reml_criterion=r.reml_criterion, warnings=caught, at_zero=list(r.singular),
                        singular=singular, loglik=r.loglik, aic=r.aic, bic=r.bic,
-                       se_method="REML: sigma^2 (R_X' R_X)^-1", theta=dict(r.theta))
+                       se_method="REML: sigma^2 (R_X' R_X)^-1", theta=dict(r.theta), starts=start_records(r),
+                       disagreement=r.disagreement, maximal_criterion=maximal)
+
+
+def start_records(fit) -> list[dict]:
+    """Each start of a fit (:class:`analysis.optimum.StartResult`) as stats.json holds it: the sds
+    it started from (term -> sd), the deviance it reached, its restarts from the boundary probe."""
+    names = list(fit.theta)
+    return [{"start": dict(zip(names, s.start[:len(names)], strict=True)), "deviance": s.deviance,
+             "escapes": s.escapes} for s in fit.starts]
 
 
 def separation(data) -> list[str]:
@@ -303,6 +317,7 @@ def binomial_model(scores, cond_scores=None, data=None, X=None) -> tuple[MixedRe
     conditions = conditions_of(data)
     slopes, fallback = list(conditions), None
     r = fit_binomial(data, slopes, X=X)
+    maximal = r.deviance
     singular = list(r.singular)
     flat = [c for c in slopes if _slope_name(c) in r.singular]
     if not r.converged and slopes:
@@ -328,4 +343,5 @@ def binomial_model(scores, cond_scores=None, data=None, X=None) -> tuple[MixedRe
                        at_zero=[k for k in r.singular if k in variance], singular=singular, family="binomial",
                        loglik=r.loglik, aic=aic, bic=bic, dispersion=r.pearson_dispersion,
                        se_method="Hessian of the deviance" if r.se_method == "hessian" else
-                       "Schur complement (the Hessian was not positive definite)", theta=dict(r.theta)), r
+                       "Schur complement (the Hessian was not positive definite)", theta=dict(r.theta),
+                       starts=start_records(r), disagreement=r.disagreement, maximal_criterion=maximal), r

@@ -209,7 +209,8 @@ def _model_summary(mm, why: str | None) -> dict:
             "variance": mm.variance, "n_obs": mm.n_obs, "n_participants": mm.n_participants, "n_items": mm.n_items,
             "converged": mm.converged, "random_slopes": mm.slopes, "fallback": mm.fallback,
             "singular": mm.singular, "variances_at_zero": mm.at_zero, "warnings": mm.warnings,
-            "loglik": mm.loglik, "aic": mm.aic, "bic": mm.bic, "dispersion": mm.dispersion, "se_method": mm.se_method}
+            "loglik": mm.loglik, "aic": mm.aic, "bic": mm.bic, "dispersion": mm.dispersion, "se_method": mm.se_method,
+            "starts": mm.starts, "starts_disagree": mm.disagreement, "maximal_criterion": mm.maximal_criterion}
 
 
 def _judged_stats(r: StudyResults, plan=None) -> dict:

@@ -276,16 +276,36 @@ def test_report_states_the_random_slopes(three, three_path, tmp_path):
     from analysis.report import build_report
     from analysis.results import ReportSettings
 
-    write_logs(three, tmp_path / "logs", 8, ObserverModel(), seed=5)
+    # participants' hit probabilities vary widely (Beta, concentration 2)
+    write_logs(three, tmp_path / "logs", 8, ObserverModel(hit_concentration=2.0), seed=5)
     build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_boot=100))
     mm = json.loads((tmp_path / "report" / "stats.json").read_text())["mixed_model"]
     terms = [f["term"] for f in mm["fixed"]]
     assert terms[1:4] == ["lstm - captured (first viewing)", "ridge - captured (first viewing)",
                           "control - captured (first viewing)"]
-    assert set(mm["random_slopes"]) <= {"lstm", "ridge", "control"}
-    assert (mm["fallback"] is None) == (len(mm["random_slopes"]) == 3)
+    # the maximal model's REML fit is the maximum an independent dense fit finds (its slopes at 0
+    # are then really at 0), and the slopes kept are exactly those above 0
+    from test_analysis_fit_property import independent_lmm
+
+    from analysis.lmm import random_design
+    from analysis.load import load_sessions
+    from analysis.mixed import design, long_rates, random_terms
+    from analysis.table import score_tables
+
+    data = long_rates(*score_tables(load_sessions(three_path, [tmp_path / "logs"])))
+    terms_ = random_terms(data, ["lstm", "ridge", "control"])
+    Z, owner = random_design(terms_, len(data))
+    groups = np.array([list(terms_).index(o) for o in owner])
+    best = independent_lmm(data["rate"].to_numpy(float), design(data).to_numpy(), Z.toarray(), groups, reml=True)
+    maximal = -0.5 * mm["maximal_criterion"]
+    assert maximal == pytest.approx(best, abs=1e-6)
+    at_zero = [c for c in ("lstm", "ridge", "control") if f"slope: {c} - captured" in mm["singular"]]
+    assert mm["random_slopes"] == [c for c in ("lstm", "ridge", "control") if c not in at_zero]
+    assert (mm["fallback"] is None) == (not at_zero)
     html = (tmp_path / "report" / "report.html").read_text()
-    assert ("The maximal model was fitted" in html) or ("Fallback: " in html)
+    lmm_text = html.split("Linear mixed model of the rates")[1].split("</p>")[0]
+    assert ("The maximal model was fitted" in lmm_text) == (not at_zero)
+    assert ("Fallback: " in lmm_text) == bool(at_zero)
     assert set(mm["variances_at_zero"]) <= set(mm["variance"])
     # a variance at 0 anywhere (an intercept too) is a singular fit, and named as one
     assert ("<strong>Singular fit</strong>: variance at 0" in html) == bool(mm["singular"] or

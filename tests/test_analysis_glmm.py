@@ -47,6 +47,30 @@ def test_cbpp_matches_lme4(se):
     assert not r.singular
 
 
+def test_cbpp_from_a_start_at_zero_reaches_lme4s_optimum():
+    """Started with the herd sd at 0 (its bound, where the deviance's derivative is 0 by symmetry)
+    the fit still reaches lme4's optimum (-2 log L = 184.0527), by the boundary probe; a plain
+    gradient search from there (no probe, no polish: the optimizer before issue 36) stays at 0, at
+    deviance 198.06."""
+    from analysis.glmm import fit_laplace
+
+    k, n, X, terms = _cbpp()
+    names = ["(Intercept)", "period2", "period3", "period4"]
+    r = fit_laplace(k, n, X, names, terms, start=0.0, starts=())
+    assert r.converged and r.deviance == pytest.approx(184.0527, abs=1e-3)
+    assert r.theta["herd"] == pytest.approx(0.642226809144453, rel=1e-3)
+    assert r.starts[0].escapes >= 1  # the probe moved it off the bound
+    from analysis import optimum
+
+    real = optimum.PROBE
+    try:
+        optimum.PROBE = ()  # no probe: the search as the gradient alone would end
+        stuck = fit_laplace(k, n, X, names, terms, start=0.0, starts=(), polish=False)
+    finally:
+        optimum.PROBE = real
+    assert stuck.theta["herd"] == 0.0 and stuck.deviance == pytest.approx(198.06, abs=0.01)
+
+
 def test_the_gradient_is_exact():
     """The analytic gradient of the Laplace deviance (intercept, slope and crossed intercept terms)
     against central differences, inside the bounds and with a variance on its bound 0."""

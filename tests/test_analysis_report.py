@@ -65,7 +65,10 @@ def test_report_writes_html_tables_and_stats(study, tmp_path):
     assert mm["n_participants"] == len(set(first["participant"])) and mm["n_items"] == 6
     slopes = {f"slope: {c} - captured" for c in mm["random_slopes"]}
     assert {"participant", "item", "residual"} | slopes == set(mm["variance"])
-    assert mm["random_slopes"] == ["model"] or mm["fallback"]  # one condition: its slope, or a stated fallback
+    # these participants' detection varies (hit probabilities Beta-distributed, concentration 20): the
+    # fit at its maximum keeps the slope (a fit stuck at a bound would drop it as singular)
+    assert mm["random_slopes"] == ["model"] and mm["fallback"] is None
+    assert mm["variance"]["slope: model - captured"] > 1e-3 and stats["glmm"]["random_slopes"] == ["model"]
     assert {r["resampled"] for r in stats["bootstrap"]} == {"participants", "participants and clips"}
     html = (rep / "report.html").read_text()
     # the summary, six figures of the whole study, the per-item rates, and one timeline per clip

@@ -60,7 +60,7 @@ def test_torch_is_the_pinned_cpu_build():
 
 
 @pytest.mark.parametrize("name", ["numpy", "scipy", "pandas", "matplotlib", "statsmodels", "threadpoolctl",
-                                  "platformdirs", "tqdm", "lazy-loader"])
+                                  "platformdirs", "tqdm", "lazy-loader", "nlopt"])
 def test_the_lowest_lock_is_at_the_lower_bounds(name):
     """The analysis' CI run on the lowest versions tests what pyproject.toml claims: each direct
     dependency at its lower bound."""

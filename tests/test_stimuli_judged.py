@@ -80,8 +80,10 @@ def test_a_whole_clip_rendering_is_its_systems_motion_with_the_clips_idle_layer(
     model = decode_frames(m.path(m.stimulus(whole["model"])))
     assert probe_mp4(m.path(m.stimulus(whole["captured"]))).frames == entry.frames
 
-    # where the two systems' faces differ (the mouth): the pixels that move with the driven shapes
-    moving = np.mean([np.abs(captured[i].astype(int) - model[i].astype(int)).mean(-1) for i in inside], 0) > 8
+    # where the two systems' faces differ (the mouth): the pixels that differ between their
+    # whole-clip renderings outside the version's predicted interval; the differences below are
+    # measured inside it, on other frames, so that the mask's own threshold does not make them large
+    moving = np.mean([np.abs(captured[i].astype(int) - model[i].astype(int)).mean(-1) for i in outside], 0) > 8
     assert moving.sum() > 50
 
     def diff(a, b, frames):
