@@ -417,13 +417,14 @@ STARTS = (1.0, 0.25)
 
 def start_points(terms, start, generic=STARTS) -> list[np.ndarray]:
     """The sds to start from: the caller's ``start`` (one for all, or per term, 1.0 where a term is
-    not named), then each of ``generic`` for all terms, without repeats."""
+    not named), then the first of ``generic`` (for all terms) that differs from it: two starts."""
     first = np.array([start.get(name, 1.0) if isinstance(start, dict) else start for name in terms], float)
     out = [first]
     for g in generic:
         cand = np.full(len(terms), float(g))
-        if not any(np.array_equal(cand, o) for o in out):
+        if not np.array_equal(cand, first):
             out.append(cand)
+            break
     return out
 
 
@@ -494,6 +495,8 @@ def fit_laplace(k, n, X, names: list[str], terms: dict[str, tuple[np.ndarray, np
     how = f"{len(found.starts)} start(s), {found.evaluations} evaluations"
     if found.polished:
         how += f", polished by {' and '.join(found.polished)}"
+    elif found.confirmed:
+        how += ", the starts agree (no polish needed)"
     return GLMMFit(list(names), x[t:], cov, theta, float(dev), converged, f"L-BFGS-B with boundary probes ({how})",
                    len(model.k), scaled, se_method, warnings, model.pearson_dispersion(s, t + p),
                    starts=found.starts, disagreement=found.disagreement)

@@ -162,42 +162,54 @@ class _Profiled:
         self.yp, self.yd = Zty[idx], Zty[dense]
 
     def _factor(self, T, theta_d):
+        """The blocks of L (module docstring): Lp^-1 per level of the blocked factor (the inverse of
+        each small triangular factor, so that every solve with it is one batched product), W, and
+        the dense part's Cholesky factor Ld."""
         ld = theta_d[self.td] if len(self.td) else np.zeros(0)
         m = self.m
         if m:
-            A = np.einsum("ba,jbc,cd->jad", T, self.Bpp, T) + np.eye(m)
+            if np.any(np.tril(T, -1)):  # correlated terms: T full lower-triangular
+                A = np.einsum("ba,jbc,cd->jad", T, self.Bpp, T) + np.eye(m)
+                TB = np.einsum("ba,jbd->jad", T, self.Bpd)
+            else:  # independent terms: T diagonal, a scaling
+                t = np.diag(T)
+                A = self.Bpp * (t[:, None] * t[None, :]) + np.eye(m)
+                TB = self.Bpd * t[None, :, None]
             Lp = np.linalg.cholesky(A)
-            W = np.linalg.solve(Lp, np.einsum("ba,jbd->jad", T, self.Bpd) * ld[None, None, :])
+            Li = np.linalg.inv(Lp)
+            W = Li @ (TB * ld[None, None, :])
         else:
-            Lp, W = np.zeros((0, 0, 0)), np.zeros((0, 0, len(ld)))
-        S = ld[:, None] * self.Bdd * ld[None, :] + np.eye(len(ld)) - np.einsum("jmd,jme->de", W, W)
+            Lp, Li, W = np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0, len(ld)))
+        Wf = W.reshape(W.shape[0] * W.shape[1], W.shape[2])
+        S = ld[:, None] * self.Bdd * ld[None, :] + np.eye(len(ld)) - Wf.T @ Wf
         Ld = np.linalg.cholesky(S)
         logdet = 2.0 * (np.log(np.diagonal(Lp, axis1=1, axis2=2)).sum() + np.log(np.diag(Ld)).sum())
-        return Lp, W, Ld, ld, logdet
+        return Li, W, Ld, ld, logdet
 
     @staticmethod
-    def _forward(Lp, W, Ld, bp, bd):
+    def _forward(Li, W, Ld, bp, bd):
         """L^-1 b for b split into its blocked part (levels, m[, k]) and dense part (qd[, k])."""
         from scipy.linalg import solve_triangular
 
         vec = bd.ndim == 1
         bp = bp[..., None] if vec else bp
         bd = bd[:, None] if vec else bd
-        xp = np.linalg.solve(Lp, bp) if Lp.shape[1] else bp
-        rd = bd - np.einsum("jmd,jmk->dk", W, xp)
+        xp = Li @ bp if Li.shape[1] else bp
+        rd = bd - W.reshape(W.shape[0] * W.shape[1], W.shape[2]).T @ xp.reshape(xp.shape[0] * xp.shape[1], xp.shape[2])
         xd = solve_triangular(Ld, rd, lower=True) if len(rd) else rd  # scipy < 1.12 refuses an empty one
         return (xp[..., 0], xd[:, 0]) if vec else (xp, xd)
 
     def solve(self, T, theta_d):
         from scipy.linalg import cho_factor, cho_solve
 
-        Lp, W, Ld, ld, logdet_L = self._factor(T, theta_d)
+        Li, W, Ld, ld, logdet_L = self._factor(T, theta_d)
         Tt = T.T
-        cup, cud = self._forward(Lp, W, Ld, np.einsum("ab,jb->ja", Tt, self.yp), ld * self.yd)
-        Rp, Rd = self._forward(Lp, W, Ld, np.einsum("ab,jbk->jak", Tt, self.Xp), ld[:, None] * self.Xd)
+        cup, cud = self._forward(Li, W, Ld, np.einsum("ab,jb->ja", Tt, self.yp), ld * self.yd)
+        Rp, Rd = self._forward(Li, W, Ld, np.einsum("ab,jbk->jak", Tt, self.Xp), ld[:, None] * self.Xd)
         cu2 = float((cup * cup).sum() + cud @ cud)
-        RtR = np.einsum("jmk,jml->kl", Rp, Rp) + Rd.T @ Rd
-        RtC = np.einsum("jmk,jm->k", Rp, cup) + Rd.T @ cud
+        Rf = Rp.reshape(Rp.shape[0] * Rp.shape[1], Rp.shape[2])
+        RtR = Rf.T @ Rf + Rd.T @ Rd
+        RtC = Rf.T @ cup.reshape(-1) + Rd.T @ cud
         RX = cho_factor(self.XtX - RtR, lower=True)
         rhs = self.Xty - RtC
         beta = cho_solve(RX, rhs)
@@ -276,12 +288,14 @@ def fit_reml(y, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarr
         b = np.array([values(t) for t in blocked])
         return np.concatenate([(np.diag(b)[rows, cols] if correlated else b), [values(t) for t in prof.dense_terms]])
 
-    points = [point(first)] + [point(lambda _t, g=g: g) for g in starts if not np.all(point(first) == g)]
+    # the caller's start, and the first generic one that differs from it
+    points = [point(first)] + [point(lambda _t, g=g: g) for g in starts if not np.all(point(first) == g)][:1]
     bounded = np.array([(not correlated or rows[i] == cols[i]) for i in range(n_block)] + [True] * len(d_index))
     found = search(criterion, points, bounded, max_iter=max_iter, ftol=1e-12, gtol=1e-7, polish=polish)
     x, converged = found.x, found.converged
     message = f"L-BFGS-B with boundary probes ({len(found.starts)} start(s), {found.evaluations} evaluations" + (
-        f", polished by {' and '.join(found.polished)})" if found.polished else ")")
+        f", polished by {' and '.join(found.polished)})" if found.polished else
+        ", the starts agree: no polish needed)" if found.confirmed else ")")
     if found.disagreement:
         message += f"; {found.disagreement}"
     T, theta_d = unpack(x)

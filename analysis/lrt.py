@@ -72,17 +72,29 @@ def _attempt(fit):
         return None, f"{type(exc).__name__}: {exc}"
 
 
+def _fit_job(job):
+    """One model of a test: ("glmm" | "lmm", rows, slopes, design, start) -> (fit, why not)."""
+    family, rows, slopes, X, start = job
+    if family == "glmm":
+        return _attempt(lambda: fit_binomial(rows, slopes, X=X, start=start, se="schur"))
+    return _attempt(lambda: fit_model(rows, slopes, X=X, reml=False, start=start))
+
+
 def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
     """One row per model (``GLMM``, ``LMM``) x test (module docstring): model, term, hypothesis
     (the null), df, reference (the null distribution), lr, p, p_naive (chi-square with df, for
     the boundary tests), and each model's loglik, aic and bic (full and reduced), converged, note
     (why a test was not computed: a model of it could not be fitted; "" otherwise: the report
-    goes on without that test). ``lmm``, ``glmm``: :class:`analysis.mixed.MixedResult` (either
-    may be None: not fitted); ``glmm_fit``: the GLMM's :class:`analysis.glmm.GLMMFit`, whose
-    estimates start the reduced fits. ``data``: :func:`analysis.mixed.long_rates`; ``X``: its
-    design (:func:`analysis.mixed.design`)."""
+    goes on without that test), starts (whether each model's starts agree). ``lmm``, ``glmm``:
+    :class:`analysis.mixed.MixedResult` (either may be None: not fitted); ``glmm_fit``: the GLMM's
+    :class:`analysis.glmm.GLMMFit`, whose estimates are one start of the reduced fits (each has
+    its own generic start too). ``data``: :func:`analysis.mixed.long_rates`; ``X``: its design
+    (:func:`analysis.mixed.design`). The reduced models (and the LMM's ML fit) are independent
+    fits, run on the machine's cores (:func:`analysis.parallel.pool_map`)."""
     import pandas as pd
     from scipy.stats import chi2
+
+    from .parallel import pool_map
 
     conditions = conditions_of(data)
     X = design(data) if X is None else X
@@ -107,9 +119,33 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
 
     slopes_h = "no by-participant variance in any type's difference from the captured time"
     tests = {t: v for t, v in FIXED_TESTS.items() if t != "condition" or len(conditions) > 1}
+    # every model to fit, as (what it is for, its job): run together, then read in this order
+    plan, jobs = [], []
     if glmm is not None and glmm_fit is not None:
         mask = (data["n"] > 0).to_numpy()
         counted, Xc = data[mask], X[mask]
+        for term in tests:
+            Xr = reduced_design(Xc, conditions, term)
+            plan.append(("GLMM", term, Xr.shape[1]))
+            jobs.append(("glmm", counted, glmm.slopes, Xr, _start(glmm_fit, term, conditions)))
+        if glmm.slopes:
+            plan.append(("GLMM", SLOPES_TEST, Xc.shape[1]))
+            jobs.append(("glmm", counted, [], Xc, {k: v for k, v in glmm_fit.theta.items()
+                                                   if not k.startswith("slope")}))
+    if lmm is not None:
+        start = lmm.theta  # the REML estimates: the ML ones lie close
+        plan.append(("LMM", "full", X.shape[1]))
+        jobs.append(("lmm", data, lmm.slopes, X, start))
+        for term in tests:
+            Xr = reduced_design(X, conditions, term)
+            plan.append(("LMM", term, Xr.shape[1]))
+            jobs.append(("lmm", data, lmm.slopes, Xr, start))
+        if lmm.slopes:
+            plan.append(("LMM", SLOPES_TEST, X.shape[1]))
+            jobs.append(("lmm", data, [], X, start))
+    fits = dict(zip([(m, t) for m, t, _ in plan], pool_map(_fit_job, jobs), strict=True))
+    widths = {(m, t): w for m, t, w in plan}
+    if glmm is not None and glmm_fit is not None:
         n_var = len(glmm.variance)
         full = (glmm.loglik, glmm.aic, glmm.bic, glmm.converged)
 
@@ -118,37 +154,31 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
             return fit.loglik, fit.deviance + 2 * k, fit.deviance + math.log(fit.n_obs) * k, fit.converged
 
         for term, (_, hypothesis) in tests.items():
-            Xr = reduced_design(Xc, conditions, term)
-            fit, why = _attempt(lambda Xr=Xr, term=term: fit_binomial(
-                counted, glmm.slopes, X=Xr, start=_start(glmm_fit, term, conditions), se="schur"))
-            row("GLMM", term, hypothesis, len(glmm_fit.beta) - Xr.shape[1], full,
+            fit, why = fits[("GLMM", term)]
+            row("GLMM", term, hypothesis, len(glmm_fit.beta) - widths[("GLMM", term)], full,
                 crit(fit, len(fit.beta)) if fit is not None else None, note=f"the reduced model: {why}",
                 starts=_agreement(glmm_fit, fit))
         if glmm.slopes:
-            fit, why = _attempt(lambda: fit_binomial(
-                counted, [], X=Xc, se="schur", start={k: v for k, v in glmm_fit.theta.items()
-                                                       if not k.startswith("slope")}))
+            fit, why = fits[("GLMM", SLOPES_TEST)]
             row("GLMM", SLOPES_TEST, slopes_h, len(glmm.slopes), full,
                 crit(fit, len(fit.beta), 2) if fit is not None else None, boundary=True,
                 note=f"the reduced model: {why}", starts=_agreement(glmm_fit, fit))
     if lmm is not None:
-        start = lmm.theta  # the REML estimates: the ML ones lie close
-        ml, why_full = _attempt(lambda: fit_model(data, lmm.slopes, X=X, reml=False, start=start))
+        ml, why_full = fits[("LMM", "full")]
         full = (ml.loglik, ml.aic, ml.bic, ml.converged) if ml is not None else None
 
-        def reduced(Xr, slopes):
+        def reduced(key):
             if ml is None:
                 return None, f"the full model's ML fit: {why_full}", "agree"
-            fit, why = _attempt(lambda: fit_model(data, slopes, X=Xr, reml=False, start=start))
+            fit, why = fits[key]
             return ((fit.loglik, fit.aic, fit.bic, fit.converged) if fit is not None else None,
                     f"the reduced model: {why}", _agreement(ml, fit))
 
         for term, (_, hypothesis) in tests.items():
-            Xr = reduced_design(X, conditions, term)
-            red, why, agree = reduced(Xr, lmm.slopes)
-            row("LMM", term, hypothesis, X.shape[1] - Xr.shape[1], full, red, note=why, starts=agree)
+            red, why, agree = reduced(("LMM", term))
+            row("LMM", term, hypothesis, X.shape[1] - widths[("LMM", term)], full, red, note=why, starts=agree)
         if lmm.slopes:
-            red, why, agree = reduced(X, [])
+            red, why, agree = reduced(("LMM", SLOPES_TEST))
             row("LMM", SLOPES_TEST, slopes_h, len(lmm.slopes), full, red, boundary=True, note=why, starts=agree)
     return pd.DataFrame(rows, columns=COLUMNS)
 

@@ -14,7 +14,10 @@ meets this with derivative-free optimizers (Nelder-Mead, then BOBYQA) and ``allF
    the deviance: the second-order condition the gradient cannot test);
 3. the best point of all starts **polished** without derivatives: Nelder-Mead, then BOBYQA
    (Powell 2009), both NLopt's (lme4's default ``nloptwrap`` is NLopt's BOBYQA), each kept only if
-   it lowers the deviance; then the probe once more;
+   it lowers the deviance; then the probe once more. The polish is skipped when the starts confirm
+   each other: their optima agree within :data:`CONFIRM_TOL`, the gradient method converged, and no
+   variance is at 0 (the case a gradient method handles well; on a report's 64 000 rows the polish
+   costs as much as a start);
 4. the starts compared: when their optima differ by more than :data:`AGREE_TOL` in deviance the
    result says so (:attr:`Search.disagreement`), as ``allFit``'s summary would.
 """
@@ -35,6 +38,9 @@ PROBE_TOL = 1e-9
 AGREE_TOL = 1e-3
 #: At most this many restarts from the probe per start.
 MAX_ESCAPES = 4
+#: Starts whose optima agree within this (relative to max(1, |deviance|)), with the gradient method
+#: converged and no variance at 0, confirm each other: the polish is then skipped.
+CONFIRM_TOL = 1e-10
 
 
 @dataclass
@@ -55,6 +61,7 @@ class Search:
     deviance: float
     starts: list[StartResult] = field(default_factory=list)
     polished: list[str] = field(default_factory=list)  # "Nelder-Mead", "BOBYQA": each polish that lowered it
+    confirmed: bool = False  # the starts confirmed each other, and the polish was skipped
     off_bound: list[int] = field(default_factory=list)  # bounded parameters at 0 whose probe still lowers D
     evaluations: int = 0
     local_converged: bool = True  # the best start's gradient method stopped by its own convergence test
@@ -111,7 +118,7 @@ def search(fun, starts, bounded, *, jac: bool = False, max_iter: int = 1000, pol
     """Minimize ``fun`` (module docstring). ``starts``: start points (arrays of all parameters);
     ``bounded``: a boolean mask of the parameters bounded below by 0 (the others are free);
     ``jac``: ``fun`` returns (value, gradient); ``polish_budget``: evaluations the derivative-free
-    polish may use (default 6 per parameter, and BOBYQA's first model); ``scale``: L-BFGS-B sees
+    polish may use (default 4 per parameter, and BOBYQA's first model); ``scale``: L-BFGS-B sees
     ``fun / scale`` (its gradient tolerance is absolute: a deviance summed over many rows is divided
     down to it); ``value``: the value alone, cheaper than ``fun`` with its gradient (the probes and
     the polish use it)."""
@@ -150,9 +157,13 @@ def search(fun, starts, bounded, *, jac: bool = False, max_iter: int = 1000, pol
             best = (x, d, ok)
     x, d, ok = best
     out = Search(x, d, results, local_converged=ok)
-    if polish:
+    devs = [r.deviance for r in results]
+    confirmed = (len(devs) > 1 and max(devs) - min(devs) <= CONFIRM_TOL * max(1.0, abs(d)) and ok
+                 and not np.any(bounded & (x == 0.0)))
+    out.confirmed = polish and confirmed
+    if polish and not confirmed:
         before = d
-        x, d = _polish(f, x, d, bounded, polish_budget or 6 * len(x), out)
+        x, d = _polish(f, x, d, bounded, polish_budget or 4 * len(x), out)
         out.polish_gain = before - d
         while True:  # the probe after the polish: a move off the bound that still lowers D is taken
             moved = _probe(f, x, d, bounded)

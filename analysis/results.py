@@ -350,7 +350,7 @@ def _models(kept, kept_cond) -> dict:
     fit fails) is None with the reason."""
     import pandas as pd
 
-    from .lrt import criteria
+    from .lrt import criteria, likelihood_ratio_tests
     from .mixed import check_data, design, long_rates
 
     try:
@@ -366,10 +366,9 @@ def _models(kept, kept_cond) -> dict:
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
-        glmm, glmm_why, glmm_lrt = _glmm_chain(data, X)
-        lmm, lmm_why, lmm_lrt = _lmm_chain(data, X)
-    parts = [t for t in (glmm_lrt, lmm_lrt) if len(t)]
-    lrt = pd.concat(parts, ignore_index=True) if parts else glmm_lrt
+        glmm, fit, glmm_why = _fit_glmm(data, X)
+        lmm, lmm_why = _fit_lmm(data, X)
+        lrt = likelihood_ratio_tests(data, lmm, glmm, fit, X)  # the reduced models, on the machine's cores
     return {"lmm": lmm, "lmm_why": lmm_why, "glmm": glmm, "glmm_why": glmm_why, "lrt": lrt,
             "criteria": criteria(lmm, glmm, lrt)}
 
@@ -377,30 +376,27 @@ def _models(kept, kept_cond) -> dict:
 _FIT_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
 
 
-def _glmm_chain(data, X):
-    """(the GLMM, why not, its likelihood-ratio tests)."""
-    from .lrt import likelihood_ratio_tests
+def _fit_glmm(data, X):
+    """(the GLMM, its final fit, None) or (None, None, why it was not fitted)."""
     from .mixed import binomial_model
 
     try:
         glmm, fit = binomial_model(None, None, data, X)
     except _FIT_ERRORS as exc:
         log.warning("GLMM not fitted: %s", exc)
-        return None, str(exc), likelihood_ratio_tests(data, None, None, None, X)
-    return glmm, None, likelihood_ratio_tests(data, None, glmm, fit, X)
+        return None, None, str(exc)
+    return glmm, fit, None
 
 
-def _lmm_chain(data, X):
-    """(the LMM, why not, its likelihood-ratio tests)."""
-    from .lrt import likelihood_ratio_tests
+def _fit_lmm(data, X):
+    """(the LMM, None) or (None, why it was not fitted)."""
     from .mixed import mixed_model
 
     try:
-        lmm = mixed_model(None, None, data, X)
+        return mixed_model(None, None, data, X), None
     except _FIT_ERRORS as exc:
         log.warning("LMM not fitted: %s", exc)
-        return None, str(exc), likelihood_ratio_tests(data, None, None, None, X)
-    return lmm, None, likelihood_ratio_tests(data, lmm, None, None, X)
+        return None, str(exc)
 
 
 def _estimates(kept, sessions, excluded: dict, simulated: dict, s: ReportSettings, cond_scores=None):
