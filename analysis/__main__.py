@@ -60,7 +60,8 @@ def _settings(args):
                           segment_s=args.segment, exclude_transitions=not args.include_transitions,
                           exclude_catch=not args.include_catch, min_catch_hit_rate=args.min_catch_hit_rate,
                           n_boot=args.bootstrap, seed=args.seed, strict=args.strict,
-                          include_silent=args.include_silent)
+                          include_silent=args.include_silent, glmm_inference=args.glmm_inference,
+                          n_pb=args.pb_sims, lag_rule=args.lag_rule)
 
 
 def _report(args) -> int:
@@ -201,8 +202,18 @@ def _settings_args(r: argparse.ArgumentParser) -> None:
     r.add_argument("--segment", type=float, default=d.segment_s, help="segment length for d' (s, default %(default)g)")
     r.add_argument("--include-transitions", action="store_true", help="score the crossfades too")
     r.add_argument("--include-catch", action="store_true", help="score catch intervals as captured time")
-    r.add_argument("--min-catch-hit-rate", type=float, default=d.min_catch_hit_rate, help="exclusion rule: leave out "
-                   "participants who marked fewer than this fraction of catch intervals")
+    r.add_argument("--min-catch-hit-rate", type=float, default=d.min_catch_hit_rate, help="the attention rule: leave "
+                   "out participants who marked fewer than this fraction of catch intervals (default %(default)g)")
+    r.add_argument("--no-attention-rule", dest="min_catch_hit_rate", action="store_const", const=None,
+                   help="exclude no one for missing catch intervals")
+    r.add_argument("--lag-rule", choices=("fixed", "practice-median"), default=d.lag_rule,
+                   help="first viewing's lag: --lag (fixed), or the practice clips' median hit latency, measured "
+                        "before any scored clip is scored (default %(default)s)")
+    r.add_argument("--glmm-inference", choices=("cluster-robust", "model"), default=d.glmm_inference,
+                   help="the GLMM's tests of coefficients: cluster-robust standard errors by participant (t on "
+                        "participants - 1 df; they hold under overdispersion) or the model's (default %(default)s)")
+    r.add_argument("--pb-sims", type=int, default=d.n_pb, help="parametric-bootstrap simulations of each GLMM "
+                   "likelihood-ratio test (0: none; default %(default)d)")
     r.add_argument("--strict", action="store_true", help="refuse the whole study when one log is unreadable, "
                    "forged, conflicting, of another build or off the session plan (default: exclude that log, list it "
                    "with its reason, and analyse the rest)")

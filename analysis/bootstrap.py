@@ -30,8 +30,10 @@ def _diff(v, pm, p, cm, c):
         return (v @ pm.T) / (v @ p.T) - (v @ cm.T) / (v @ c.T)
 
 
-def cluster_bootstrap(scores, *, by: str = "participant", n_boot: int = 2000, seed: int = 0, conf: float = 0.95):
-    """A DataFrame: statistic, estimate, ci_low, ci_high, resampled ("participants" or
+def cluster_bootstrap(scores, *, by: str = "participant", n_boot: int = 2000, seed: int = 0, conf: float = 0.95,
+                      alpha: float = 0.05):
+    """A DataFrame: statistic, estimate, ci_low, ci_high (``conf``), ci90_low, ci90_high (the 1 - 2
+    ``alpha`` interval an equivalence verdict reads, as the TOST's), resampled ("participants" or
     "participants and clips"), n_boot, seed (statistics of phases without data are left out).
     ``by`` is "participant" or "participant+item"."""
     import pandas as pd
@@ -63,15 +65,16 @@ def cluster_bootstrap(scores, *, by: str = "participant", n_boot: int = 2000, se
             stat = (np.where(ok, d, 0) * w).sum(1) / (ok * w).sum(1)
         stat = stat[np.isfinite(stat)]
         est = float(np.nanmean(d0)) if np.isfinite(d0).any() else np.nan
-        lo, hi = np.quantile(stat, [a, 1 - a]) if len(stat) else (np.nan, np.nan)
+        lo, hi, lo90, hi90 = np.quantile(stat, [a, 1 - a, alpha, 1 - alpha]) if len(stat) else (np.nan,) * 4
         rows.append({"statistic": name, "estimate": est, "ci_low": float(lo), "ci_high": float(hi),
+                     "ci90_low": float(lo90), "ci90_high": float(hi90),
                      "resampled": "participants" if by == "participant" else "participants and clips",
                      "n_boot": n_boot, "seed": seed})
     return pd.DataFrame(rows)
 
 
 def condition_bootstrap(cond_scores, scores, conditions, *, n_boot: int = 2000, seed: int = 0,
-                        conf: float = 0.95):
+                        conf: float = 0.95, alpha: float = 0.05):
     """:func:`cluster_bootstrap` (both resampling schemes) of each condition's detection (P = its
     intervals) - ambiguity, on the viewings that show that condition, with a ``condition`` column."""
     import pandas as pd
@@ -85,7 +88,8 @@ def condition_bootstrap(cond_scores, scores, conditions, *, n_boot: int = 2000, 
         if table.empty:
             continue
         for by in ("participant", "participant+item"):
-            parts.append(cluster_bootstrap(table, by=by, n_boot=n_boot, seed=seed, conf=conf).assign(condition=cond))
+            parts.append(cluster_bootstrap(table, by=by, n_boot=n_boot, seed=seed, conf=conf, alpha=alpha)
+                         .assign(condition=cond))
     if not parts:
         return pd.DataFrame()
     out = pd.concat(parts, ignore_index=True)

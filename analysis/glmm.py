@@ -69,6 +69,12 @@ class GLMMFit:
     pearson_dispersion: float = math.nan  # sum of squared Pearson residuals / (rows - parameters)
     starts: list = field(default_factory=list)  # analysis.optimum.StartResult: what each start reached
     disagreement: str | None = None  # why the starts disagree, or None
+    cov_robust: np.ndarray | None = None  # cluster-robust (CR1) covariance of beta, with ``clusters``
+    n_clusters: int = 0
+
+    @property
+    def se_robust(self) -> np.ndarray | None:
+        return None if self.cov_robust is None else np.sqrt(np.diag(self.cov_robust))
 
     @property
     def se(self) -> np.ndarray:
@@ -371,6 +377,7 @@ class _Model:
         c = d.leverages(inv, s.tb, s.td) * s.w * (1 - 2 * s.mu)  # h_i dw_i/deta_i
         yp, yd = s.fac.solve(*d.cross(c, s.tb, s.td))
         common = c - 2.0 * r - s.w * d.rows(yp, yd, s.tb, s.td)
+        self.last_common = common  # each row's share of dD/dbeta (X_i common_i): the robust covariance's scores
         g_beta = self.X.T @ common
         zr_p, zr_d = d.cross(r, np.ones(d.m), np.ones(d.qd))  # Z' r
         g_theta = np.zeros(len(self.terms))
@@ -430,7 +437,7 @@ def start_points(terms, start, generic=STARTS) -> list[np.ndarray]:
 
 def fit_laplace(k, n, X, names: list[str], terms: dict[str, tuple[np.ndarray, np.ndarray | None]], *,
                 start: float | dict[str, float] = 1.0, beta_start=None, max_iter: int = 1000,
-                se: str = "hessian", starts=STARTS, polish: bool = True) -> GLMMFit:
+                se: str = "hessian", starts=STARTS, polish: bool = True, clusters=None) -> GLMMFit:
     """Laplace fit of the binomial GLMM (module docstring); ``k`` successes of ``n`` trials per row,
     ``terms`` as for :func:`analysis.lmm.fit_reml`. The optimum is searched for by
     :func:`analysis.optimum.search`: L-BFGS-B on the exact gradient from ``start`` (the sds, one for
@@ -440,7 +447,8 @@ def fit_laplace(k, n, X, names: list[str], terms: dict[str, tuple[np.ndarray, np
     regression without random effects). ``se``: ``"hessian"`` (lme4's default; the Hessian also
     judges convergence) or ``"schur"`` (module docstring; no Hessian is formed: for fits whose
     likelihood alone is wanted). Either way the fit has converged only if no sd at 0 can leave
-    its bound and lower the deviance."""
+    its bound and lower the deviance. ``clusters``: a cluster code per row (the participants):
+    the fixed effects' cluster-robust covariance is computed too (:func:`cluster_robust_cov`)."""
     from .optimum import search
 
     if se not in ("hessian", "schur"):
@@ -491,6 +499,10 @@ def fit_laplace(k, n, X, names: list[str], terms: dict[str, tuple[np.ndarray, np
         if gmax >= 1e-3:
             warnings.append(f"not converged: the gradient's largest free component is {gmax:.3g} (per 1000 trials)")
         cov, se_method = model.schur_cov(s), "schur"
+    robust, n_clusters = None, 0
+    if clusters is not None:
+        H_bb = H[-p:, -p:] if se == "hessian" else _hessian_beta(model, x, t, g)
+        robust, n_clusters = cluster_robust_cov(model, x, H_bb, clusters)
     theta = dict(zip(terms, map(float, x[:t]), strict=True))
     how = f"{len(found.starts)} start(s), {found.evaluations} evaluations"
     if found.polished:
@@ -499,7 +511,30 @@ def fit_laplace(k, n, X, names: list[str], terms: dict[str, tuple[np.ndarray, np
         how += ", the starts agree (no polish needed)"
     return GLMMFit(list(names), x[t:], cov, theta, float(dev), converged, f"L-BFGS-B with boundary probes ({how})",
                    len(model.k), scaled, se_method, warnings, model.pearson_dispersion(s, t + p),
-                   starts=found.starts, disagreement=found.disagreement)
+                   starts=found.starts, disagreement=found.disagreement, cov_robust=robust, n_clusters=n_clusters)
+
+
+def cluster_robust_cov(model: _Model, x: np.ndarray, H_bb: np.ndarray, clusters) -> tuple[np.ndarray, int]:
+    """(the CR1 cluster-robust covariance of beta, the number of clusters) at the optimum ``x``:
+    ``A^-1 M A^-1 G / (G - 1)`` with A = H_bb / 2 (the information in beta, from the deviance's
+    Hessian) and M the sum over clusters of s_j s_j', s_j = -X_j' common_j / 2 the cluster's share
+    of the score (each row's share of the exact gradient, the implicit derivative of u* included).
+    It holds up where the segments of one participant's viewings are dependent beyond the binomial
+    variance (overdispersion): the clusters are the participants, and their scores are summed."""
+    t = len(model.terms)
+    model.gradient(x[:t], x[t:])
+    scores = -0.5 * model.X * model.last_common[:, None]
+    codes, idx = np.unique(np.asarray(clusters), return_inverse=True)
+    G = len(codes)
+    S = np.zeros((G, model.X.shape[1]))
+    np.add.at(S, idx, scores)
+    A_inv = np.linalg.inv(0.5 * H_bb)
+    return A_inv @ (S.T @ S) @ A_inv * (G / max(G - 1, 1)), G
+
+
+def _hessian_beta(model: _Model, x: np.ndarray, t: int, g0: np.ndarray) -> np.ndarray:
+    """The Hessian of D in beta alone (forward differences of the exact gradient)."""
+    return _hessian(model, x, np.arange(len(x)) >= t, t, g0)
 
 
 def _hessian(model: _Model, x: np.ndarray, free: np.ndarray, t: int, g0: np.ndarray) -> np.ndarray:

@@ -53,8 +53,12 @@ def chibar_p(lr: float, k: int) -> float:
 #: positive definite, a non-finite criterion): the test is then reported as not computed.
 FIT_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
 
+#: The parametric bootstrap is run for the GLMM tests whose chi-square p is at least this: below it
+#: the bootstrap's p (at best 1 / (simulations + 1)) could only confirm the rejection.
+PB_MIN_P = 1e-4
+
 COLUMNS = ["model", "term", "hypothesis", "df", "reference", "lr", "p", "p_naive", "loglik_full", "loglik_reduced",
-           "aic_full", "aic_reduced", "bic_full", "bic_reduced", "converged", "note", "starts"]
+           "aic_full", "aic_reduced", "bic_full", "bic_reduced", "converged", "note", "starts", "p_pb", "pb_sims"]
 
 
 def _agreement(full, reduced) -> str:
@@ -80,7 +84,7 @@ def _fit_job(job):
     return _attempt(lambda: fit_model(rows, slopes, X=X, reml=False, start=start))
 
 
-def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
+def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None, *, pb_sims: int = 0, seed: int = 0):
     """One row per model (``GLMM``, ``LMM``) x test (module docstring): model, term, hypothesis
     (the null), df, reference (the null distribution), lr, p, p_naive (chi-square with df, for
     the boundary tests), and each model's loglik, aic and bic (full and reduced), converged, note
@@ -90,7 +94,9 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
     :class:`analysis.glmm.GLMMFit`, whose estimates are one start of the reduced fits (each has
     its own generic start too). ``data``: :func:`analysis.mixed.long_rates`; ``X``: its design
     (:func:`analysis.mixed.design`). The reduced models (and the LMM's ML fit) are independent
-    fits, run on the machine's cores (:func:`analysis.parallel.pool_map`)."""
+    fits, run on the machine's cores (:func:`analysis.parallel.pool_map`). ``pb_sims``: simulations
+    of the parametric bootstrap of each GLMM fixed-effect test (:mod:`analysis.pboot`; columns
+    p_pb, pb_sims), seeded by ``seed``."""
     import pandas as pd
     from scipy.stats import chi2
 
@@ -115,7 +121,7 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
                      "aic_full": full[1], "aic_reduced": reduced[1], "bic_full": full[2], "bic_reduced": reduced[2],
                      "converged": bool(full[3] and reduced[3]),
                      "note": "" if computed else f"not computed: {note or 'a model could not be fitted'}",
-                     "starts": starts})
+                     "starts": starts, "p_pb": math.nan, "pb_sims": 0})
 
     slopes_h = "no by-participant variance in any type's difference from the captured time"
     tests = {t: v for t, v in FIXED_TESTS.items() if t != "condition" or len(conditions) > 1}
@@ -153,11 +159,21 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None):
             k = n_fixed + n_variances
             return fit.loglik, fit.deviance + 2 * k, fit.deviance + math.log(fit.n_obs) * k, fit.converged
 
+        pb_tests = []
         for term, (_, hypothesis) in tests.items():
             fit, why = fits[("GLMM", term)]
             row("GLMM", term, hypothesis, len(glmm_fit.beta) - widths[("GLMM", term)], full,
                 crit(fit, len(fit.beta)) if fit is not None else None, note=f"the reduced model: {why}",
                 starts=_agreement(glmm_fit, fit))
+            if fit is not None and rows[-1]["p"] >= PB_MIN_P:
+                pb_tests.append({"term": term, "lr": rows[-1]["lr"], "X_red": reduced_design(Xc, conditions, term),
+                                 "beta": fit.beta, "theta": fit.theta, "row": rows[-1]})
+        if pb_sims > 0 and pb_tests:
+            from .pboot import pb_pvalues
+
+            for t, res in zip(pb_tests, pb_pvalues(pb_tests, counted, glmm.slopes, Xc, pb_sims, seed).values(),
+                              strict=True):
+                t["row"].update(res)
         if glmm.slopes:
             fit, why = fits[("GLMM", SLOPES_TEST)]
             row("GLMM", SLOPES_TEST, slopes_h, len(glmm.slopes), full,

@@ -106,6 +106,9 @@ class MixedResult:
     starts: list[dict] = field(default_factory=list)  # each start of the final fit: its sds and the deviance it reached
     disagreement: str | None = None  # why the starts disagree (analysis.optimum), or None
     maximal_criterion: float = float("nan")  # reml_criterion of the maximal model's fit (before any fallback)
+    cov: object = None  # the fixed effects' covariance (rows of ``fixed``), for contrasts of several of them
+    cov_robust: object = None  # GLMM: their cluster-robust (CR1, by participant) covariance
+    clusters: int = 0  # GLMM: the clusters of cov_robust (participants)
 
     @property
     def is_singular(self) -> bool:
@@ -207,14 +210,24 @@ def fit_model(data, slopes, *, X=None, reml: bool = True, start=1.0):
     return fit_reml(data["rate"].to_numpy(float), X.to_numpy(), list(X.columns), terms, reml=reml, start=start)
 
 
-def fit_binomial(data, slopes, *, X=None, start=1.0, se: str = "hessian"):
+def fit_binomial(data, slopes, *, X=None, start=1.0, se: str = "hessian", robust: bool = False, **kw):
     """The GLMM fit (:class:`analysis.glmm.GLMMFit`) with random slopes for ``slopes``; ``data``:
-    rows with at least one segment; ``X``: the fixed effects' design (default :func:`design`)."""
+    rows with at least one segment; ``X``: the fixed effects' design (default :func:`design`);
+    ``robust``: also the cluster-robust covariance, by participant; ``kw``: to
+    :func:`analysis.glmm.fit_laplace` (starts, polish)."""
     from .glmm import fit_laplace
 
     X = design(data) if X is None else X
+    clusters = pd_codes(data["participant"]) if robust else None
     return fit_laplace(data["k"].to_numpy(float), data["n"].to_numpy(float), X.to_numpy(), list(X.columns),
-                       random_terms(data, slopes), start=start, se=se)
+                       random_terms(data, slopes), start=start, se=se, clusters=clusters, **kw)
+
+
+def pd_codes(column) -> np.ndarray:
+    """Integer codes of a column's values, in order of appearance."""
+    import pandas as pd
+
+    return pd.factorize(column)[0]
 
 
 def check_data(data) -> None:
@@ -234,15 +247,25 @@ def _random_formula(slopes, conditions) -> str:
     return f"{rand} + (1 | item)"
 
 
-def _fixed(names, beta, se, conditions):
+def _fixed(names, beta, se, conditions, se_robust=None, clusters: int = 0):
+    """The fixed effects' table: term, coef, se, z, p, ci_low, ci_high (Wald, normal reference);
+    with ``se_robust`` (cluster-robust, ``clusters`` clusters) also se_robust, df_robust (clusters
+    - 1), t_robust, p_robust, ci_low_robust, ci_high_robust (t reference on clusters - 1 df)."""
     import pandas as pd
     from scipy.stats import norm
+    from scipy.stats import t as student
 
     z = beta / se
     q = norm.ppf(0.975)
     readable = _terms(conditions)
-    return pd.DataFrame({"term": [readable.get(k, k) for k in names], "coef": beta, "se": se, "z": z,
-                         "p": 2 * norm.sf(np.abs(z)), "ci_low": beta - q * se, "ci_high": beta + q * se})
+    out = pd.DataFrame({"term": [readable.get(k, k) for k in names], "coef": beta, "se": se, "z": z,
+                        "p": 2 * norm.sf(np.abs(z)), "ci_low": beta - q * se, "ci_high": beta + q * se})
+    if se_robust is not None:
+        df = max(clusters - 1, 1)
+        tr, qt = beta / se_robust, student.ppf(0.975, df)
+        out = out.assign(se_robust=se_robust, df_robust=df, t_robust=tr, p_robust=2 * student.sf(np.abs(tr), df),
+                         ci_low_robust=beta - qt * se_robust, ci_high_robust=beta + qt * se_robust)
+    return out
 
 
 def _slope_name(c: str) -> str:
@@ -281,7 +304,7 @@ def mixed_model(scores, cond_scores=None, data=None, X=None) -> MixedResult:
                        reml_criterion=r.reml_criterion, warnings=caught, at_zero=list(r.singular),
                        singular=singular, loglik=r.loglik, aic=r.aic, bic=r.bic,
                        se_method="REML: sigma^2 (R_X' R_X)^-1", theta=dict(r.theta), starts=start_records(r),
-                       disagreement=r.disagreement, maximal_criterion=maximal)
+                       disagreement=r.disagreement, maximal_criterion=maximal, cov=r.cov_beta)
 
 
 def start_records(fit) -> list[dict]:
@@ -316,14 +339,15 @@ def binomial_model(scores, cond_scores=None, data=None, X=None) -> tuple[MixedRe
     data, X = data[counted], X[counted]
     conditions = conditions_of(data)
     slopes, fallback = list(conditions), None
-    r = fit_binomial(data, slopes, X=X)
+    r = fit_binomial(data, slopes, X=X, robust=True)
     maximal = r.deviance
     singular = list(r.singular)
     flat = [c for c in slopes if _slope_name(c) in r.singular]
     if not r.converged and slopes:
         fallback = "the maximal model did not converge; refitted with random intercepts only"
         slopes = []
-        r = fit_binomial(data, slopes, X=X, start={k: v for k, v in r.theta.items() if not k.startswith("slope")})
+        r = fit_binomial(data, slopes, X=X, start={k: v for k, v in r.theta.items() if not k.startswith("slope")},
+                         robust=True)
         singular += [k for k in r.singular if k not in singular]
     elif flat:
         fallback = (f"singular fit: the by-participant slope variance of {', '.join(flat)} is at 0 "
@@ -335,7 +359,7 @@ def binomial_model(scores, cond_scores=None, data=None, X=None) -> tuple[MixedRe
     n_params = len(r.beta) + len(variance)
     warnings = list(r.warnings) + separation(data)
     aic, bic = r.deviance + 2 * n_params, r.deviance + np.log(r.n_obs) * n_params
-    return MixedResult(_fixed(r.names, r.beta, r.se, conditions), variance, r.n_obs,
+    return MixedResult(_fixed(r.names, r.beta, r.se, conditions, r.se_robust, r.n_clusters), variance, r.n_obs,
                        int(data["participant"].nunique()), int(data["item"].nunique()), r.converged, slopes=slopes,
                        fallback=fallback, method=GLMM_METHOD,
                        formula=f"{GLMM_FORMULA} + {_random_formula(slopes, conditions)}, binomial (logit)",
@@ -344,4 +368,5 @@ def binomial_model(scores, cond_scores=None, data=None, X=None) -> tuple[MixedRe
                        loglik=r.loglik, aic=aic, bic=bic, dispersion=r.pearson_dispersion,
                        se_method="Hessian of the deviance" if r.se_method == "hessian" else
                        "Schur complement (the Hessian was not positive definite)", theta=dict(r.theta),
-                       starts=start_records(r), disagreement=r.disagreement, maximal_criterion=maximal), r
+                       starts=start_records(r), disagreement=r.disagreement, maximal_criterion=maximal,
+                       cov=r.cov_beta, cov_robust=r.cov_robust, clusters=r.n_clusters), r

@@ -163,7 +163,10 @@ def deviations(plan: dict, r) -> list[dict]:
     where a fallback changed them (noted as the plan's rule)."""
     out = []
     used = asdict(r.settings)
+    by_rule = plan.get("settings", {}).get("lag_rule") == "practice-median"  # the lag is the rule's
     for name, planned in plan.get("settings", {}).items():
+        if name == "lag_s" and by_rule and used.get("lag_rule") == "practice-median":
+            continue
         if name in used and not _same(planned, used[name]):
             out.append({"what": f"setting {name}", "planned": planned, "actual": used[name], "note": ""})
     study = plan.get("study", {})

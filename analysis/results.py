@@ -54,6 +54,10 @@ def families_text(families: list[dict]) -> str:
             + ". The likelihood-ratio tests of the mixed models are not adjusted (each answers its own question).")
 
 
+GLMM_INFERENCE = ("cluster-robust", "model")
+LAG_RULES = ("fixed", "practice-median")
+
+
 class ReportError(InputError):
     """Inputs that cannot be reported (e.g. no scored sessions) or an output folder that is not a report."""
 
@@ -68,12 +72,21 @@ class ReportSettings:
     segment_s: float = 1.0  # segment length of the detection-theory view (s)
     exclude_transitions: bool = True
     exclude_catch: bool = True
-    min_catch_hit_rate: float | None = None  # exclusion rule: participants below this are left out, [0, 1]
+    # the attention rule: participants who mark fewer than this fraction of the catch intervals are
+    # left out ([0, 1]; None: no one is); preregistered in the plan, listed in the report
+    min_catch_hit_rate: float | None = 0.5
     n_boot: int = 2000  # bootstrap resamples
     seed: int = 0  # seed of every resampling
     power_target: float = 0.8
     strict: bool = False  # refuse the whole study for one bad log, instead of excluding it (analysis.load)
     include_silent: bool = False  # score sessions recorded without sound (simulations, demos)
+    # which standard errors the GLMM's tests of coefficients use: "cluster-robust" (CR1 by participant,
+    # t on participants - 1 df: holds under overdispersion) or "model" (the Laplace Hessian, Wald z)
+    glmm_inference: str = "cluster-robust"
+    n_pb: int = 200  # parametric-bootstrap simulations of each GLMM likelihood-ratio test (0: none)
+    # how the first viewing's lag is set: "fixed" (lag_s) or "practice-median" (the median hit
+    # latency of the practice clips, which are never scored: a rule applied before the scoring)
+    lag_rule: str = "fixed"
 
     def check(self) -> None:
         """Raise ReportError naming every setting out of its range."""
@@ -87,7 +100,13 @@ class ReportSettings:
             ("min_catch_hit_rate", self.min_catch_hit_rate,
              self.min_catch_hit_rate is None or 0 <= self.min_catch_hit_rate <= 1, "must be in [0, 1]"),
             ("n_boot", self.n_boot, self.n_boot >= 100, "must be >= 100"),
-            ("power_target", self.power_target, 0 < self.power_target < 1, "must be in (0, 1)")) if not ok]
+            ("power_target", self.power_target, 0 < self.power_target < 1, "must be in (0, 1)"),
+            ("glmm_inference", self.glmm_inference, self.glmm_inference in GLMM_INFERENCE,
+             f"must be one of {', '.join(GLMM_INFERENCE)}"),
+            ("n_pb", self.n_pb, isinstance(self.n_pb, int) and (self.n_pb == 0 or self.n_pb >= 20),
+             "must be 0 (none) or >= 20"),
+            ("lag_rule", self.lag_rule, self.lag_rule in LAG_RULES, f"must be one of {', '.join(LAG_RULES)}"),
+            ) if not ok]
         if bad:
             raise ReportError("report settings: " + "; ".join(bad))
 
@@ -126,6 +145,9 @@ class StudyResults:
     lag_table: object = None  # the main results at reaction lags 0.3-0.9 s (analysis.table.lag_table)
     items: object = None  # per item x phase x type rates (analysis.table.item_rates)
     judged: list = field(default_factory=list)  # analysis.judged.JudgedResult per judged test
+    sensitivity: object = None  # each planned test under every model and lag (analysis.sensitivity)
+    lag_choice: object = None  # analysis.latency.LagChoice: the lag used, its rule, the latencies measured
+    exclusions: object = None  # the planned tests with and without the excluded and duplicates (analysis.robustness)
 
     @property
     def detection(self) -> bool:
@@ -196,9 +218,12 @@ def _heap_frozen():
 
 
 def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyResults:
+    from dataclasses import replace
+
     import pandas as pd
 
     from .bootstrap import cluster_bootstrap
+    from .latency import choose_lag, with_scored
     from .stats import compare, compare_conditions, condition_pairs
     from .table import (
         SWEEP_LAGS,
@@ -215,6 +240,9 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
         single_condition_scores,
     )
 
+    lag_choice = choose_lag(sessions, s)  # the lag rule, applied before any scored clip is scored
+    if lag_choice.lag_s != s.lag_s:
+        s = replace(s, lag_s=lag_choice.lag_s)
     kw = {"exclude_transitions": s.exclude_transitions, "exclude_catch": s.exclude_catch}
     several = len(sessions.key.conditions) > 1
     scores, cond_scores = score_tables(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s,
@@ -234,9 +262,9 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
     tests = compare(participants, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=s.n_boot)
     lap("paired tests")
     kept_cond = cond_scores[~cond_scores["participant"].isin(list(excluded))]
-    models = _models(kept, kept_cond)
+    models = _models(kept, kept_cond, s)
     lap("mixed models")
-    boot = pd.concat([cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed)
+    boot = pd.concat([cluster_bootstrap(kept, by=by, n_boot=s.n_boot, seed=s.seed, alpha=s.alpha)
                       for by in ("participant", "participant+item")], ignore_index=True)
     lags = lag_rows(sessions, SWEEP_LAGS, condition_lags=TABLE_LAGS, exclude_participants=excluded,
                     tolerance_s=s.tolerance_s, **kw)
@@ -252,14 +280,22 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
     if several:
         from .bootstrap import condition_bootstrap
 
-        cond_boot = condition_bootstrap(kept_cond, kept, sessions.key.conditions, n_boot=s.n_boot, seed=s.seed)
+        cond_boot = condition_bootstrap(kept_cond, kept, sessions.key.conditions, n_boot=s.n_boot, seed=s.seed,
+                                        alpha=s.alpha)
     power = _power(participants, s, conditions)
     items = item_rates(scores, cond_scores, excluded, sessions.key.conditions)
     lap("conditions")
-    return StudyResults(s, key_file(key_path), sessions, scores, catches, participants, excluded, tests,
-                        models["lmm"], models["lmm_why"], boot, sweep, marks_table(sessions), estimates, simulated,
-                        power, power_curve, lap.timings, cond_scores, conditions, cond_tests, pairs, cond_boot,
-                        models["glmm"], models["glmm_why"], models["lrt"], models["criteria"], lag_results, items)
+    out = StudyResults(s, key_file(key_path), sessions, scores, catches, participants, excluded, tests,
+                       models["lmm"], models["lmm_why"], boot, sweep, marks_table(sessions), estimates, simulated,
+                       power, power_curve, lap.timings, cond_scores, conditions, cond_tests, pairs, cond_boot,
+                       models["glmm"], models["glmm_why"], models["lrt"], models["criteria"], lag_results, items)
+    from .robustness import exclusion_table
+    from .sensitivity import sensitivity_table
+
+    out.lag_choice = with_scored(lag_choice, scores)
+    out.sensitivity = sensitivity_table(out)
+    out.exclusions = exclusion_table(out)
+    return out
 
 
 def summary_table(r: StudyResults):
@@ -344,7 +380,7 @@ def _excluded(scores, catches, s: ReportSettings) -> dict[str, str]:
             for p in sorted(scores["participant"].unique()) if p not in keep}
 
 
-def _models(kept, kept_cond) -> dict:
+def _models(kept, kept_cond, s: ReportSettings) -> dict:
     """The LMM and the GLMM (:mod:`analysis.mixed`), their likelihood-ratio tests and criteria
     (:mod:`analysis.lrt`); a model that cannot be fitted (too few participants or items, or its
     fit fails) is None with the reason."""
@@ -368,7 +404,7 @@ def _models(kept, kept_cond) -> dict:
     with threadpool_limits(limits=1, user_api="blas"):
         glmm, fit, glmm_why = _fit_glmm(data, X)
         lmm, lmm_why = _fit_lmm(data, X)
-        lrt = likelihood_ratio_tests(data, lmm, glmm, fit, X)  # the reduced models, on the machine's cores
+        lrt = likelihood_ratio_tests(data, lmm, glmm, fit, X, pb_sims=s.n_pb, seed=s.seed)  # on the machine's cores
     return {"lmm": lmm, "lmm_why": lmm_why, "glmm": glmm, "glmm_why": glmm_why, "lrt": lrt,
             "criteria": criteria(lmm, glmm, lrt)}
 

@@ -204,3 +204,29 @@ def test_a_cell_nobody_marked_is_called_separation_and_its_odds_ratio_does_not_o
     assert separation(data.assign(k=[1, 3, 5, 6])) == []
     assert "every segment of lstm" in separation(data.assign(k=[1, 3, 10, 6]))[0]
     assert odds(-2000.0) == "< 1e\u2212300" and odds(2000.0) == "> 1e300" and odds(0.0) == "1.00"
+
+
+def test_cluster_robust_ses_follow_the_overdispersion():
+    """The GLMM's CR1 cluster-robust standard errors (by participant): about the model's where the
+    segments are binomial, and clearly larger where each viewing has its own extra logit noise (sd
+    1, overdispersion the binomial model does not have), for the effects within participants."""
+    from scipy.special import expit
+    from test_analysis_fit_property import BETA, _design, _terms
+
+    from analysis.glmm import fit_laplace
+
+    ratios = {}
+    for od in (0.0, 1.0):
+        r = []
+        for seed in range(8):
+            rng = np.random.default_rng(seed)
+            p, i, t, ph, X, Z, groups = _design()
+            b = rng.normal(0, 1, Z.shape[1]) * np.array([0.4, 0.3, 0.2])[groups]
+            n = np.where(t == 1, 10, 20)
+            k = rng.binomial(n, expit(X @ BETA + Z @ b + rng.normal(0, od, len(p)))).astype(float)
+            fit = fit_laplace(k, n.astype(float), X, list("abcd"), _terms(p, i, t), clusters=p)
+            assert fit.n_clusters == 12
+            r.append(fit.se_robust / fit.se)
+        ratios[od] = np.mean(r, axis=0)
+    assert np.all((ratios[0.0] > 0.75) & (ratios[0.0] < 1.35)), ratios[0.0]
+    assert np.all(ratios[1.0][2:] > 1.25), ratios[1.0]  # phase and its interaction: within participants
