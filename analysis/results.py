@@ -148,6 +148,9 @@ class StudyResults:
     sensitivity: object = None  # each planned test under every model and lag (analysis.sensitivity)
     lag_choice: object = None  # analysis.latency.LagChoice: the lag used, its rule, the latencies measured
     exclusions: object = None  # the planned tests with and without the excluded and duplicates (analysis.robustness)
+    speech_states: object = None  # detection per condition, speech state and viewing (analysis.speech_state)
+    glmm_state: object = None  # the GLMM with speech state as a fixed effect, where both states occur
+    glmm_state_why: str | None = None  # why it was not fitted
 
     @property
     def detection(self) -> bool:
@@ -291,10 +294,20 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
                        models["glmm"], models["glmm_why"], models["lrt"], models["criteria"], lag_results, items)
     from .robustness import exclusion_table
     from .sensitivity import sensitivity_table
+    from .speech_state import state_glmm, state_rows, state_table
 
     out.lag_choice = with_scored(lag_choice, scores)
     out.sensitivity = sensitivity_table(out)
     out.exclusions = exclusion_table(out)
+    rows = state_rows(sessions, lag=s.lag_s, lag_repeated=s.lag_repeated_s, segment_s=s.segment_s,
+                      tolerance_s=s.tolerance_s, exclude_participants=excluded, **kw)
+    if len(rows):
+        from threadpoolctl import threadpool_limits
+
+        out.speech_states = state_table(rows)
+        with threadpool_limits(limits=1, user_api="blas"):
+            out.glmm_state, out.glmm_state_why = state_glmm(rows)
+    lap("sensitivity, exclusions, speech states")
     return out
 
 

@@ -44,6 +44,10 @@ def _check(args) -> int:
         cover = predicted_coverage([s.schedule for s in items], s0.material.duration, s0.clip.schedule)
         log.info("%s %s: %.2f s, %d version(s), %.0f%% of the eligible time predicted in some version",
                  where, s0.clip.name, s0.material.duration, len(items), 100 * cover)
+    from .speech import balance_lines
+
+    for line in balance_lines(p.stimuli):
+        log.info("speech balance, %s", line)
     log.info("all inputs are valid; nothing was rendered")
     return 0
 

@@ -129,7 +129,8 @@ def key_entry(p, sha256: str, render_digest: str | None, names: tuple[str, ...] 
     return fmt.key_entry(p.id, p.item, p.clip.name, p.version, p.practice, m.duration, m.frames, m.fps,
                          seed=p.seed, schedule=params.as_dict(), predicted=s.predicted,
                          transitions=transition_zones(s.predicted, params.crossfade),
-                         catch=[(c.start, c.end, c.kind) for c in s.catch], segments=m.segments, sha256=sha256,
+                         catch=[(c.start, c.end, c.kind) for c in s.catch], segments=m.segments,
+                         speaking=p.speaking, sha256=sha256,
                          render_digest=render_digest, conditions=[names[s.condition_of(k)]
                                                                   for k in range(len(s.predicted))])
 

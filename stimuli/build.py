@@ -146,6 +146,10 @@ def build(study_path, out, *, replace_existing: bool = False, progress: bool = T
         study = replace(study, render=replace(study.render, workers=workers))
     p = plan(study, id_secret=existing_id_secret(out, study.study_id), cache=out / "cache")
     report.seconds["plan"] = time.perf_counter() - t0
+    from .speech import balance_lines
+
+    for line in balance_lines(p.stimuli):
+        log.info("speech balance, %s", line)
     report.commands = [r for c in p.conditions for r in c.runs]
     cache = out / "cache"
     t1 = time.perf_counter()

@@ -67,7 +67,9 @@ only)::
                 render_digest (what the cached render's name is derived from),
                 seed (the clip's SeedSequence entropy), schedule (parameters),
                 predicted: [interval], transitions: [interval], catch: [interval + kind],
-                segments: [{speaker, start_s, end_s}]} ]
+                segments: [{speaker, start_s, end_s}],
+                speaking: [{start_s, end_s}] (the avatar's speaking time, stimuli.speech; absent in keys
+                          written before it: the analysis then knows no speech state)} ]
     tests: [ the manifest's record of each test, with params (all of them) and
              conditions: {slot: condition name} ("captured": motion captured from the person) ]
     renderings: [ {id, item, clip, condition, duration_s, frames, fps, sha256, render_digest} ]
@@ -275,6 +277,7 @@ class KeyEntry:
     catch: tuple[CatchInterval, ...]
     raw: dict
     sha256: str = ""  # the clip file's checksum (as in the manifest)
+    speaking: tuple[tuple[float, float], ...] | None = None  # the avatar's speaking time (s); None: not recorded
 
 
 @dataclass(frozen=True)
@@ -374,11 +377,13 @@ def write_manifest(bundle_dir: os.PathLike | str, doc: Mapping) -> Path:
 def key_entry(sid: str, item: str, clip: str, version: int, practice: bool, duration_s: float, frames: int,
               fps: float, *, predicted: Sequence[tuple[float, float]] = (),
               transitions: Sequence[tuple[float, float]] = (), catch: Sequence[tuple[float, float, str]] = (),
-              segments: Sequence[tuple[str, float, float]] = (), seed: Sequence[int] | None = None,
+              segments: Sequence[tuple[str, float, float]] = (), speaking: Sequence[tuple[float, float]] = (),
+              seed: Sequence[int] | None = None,
               schedule: Mapping | None = None, sha256: str = "", render_digest: str | None = None,
               conditions: Sequence[str] = ()) -> dict:
     """One stimulus of the key: intervals as (start, end) seconds, catch intervals as (start, end,
-    kind), dialogue segments as (speaker, start, end); frames are derived at ``fps``.
+    kind), dialogue segments as (speaker, start, end), the avatar's speaking time as (start, end);
+    frames are derived at ``fps``.
     ``conditions``: the condition of each predicted interval (default: all :data:`DEFAULT_CONDITION`)."""
     conditions = list(conditions) or [DEFAULT_CONDITION] * len(predicted)
     if len(conditions) != len(predicted):
@@ -391,6 +396,7 @@ def key_entry(sid: str, item: str, clip: str, version: int, practice: bool, dura
             "transitions": [interval_record(a, b, fps) for a, b in transitions],
             "catch": [{**interval_record(a, b, fps), "kind": kind} for a, b, kind in catch],
             "segments": [{"speaker": sp, "start_s": round(a, 6), "end_s": round(b, 6)} for sp, a, b in segments],
+            "speaking": [{"start_s": round(a, 6), "end_s": round(b, 6)} for a, b in speaking],
             "sha256": sha256, "render_digest": render_digest}
 
 
@@ -686,6 +692,19 @@ def _interval(d: dict, where: str, catch: bool = False, condition: str | None = 
         raise BundleError(f"{where}: malformed interval ({exc!r})") from None
 
 
+def _speaking(spans, where: str) -> tuple[tuple[float, float], ...] | None:
+    """A stimulus's speaking time as (start, end) seconds; None when the key does not record it."""
+    if spans is None:
+        return None
+    try:
+        out = tuple((float(d["start_s"]), float(d["end_s"])) for d in spans)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise BundleError(f"{where}.speaking: malformed interval ({exc!r})") from None
+    if any(not (math.isfinite(a) and math.isfinite(b) and a <= b) for a, b in out):
+        raise BundleError(f"{where}.speaking: an interval that is not finite or ends before it starts")
+    return out
+
+
 def read_key(path: os.PathLike | str) -> Key:
     """The hidden key of a build (``OUT/key/key.json``)."""
     path = Path(path)
@@ -705,7 +724,8 @@ def read_key(path: os.PathLike | str) -> Key:
                 float(e["duration_s"]), int(e["frames"]), float(e["fps"]),
                 tuple(_interval(i, w, condition=conditions[0]) for i in e["predicted"]),
                 tuple(_interval(i, w) for i in e["transitions"]),
-                tuple(_interval(i, w, catch=True) for i in e["catch"]), e, str(e.get("sha256", "")))
+                tuple(_interval(i, w, catch=True) for i in e["catch"]), e, str(e.get("sha256", "")),
+                _speaking(e.get("speaking"), w))
             unknown = {i.condition for i in entries[e["id"]].predicted} - set(conditions)
             if unknown:
                 raise BundleError(f"{w}: predicted interval of unknown condition(s) {', '.join(sorted(unknown))} "

@@ -27,6 +27,8 @@ from conventions.errors import FacestudyError
 from .idle import BLINK_SHAPES
 from .schedule import ScheduleError, VersionSchedule, check_balanced, draw_versions
 from .sources import ClipMaterial, LoadedTake, clip_material, load_take
+from .speech import balance, speaking_intervals
+from .speech import problems as speech_problems
 from .study import ClipSpec, Study, StudyError, load_study
 
 
@@ -41,7 +43,9 @@ class Planned:
     practice: bool
     material: ClipMaterial
     schedule: VersionSchedule
-    seed: tuple[int, ...]
+    seed: tuple[int, ...]  # what drew the clip's schedules (the study's seed and the clip's index, and a redraw's)
+    speaking: tuple[tuple[float, float], ...] = ()  # the avatar's speaking time (s; stimuli.speech)
+    balance: object = None  # stimuli.speech.Balance of this version
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,17 +196,48 @@ def _plan_clip(study: Study, clip: ClipSpec, practice: bool, k: int, takes: dict
     try:
         if not practice and clip.schedule.count is not None:
             check_balanced(clip.schedule.count, n_cond, "schedule")
-        speech = [(a, b) for speaker, a, b in material.segments if speaker == "avatar"]
-        schedules = draw_versions(material.duration, clip.schedule, versions, seed, catch_within=speech,
-                                  conditions=n_cond)
+        turns = [(a, b) for speaker, a, b in material.segments if speaker == "avatar"]
+        speaking = tuple(speaking_intervals(material.voice, material.segments))
+        schedules, seed, balances = _draw(material, clip, versions, seed, turns, speaking,
+                                          tuple(c.name for c in study.conditions), practice)
         if not practice and n_cond > 1:
             check_balanced(len(schedules[0].predicted), n_cond, "schedule")
     except ScheduleError as exc:
         problems.append(f"{clip.where} ({clip.name}, {material.duration:.2f} s): {exc}")
         return []
     item = f"p{1:02d}" if practice else f"c{k + 1:02d}"
-    return [Planned(stimulus_id(id_secret, item, s.version), item, clip, s.version, practice, material, s, seed)
-            for s in schedules]
+    return [Planned(stimulus_id(id_secret, item, s.version), item, clip, s.version, practice, material, s, seed,
+                    speaking, b) for s, b in zip(schedules, balances, strict=True)]
+
+
+#: Draws of a clip's schedules tried for the speech balance before the clip is refused.
+MAX_DRAWS = 200
+
+
+def _draw(material, clip: ClipSpec, versions: int, seed: tuple[int, ...], turns, speaking, names, practice: bool):
+    """(the clip's schedules, the seed that drew them, each version's speech balance): the first
+    draw whose every version meets the speech balance (:mod:`stimuli.speech`), the k-th draw from
+    ``(*seed, k)`` (the first from ``seed`` itself); the practice clip takes the first draw."""
+    params, dur = clip.schedule, material.duration
+    names = tuple(names) or ("model",)
+    best = None
+    for k in range(1 if practice else MAX_DRAWS):
+        s = seed if k == 0 else (*seed, k)
+        try:
+            schedules = draw_versions(dur, params, versions, s, catch_within=turns, conditions=len(names))
+        except ScheduleError:
+            if k == 0:
+                raise  # the constraints themselves (said as before any redraw)
+            continue  # this redraw left no room for a catch interval: draw again
+        balances = [balance(v, names, speaking, dur, params) for v in schedules]
+        bad = [] if practice else [p for b in balances for p in speech_problems(b, params)]
+        if not bad:
+            return schedules, s, balances
+        if best is None or len(bad) < len(best):
+            best = bad
+    raise ScheduleError(f"no schedule in {MAX_DRAWS} draws meets the speech balance (stimuli.speech); the closest: "
+                        f"{'; '.join(best)}. Loosen schedule.speech_balance, set schedule.listening_majority = true, "
+                        "or choose a clip with more speaking time")
 
 
 def _check_captured_shapes(material: ClipMaterial, rig, driven, where: str, problems: list[str]) -> None:

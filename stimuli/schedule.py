@@ -57,6 +57,10 @@ class ScheduleParams:
     catch_kind: str = setting("freeze", choices=("freeze", "av_shift"))  # the mouth stops / the face lags
     catch_duration: float = setting(1.0, gt=0, le=60, unit="seconds")
     catch_shift: float = setting(0.4, gt=0, le=10, unit="seconds")  # the face's lag in an av_shift catch
+    # each condition's share of its predicted time in listening time (the avatar not speaking) within
+    # this of the clip's own share, in every version (stimuli.speech); none: no balance asked
+    speech_balance: float | None = setting(0.35, ge=0, le=1)
+    listening_majority: bool = setting(False)  # allow a condition's predicted time to lie mostly in listening
 
     def as_dict(self) -> dict:
         return asdict(self)
