@@ -112,12 +112,15 @@ def tost(r: dict, family: str = "") -> str:
             f"t_upper({df}) = {num(r['tost_t_upper'])}, {p(r['tost_p'])} ({_holm(family)}: {p(r['tost_p_holm'])})")
 
 
-def sentences(tests, bootstrap, mixed=None, glmm=None, lrt=None) -> list[str]:
+def sentences(tests, bootstrap, mixed=None, glmm=None, lrt=None, *, pooled=(), robust: bool = True) -> list[str]:
     """The report's results in sentences: per contrast the paired t, Wilcoxon and TOST results
     (rows of :func:`analysis.stats.compare`), per bootstrap row its CI, per fixed effect of each
     mixed model (:class:`analysis.mixed.MixedResult`, or None) its estimate, per likelihood-ratio
-    test (:func:`analysis.lrt.likelihood_ratio_tests`) its result."""
+    test (:func:`analysis.lrt.likelihood_ratio_tests`) its result. ``pooled``: the conditions
+    whose predicted intervals the pooled tests pool (two or more are named in each sentence);
+    ``robust``: the GLMM's coefficients are tested with their cluster-robust standard errors."""
     out = []
+    scope = (f"All predicted intervals, pooled over {_names(pooled)}: " if len(pooled) > 1 else "")
     for r in tests.to_dict(orient="records"):
         if not isinstance(r.get("t_t"), float) or math.isnan(r["t_t"]):
             out.append(f"{r['description'].capitalize()}: fewer than 2 participants.")
@@ -129,23 +132,29 @@ def sentences(tests, bootstrap, mixed=None, glmm=None, lrt=None) -> list[str]:
             what = (f"In the {r['contrast']} viewing, detection (M = {num(r['mean_x'], 3)}) vs ambiguity "
                     f"(M = {num(r['mean_y'], 3)}), n = {r['n']}")
         fam = f"the {len(tests)} pooled contrasts"
-        out.append(f"{what}: paired t test, {t_test(r, fam)}; Wilcoxon signed-rank test, {wilcoxon(r, fam)}; "
-                   f"{tost(r, fam)}.")
+        out.append(f"{scope}{what}: paired t test, {t_test(r, fam)}; Wilcoxon signed-rank test, "
+                   f"{wilcoxon(r, fam)}; {tost(r, fam)}.")
     for r in bootstrap.to_dict(orient="records"):
-        out.append(f"Cluster bootstrap ({r['resampled']}, {r['n_boot']} resamples, seed {r['seed']}): "
+        out.append(f"{scope}Cluster bootstrap ({r['resampled']}, {r['n_boot']} resamples, seed {r['seed']}): "
                    f"detection - ambiguity, {r['statistic']}: {num(r['estimate'], 3)}, "
                    f"{ci(r['ci_low'], r['ci_high'], digits=3)}.")
     for model in (mixed, glmm):
         if model is not None:
-            out += model_sentences(model)
+            out += model_sentences(model, robust=robust and model is glmm)
     if lrt is not None:
         out += lrt_sentences(lrt)
     return out
 
 
-def model_sentences(m) -> list[str]:
+def _names(names) -> str:
+    names = [str(n) for n in names]
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def model_sentences(m, robust: bool = False) -> list[str]:
     """A study model (:class:`analysis.mixed.MixedResult`): one sentence saying what it is, then
-    one per fixed effect but the intercept."""
+    one per fixed effect but the intercept; with ``robust`` (a GLMM with cluster-robust standard
+    errors) each coefficient's test and CI are the robust ones, t on participants - 1 df."""
     binomial = m.family == "binomial"
     rand = (f"by-participant random slopes for {', '.join(m.slopes)}" if m.slopes
             else "random intercepts only") + (" after a fallback" if m.fallback else "")
@@ -155,13 +164,20 @@ def model_sentences(m) -> list[str]:
     out = [f"{name}: {m.method}, crossed random intercepts for participant and item, {rand}{singular}, "
            f"{m.n_obs} observations" + ("; coefficients in log odds, with odds ratios (OR)." if binomial else
                                          "; coefficients in rate units.")]
+    robust = robust and binomial and "se_robust" in m.fixed
+    if robust:
+        out[0] = out[0][:-1] + (f"; tests and CIs use cluster-robust (CR1) standard errors by participant, "
+                                f"t on {m.clusters - 1} df.")
     for f in m.fixed.to_dict(orient="records"):
         if f["term"].startswith("intercept"):
             continue
-        ratio = (f", OR = {odds(f['coef'])}, 95% CI [{odds(f['ci_low'])}, {odds(f['ci_high'])}]" if binomial
-                 else f", {ci(f['ci_low'], f['ci_high'], digits=3)}")
-        out.append(f"{'GLMM' if binomial else 'LMM'}, {f['term']}: b = {num(f['coef'], 3)}, SE = {num(f['se'], 3)}, "
-                   f"z = {num(f['z'])}, {p(f['p'])}{ratio}.")
+        sfx = "_robust" if robust else ""
+        lo, hi = f["ci_low" + sfx], f["ci_high" + sfx]
+        ratio = (f", OR = {odds(f['coef'])}, 95% CI of the OR [{odds(lo)}, {odds(hi)}]" if binomial
+                 else f", {ci(lo, hi, digits=3)}")
+        test = (f"robust SE = {num(f['se_robust'], 3)}, t({f['df_robust']}) = {num(f['t_robust'])}, "
+                f"{p(f['p_robust'])}" if robust else f"SE = {num(f['se'], 3)}, z = {num(f['z'])}, {p(f['p'])}")
+        out.append(f"{'GLMM' if binomial else 'LMM'}, {f['term']}: b = {num(f['coef'], 3)}, {test}{ratio}.")
     return out
 
 
@@ -173,10 +189,12 @@ def lrt_sentences(lrt) -> list[str]:
             out.append(f"Likelihood-ratio test ({r['model']}), {r['term']} (H0: {r['hypothesis']}): {r['note']}.")
             continue
         boundary = r["reference"].startswith("chi-bar")
-        ref = (f"chi-bar-squared mixture of chi2(0..{r['df']}) for variances on their boundary; "
-               f"naive chi2({r['df']}) {p(r['p_naive'])}" if boundary else "")
+        ref = (f"chi-bar-squared mixture of χ²(0..{r['df']}) for variances on their boundary; "
+               f"naive χ²({r['df']}) {p(r['p_naive'])}" if boundary else "")
+        pb = (f"; parametric bootstrap ({int(r['pb_sims'])} simulations) {p(r['p_pb'])}"
+              if r.get("pb_sims") and not math.isnan(r.get("p_pb", math.nan)) else "")
         out.append(f"Likelihood-ratio test ({r['model']}), {r['term']} (H0: {r['hypothesis']}): "
-                   f"chi2({r['df']}) = {num(r['lr'])}, {p(r['p'])}" + (f" ({ref})" if ref else "")
+                   f"χ²({r['df']}) = {num(r['lr'])}, {p(r['p'])}" + (f" ({ref})" if ref else "") + pb
                    + f"; AIC {num(r['aic_full'], 1)} against {num(r['aic_reduced'], 1)} without it.")
     return out
 

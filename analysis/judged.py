@@ -163,11 +163,22 @@ def _rating(res: JudgedResult, seed: int, n_boot: int) -> None:
         res.notes.append("linear mixed model of the scores not fitted: every score is the same")
         return
     fit = _fit(res, "linear mixed model of the scores", lambda: rating.rating_lmm(df, conds)[0])
+    acr = getattr(res.params, "scale", "acr5") == "acr5"
     if fit is not None:
         res.tables["rating_lmm"] = _coefficients(fit.names, fit.beta, [math.sqrt(v) for v in fit.cov_beta.diagonal()])
         res.values["rating_lmm"] = {"converged": fit.converged, "n": fit.n_obs,
-                                    "justification": "scores treated as interval data (ITU-T P.800's MOS); no "
-                                                     "cumulative link model is implemented"}
+                                    "justification": "scores treated as interval data (ITU-T P.800's MOS)" + (
+                                        "; the ordinal model (CLMM) is beside it" if acr else
+                                        "; the 0-100 slider is near-continuous")}
+    if acr and len(conds) >= 2 and df["score"].nunique() >= 3:
+        clmm = _fit(res, "cumulative link mixed model of the ratings", lambda: rating.rating_clmm(df, conds))
+        if clmm is not None:
+            res.tables["rating_clmm"] = _coefficients(clmm.names, clmm.beta, clmm.se_beta)
+            res.values["rating_clmm"] = {"converged": clmm.converged, "n": clmm.n_obs, "loglik": clmm.loglik,
+                                         "thresholds": clmm.thresholds.tolist(), "sd": clmm.sd}
+            for name, b, se in zip(clmm.names, clmm.beta, clmm.se_beta, strict=True):
+                res.text.append(f"CLMM (ordinal), {name}: b = {apa.num(b)} (log odds of a higher rating), SE = "
+                                f"{apa.num(se)}, OR = {apa.num(math.exp(b))}.")
 
 
 def _real_or_generated(res: JudgedResult, seed: int, n_boot: int) -> None:

@@ -115,7 +115,7 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None, *, pb_sims: i
         p_naive = float(chi2.sf(lr, df)) if df > 0 and computed else math.nan
         full, reduced = full or nan4, reduced or nan4
         rows.append({"model": model, "term": term, "hypothesis": hypothesis, "df": df,
-                     "reference": (f"chi-bar-squared mixture of chi2(0..{df})" if boundary else f"chi2({df})"),
+                     "reference": (f"chi-bar-squared mixture of χ²(0..{df})" if boundary else f"χ²({df})"),
                      "lr": lr, "p": (chibar_p(lr, df) if boundary else p_naive) if computed else math.nan,
                      "p_naive": p_naive if boundary else math.nan, "loglik_full": full[0], "loglik_reduced": reduced[0],
                      "aic_full": full[1], "aic_reduced": reduced[1], "bic_full": full[2], "bic_reduced": reduced[2],

@@ -16,7 +16,8 @@ conclusion does not hang on the model.
 
 **The GLMM** (``k`` marked of ``n`` segments per participant x viewing x type)::
 
-    cbind(k, n - k) ~ type * phase + (1 + type || participant) + (1 | item),  family = binomial(logit)
+    cbind(k, n - k) ~ type * phase + (1 | participant) + (0 + dummy(type, "c") | participant) ... + (1 | item),
+        family = binomial(logit)
 
 The segments of one viewing are not independent (a mark held across several marks them all); the
 model's Pearson dispersion (sum of squared Pearson residuals / residual df) is reported, and a
@@ -28,14 +29,15 @@ Each scored participant x clip x phase gives one observation per type: ``capture
 ambiguity, eq. 8) and one per condition whose intervals the clip holds (the detection rate, eq. 7
 with P = that condition's intervals; with one condition, the detection rate), all in [0, 1]:
 
-    rate ~ type * phase + (1 + type || participant) + (1 | item)
+    rate ~ type * phase + (1 | participant) + (0 + dummy(type, "c") | participant) ... + (1 | item)
 
 fitted by REML, with ``captured`` and ``first`` as reference levels, so a condition's ``type``
 coefficient is its detection - ambiguity in the first viewing and its interaction with phase the
 change in the repeated viewing. "Keep it maximal" (Barr et al. 2013) for the factor the study is
 about: every participant has their own difference between each condition and the captured time
 (a random slope per condition). The slopes are uncorrelated with the intercept and with each other
-(lme4's ``||``, the zero-correlation form). :func:`analysis.lmm.fit_reml` can fit the correlated
+(in lme4 one term per condition, ``(0 + dummy(type, "c") | participant)``: lme4's ``||`` does not
+split a factor's levels into uncorrelated terms). :func:`analysis.lmm.fit_reml` can fit the correlated
 ``(1 + type | participant)`` (it matches lme4's ``(Days | Subject)``), but on simulated studies of
 the report benchmark's size its fit took 20-50 s, did not converge within its budget with three
 conditions, and from a different start found a singular correlation of 1 that the default start
@@ -68,6 +70,10 @@ PHASE = "C(phase, Treatment('first'))"
 RHS = f"{TYPE} * {PHASE}"
 FORMULA = f"rate ~ {RHS}"
 GLMM_FORMULA = f"cbind(k, n - k) ~ {RHS}"
+#: The fixed part as lme4 writes it (the formulas the report and the plan show; type's reference
+#: level is captured, phase's first, both treatment-coded).
+LME4_LMM = "rate ~ type * phase"
+LME4_GLMM = "cbind(k, n - k) ~ type * phase"
 METHOD = "REML (lme4's penalized least squares, analysis.lmm)"
 GLMM_METHOD = "Laplace approximation (lme4's glmer, nAGQ = 1; analysis.glmm)"
 
@@ -241,10 +247,12 @@ def conditions_of(data) -> list[str]:
     return [c for c in data["type"].cat.categories if c != CAPTURED]
 
 
-def _random_formula(slopes, conditions) -> str:
-    rand = ("(1 + type || participant)" if len(slopes) == len(conditions) else
-            f"(1 + type[{', '.join(slopes)}] || participant)") if slopes else "(1 | participant)"
-    return f"{rand} + (1 | item)"
+def random_formula(slopes) -> str:
+    """The random part in lme4's syntax: participant intercepts, an uncorrelated by-participant
+    slope on each condition in ``slopes`` (lme4's ``dummy(type, "c")``: 1 on that condition's rows),
+    item intercepts."""
+    parts = ["(1 | participant)", *(f'(0 + dummy(type, "{c}") | participant)' for c in slopes), "(1 | item)"]
+    return " + ".join(parts)
 
 
 def _fixed(names, beta, se, conditions, se_robust=None, clusters: int = 0):
@@ -300,7 +308,7 @@ def mixed_model(scores, cond_scores=None, data=None, X=None) -> MixedResult:
         [r.disagreement] if r.disagreement else [])
     return MixedResult(_fixed(r.names, r.beta, r.se, conditions), r.variances | {"residual": r.sigma2}, r.n_obs,
                        int(data["participant"].nunique()), int(data["item"].nunique()), r.converged, slopes=slopes,
-                       fallback=fallback, formula=f"{FORMULA} + {_random_formula(slopes, conditions)}",
+                       fallback=fallback, formula=f"{LME4_LMM} + {random_formula(slopes)}",
                        reml_criterion=r.reml_criterion, warnings=caught, at_zero=list(r.singular),
                        singular=singular, loglik=r.loglik, aic=r.aic, bic=r.bic,
                        se_method="REML: sigma^2 (R_X' R_X)^-1", theta=dict(r.theta), starts=start_records(r),
@@ -362,7 +370,7 @@ def binomial_model(scores, cond_scores=None, data=None, X=None) -> tuple[MixedRe
     return MixedResult(_fixed(r.names, r.beta, r.se, conditions, r.se_robust, r.n_clusters), variance, r.n_obs,
                        int(data["participant"].nunique()), int(data["item"].nunique()), r.converged, slopes=slopes,
                        fallback=fallback, method=GLMM_METHOD,
-                       formula=f"{GLMM_FORMULA} + {_random_formula(slopes, conditions)}, binomial (logit)",
+                       formula=f"{LME4_GLMM} + {random_formula(slopes)}, binomial (logit)",
                        reml_criterion=r.deviance, warnings=warnings,
                        at_zero=[k for k in r.singular if k in variance], singular=singular, family="binomial",
                        loglik=r.loglik, aic=aic, bic=bic, dispersion=r.pearson_dispersion,

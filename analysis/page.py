@@ -9,14 +9,11 @@ a box that scrolls sideways when it is wider than the page.
 from __future__ import annotations
 
 import base64
-import html
 import io
-import math
 
-from . import apa, figures
+from . import apa, figures, sections
+from .html import e, table
 from .results import StudyResults, families_text, summary_table
-
-e = html.escape
 
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222;
 line-height:1.45} .scroll{overflow-x:auto;max-width:100%;margin:.5em 0} table.t{border-collapse:collapse;
@@ -34,65 +31,29 @@ def png(fig) -> str:
     return base64.b64encode(buf.getvalue()).decode()
 
 
-def _is_p(column: str) -> bool:
-    return column == "p" or column.endswith("_p") or "_p_" in column or column.startswith("p_")
-
-
-def cell(x, column: str = "") -> str:
-    """One table cell: p-values in APA style; whole numbers without decimals, others to 3
-    decimals (1 from 100 up; tiny ones in scientific notation: never "0.000"), missing as empty."""
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return ""
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if isinstance(x, float):
-        if _is_p(column):
-            return apa.p_value(x)
-        if x.is_integer() and abs(x) < 1e15:  # counts, rank sums: no decimals to show
-            return apa.num(x, 0)
-        return apa.num(x, 1 if abs(x) >= 100 else 3)
-    return e(str(x))
-
-
-def table(df, columns=None, names: dict | None = None, wrap: bool = False) -> str:
-    """A DataFrame as an HTML table in a sideways-scrolling box (:func:`cell` formats each value;
-    text left-aligned, numbers right-aligned); ``wrap``: long text may wrap."""
-    if df is None or len(df) == 0:
-        return "<p class='note'>(no rows)</p>"
-    cols = [c for c in (columns or list(df.columns)) if c in df.columns]
-    names = names or {}
-    head = "".join(f"<th>{e(names.get(c, c))}</th>" for c in cols)
-
-    def td(v, c):
-        text = isinstance(v, str) and not v.lstrip("<>= .").replace(".", "", 1).isdigit()
-        return f"<td class='s'>{cell(v, c)}</td>" if text else f"<td>{cell(v, c)}</td>"
-
-    body = "".join("<tr>" + "".join(td(v, c) for c, v in zip(cols, row, strict=True)) + "</tr>"
-                   for row in df[cols].itertuples(index=False, name=None))
-    kind = "t wrap" if wrap else "t"
-    return (f'<div class="scroll"><table class="{kind}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody>'
-            '</table></div>')
-
-
 def figures_of(r: StudyResults) -> list[tuple[str, str, str]]:
     """(id, caption, base64 PNG) of every figure, the summary first."""
     s, participants, scores = r.settings, r.participants, r.scores
     summ = summary_table(r)
+    conds = [str(c) for c in r.key.conditions]
+    pool = (f" Detection here pools the predicted intervals of {', '.join(conds[:-1])} and {conds[-1]}; "
+            "the summary gives each condition apart." if len(conds) > 1 else "")
     figs = [("summary", "Summary. Left: per viewing, the fraction of captured time marked unnatural (ambiguity, "
              "eq. 8) and of each condition's predicted intervals (detection, eq. 7), mean over participants with "
              "95% CIs. Right: each condition's detection - ambiguity with the TOST's 90% CI; grey: the equivalence "
              f"margin ±{s.margin:g}.", figures.summary(summ, s.margin)),
             ("paired", "Per participant: fraction of captured time (ambiguity) and of predicted intervals "
-             "(detection) marked unnatural; lines join one participant's values.", figures.paired_points(participants)),
-            ("distributions", "Distributions over participants (box: quartiles; points: participants).",
+             "(detection) marked unnatural; lines join one participant's values." + pool,
+             figures.paired_points(participants)),
+            ("distributions", "Distributions over participants (box: quartiles; points: participants)." + pool,
              figures.distributions(participants)),
             ("lag", f"Lag sweep: rates for reaction lags 0-1.5 s (in the repeated viewing applied to the edges set "
-             f"while the clip played); dashed: the first viewing's lag ({s.lag_s:g} s).",
+             f"while the clip played); dashed: the first viewing's lag ({s.lag_s:g} s)." + pool,
              figures.lag_sweep(r.lag_sweep, s.lag_s)),
             ("latency", "Onset latency of hits: when participants began marking after a predicted interval "
-             "started (guides the choice of lag).", figures.latencies(scores, s.lag_s)),
+             "started (guides the choice of lag)." + pool, figures.latencies(scores, s.lag_s)),
             ("sdt", f"Segment signal detection ({s.segment_s:g} s segments, log-linear correction): d' and "
-             "criterion c per participant.", figures.sdt_summary(participants)),
+             "criterion c per participant." + pool, figures.sdt_summary(participants)),
             ("catch", "Attention checks: fraction of catch intervals marked per participant.",
              figures.catch_rates(r.catches, s.min_catch_hit_rate))]
     if r.items is not None and len(r.items):
@@ -164,6 +125,7 @@ def _model_section(name: str, mm: dict, fixed, *, primary: bool) -> str:
         extra = (f" Coefficients are log odds (odds ratio = e<sup>b</sup>). Pearson dispersion "
                  f"{apa.num(mm['dispersion'], 2)}" + (" (well above 1: the standard errors are too small by about "
                                                      "its square root)." if mm["dispersion"] > 1.5 else "."))
+    extra += sections.items_note(mm)
     label = " (primary)" if primary else ""
     return (f"<h3>{name}{label}</h3><p><code>{e(mm['formula'])}</code>; {e(mm['method'])}; {mm['n_obs']} "
             f"observations, {mm['n_participants']} participants, {mm['n_items']} items; variances: {e(var)}; "
@@ -185,12 +147,14 @@ def _summary(r: StudyResults, stats: dict, summary_png: str | None) -> str:
     summ = summary_table(r)
     fam = next((f for f in stats["multiple_comparisons"]["families"] if f["family"] == "conditions"), None)
     rows, verdicts, dagger = [], [], False
+    sens = {(x["condition"], x["contrast"]): x for x in r.sensitivity.to_dict(orient="records")} \
+        if r.sensitivity is not None and len(r.sensitivity) else {}
     for x in summ.to_dict(orient="records"):
         rate = f"{apa.num(x['mean'], 3)} [{apa.num(x['ci_low'], 3)}, {apa.num(x['ci_high'], 3)}]"
         if x["type"] == "captured":
             rows.append({"viewing": x["phase"], "type": "captured time (ambiguity)", "n": x["n"],
                          "rate [95% CI]": rate, "detection - ambiguity [90% CI]": "", "equivalence": "",
-                         "p (Holm)": "", "t test p (Holm)": ""})
+                         "TOST p (Holm)": "", "minimum-effect p (Holm)": "", "t test p (Holm)": ""})
             continue
         if not isinstance(x["verdict"], str):
             continue
@@ -202,29 +166,50 @@ def _summary(r: StudyResults, stats: dict, summary_png: str | None) -> str:
                      "detection - ambiguity [90% CI]": f"{apa.num(x['diff'], 3)} [{apa.num(x['diff_low'], 3)}, "
                                                        f"{apa.num(x['diff_high'], 3)}]",
                      "equivalence": SHORT_VERDICT.get(key, "undecided") + (" †" if unconfirmed else ""),
-                     "p (Holm)": apa.p_value(x["equivalence_p_holm"]), "t test p (Holm)": apa.p_value(x["t_p_holm"])})
+                     "TOST p (Holm)": apa.p_value(x["tost_p_holm"]),
+                     "minimum-effect p (Holm)": apa.p_value(x["min_effect_p_holm"]) if x["verdict"] == "not equivalent"
+                     else "", "t test p (Holm)": apa.p_value(x["t_p_holm"])})
         test = "minimum-effect test" if x["verdict"] == "not equivalent" else "TOST"
         direction = "detection above ambiguity" if x["diff"] > 0 else "detection below ambiguity"
         caveat = (f"; <strong>not confirmed after Holm's adjustment</strong> (p = "
                   f"{e(apa.p_value(x['equivalence_p_holm']))} &ge; {s.alpha:g})" if unconfirmed else "")
+        firm = _firmness(sens.get((x["type"], x["phase"])))
         verdicts.append(f"<li><strong>{e(x['type'])}, {e(x['phase'])} viewing</strong>: <span class='verdict'>"
                         f"{e(apa.VERDICT_WORDS.get(key, 'undecided'))}</span> (90% CI [{apa.num(x['diff_low'], 3)}, "
                         f"{apa.num(x['diff_high'], 3)}], margin ±{s.margin:g}; {test} "
                         f"{e(apa.p(x['equivalence_p_holm']))}, Holm over the {fam['size'] if fam else '?'} "
                         f"condition x contrast tests{caveat}); paired t test: {direction}, "
-                        f"{e(apa.p(x['t_p_holm']))} (Holm).</li>")
+                        f"{e(apa.p(x['t_p_holm']))} (Holm).{firm}</li>")
     for x in stats.get("model_comparison", {}).get("tests", []):
         if x["model"] == "GLMM":
+            if x.get("note"):
+                verdicts.append(f"<li><strong>{e(x['term'])}</strong> (GLMM): {e(x['note'])}.</li>")
+                continue
+            pb = (f"; parametric bootstrap p = {e(apa.p_value(x['p_pb']))} ({x['pb_sims']} simulations)"
+                  if x.get("pb_sims") else "")
             verdicts.append(f"<li><strong>{e(x['term'])}</strong> (GLMM, the primary model; likelihood ratio): "
                             f"&chi;&sup2;({x['df']}) = {apa.num(x['lr'])}, {e(apa.p(x['p']))}"
                             + (" (boundary mixture)" if x["reference"].startswith("chi-bar") else "")
-                            + f"; H0: {e(x['hypothesis'])}.</li>")
+                            + f"{pb}; H0: {e(x['hypothesis'])}.</li>")
     note = ("<p class='note'>† The verdict follows the unadjusted 90% CI; Holm's adjustment over the family does "
             "not confirm it (its p is at or above alpha).</p>" if dagger else "")
     figure = (f'<figure id="summary"><img alt="summary figure" src="data:image/png;base64,{summary_png}"></figure>'
               if summary_png else "")
     return ("<h2>Summary</h2>" + figure + table(pd.DataFrame(rows), wrap=True) + note
             + "<h3>Planned tests</h3><ul class='verdicts'>" + "".join(verdicts) + "</ul>")
+
+
+def _firmness(row: dict | None) -> str:
+    """How firm a planned verdict is (:mod:`analysis.sensitivity`): where the methods disagree and
+    where the lag turns it; "" when every method agrees at every lag."""
+    if not row:
+        return ""
+    out = []
+    if not row.get("agree", True):
+        out.append("the methods disagree (see Sensitivity: the planned tests under every model)")
+    if row.get("lags"):
+        out.append(f"the verdict changes within the lag table: {row['lags']}")
+    return (" <strong>Firmness</strong>: " + e("; ".join(out)) + ".") if out else " Firm: every method and lag agree."
 
 
 def render(stats: dict, r: StudyResults, figs) -> str:
@@ -249,17 +234,20 @@ def render(stats: dict, r: StudyResults, figs) -> str:
 ({d['log_files']} log files), {d['rows_scored']} scored clip viewings; incomplete sessions:
 {len(d['incomplete'])}; logs with a cut-short last line: {len(d['truncated'])}.
 {simulated} Clip viewings not scored: {e(not_scored)}.</p>
-{_data_notes(d)}"""]
+{sections.top_notes(stats, r)}{_data_notes(d)}"""]
     parts.append(_summary(r, stats, summary_png))
     parts.append(f"""<h2>Settings</h2><p>Reaction lag {s.lag_s:g} s in the first viewing, {s.lag_repeated_s:g} s in
 the repeated one (only on the edges set while the clip played); equivalence margin &plusmn;{s.margin:g} on
 detection &minus; ambiguity; alpha {s.alpha:g} (the TOST's CI is the {100 - 200 * s.alpha:g}% CI); transition zones
 {'excluded' if s.exclude_transitions else 'included'}; catch intervals {'excluded' if s.exclude_catch else 'included'};
 bootstrap {s.n_boot} resamples, seed {s.seed}.</p>
+{sections.lag_paragraph(r)}
 <p>Multiple comparisons: {e(families_text(stats['multiple_comparisons']['families']))}</p>
 <p>Primary model: {e(stats['models']['primary'])}</p>{plan}""")
     parts.append("<h2>Results</h2>" + "".join(f"<p>{e(t)}</p>" for t in stats["text"]))
-    parts.append("<h3>Tests (all predicted intervals)</h3>" + table(r.tests, cols))
+    conds = [str(c) for c in r.key.conditions]
+    scope = f", pooled over {e(', '.join(conds))}" if len(conds) > 1 else ""
+    parts.append(f"<h3>Tests (all predicted intervals{scope})</h3>" + table(r.tests, cols))
     if "conditions" in stats and len(stats["conditions"]["names"]) > 1:
         import pandas as pd
 
@@ -290,6 +278,7 @@ bootstrap {s.n_boot} resamples, seed {s.seed}.</p>
         crit = pd.DataFrame([{"model": k, **v} for k, v in mc.get("criteria", {}).items()])
         parts.append("<h4>Information criteria</h4>" + table(crit))
     parts.append("<h2>Sensitivity and planning</h2>")
+    parts += [sections.sensitivity_section(r), sections.exclusions_section(r), sections.speech_section(r, stats)]
     parts.append("<h3>Main results at other reaction lags</h3><p>Both viewings' lags set to each value (the repeated "
                  "viewing's only on edges set while the clip played); the TOST's 90% CI and verdict against the "
                  f"margin ±{s.margin:g}; unadjusted t test p.</p>" + table(r.lag_table))

@@ -58,7 +58,7 @@ def make_plan(study_path, settings: ReportSettings, participants: int, *, rule: 
 
     from .lmm import SINGULAR_TOL
     from .lrt import FIXED_TESTS, SLOPES_TEST
-    from .mixed import FORMULA, GLMM_FORMULA, PRIMARY_MODEL
+    from .mixed import LME4_GLMM, LME4_LMM, PRIMARY_MODEL, random_formula
     from .table import TABLE_LAGS
 
     settings.check()
@@ -91,8 +91,8 @@ def make_plan(study_path, settings: ReportSettings, participants: int, *, rule: 
             "settings": asdict(s), "exclusions": exclusions, "alpha": s.alpha, "margin": s.margin,
             "lags": {"first_s": s.lag_s, "repeated_s": s.lag_repeated_s, "sensitivity_s": list(TABLE_LAGS)},
             "models": {"primary": PRIMARY_MODEL,
-                       "glmm": f"{GLMM_FORMULA} + (1 + type || participant) + (1 | item), binomial (logit), Laplace",
-                       "lmm": f"{FORMULA} + (1 + type || participant) + (1 | item), REML",
+                       "glmm": f"{LME4_GLMM} + {random_formula(design.conditions)}, binomial (logit), Laplace",
+                       "lmm": f"{LME4_LMM} + {random_formula(design.conditions)}, REML",
                        "fallback": "slopes whose variance is at 0 are dropped; a fit that does not converge is "
                                    "refitted with random intercepts only",
                        "singular_tolerance": SINGULAR_TOL},
@@ -191,7 +191,11 @@ def deviations(plan: dict, r) -> list[dict]:
         if m is None:
             out.append({"what": f"{name}", "planned": "fitted", "actual": "not fitted", "note": ""})
         elif m.fallback:
-            out.append({"what": f"{name} random part", "planned": "(1 + type || participant) + (1 | item)",
-                        "actual": m.formula.split(" + ", 1)[1] if " + " in m.formula else m.formula,
+            from .mixed import random_formula
+
+            actual = m.formula.split(" + ", 1)[1] if " + " in m.formula else m.formula
+            actual = actual.removesuffix(", binomial (logit)")
+            out.append({"what": f"{name} random part", "planned": random_formula(study.get("conditions", [])),
+                        "actual": actual,
                         "note": f"the plan's fallback rule: {m.fallback}"})
     return out

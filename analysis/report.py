@@ -7,8 +7,9 @@ number, the settings and the library versions). :func:`build_report` is
 
     created, versions {python, facestudy, numpy, scipy, pandas, statsmodels, matplotlib},
     inputs {key {path, sha256, stimulus_set}, logs [{path, sha256, participant}]},
-    settings {lag_s, lag_repeated_s, margin, alpha, tolerance_s, segment_s, exclude_transitions, exclude_catch,
-              min_catch_hit_rate, n_boot, seed, power_target, strict, include_silent},
+    settings {lag_s (the lag used: the rule's where lag_rule is practice-median), lag_repeated_s, margin,
+              alpha, tolerance_s, segment_s, exclude_transitions, exclude_catch, min_catch_hit_rate, n_boot,
+              seed, power_target, strict, include_silent, glmm_inference, n_pb, lag_rule},
     multiple_comparisons {method (Holm within each family), families [{family, size, members, method}], text}
               (reports before the families were named carry the method in settings),
     data {participants, sessions (scored), log_files, excluded_participants {id: reason},
@@ -23,19 +24,30 @@ number, the settings and the library versions). :func:`build_report` is
     models {primary (which model is primary, and why)},
     glmm, mixed_model {family, formula, method, fixed [...], variance, n_obs, n_participants, n_items,
           converged, random_slopes, fallback, singular (every variance at 0), variances_at_zero,
-          warnings, loglik, aic, bic, dispersion, se_method}   (null with why: not fitted),
+          warnings, loglik, aic, bic, dispersion, se_method, starts [each start's deviance],
+          starts_disagree, maximal_criterion}   (null with why: not fitted; the GLMM's fixed rows
+          add se_robust, df_robust, t_robust, p_robust, ci_low_robust, ci_high_robust),
     model_comparison {tests [likelihood-ratio tests: model, term, hypothesis, df, reference, lr, p,
-          p_naive, loglik_/aic_/bic_ full and reduced, converged], criteria {GLMM, LMM: {fit, loglik,
-          deviance, aic, bic, n_obs}}},
+          p_naive, loglik_/aic_/bic_ full and reduced, converged, note ("not computed: why"), starts
+          (whether the starts agree), p_pb, pb_sims (the parametric bootstrap)], criteria {GLMM, LMM:
+          {fit, loglik, deviance, aic, bic, n_obs}}},
     bootstrap [rows], lag_sweep [rows], lag_table [the main results at lags 0.3-0.9 s],
     observer_estimates [rows, with *_ci_low / *_ci_high], power {method, rows (per condition)},
     items [per item, phase and type: rate, viewings, marked_s, scored_s], text [APA sentences],
     conditions {names, summary, tests, pairs, bootstrap, text},
+    lag {rule, lag_s, planned_s, practice_median_s, practice_hits, scored_median_s, scored_hits, note},
+    sensitivity {rows [per condition x contrast: each method's estimate, 90% CI, verdict, p; agree;
+          lags (where the t test's verdict changes with the lag); note], text},
+    exclusions {rows [per variant (as planned, without the attention rule, without possible
+          duplicates) x condition x contrast: participants, change, n, diff, ci90, verdict,
+          t_p_holm, differs], text},
+    speech_states {rows [per type x phase x state: time_s, share, rate, participants], glmm (the
+          GLMM with speech state, or null with why)},
     plan {path, sha256, created, deviations [{what, planned, actual, note}]}   (with --plan; else null),
     perceptual_tests [per judged test (analysis.judged): test (1-based place), type, params,
           conditions, participants, trials, notes, text, values {side_bias, bradley_terry,
-          choice_glmm, rating_lmm}, and its tables: preferences, bradley_terry, choice_glmm | mos,
-          contrasts, rating_lmm | sdt],
+          choice_glmm, rating_lmm, rating_clmm}, and its tables: preferences, bradley_terry,
+          choice_glmm | mos, contrasts, rating_lmm, rating_clmm | sdt],
     timings_s {stage: seconds}
 
 A study of judged tests alone (no detection test) has none of the detection test's fields: its
@@ -45,7 +57,8 @@ exclusions), perceptual_tests and plan.
 **tables/**: ``scores.csv`` (participant x clip x phase), ``participants.csv`` (participant x
 phase), ``tests.csv``, ``glmm.csv`` and ``mixed_model.csv`` (fixed effects), ``model_comparison.csv``,
 ``bootstrap.csv``, ``lag_sweep.csv``, ``lag_table.csv``, ``catch.csv``, ``marks.csv``,
-``observer_estimates.csv``, ``power.csv``, ``items.csv``; per condition (the key's conditions;
+``observer_estimates.csv``, ``power.csv``, ``items.csv``, ``sensitivity.csv``, ``exclusions.csv``,
+``speech_states.csv`` and ``glmm_speech_state.csv`` (where fitted); per condition (the key's conditions;
 one, ``model``, for a study that names none): ``condition_scores.csv`` (participant x clip x
 phase x condition), ``conditions.csv`` (participant x phase x condition), ``condition_tests.csv``
 (each condition vs ambiguity, Holm over the family), ``condition_pairs.csv`` (every pair of
@@ -189,6 +202,11 @@ def tables(r: StudyResults) -> dict:
         out["lag_table"] = r.lag_table
     if r.items is not None:
         out["items"] = r.items
+    for name, t in (("sensitivity", r.sensitivity), ("exclusions", r.exclusions), ("speech_states", r.speech_states)):
+        if t is not None and len(t):
+            out[name] = t
+    if r.glmm_state is not None:
+        out["glmm_speech_state"] = r.glmm_state.fixed
     if r.power_curve is not None:
         out["power_simulated"] = r.power_curve["curve"]
     return out
@@ -211,6 +229,15 @@ def _model_summary(mm, why: str | None) -> dict:
             "singular": mm.singular, "variances_at_zero": mm.at_zero, "warnings": mm.warnings,
             "loglik": mm.loglik, "aic": mm.aic, "bic": mm.bic, "dispersion": mm.dispersion, "se_method": mm.se_method,
             "starts": mm.starts, "starts_disagree": mm.disagreement, "maximal_criterion": mm.maximal_criterion}
+
+
+def _section_doc(table, module: str) -> dict:
+    """A section's rows and its sentences (``module``'s :func:`sentences`) for stats.json."""
+    import importlib
+
+    if table is None or not len(table):
+        return {"rows": [], "text": []}
+    return {"rows": _records(table), "text": importlib.import_module(module).sentences(table)}
 
 
 def _judged_stats(r: StudyResults, plan=None) -> dict:
@@ -287,7 +314,13 @@ def stats_document(r: StudyResults, plan=None) -> dict:
              "lag_table": _records(r.lag_table) if r.lag_table is not None else [],
              "observer_estimates": _records(r.estimates), "power": r.power,
              "items": _records(r.items) if r.items is not None else [],
-             "text": apa.sentences(r.tests, r.bootstrap, r.mixed, r.glmm, r.lrt)}
+             "text": apa.sentences(r.tests, r.bootstrap, r.mixed, r.glmm, r.lrt, pooled=list(r.key.conditions),
+                                   robust=r.settings.glmm_inference == "cluster-robust"),
+             "lag": r.lag_choice.as_dict() if r.lag_choice is not None else None,
+             "sensitivity": _section_doc(r.sensitivity, "analysis.sensitivity"),
+             "exclusions": _section_doc(r.exclusions, "analysis.robustness"),
+             "speech_states": {"rows": _records(r.speech_states) if r.speech_states is not None else [],
+                               "glmm": _model_summary(r.glmm_state, r.glmm_state_why)}}
     if r.conditions is not None:
         from .stats import condition_summary
 

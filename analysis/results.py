@@ -189,6 +189,7 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
     s.check()
     lap = _Laps()
     sessions = _load(key_file(key_path), logs_dirs, bundle, s)
+    lap("load and check logs")
     from .judged import analyse_judged
 
     with _heap_frozen():
@@ -254,7 +255,7 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
         raise ReportError("no scored clip viewings in these logs (every session incomplete or practice only)")
     if not several:  # the same numbers as scoring again, from the pooled rows
         cond_scores = single_condition_scores(scores, sessions.key.conditions[0])
-    lap("load and score")
+    lap("score")
     catches = catch_table(sessions, tolerance_s=s.tolerance_s)
     excluded = _excluded(scores, catches, s)
     kept = scores[~scores["participant"].isin(list(excluded))]
@@ -317,7 +318,8 @@ def summary_table(r: StudyResults):
     the TOST's 90% CI, the equivalence verdict (:func:`analysis.stats.tost_verdict`) and the
     Holm-adjusted p-values of the planned tests (the condition family). Columns: phase, type, n,
     mean, ci_low, ci_high, diff, diff_low, diff_high, verdict, side, t_p_holm, equivalence_p_holm
-    (TOST when equivalent or undecided, the minimum-effect test when not equivalent)."""
+    (the test that decides the verdict: TOST when equivalent or undecided, the minimum-effect test
+    when not equivalent), tost_p_holm, min_effect_p_holm (each test's own)."""
     import pandas as pd
     from scipy import stats as st
 
@@ -348,10 +350,11 @@ def summary_table(r: StudyResults):
                 row |= {"diff": x.get("t_mean_diff"), "diff_low": x.get("tost_ci90_low"),
                         "diff_high": x.get("tost_ci90_high"), "verdict": x.get("tost_verdict"),
                         "side": x.get("tost_side"), "t_p_holm": x.get("t_p_holm"),
-                        "equivalence_p_holm": x.get("min_effect_p_holm") if decided else x.get("tost_p_holm")}
+                        "equivalence_p_holm": x.get("min_effect_p_holm") if decided else x.get("tost_p_holm"),
+                        "tost_p_holm": x.get("tost_p_holm"), "min_effect_p_holm": x.get("min_effect_p_holm")}
             rows.append(row)
     cols = ["phase", "type", "n", "mean", "ci_low", "ci_high", "diff", "diff_low", "diff_high", "verdict", "side",
-            "t_p_holm", "equivalence_p_holm"]
+            "t_p_holm", "equivalence_p_holm", "tost_p_holm", "min_effect_p_holm"]
     return pd.DataFrame(rows).reindex(columns=cols)
 
 

@@ -33,6 +33,7 @@ def exclusion_table(r, n_boot: int = 200):
     from .stats import compare_conditions
     from .table import condition_participant_table
 
+    nan = float("nan")
     s = r.settings
     dup = duplicates(r.sessions)
     variants = [("as planned", list(r.excluded), "")]
@@ -47,14 +48,18 @@ def exclusion_table(r, n_boot: int = 200):
         t = condition_participant_table(r.condition_scores, r.scores, leave_out, r.key.conditions)
         tests = compare_conditions(t, margin=s.margin, alpha=s.alpha, seed=s.seed, n_boot=max(n_boot, 100))
         for x in tests.to_dict(orient="records"):
-            verdict = x["tost_verdict"] + (f" ({x['tost_side']})" if x.get("tost_side") else "")
+            if isinstance(x.get("tost_verdict"), str):
+                verdict = x["tost_verdict"] + (f" ({x['tost_side']})" if x.get("tost_side") else "")
+            else:  # fewer than 2 participants in this variant: no test
+                verdict = "not tested (fewer than 2 participants)"
             key = (x["condition"], x["contrast"])
             if name == "as planned":
                 planned[key] = verdict
             rows.append({"variant": name, "participants": int(t["participant"].nunique()), "change": extra,
-                         "condition": x["condition"], "contrast": x["contrast"], "n": x["n"],
-                         "diff": x["t_mean_diff"], "ci90_low": x["tost_ci90_low"], "ci90_high": x["tost_ci90_high"],
-                         "verdict": verdict, "t_p_holm": x["t_p_holm"],
+                         "condition": x["condition"], "contrast": x["contrast"], "n": x.get("n", 0),
+                         "diff": x.get("t_mean_diff", nan), "ci90_low": x.get("tost_ci90_low", nan),
+                         "ci90_high": x.get("tost_ci90_high", nan), "verdict": verdict,
+                         "t_p_holm": x.get("t_p_holm", nan),
                          "differs": name != "as planned" and planned.get(key) != verdict})
     return pd.DataFrame(rows)
 

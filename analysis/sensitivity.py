@@ -34,6 +34,12 @@ CONTRASTS = ("first", "repeated", "repeated - first")
 METHODS = ("t test", "bootstrap", "LMM", "GLMM")
 
 
+def _root(v) -> float:
+    """A standard error from a variance, NaN where the covariance gave none (not positive)."""
+    v = float(v)
+    return math.sqrt(v) if v > 0 and math.isfinite(v) else math.nan
+
+
 def _verdict(lo: float, hi: float, margin: float) -> str:
     from .stats import tost_verdict
 
@@ -74,7 +80,7 @@ def _lmm_row(lmm, condition, contrast, alpha):
     if c is None:
         return None
     beta = lmm.fixed["coef"].to_numpy(float)
-    est, se = float(c @ beta), float(math.sqrt(c @ np.asarray(lmm.cov) @ c))
+    est, se = float(c @ beta), _root(c @ np.asarray(lmm.cov) @ c)
     q = norm.ppf(1 - alpha)
     return est, est - q * se, est + q * se, float(2 * norm.sf(abs(est / se))) if se > 0 else math.nan
 
@@ -117,9 +123,9 @@ def _glmm_row(glmm, condition, contrast, alpha, robust: bool):
         b = beta.copy()
         b[k] += h
         grad[k] = (rate(b) - est) / h
-    se = float(math.sqrt(grad @ cov @ grad))
+    se = _root(grad @ cov @ grad)
     q = norm.ppf(1 - alpha)
-    logit, lse = float(c @ beta), float(math.sqrt(c @ cov @ c))
+    logit, lse = float(c @ beta), _root(c @ cov @ c)
     z = logit / lse if lse > 0 else math.nan
     p = float(2 * (student.sf(abs(z), df) if df else norm.sf(abs(z))))
     return est, est - q * se, est + q * se, p

@@ -11,7 +11,7 @@ it. The rows (participant x clip x phase x type x state: rate, k marked of n seg
 - a table of detection per condition, state and viewing (and the ambiguity per state), pooled over
   participants (sum of marked time / sum of time) with each state's share of the predicted time;
 - where both states hold predicted time, the study's GLMM with speech state as a fixed effect,
-  ``cbind(k, n - k) ~ type * phase + state + (1 + type || participant) + (1 | item)``: the
+  ``cbind(k, n - k) ~ state + type * phase`` with the study GLMM's random part: the
   conditions' differences from the captured time adjusted for the state they fell in.
 """
 

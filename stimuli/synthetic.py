@@ -13,9 +13,10 @@ from .schedule import ScheduleParams, draw_versions, latin_square
 
 def write_key(path: Path, n_items: int = 4, versions: int = 2, duration_s: float = 20.0, *, fps: float = 30.0,
               params: ScheduleParams = ScheduleParams(count=2, catch=1), seed: int = 7, practice: bool = True,
-              conditions: tuple[str, ...] = ("model",)):
+              conditions: tuple[str, ...] = ("model",), speaking: tuple[tuple[float, float], ...] = ()):
     """Write ``path`` (key.json) and return the key as :func:`stimuli.bundle.read_key` reads it;
-    ``conditions``: the conditions' names, given to the intervals as a build does."""
+    ``conditions``: the conditions' names, given to the intervals as a build does; ``speaking``:
+    the avatar's speaking time (start, end seconds) recorded for every clip (default: none)."""
     h = params.crossfade / 2
     stimuli = []
     items = [f"c{k + 1:02d}" for k in range(n_items)]
@@ -27,7 +28,7 @@ def write_key(path: Path, n_items: int = 4, versions: int = 2, duration_s: float
             stimuli.append(key_entry(sid, item, f"clip{k + 1}", s.version, is_practice, duration_s,
                                      int(duration_s * fps), fps, seed=[seed, k], schedule=params.as_dict(),
                                      sha256=f"{sid:0>64}"[-64:], predicted=s.predicted,
-                                     transitions=[(x - h, x + h) for iv in s.predicted for x in iv],
+                                     transitions=[(x - h, x + h) for iv in s.predicted for x in iv], speaking=speaking,
                                      catch=[(c.start, c.end, c.kind) for c in s.catch],
                                      conditions=[conditions[s.condition_of(j)] for j in range(len(s.predicted))]))
     square = latin_square(n_items, versions)

@@ -62,6 +62,32 @@ def write_links(logs: Path, n: int, out: Path) -> dict[str, str]:
         return {row["participant"]: row["link"] for row in csv.DictReader(f)}
 
 
+def rewrite(path, edit, *, name=None, folder=None):
+    """The log's records edited by ``edit(records)`` and written, re-chained (as a forger who
+    knows the format would), under ``name`` in ``folder`` (default: in place)."""
+    import json
+
+    from study_app.log import line_sha256
+
+    recs = [json.loads(line) for line in path.read_text().splitlines()]
+    recs = edit(recs) or recs
+    target = (folder or path.parent) / (name or path.name)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    prev, lines = line_sha256(target.name), []
+    for k, r in enumerate(recs):
+        r["seq"], r["prev_sha256"] = k, prev
+        lines.append(json.dumps(r, separators=(",", ":")))
+        prev = line_sha256(lines[-1])
+    if target != path and path.parent == target.parent:
+        path.unlink()
+    target.write_text("\n".join(lines) + "\n")
+    return target
+
+
+def log_of(logs, code):
+    return next((logs / code).glob("*.jsonl"))
+
+
 def need_module(name: str):
     """``pytest.importorskip``, except under CI (CI=true), where a missing module fails the test
     module (setup.sh installs every extra the tests use)."""

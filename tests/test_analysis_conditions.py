@@ -96,7 +96,7 @@ def test_report_tests_each_condition_and_pair_and_shows_the_figure(three, three_
     model = replace(m, first=replace(m.first, condition_hit_prob=hits),
                     repeated=replace(m.repeated, condition_hit_prob=hits))
     write_logs(three, tmp_path / "logs", 12, model, seed=2)
-    stats = build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_boot=200))
+    stats = build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_pb=0, n_boot=200))
     c = stats["conditions"]
     assert c["names"] == ["lstm", "ridge", "control"]
     summary = {(r["condition"], r["phase"]): r for r in c["summary"]}
@@ -242,7 +242,8 @@ def test_mixed_model_fits_a_random_slope_per_condition():
     scores, cs = _rates_frames({"lstm": 0.08, "control": 0.15})
     m = mixed_model(scores, cs)
     assert m.slopes == ["lstm", "control"] and m.fallback is None and m.converged
-    assert "(1 + type || participant)" in m.formula
+    assert m.formula == ('rate ~ type * phase + (1 | participant) + (0 + dummy(type, "lstm") | participant) + '
+                         '(0 + dummy(type, "control") | participant) + (1 | item)')
     # drawn: slope sd 0.08 and 0.15 over 30 participants; the estimates lie near them
     assert np.sqrt(m.variance["slope: lstm - captured"]) == pytest.approx(0.08, rel=0.35)
     assert np.sqrt(m.variance["slope: control - captured"]) == pytest.approx(0.15, rel=0.35)
@@ -260,7 +261,7 @@ def test_mixed_model_drops_a_singular_slope_and_says_so():
     assert m.slopes == ["control"]
     assert m.fallback.startswith("singular fit: the by-participant slope variance of lstm is at 0")
     assert "slope: lstm - captured" not in m.variance and m.variance["slope: control - captured"] > 0.01
-    assert "(1 + type[control] || participant)" in m.formula
+    assert '(1 | participant) + (0 + dummy(type, "control") | participant) + (1 | item)' in m.formula
 
 
 def stats_doc(tmp_path):
@@ -278,7 +279,7 @@ def test_report_states_the_random_slopes(three, three_path, tmp_path):
 
     # participants' hit probabilities vary widely (Beta, concentration 2)
     write_logs(three, tmp_path / "logs", 8, ObserverModel(hit_concentration=2.0), seed=5)
-    build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_boot=100))
+    build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_pb=0, n_boot=100))
     mm = json.loads((tmp_path / "report" / "stats.json").read_text())["mixed_model"]
     terms = [f["term"] for f in mm["fixed"]]
     assert terms[1:4] == ["lstm - captured (first viewing)", "ridge - captured (first viewing)",

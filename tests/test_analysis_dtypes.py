@@ -129,7 +129,7 @@ def test_a_reduced_model_that_cannot_be_fitted_is_reported_not_computed(three, t
     monkeypatch.setattr(lrt, "fit_model", fit_model)
     monkeypatch.setattr("analysis.parallel.MAX_WORKERS", 1)  # the fits in this process, where the patch is
     write_logs(three, tmp_path / "logs", 6, ObserverModel(), seed=5)
-    build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_boot=100))
+    build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_pb=0, n_boot=100))
     stats = json.loads((tmp_path / "report" / "stats.json").read_text())
     rows = {(r["model"], r["term"]): r for r in stats["model_comparison"]["tests"]}
     bad = rows[("LMM", "type")]

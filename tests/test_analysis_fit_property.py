@@ -144,6 +144,23 @@ def glmm_fits():
     return out
 
 
+def test_every_reduced_model_of_a_likelihood_ratio_test_reaches_its_maximum():
+    """The type x phase test's reduced model (no interaction), fitted from its own starts as
+    analysis.lrt fits it, on every 8th data set: never below the independent fit by 1e-6."""
+    from analysis.glmm import fit_laplace
+
+    short = []
+    for seed in range(0, N_GLMM, 8):
+        sds = SDS[seed % len(SDS)]
+        p, i, t, ph, X, Z, groups, k, n = _simulate(seed, sds)
+        reduced = X[:, :3]
+        fit = fit_laplace(k, n, reduced, ["b0", "b1", "b2"], _terms(p, i, t), se="schur")
+        indep = _independent_glmm(k, n, reduced, Z, groups)
+        if fit.loglik < indep - 1e-6:
+            short.append((seed, sds, indep - fit.loglik, fit.theta))
+    assert short == []
+
+
 def test_every_glmm_fit_reaches_the_maximum(glmm_fits):
     short = [(seed, sds, round(indep - fit.loglik, 6), fit.theta) for seed, sds, fit, indep in glmm_fits
              if fit.loglik < indep - 1e-6]

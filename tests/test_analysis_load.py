@@ -7,11 +7,12 @@ import json
 import re
 
 import pytest
+from conftest import log_of, rewrite
 
 from analysis.load import StudyMismatchError, load_sessions
 from analysis.observers import ObserverModel, write_logs
 from stimuli.synthetic import write_key
-from study_app.log import LogError, line_sha256, read_log
+from study_app.log import LogError, read_log
 
 
 @pytest.fixture
@@ -19,28 +20,6 @@ def study(tmp_path):
     key = write_key(tmp_path / "key" / "key.json", n_items=4)
     write_logs(key, tmp_path / "logs", 3, ObserverModel(), seed=2)
     return tmp_path / "key", tmp_path / "logs"
-
-
-def rewrite(path, edit, *, name=None, folder=None):
-    """The log's records edited by ``edit(records)`` and written, re-chained (as a forger who
-    knows the format would), under ``name`` in ``folder`` (default: in place)."""
-    recs = [json.loads(line) for line in path.read_text().splitlines()]
-    recs = edit(recs) or recs
-    target = (folder or path.parent) / (name or path.name)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    prev, lines = line_sha256(target.name), []
-    for k, r in enumerate(recs):
-        r["seq"], r["prev_sha256"] = k, prev
-        lines.append(json.dumps(r, separators=(",", ":")))
-        prev = line_sha256(lines[-1])
-    if target != path and path.parent == target.parent:
-        path.unlink()
-    target.write_text("\n".join(lines) + "\n")
-    return target
-
-
-def log_of(logs, code):
-    return next((logs / code).glob("*.jsonl"))
 
 
 def test_the_simulated_study_loads_as_three_sessions(study):
@@ -248,7 +227,8 @@ def test_a_report_over_a_forged_a_conflicting_and_a_silent_log_analyses_the_rest
         return recs
 
     quiet = rewrite(log_of(logs, "S008"), silent)
-    run = [sys.executable, "-m", "analysis", "report", "--key", str(tmp_path / "key"), "--bootstrap", "100"]
+    run = [sys.executable, "-m", "analysis", "report", "--pb-sims", "0", "--key", str(tmp_path / "key"),
+           "--bootstrap", "100"]
     for folder, out in ((logs, "report"), (clean, "base")):
         r = subprocess.run([*run, "--logs", str(folder), "--out", str(tmp_path / out)], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr[-2000:]

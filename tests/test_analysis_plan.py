@@ -40,7 +40,7 @@ def study(tmp_path_factory):
     root = tmp_path_factory.mktemp("plan")
     (root / "study.toml").write_text(STUDY)
     key = write_key(root / "key" / "key.json", n_items=6)
-    out = run("plan", root / "study.toml", "--out", root / "plan.json", "--participants", 10, "--rule",
+    out = run("plan", "--pb-sims", 0, root / "study.toml", "--out", root / "plan.json", "--participants", 10, "--rule",
               "power 0.8 (python -m analysis power)")
     assert out.returncode == 0, out.stderr
     out = run("simulate", "--key", root / "key", "--participants", 10, "--out", root / "logs", "--seed", 2, "-q")
@@ -68,7 +68,7 @@ def test_the_plan_holds_what_a_preregistration_needs_and_no_secret(study):
 def test_a_plan_is_never_overwritten(study):
     root, _ = study
     before = (root / "plan.json").read_bytes()
-    out = run("plan", root / "study.toml", "--out", root / "plan.json", "--participants", 20)
+    out = run("plan", "--pb-sims", 0, root / "study.toml", "--out", root / "plan.json", "--participants", 20)
     assert out.returncode == 1 and "written once" in out.stderr and str(root / "plan.json") in out.stderr
     assert (root / "plan.json").read_bytes() == before
 
@@ -77,14 +77,14 @@ def test_the_report_states_the_plan_and_each_deviation(study, tmp_path):
     root, _ = study
     sha = hashlib.sha256((root / "plan.json").read_bytes()).hexdigest()
     out = run("report", "--key", root / "key", "--logs", root / "logs", "--out", tmp_path / "same", "--plan",
-              root / "plan.json")
+              root / "plan.json", "--pb-sims", 0)
     assert out.returncode == 0, out.stderr
     stats = json.loads((tmp_path / "same" / "stats.json").read_text())
     assert stats["plan"]["sha256"] == sha and stats["plan"]["deviations"] == []
     assert "No deviation from it." in (tmp_path / "same" / "report.html").read_text()
     # the analyst changes one setting: the report lists it, planned against used
     out = run("report", "--key", root / "key", "--logs", root / "logs", "--out", tmp_path / "changed", "--plan",
-              root / "plan.json", "--margin", 0.1, "--bootstrap", 100)
+              root / "plan.json", "--pb-sims", 0, "--margin", 0.1, "--bootstrap", 100)
     assert out.returncode == 0, out.stderr
     devs = json.loads((tmp_path / "changed" / "stats.json").read_text())["plan"]["deviations"]
     assert [(d["what"], d["planned"], d["actual"]) for d in devs] == [("setting margin", 0.05, 0.1),
@@ -95,7 +95,7 @@ def test_the_report_states_the_plan_and_each_deviation(study, tmp_path):
 
 def test_the_planned_n_is_compared(study, tmp_path):
     root, _ = study
-    out = run("report", "--key", root / "key", "--logs", root / "logs" / "S001", root / "logs" / "S002",
+    out = run("report", "--pb-sims", 0, "--key", root / "key", "--logs", root / "logs" / "S001", root / "logs" / "S002",
               root / "logs" / "S003", "--out", tmp_path / "few", "--plan", root / "plan.json")
     assert out.returncode == 0, out.stderr
     devs = json.loads((tmp_path / "few" / "stats.json").read_text())["plan"]["deviations"]
@@ -111,7 +111,7 @@ def test_a_file_that_is_not_a_plan_is_refused_before_any_work(study, tmp_path, d
     root, _ = study
     (tmp_path / "bad.json").write_text(doc)
     out = run("report", "--key", root / "key", "--logs", root / "logs", "--out", tmp_path / "rep", "--plan",
-              tmp_path / "bad.json")
+              tmp_path / "bad.json", "--pb-sims", 0)
     assert out.returncode == 1 and needle in out.stderr and str(tmp_path / "bad.json") in out.stderr
     assert not (tmp_path / "rep").exists()
 
@@ -120,13 +120,13 @@ def test_each_perceptual_test_has_its_section_in_the_plan_in_the_study_order(tmp
     path = tmp_path / "study.toml"
     path.write_text(STUDY + '[[tests]]\ntype = "detection"\n[[tests]]\ntype = "ab"\nquestion = "Which lips match?"\n'
                             '[[tests]]\ntype = "mushra"\nanchor = ""\n')
-    out = run("plan", path, "--out", tmp_path / "plan.json", "--participants", 12)
+    out = run("plan", "--pb-sims", 0, path, "--out", tmp_path / "plan.json", "--participants", 12)
     assert out.returncode == 0, out.stderr
     sections = json.loads((tmp_path / "plan.json").read_text())["perceptual_tests"]
     assert [s["type"] for s in sections] == ["detection", "ab", "mushra"]
     assert sections[1]["parameters"]["question"] == "Which lips match?"
     assert "Bradley-Terry" in sections[1]["analysis"] and "BS.1534-3" in sections[2]["analysis"]
     path.write_text(STUDY + '[[tests]]\ntype = "ab"\nlayout = "diagonal"\n')
-    out = run("plan", path, "--out", tmp_path / "plan2.json", "--participants", 12)
+    out = run("plan", "--pb-sims", 0, path, "--out", tmp_path / "plan2.json", "--participants", 12)
     assert out.returncode == 1 and "tests[1].layout = 'diagonal'" in out.stderr
     assert not (tmp_path / "plan2.json").exists()

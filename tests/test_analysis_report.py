@@ -38,7 +38,7 @@ def test_report_writes_html_tables_and_stats(study, tmp_path):
     log.write_text(text[: text.index('"event":"clip_start"', len(text) // 2) + 30])
     rep = tmp_path / "report"
     out = run("report", "--key", study / "key", "--logs", study / "logs", tmp_path / "more", "--out", rep,
-              "--bootstrap", 200, "--min-catch-hit-rate", 0.5)
+              "--pb-sims", 0, "--bootstrap", 200, "--min-catch-hit-rate", 0.5)
     assert out.returncode == 0, out.stderr
     stats = json.loads((rep / "stats.json").read_text())
     assert stats["format"] == "facestudy.report" and stats["settings"]["margin"] == 0.05
@@ -80,14 +80,15 @@ def test_report_writes_html_tables_and_stats(study, tmp_path):
                  "observer_estimates"):
         assert (rep / "tables" / f"{name}.csv").is_file(), name
     # a second report into the same folder replaces the first
-    assert run("report", "--key", study / "key", "--logs", study / "logs", "--out", rep, "--bootstrap", 100
-               ).returncode == 0
+    assert run("report", "--key", study / "key", "--logs", study / "logs", "--out", rep, "--bootstrap", 100,
+               "--pb-sims", 0).returncode == 0
     assert json.loads((rep / "stats.json").read_text())["data"]["participants"] == 10
 
 
 def test_report_refuses_a_folder_that_is_not_a_report(study, tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
-    out = run("report", "--key", study / "key", "--logs", study / "logs", "--out", tmp_path, "--bootstrap", 100)
+    out = run("report", "--pb-sims", 0, "--key", study / "key", "--logs", study / "logs", "--out", tmp_path,
+              "--bootstrap", 100)
     assert out.returncode == 1 and "holds no earlier report" in out.stderr
     assert (tmp_path / "notes.txt").read_text() == "mine" and not (tmp_path / "report.html").exists()
 
@@ -96,11 +97,11 @@ def test_a_log_of_another_build_is_excluded_or_refused_when_strict(study, tmp_pa
     write_key(tmp_path / "other" / "key.json", n_items=6, seed=99)
     assert run("simulate", "--key", tmp_path / "other", "--participants", 1, "--out", tmp_path / "logs",
                "-q").returncode == 0
-    out = run("report", "--key", study / "key", "--logs", study / "logs", tmp_path / "logs", "--out",
+    out = run("report", "--pb-sims", 0, "--key", study / "key", "--logs", study / "logs", tmp_path / "logs", "--out",
               tmp_path / "rep", "--strict")
     assert out.returncode == 1 and "another build" in out.stderr and "S001" in out.stderr
     assert not (tmp_path / "rep").exists()
-    out = run("report", "--key", study / "key", "--logs", study / "logs", tmp_path / "logs", "--out",
+    out = run("report", "--pb-sims", 0, "--key", study / "key", "--logs", study / "logs", tmp_path / "logs", "--out",
               tmp_path / "rep", "--bootstrap", 100)
     assert out.returncode == 0, out.stderr
     stats = json.loads((tmp_path / "rep" / "stats.json").read_text())
@@ -115,7 +116,7 @@ def test_a_study_with_only_a_first_viewing_is_reported(tmp_path):
 
     key = write_key(tmp_path / "key.json", n_items=3)
     write_logs(key, tmp_path / "logs", 6, ObserverModel(), seed=1, phases=("first",))
-    stats = build_report(tmp_path / "key.json", tmp_path / "logs", tmp_path / "rep", ReportSettings(n_boot=100))
+    stats = build_report(tmp_path / "key.json", tmp_path / "logs", tmp_path / "rep", ReportSettings(n_pb=0, n_boot=100))
     assert [r["contrast"] for r in stats["tests"]] == ["first"]
     assert "needs at least 2 participants, 2 items and both phases" in stats["mixed_model"]["not_fitted"]
     assert "needs at least 2 participants, 2 items and both phases" in stats["glmm"]["not_fitted"]
@@ -131,13 +132,13 @@ def test_a_bundle_of_another_build_is_refused(study, tmp_path):
     clip = Stimulus("sx", "c01", "clips/sx.mp4", 10.0, 300, 30.0, "0" * 64, 1000)
     write_manifest(tmp_path / "bundle", manifest_document("synthetic", [clip], [{"group": 1, "stimuli": ["sx"]}]))
     out = run("report", "--key", study / "key", "--logs", study / "logs", "--bundle", tmp_path / "bundle",
-              "--out", tmp_path / "rep")
+              "--pb-sims", 0, "--out", tmp_path / "rep")
     assert out.returncode == 1 and "different builds" in out.stderr and not (tmp_path / "rep").exists()
 
 
 def test_settings_out_of_range_are_named(study, tmp_path):
     out = run("report", "--key", study / "key", "--logs", study / "logs", "--out", tmp_path / "rep", "--lag", -0.5,
-              "--margin", 0, "--min-catch-hit-rate", 1.5)
+              "--pb-sims", 0, "--margin", 0, "--min-catch-hit-rate", 1.5)
     assert out.returncode == 1 and not (tmp_path / "rep").exists()
     for name in ("lag_s = -0.5", "margin = 0.0", "min_catch_hit_rate = 1.5"):
         assert name in out.stderr, name

@@ -35,7 +35,7 @@ def report(tmp_path_factory):
     model = replace(m, first=replace(m.first, condition_hit_prob=hits),
                     repeated=replace(m.repeated, condition_hit_prob=hits))
     write_logs(key, root / "logs", 14, model, seed=3)
-    stats = build_report(root / "key", [root / "logs"], root / "report", ReportSettings(n_boot=300))
+    stats = build_report(root / "key", [root / "logs"], root / "report", ReportSettings(n_pb=0, n_boot=300))
     return root / "report", stats
 
 

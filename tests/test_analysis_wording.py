@@ -50,12 +50,12 @@ def test_the_sentence_says_detection_exceeds_the_margin():
 
 def test_numbers_and_p_values_are_never_printed_as_zero():
     from analysis import apa
-    from analysis.page import cell
+    from analysis.html import cell
 
     assert apa.p(0.0) == "p < .001" and apa.p_value(0.0) == "< .001" and apa.p_value(0.2404) == ".240"
     assert apa.p_value(1.0) == "> .999" and apa.p_value(math.nan) == ""
     assert apa.num(0.0, 3) == "0" and apa.num(0.00031, 3) == "3.1e\u221204" and apa.num(-0.2, 3) == "\u22120.200"
-    assert cell(0.0, "t_p_holm") == "< .001" and cell(0.0002, "coef") == "2.0e\u221204" and cell(0.0, "rate") == "0"
+    assert cell(0.0, "t_p_holm") == "&lt; .001" and cell(0.0002, "coef") == "2.0e\u221204" and cell(0.0, "rate") == "0"
     assert "0.000" not in "".join(cell(x, c) for x in (0.0, 1e-9, -1e-7, 0.0004) for c in ("p", "coef", "w_p"))
 
 

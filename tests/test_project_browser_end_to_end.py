@@ -92,7 +92,8 @@ def online(tmp_path_factory, tiny_build):
         driver.quit()
         server.stop()
     r = subprocess.run([sys.executable, "-m", "analysis", "report", "--key", str(tiny_build / "key"), "--logs",
-                        str(logs), "--out", str(root / "report"), "--bootstrap", "100"], capture_output=True, text=True)
+                        str(logs), "--pb-sims", "0", "--out", str(root / "report"), "--bootstrap", "100"],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-3000:]
     return root, key, first, second, cut
 
@@ -210,8 +211,8 @@ def test_a_first_viewing_the_server_refused_is_said_in_the_log_and_the_report(on
     study.close()
     assert last["completion"]
     r = subprocess.run([sys.executable, "-m", "analysis", "report", "--key", str(tiny_build / "key"), "--logs",
-                        str(logs), "--out", str(tmp_path / "report"), "--bootstrap", "100"], capture_output=True,
-                       text=True)
+                        str(logs), "--pb-sims", "0", "--out", str(tmp_path / "report"), "--bootstrap", "100"],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-3000:]
     stats = json.loads((tmp_path / "report" / "stats.json").read_text())
     (refused,) = stats["data"]["refused_viewings"]

@@ -83,7 +83,8 @@ def test_the_report_reads_every_judged_test_from_the_online_logs(judged_online, 
     root, logs, _ = judged_online
     out = root / "report"
     r = subprocess.run([sys.executable, "-m", "analysis", "report", "--key", str(judged_build / "key"), "--logs",
-                        str(logs), "--out", str(out), "--bootstrap", "100"], capture_output=True, text=True)
+                        str(logs), "--pb-sims", "0", "--out", str(out), "--bootstrap", "100"],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-3000:]
     stats = json.loads((out / "stats.json").read_text())
     tests = {t["type"]: t for t in stats["perceptual_tests"]}

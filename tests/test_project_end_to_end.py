@@ -36,7 +36,7 @@ def chain(tmp_path_factory, tiny_build):
     from analysis.report import ReportSettings, build_report
 
     stats = build_report(root / "out" / "key", root / "logs", root / "report",
-                         ReportSettings(n_boot=200, include_silent=True),  # the app's simulations run silent
+                         ReportSettings(n_pb=0, n_boot=200, include_silent=True),  # the app's simulations run silent
                          bundle=root / "out" / "bundle")
     return root, key, model, stats
 

@@ -58,7 +58,7 @@ def test_ab_study_example_checks_and_plans_its_three_tests(data_dir, tmp_path):
     assert [c.name for c in p.conditions] == ["lstm", "ridge", "control"]
     study = str(root / "examples" / "ab-study.toml")
     out = subprocess.run([sys.executable, "-m", "analysis", "plan", study, "--out", str(tmp_path / "plan.json"),
-                          "--participants", "24"], capture_output=True, text=True, cwd=root)
+                          "--pb-sims", "0", "--participants", "24"], capture_output=True, text=True, cwd=root)
     assert out.returncode == 0, out.stderr
     sections = json.loads((tmp_path / "plan.json").read_text())["perceptual_tests"]
     assert [s["type"] for s in sections] == ["detection", "ab", "rating"]

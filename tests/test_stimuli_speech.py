@@ -49,10 +49,9 @@ def test_shares_of_listening_time_by_hand():
     assert b.predicted_s == pytest.approx({"a": 4.0, "b": 2.0})
     assert problems(b, params) == []  # |0.5 - 0.235| and |0 - 0.235| within 0.3, neither above one half
     strict = ScheduleParams(count=2, margin_start=2.0, margin_end=1.0, speech_balance=0.2)
-    assert [p.split(":")[1].split(" of ")[1] for p in problems(b, strict)] == ["a's predicted time is listening time"
-                                                                                " against the clip's 24% (tolerance 20%)",
-                                                                                "b's predicted time is listening time "
-                                                                                "against the clip's 24% (tolerance 20%)"]
+    assert problems(b, strict) == [
+        "version 0: 50% of a's predicted time is listening time against the clip's 24% (tolerance 20%)",
+        "version 0: 0% of b's predicted time is listening time against the clip's 24% (tolerance 20%)"]
     v2 = VersionSchedule(1, ((10.0, 13.0), (15.0, 17.0)), (), (0, 1))
     b2 = balance(v2, ("a", "b"), [(0.0, 10.0), (14.0, 20.0)], 20.0, ScheduleParams(count=2, speech_balance=None))
     assert b2.listening["a"] == 1.0
@@ -95,7 +94,8 @@ def test_a_balance_the_clip_cannot_meet_is_refused_naming_the_clip(data_dir, tmp
     from stimuli.study import StudyError
 
     text = (ROOT / "examples" / "demo-study.toml").read_text()
-    text = text.replace('[[clips]]\nname = "dialogue"', '[[clips]]\nname = "dialogue"\nschedule = { speech_balance = 0.0 }')
+    text = text.replace('[[clips]]\nname = "dialogue"',
+                        '[[clips]]\nname = "dialogue"\nschedule = { speech_balance = 0.0 }')
     study = tmp_path / "study.toml"
     study.write_text(text)
     with pytest.raises(StudyError) as err:

@@ -158,7 +158,7 @@ def test_known_answers_come_out_of_the_report(study, judged_build, tmp_path):
     for code in ("W0001", "W0002", "W0003", "W0004"):
         run_session(study, code, answer)
     stats = build_report(judged_build / "key", [study.logs], tmp_path / "report",
-                         ReportSettings(n_boot=200, include_silent=True))
+                         ReportSettings(n_pb=0, n_boot=200, include_silent=True))
     tests = {t["type"]: t for t in stats["perceptual_tests"]}
     [pref] = tests["ab"]["preferences"]
     assert (pref["condition_x"], pref["condition_y"], pref["wins_x"], pref["n"]) == ("captured", "model", 8, 8)

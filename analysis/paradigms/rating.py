@@ -2,11 +2,12 @@
 ``score`` (ACR 1-5, or 0-100 on the slider).
 
 Mean opinion scores are taken over participants (each participant's mean per condition first), so
-their CIs are over the people sampled, not over ratings that share a rater. The model of the scores
-is a linear mixed model (``score ~ condition + (1 | participant) + (1 | item)``, REML,
-:mod:`analysis.lmm`): ACR scores are treated as interval data, as ITU-T P.800's MOS treats them;
-a cumulative link (ordinal) mixed model, which does not assume equal steps between categories, is
-not implemented (issue 28 leaves the choice open if the justification is stated).
+their CIs are over the people sampled, not over ratings that share a rater. The models of the scores:
+a linear mixed model (``score ~ condition + (1 | participant) + (1 | item)``, REML,
+:mod:`analysis.lmm`), which treats ACR scores as interval data, as ITU-T P.800's MOS does; and for
+the ACR scale, which is ordinal, beside it the cumulative link mixed model of the same design
+(:mod:`analysis.clmm`, as R's ``ordinal::clmm``), which assumes only the categories' order: its
+coefficients are log odds of a higher rating.
 """
 
 from __future__ import annotations
@@ -91,3 +92,22 @@ def rating_lmm(ratings, conditions: list[str]):
              "item": (ratings["item"].astype("category").cat.codes.to_numpy(), None)}
     names = [f"intercept ({conditions[0]})", *(f"{c} - {conditions[0]}" for c in others)]
     return fit_reml(ratings["score"].to_numpy(float), X, names, terms), names
+
+
+def rating_clmm(ratings, conditions: list[str]):
+    """The cumulative link mixed model of whole-number ratings (module docstring): its fit
+    (:class:`analysis.clmm.ClmmFit`); the first condition is the reference. Only the categories
+    used enter (a 1-5 scale of which 1 was never given is modelled as 2-5)."""
+    from ..clmm import fit_clmm
+
+    check(ratings)
+    score = ratings["score"].to_numpy(float)
+    if not np.all(score == np.round(score)):
+        raise ValueError("the cumulative link model needs whole-number ratings (an ACR scale)")
+    levels = np.unique(score)
+    y = np.searchsorted(levels, score)
+    others = conditions[1:]
+    X = np.column_stack([(ratings["condition"] == c).to_numpy(float) for c in others])
+    terms = {"participant": (ratings["participant"].astype("category").cat.codes.to_numpy(), None),
+             "item": (ratings["item"].astype("category").cat.codes.to_numpy(), None)}
+    return fit_clmm(y, X, [f"{c} - {conditions[0]}" for c in others], terms)
