@@ -9,8 +9,16 @@ fit before; with one condition only: statsmodels takes too long with more slopes
 binomial GLMM's Laplace fit (analysis.glmm: L-BFGS-B on the exact gradient of the deviance) vs
 the same optimizer from the same start on finite-difference gradients of the same deviance.
 
+The report runs with ``--pb-sims`` parametric-bootstrap simulations per GLMM test (default 0: the
+60 s target is for the report without them); the bootstrap's cost per simulation is measured
+apart (``--pb-cost`` simulations of the type x phase test, analysis.pboot on the machine's cores),
+on the benchmark's data and on a study of the demo's size (14 participants, 3 items x 2
+versions, 2 conditions), with the demo report's bootstrap time at the default number of
+simulations.
+
     .venv/bin/python -m bench.report_speed [--participants 200] [--clips 40] [--runs 3]
         [--conditions 3 --duration 24]   (three conditions, one interval of each per version)
+        [--pb-sims 0] [--pb-cost 20]
 """
 
 from __future__ import annotations
@@ -32,6 +40,8 @@ def main() -> None:
     p.add_argument("--runs", type=int, default=3)
     p.add_argument("--no-baseline", action="store_true")
     p.add_argument("--conditions", type=int, default=1, help="conditions (each version gets one interval of each)")
+    p.add_argument("--pb-sims", type=int, default=0, help="the report's parametric-bootstrap simulations per test")
+    p.add_argument("--pb-cost", type=int, default=20, help="simulations timed for the bootstrap's cost (0: none)")
     a = p.parse_args()
     logging.basicConfig(level=logging.WARNING)
     from analysis.observers import ObserverModel, write_logs
@@ -55,15 +65,18 @@ def main() -> None:
         totals = []
         for k in range(a.runs):
             t = time.perf_counter()
-            stats = build_report(tmp / "key.json", tmp / "logs", tmp / f"report{k}", ReportSettings())
+            stats = build_report(tmp / "key.json", tmp / "logs", tmp / f"report{k}", ReportSettings(n_pb=a.pb_sims))
             totals.append(time.perf_counter() - t)
             print(f"run {k + 1}: report in {totals[-1]:.1f} s; stages: " +
                   ", ".join(f"{n} {v:.1f} s" for n, v in stats["timings_s"].items()))
         med = statistics.median(totals)
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(f"report ({a.conditions} condition(s)): median {med:.1f} s over {a.runs} runs (target <= 60 s: "
-              f"{med / 60:.2f} of it); "
+        print(f"report ({a.conditions} condition(s), {a.pb_sims} bootstrap simulations): median {med:.1f} s over "
+              f"{a.runs} runs (target <= 60 s: {med / 60:.2f} of it); "
               f"peak RSS {rss:.0f} MB; {stats['data']['rows_scored']} scored rows")
+        if a.pb_cost > 0:
+            pb_cost(tmp / "report0", a.pb_cost, "the benchmark's study")
+            demo_pb_cost(tmp, a.pb_cost)
         if a.no_baseline:
             return
         import pandas as pd
@@ -88,11 +101,7 @@ def main() -> None:
 
         from analysis.mixed import fit_model, long_rates
 
-        def table(name):
-            return pd.read_csv(tmp / "report0" / "tables" / f"{name}.csv", keep_default_na=False,
-                               na_values=[""], dtype={"excluded": str}).fillna({"excluded": ""})
-
-        scores, cond = table("scores"), table("condition_scores")
+        scores, cond = _tables(tmp / "report0")
         conditions = list(dict.fromkeys(cond["condition"]))
         glmm_side_by_side(long_rates(scores, cond), conditions)
         if len(conditions) > 1:  # statsmodels had not finished 3 slopes in 12 minutes (BENCHMARKS.md)
@@ -109,6 +118,72 @@ def main() -> None:
               f"(REML criterion {cand.reml_criterion:.4f}), statsmodels MixedLM (sparse variance components, "
               f"Powell then L-BFGS) {t_base:.1f} s ({-2 * base.llf:.4f}); baseline / candidate = "
               f"{t_base / t_cand:.2f}x")
+
+
+def _tables(report):
+    import pandas as pd
+
+    def table(name):
+        return pd.read_csv(report / "tables" / f"{name}.csv", keep_default_na=False, na_values=[""],
+                           dtype={"excluded": str}).fillna({"excluded": ""})
+
+    return table("scores"), table("condition_scores")
+
+
+def pb_cost(report, nsim: int, what: str) -> float:
+    """Seconds per parametric-bootstrap simulation of the type x phase test on a report's tables
+    (the GLMM and its reduced model fitted first, as the report does; one BLAS thread)."""
+    from threadpoolctl import threadpool_limits
+
+    from analysis.mixed import binomial_model, conditions_of, design, fit_binomial, long_rates, reduced_design
+    from analysis.parallel import cores
+    from analysis.pboot import pb_pvalues
+
+    scores, cond = _tables(report)
+    data = long_rates(scores, cond)
+    counted = data[data["n"] > 0].reset_index(drop=True)
+    with threadpool_limits(limits=1, user_api="blas"):
+        glmm, fit = binomial_model(None, None, counted, design(counted))
+        X = design(counted)
+        Xr = reduced_design(X, conditions_of(counted), "type x phase")
+        red = fit_binomial(counted, glmm.slopes, X=Xr)
+        test = {"term": "type x phase", "lr": 2 * (fit.loglik - red.loglik), "X_red": Xr, "beta": red.beta,
+                "theta": red.theta}
+        t = time.perf_counter()
+        res = pb_pvalues([test], counted, glmm.slopes, X, nsim, seed=1)["type x phase"]
+        took = time.perf_counter() - t
+    per = took / nsim
+    print(f"parametric bootstrap on {what} ({len(counted)} GLMM rows, {len(glmm.slopes)} slope(s)): {nsim} "
+          f"simulations in {took:.1f} s on {min(cores(), 4)} worker(s) = {per:.3f} s per simulation "
+          f"(p_pb {res['p_pb']:.3f}, {res['pb_failed']} failed)")
+    return per
+
+
+def demo_pb_cost(tmp, nsim: int) -> None:
+    """The bootstrap's cost on a study of the demo's size, and the demo report's bootstrap time at
+    the default number of simulations (every GLMM test bootstrapped: its worst case)."""
+    from dataclasses import replace
+
+    from analysis.observers import ObserverModel, write_logs
+    from analysis.report import ReportSettings, build_report
+    from stimuli.schedule import ScheduleParams
+    from stimuli.synthetic import write_key
+
+    key = write_key(tmp / "demo" / "key.json", n_items=3, versions=2, duration_s=30.0,
+                    params=ScheduleParams(count=4, catch=2, min_duration=1.5, max_duration=3.0, min_gap=1.5),
+                    conditions=("model", "control"))
+    m = ObserverModel()
+    hits = (("model", 0.3), ("control", 0.8))
+    write_logs(key, tmp / "demo" / "logs", 14, replace(m, first=replace(m.first, condition_hit_prob=hits),
+                                                      repeated=replace(m.repeated, condition_hit_prob=hits)), seed=2)
+    t = time.perf_counter()
+    build_report(tmp / "demo" / "key.json", tmp / "demo" / "logs", tmp / "demo" / "report", ReportSettings(n_pb=0))
+    without = time.perf_counter() - t
+    per = pb_cost(tmp / "demo" / "report", nsim, "a study of the demo's size")
+    n = ReportSettings().n_pb
+    tests = 3  # the GLMM's planned fixed-effect tests: type, condition, type x phase
+    print(f"demo-sized report: {without:.1f} s without the bootstrap; with the default {n} simulations of each "
+          f"of the {tests} GLMM tests (worst case) about {without + tests * n * per:.1f} s (target < 60 s)")
 
 
 def glmm_side_by_side(data, conditions) -> None:
