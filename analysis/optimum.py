@@ -14,7 +14,8 @@ meets this with derivative-free optimizers (Nelder-Mead, then BOBYQA) and ``allF
    the deviance: the second-order condition the gradient cannot test);
 3. the best point of all starts **polished** without derivatives: Nelder-Mead, then BOBYQA
    (Powell 2009), both NLopt's (lme4's default ``nloptwrap`` is NLopt's BOBYQA), each kept only if
-   it lowers the deviance; then the probe once more. The polish is skipped when the starts confirm
+   it lowers the deviance; then every small variance (below :data:`SMALL`) is tried at 0, and the
+   probe is run once more. The polish is skipped when the starts confirm
    each other: their optima agree within :data:`CONFIRM_TOL`, the gradient method converged, and no
    variance is at 0 (the case a gradient method handles well; on a report's 64 000 rows the polish
    costs as much as a start);
@@ -36,6 +37,8 @@ PROBE = (1e-3, 1e-2, 0.05, 0.2, 0.5, 1.0)
 PROBE_TOL = 1e-9
 #: Deviance difference beyond which two starts' optima disagree (a log-likelihood difference of 5e-4).
 AGREE_TOL = 1e-3
+#: After the polish, bounded parameters below this are tried at 0 (:func:`_to_bound`).
+SMALL = 0.05
 #: At most this many restarts from the probe per start.
 MAX_ESCAPES = 4
 #: Starts whose optima agree within this (relative to max(1, |deviance|)), with the gradient method
@@ -165,7 +168,13 @@ def search(fun, starts, bounded, *, jac: bool = False, max_iter: int = 1000, pol
         before = d
         x, d = _polish(f, x, d, bounded, polish_budget or 4 * len(x), out)
         out.polish_gain = before - d
-        while True:  # the probe after the polish: a move off the bound that still lowers D is taken
+        while True:  # after the polish: a small sd set to 0, or one at 0 moved off it, that lowers D is taken
+            moved = _to_bound(f, x, d, bounded)
+            if moved is not None:
+                nx, nd, _ = local(moved)
+                if nd < d:
+                    x, d = nx, nd
+                    continue
             moved = _probe(f, x, d, bounded)
             if moved is None:
                 break
@@ -198,6 +207,18 @@ def _probe(f: _Counted, x: np.ndarray, d: float, bounded: np.ndarray) -> np.ndar
             if v < best:
                 best, where = v, y
     return where
+
+
+def _to_bound(f: _Counted, x: np.ndarray, d: float, bounded: np.ndarray) -> np.ndarray | None:
+    """The point with every bounded parameter below :data:`SMALL` (but not 0) set to 0, if that is
+    lower than ``d``; else None. A derivative-free polish that approaches an optimum on the bound
+    stops short of it (an sd of 0.003 where the optimum has 0), and the deviance is flat there."""
+    small = bounded & (x > 0.0) & (x < SMALL)
+    if not small.any():
+        return None
+    y = x.copy()
+    y[small] = 0.0
+    return y if f.value(y) < d - PROBE_TOL * max(1.0, abs(d)) else None
 
 
 def _nlopt(algorithm, f: _Counted, x, bounded, maxeval: int, step) -> tuple[np.ndarray, float] | None:
