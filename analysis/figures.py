@@ -309,53 +309,30 @@ def item_rates(items, conditions):
     return fig
 
 
-JUDGED_CAPTIONS = {
-    "ab": "each pair's share of answers preferring its first condition, with exact 95% CIs (dashed: 50%, no "
-          "preference)",
-    "rating": "mean opinion score per condition with t 95% CIs over participants (drawn to the scale's ends)",
-    "mushra": "per system the median score over the participants kept by the post-screening, with its 95% CI",
-    "real_or_generated": "d' of each generated condition against captured motion, mean over participants with t 95% "
-                         "CIs (dashed: 0, indistinguishable)"}
-
-
 def judged(res):
-    """A judged test's main result with its 95% CIs (:data:`JUDGED_CAPTIONS`)."""
+    """A judged test's main result with its 95% CIs, as its plugin asks
+    (:class:`analysis.paradigms._plugin.IntervalFigure`)."""
+    from .paradigms import PLUGINS
+
     fig = _figure(6.4, 0.5 + 0.45 * max(len(res.conditions), 2))
     ax = fig.subplots()
-    if res.type == "ab" and "preferences" in res.tables:
-        t = res.tables["preferences"]
-        labels = [f"{x} over {y}" for x, y in zip(t["condition_x"], t["condition_y"], strict=True)]
-        mid, lo, hi = 100 * t["share_x"], 100 * t["ci_low"], 100 * t["ci_high"]
-        ax.axvline(50, color="0.6", lw=1, ls="--")
-        ax.set_xlim(0, 100)
-        ax.set_xlabel("preferred (% of answers with a preference), exact 95% CI")
-    elif res.type == "rating" and "mos" in res.tables:
-        t = res.tables["mos"]
-        labels, mid, lo, hi = list(t["condition"]), t["mos"], t["ci_low"], t["ci_high"]
-        scale = (1, 5) if res.params.scale == "acr5" else (0, 100)
-        ax.set_xlim(*scale)
-        ax.set_xlabel("mean opinion score, t 95% CI over participants")
-    elif res.type == "mushra" and "summary" in res.tables:
-        t = res.tables["summary"]
-        labels, mid, lo, hi = list(t["condition"]), t["median"], t["median_ci_low"], t["median_ci_high"]
-        ax.set_xlim(0, 100)
-        ax.set_xlabel("median of participants' medians, order-statistic 95% CI (after post-screening)")
-    elif res.type == "real_or_generated" and "sdt" in res.tables:
-        t = res.tables["sdt"]
-        labels, mid, lo, hi = list(t["condition"]), t["d_mean"], t["d_ci_low"], t["d_ci_high"]
-        ax.axvline(0, color="0.6", lw=1, ls="--")
-        ax.set_xlabel("d' (generated vs captured), mean over participants, t 95% CI")
-    else:
+    spec = PLUGINS[res.type].figure(res)
+    if spec is None:
         ax.text(0.5, 0.5, "no answers to show", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
         return fig
-    y = np.arange(len(labels))
-    mid, lo, hi = (np.asarray(v, float) for v in (mid, lo, hi))
-    if res.type != "real_or_generated":  # an interval beyond the scale is drawn to its end
+    if spec.ref is not None:
+        ax.axvline(spec.ref, color="0.6", lw=1, ls="--")
+    if spec.xlim is not None:
+        ax.set_xlim(*spec.xlim)
+    ax.set_xlabel(spec.xlabel)
+    y = np.arange(len(spec.labels))
+    mid, lo, hi = (np.asarray(v, float) for v in (spec.mid, spec.lo, spec.hi))
+    if spec.clip:  # an interval beyond the scale is drawn to its end
         lo, hi = np.clip(lo, *ax.get_xlim()), np.clip(hi, *ax.get_xlim())
     err = np.vstack([mid - np.where(np.isfinite(lo), lo, mid), np.where(np.isfinite(hi), hi, mid) - mid])
     ax.errorbar(mid, y, xerr=err, fmt="o", color="k", capsize=3)
-    ax.set_yticks(y, labels)
+    ax.set_yticks(y, spec.labels)
     ax.invert_yaxis()
     ax.set_title(res.title, fontsize=10)
     return fig

@@ -13,6 +13,7 @@ import io
 
 from . import apa, figures, sections
 from .html import e, table
+from .paradigms import PLUGINS
 from .results import StudyResults, families_text, summary_table
 
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222;
@@ -309,7 +310,7 @@ bootstrap {s.n_boot} resamples, seed {s.seed}.</p>
 
 def judged_figures(r: StudyResults) -> list[tuple[str, str, str]]:
     """(id, caption, base64 PNG) of each judged test's figure (:func:`analysis.figures.judged`)."""
-    return [(f"test-{j.name}", f"{j.title}: {figures.JUDGED_CAPTIONS[j.type]}.", png(figures.judged(j)))
+    return [(f"test-{j.name}", f"{j.title}: {PLUGINS[j.type].CAPTION}.", png(figures.judged(j)))
             for j in r.judged]
 
 

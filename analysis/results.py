@@ -195,8 +195,10 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
     with _heap_frozen():
         judged = analyse_judged(sessions, seed=s.seed, n_boot=s.n_boot)
         lap("judged tests")
+        from conventions.paradigms import detection
+
         tests = [t.spec.type for t in sessions.key.tests]
-        if tests and "detection" not in tests:  # judged tests alone
+        if tests and detection.NAME not in tests:  # judged tests alone
             if not any(len(j.responses) for j in judged):
                 raise ReportError("no answers of any test in these logs")
             return StudyResults(s, key_file(key_path), sessions, None, None, None, {}, None, None, None, None, None,

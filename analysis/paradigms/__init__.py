@@ -13,23 +13,30 @@ table of responses, one row per trial:
 :mod:`.simulate` draws responses of simulated participants with known preferences and ratings,
 from which each analysis recovers them (``tests/test_analysis_paradigms.py``).
 
-Reading the responses from the session logs and placing them in the report: :mod:`analysis.judged`.
+Each of the four is also the test type's **analysis plugin**, registered in :data:`PLUGINS` by
+its ``NAME`` (the type's name in :mod:`conventions.paradigms`); :mod:`analysis.judged` loops over
+the registry and names no type. A plugin holds
+
+- ``NAME``, ``RECORD`` (its trial record's event, from the declaration), ``TITLE``, ``PLAN`` (its
+  analysis as the analysis plan states it) and ``RESPONSE_COLUMNS`` (its responses table);
+- ``rows(participant, data, key)``: a trial record's rows of the responses table, joined to the
+  key's conditions;
+- ``analyse(res, seed, n_boot)``: the results, into ``res.tables``, ``res.values`` and
+  ``res.notes`` (nothing rendered);
+- ``sentences(res)`` and ``figure(res)``: their rendering, APA sentences and an
+  :class:`~analysis.paradigms._plugin.IntervalFigure` (:func:`analysis.figures.judged` draws it).
 """
+
+from . import ab, mushra, rating, real_or_generated
+
+#: every judged test type's analysis plugin by its NAME
+PLUGINS = {m.NAME: m for m in (ab, rating, mushra, real_or_generated)}
 
 #: each test type's analysis as a plan states it (analysis.plan)
 PLANS = {
     "detection": "detection rate and ambiguity (eqs. 7-8) per viewing and condition: the planned tests, models "
                  "and families above",
-    "ab": "per pair of conditions the share preferring each (exact Clopper-Pearson 95% CI, exact binomial test of "
-          "0.5, Holm over the pairs; 'no preference' counted and left out); the side (position) bias; a "
-          "Bradley-Terry model of all pairs, and a logistic mixed model of the choice with the side as intercept and "
-          "participant and item random intercepts (Laplace)",
-    "rating": "mean opinion score per condition over participants' means (t 95% CI); every pair of conditions by "
-              "paired t and Wilcoxon tests, Holm over the pairs; score ~ condition + (1 | participant) + (1 | item), "
-              "REML (scores treated as interval data)",
-    "mushra": "post-screening (ITU-R BS.1534-3: hidden reference below reference_min on more than max_failed_share "
-              "of the items); per condition the median of participants' medians (order-statistic 95% CI) and the "
-              "mean (t 95% CI)",
-    "real_or_generated": "per generated condition d' and c against captured motion (log-linear correction), pooled "
-                         "and per participant (mean d' with its t 95% CI), and the share taken for captured",
+    **{name: m.PLAN for name, m in PLUGINS.items()},
 }
+
+

@@ -11,6 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from conventions.paradigms import ab as _spec
+
+from . import _plugin
+
 COLUMNS = ("participant", "item", "a", "b", "choice")
 
 
@@ -158,3 +162,78 @@ def choice_glmm(trials, conditions: list[str], reference: str | None = None):
     terms = {"participant": (t["participant"].astype("category").cat.codes.to_numpy(), None),
              "item": (t["item"].astype("category").cat.codes.to_numpy(), None)}
     return fit_laplace(k, np.ones(len(t)), X, ["side (a)", *others], terms)
+
+
+# The plugin (analysis.judged runs it; conventions.paradigms.ab declares the test and its record).
+
+NAME, RECORD = _spec.NAME, _spec.RECORD
+TITLE = "Paired comparison (A/B)"
+#: the figure's caption (analysis.figures.judged draws the figure)
+CAPTION = ("each pair's share of answers preferring its first condition, with exact 95% CIs (dashed: 50%, no "
+           "preference)")
+PLAN = ("per pair of conditions the share preferring each (exact Clopper-Pearson 95% CI, exact binomial test of "
+        "0.5, Holm over the pairs; 'no preference' counted and left out); the side (position) bias; a "
+        "Bradley-Terry model of all pairs, and a logistic mixed model of the choice with the side as intercept and "
+        "participant and item random intercepts (Laplace)")
+#: the responses table (tables/ab-<k>.csv): a and b are the conditions shown left/first and right/second
+RESPONSE_COLUMNS = ["participant", "trial", "item", "a", "b", "choice", "rt_ms", "plays"]
+
+
+def rows(participant: str, d: dict, key) -> list[dict]:
+    """A trial record's row of the responses table (its stimuli joined to the key's conditions)."""
+    a, b = key.renderings[d["stimulus_a"]], key.renderings[d["stimulus_b"]]
+    return [{"participant": participant, "trial": d["trial"], "item": a.item, "a": a.condition, "b": b.condition,
+             "choice": d["choice"], "rt_ms": d["rt_ms"], "plays": d["plays"]}]
+
+
+def analyse(res, seed: int, n_boot: int) -> None:
+    """Preferences per pair, the side bias, the Bradley-Terry model (3 or more conditions) and the
+    logistic mixed model of the choice, into ``res.tables`` and ``res.values``."""
+    df, conds = res.responses, res.conditions
+    res.tables["preferences"] = preferences(df, conds)
+    res.values["side_bias"] = side_bias(df)
+    if len(conds) > 2:
+        try:
+            bt = bradley_terry(win_matrix(df, conds), conds)
+            res.tables["bradley_terry"] = bt.table()
+            res.values["bradley_terry"] = {"reference": bt.reference, "deviance": bt.deviance, "df": bt.df_resid,
+                                           "aic": bt.aic, "n": bt.n}
+        except (ValueError, ArithmeticError) as exc:
+            res.notes.append(f"Bradley-Terry model not fitted: {exc}")
+    fit = _plugin.fit(res, "logistic mixed model of the choice", lambda: choice_glmm(df, conds))
+    if fit is not None:
+        res.tables["choice_glmm"] = _plugin.coefficients(fit.names, fit.beta, fit.se)
+        res.values["choice_glmm"] = {"deviance": fit.deviance, "converged": fit.converged,
+                                     "variances": fit.variances, "n": fit.n_obs}
+
+
+def sentences(res) -> list[str]:
+    """The APA sentences of :func:`analyse`'s results."""
+    from .. import apa
+
+    out = []
+    prefs = res.tables.get("preferences")
+    for r in ([] if prefs is None else prefs.to_dict(orient="records")):
+        if r["n"]:
+            out.append(
+                f"{r['condition_x']} was preferred to {r['condition_y']} in {r['wins_x']} of {r['n']} comparisons "
+                f"({apa.num(100 * r['share_x'], 1)}%, exact {apa.ci(100 * r['ci_low'], 100 * r['ci_high'], digits=1)}"
+                f"), binomial test of 50%: {apa.p(r['p'])}, Holm over the {len(prefs)} pair(s): "
+                f"{apa.p(r['p_holm'])}" + (f"; {r['ties']} answered no preference" if r["ties"] else "") + ".")
+    side = res.values.get("side_bias")
+    if side and side["n"]:
+        out.append(f"The {'left' if res.params.layout == 'side_by_side' else 'first'} rendering was chosen in "
+                   f"{apa.num(100 * side['share_a'], 1)}% of the answers "
+                   f"({apa.ci(100 * side['ci_low'], 100 * side['ci_high'], digits=1)}, {apa.p(side['p'])}); "
+                   "sides were counterbalanced over participants.")
+    return out
+
+
+def figure(res) -> _plugin.IntervalFigure | None:
+    t = res.tables.get("preferences")
+    if t is None:
+        return None
+    return _plugin.IntervalFigure(
+        [f"{x} over {y}" for x, y in zip(t["condition_x"], t["condition_y"], strict=True)], 100 * t["share_x"],
+        100 * t["ci_low"], 100 * t["ci_high"], "preferred (% of answers with a preference), exact 95% CI",
+        xlim=(0, 100), ref=50)

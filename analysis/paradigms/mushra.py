@@ -15,6 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from conventions.paradigms import mushra as _spec
+from stimuli.bundle import CAPTURED  # the hidden reference's condition
+
+from . import _plugin
+
 
 @dataclass(frozen=True)
 class Screening:
@@ -60,3 +65,71 @@ def summary(ratings, conditions: list[str], screening: Screening | None = None, 
             row.update(median_ci_low=np.nan, median_ci_high=np.nan, mean_ci_low=np.nan, mean_ci_high=np.nan)
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+# The plugin (analysis.judged runs it; conventions.paradigms.mushra declares the test and its record).
+
+NAME, RECORD = _spec.NAME, _spec.RECORD
+TITLE = "MUSHRA-style ratings"
+#: the figure's caption (analysis.figures.judged draws the figure)
+CAPTION = "per system the median score over the participants kept by the post-screening, with its 95% CI"
+PLAN = ("post-screening (ITU-R BS.1534-3: hidden reference below reference_min on more than max_failed_share "
+        "of the items); per condition the median of participants' medians (order-statistic 95% CI) and the "
+        "mean (t 95% CI)")
+#: the responses table (tables/mushra-<k>.csv): one row per sample rated
+RESPONSE_COLUMNS = ["participant", "trial", "item", "condition", "score", "rt_ms"]
+
+
+def rows(participant: str, d: dict, key) -> list[dict]:
+    """A trial record's rows of the responses table, one per sample rated."""
+    out = []
+    for stim, score in zip(d["stimuli"], d["scores"], strict=True):
+        r = key.renderings[stim]
+        out.append({"participant": participant, "trial": d["trial"], "item": r.item, "condition": r.condition,
+                    "score": score, "rt_ms": d["rt_ms"]})
+    return out
+
+
+def analyse(res, seed: int, n_boot: int) -> None:
+    """The post-screening into ``res.values["screening"]`` and the summary per condition into
+    ``res.tables["summary"]``."""
+    p = res.params
+    try:
+        screening = screen(res.responses, CAPTURED, reference_min=p.reference_min,
+                           max_failed_share=p.max_failed_share, exclude=p.exclude_flagged)
+    except ValueError as exc:
+        res.notes.append(str(exc))
+        screening = None
+    if screening is not None:
+        res.values["screening"] = {"rule": screening.rule, "flagged": screening.flagged,
+                                   "excluded": screening.excluded}
+    res.tables["summary"] = summary(res.responses, res.conditions, screening)
+
+
+def sentences(res) -> list[str]:
+    from .. import apa
+
+    out, p = [], res.params
+    sc = res.values.get("screening")
+    if sc is not None:
+        flagged = ", ".join(f"{k} ({apa.num(100 * v, 0)}% of items)" for k, v in sc["flagged"].items())
+        out.append(f"Post-screening (ITU-R BS.1534-3): {sc['rule']}. Flagged: {flagged or 'none'}; left "
+                   f"out: {', '.join(sc['excluded']) or 'none'}.")
+    t = res.tables.get("summary")
+    for r in ([] if t is None else t.to_dict(orient="records")):
+        out.append(f"{r['condition']}{' (hidden reference)' if r['condition'] == CAPTURED else ''}"
+                   f"{' (anchor)' if r['condition'] == p.anchor else ''}: median {apa.num(r['median'], 1)}, "
+                   f"{apa.ci(r['median_ci_low'], r['median_ci_high'], digits=1)}; mean {apa.num(r['mean'], 1)}, "
+                   f"{apa.ci(r['mean_ci_low'], r['mean_ci_high'], digits=1)} over {r['participants']} "
+                   "participant(s).")
+    return out
+
+
+def figure(res) -> _plugin.IntervalFigure | None:
+    t = res.tables.get("summary")
+    if t is None:
+        return None
+    return _plugin.IntervalFigure(
+        list(t["condition"]), t["median"], t["median_ci_low"], t["median_ci_high"],
+        "median of participants' medians, order-statistic 95% CI (after post-screening)",
+        xlim=(0, 100))

@@ -13,8 +13,13 @@ coefficients are log odds of a higher rating.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
+
+from conventions.paradigms import rating as _spec
+
+from . import _plugin
 
 COLUMNS = ("participant", "item", "condition", "score")
 
@@ -111,3 +116,85 @@ def rating_clmm(ratings, conditions: list[str]):
     terms = {"participant": (ratings["participant"].astype("category").cat.codes.to_numpy(), None),
              "item": (ratings["item"].astype("category").cat.codes.to_numpy(), None)}
     return fit_clmm(y, X, [f"{c} - {conditions[0]}" for c in others], terms)
+
+
+# The plugin (analysis.judged runs it; conventions.paradigms.rating declares the test and its record).
+
+NAME, RECORD = _spec.NAME, _spec.RECORD
+TITLE = "Mean opinion scores (ratings)"
+#: the figure's caption (analysis.figures.judged draws the figure)
+CAPTION = "mean opinion score per condition with t 95% CIs over participants (drawn to the scale's ends)"
+PLAN = ("mean opinion score per condition over participants' means (t 95% CI); every pair of conditions by "
+        "paired t and Wilcoxon tests, Holm over the pairs; score ~ condition + (1 | participant) + (1 | item), "
+        "REML (scores treated as interval data)")
+#: the responses table (tables/rating-<k>.csv)
+RESPONSE_COLUMNS = ["participant", "trial", "item", "condition", "score", "rt_ms", "plays"]
+
+
+def rows(participant: str, d: dict, key) -> list[dict]:
+    """A trial record's row of the responses table (its stimulus joined to the key's condition)."""
+    s = key.renderings[d["stimulus"]]
+    return [{"participant": participant, "trial": d["trial"], "item": s.item, "condition": s.condition,
+             "score": d["score"], "rt_ms": d["rt_ms"], "plays": d["plays"]}]
+
+
+def analyse(res, seed: int, n_boot: int) -> None:
+    """MOS per condition, the paired contrasts, the LMM of the scores and, on the ACR scale, the
+    CLMM, into ``res.tables`` and ``res.values``."""
+    df, conds = res.responses, res.conditions
+    res.tables["mos"] = mos(df, conds)
+    if _plugin.participants(df) >= 2 and len(conds) >= 2:
+        res.tables["contrasts"] = contrasts(df, conds, seed=seed, n_boot=n_boot)
+    else:
+        res.notes.append("paired contrasts need two participants and two conditions")
+    if df["score"].nunique() < 2:
+        res.notes.append("linear mixed model of the scores not fitted: every score is the same")
+        return
+    fit = _plugin.fit(res, "linear mixed model of the scores", lambda: rating_lmm(df, conds)[0])
+    acr = getattr(res.params, "scale", "acr5") == "acr5"
+    if fit is not None:
+        res.tables["rating_lmm"] = _plugin.coefficients(fit.names, fit.beta,
+                                                        [math.sqrt(v) for v in fit.cov_beta.diagonal()])
+        res.values["rating_lmm"] = {"converged": fit.converged, "n": fit.n_obs,
+                                    "justification": "scores treated as interval data (ITU-T P.800's MOS)" + (
+                                        "; the ordinal model (CLMM) is beside it" if acr else
+                                        "; the 0-100 slider is near-continuous")}
+    if acr and len(conds) >= 2 and df["score"].nunique() >= 3:
+        clmm = _plugin.fit(res, "cumulative link mixed model of the ratings", lambda: rating_clmm(df, conds))
+        if clmm is not None:
+            res.tables["rating_clmm"] = _plugin.coefficients(clmm.names, clmm.beta, clmm.se_beta)
+            res.values["rating_clmm"] = {"converged": clmm.converged, "n": clmm.n_obs, "loglik": clmm.loglik,
+                                         "thresholds": clmm.thresholds.tolist(), "sd": clmm.sd}
+
+
+def sentences(res) -> list[str]:
+    """The APA sentences of :func:`analyse`'s results."""
+    from .. import apa
+
+    out = []
+    for r in _records(res, "mos"):
+        out.append(f"{r['condition']}: MOS = {apa.num(r['mos'])}, "
+                   f"{apa.ci(r['ci_low'], r['ci_high'])} over {r['participants']} participant(s).")
+    for r in _records(res, "contrasts"):
+        if "t" in r and math.isfinite(r.get("t", math.nan)):
+            out.append(f"{r['condition_x']} - {r['condition_y']}: M = {apa.num(r['mean_diff'])}, "
+                       f"{apa.ci(r['ci_low'], r['ci_high'])}, t({r['df']:.0f}) = {apa.num(r['t'])}, "
+                       f"{apa.p(r['t_p'])} (Holm: {apa.p(r['t_p_holm'])}).")
+    for r in _records(res, "rating_clmm"):
+        out.append(f"CLMM (ordinal), {r['term']}: b = {apa.num(r['estimate'])} (log odds of a higher rating), SE = "
+                   f"{apa.num(r['se'])}, OR = {apa.num(math.exp(r['estimate']))}.")
+    return out
+
+
+def _records(res, name: str) -> list[dict]:
+    t = res.tables.get(name)
+    return [] if t is None else t.to_dict(orient="records")
+
+
+def figure(res) -> _plugin.IntervalFigure | None:
+    t = res.tables.get("mos")
+    if t is None:
+        return None
+    return _plugin.IntervalFigure(
+        list(t["condition"]), t["mos"], t["ci_low"], t["ci_high"], "mean opinion score, t 95% CI over participants",
+        xlim=(1, 5) if res.params.scale == "acr5" else (0, 100))

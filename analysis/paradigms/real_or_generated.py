@@ -9,6 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from conventions.paradigms import real_or_generated as _spec
+
+from . import _plugin
+
 CAPTURED = "captured"
 
 
@@ -49,3 +53,50 @@ def sdt(judgments, conditions: list[str]):
                      "d_ci_low": float(d.mean()) - half if n else np.nan,
                      "d_ci_high": float(d.mean()) + half if n else np.nan})
     return pd.DataFrame(rows)
+
+
+# The plugin (analysis.judged runs it; conventions.paradigms.real_or_generated declares the test).
+
+NAME, RECORD = _spec.NAME, _spec.RECORD
+TITLE = "Real or generated"
+#: the figure's caption (analysis.figures.judged draws the figure)
+CAPTION = ("d' of each generated condition against captured motion, mean over participants with t 95% CIs "
+           "(dashed: 0, indistinguishable)")
+PLAN = ("per generated condition d' and c against captured motion (log-linear correction), pooled "
+        "and per participant (mean d' with its t 95% CI), and the share taken for captured")
+#: the responses table (tables/real_or_generated-<k>.csv)
+RESPONSE_COLUMNS = ["participant", "trial", "item", "condition", "answer", "confidence", "rt_ms", "plays"]
+
+
+def rows(participant: str, d: dict, key) -> list[dict]:
+    """A trial record's row of the responses table (its stimulus joined to the key's condition)."""
+    s = key.renderings[d["stimulus"]]
+    return [{"participant": participant, "trial": d["trial"], "item": s.item, "condition": s.condition,
+             "answer": d["answer"], "confidence": d.get("confidence"), "rt_ms": d["rt_ms"], "plays": d["plays"]}]
+
+
+def analyse(res, seed: int, n_boot: int) -> None:
+    """d' and c per generated condition into ``res.tables["sdt"]``."""
+    try:
+        res.tables["sdt"] = sdt(res.responses, res.conditions)
+    except ValueError as exc:
+        res.notes.append(str(exc))
+
+
+def sentences(res) -> list[str]:
+    from .. import apa
+
+    t = res.tables.get("sdt")
+    return [] if t is None else [
+        f"{r['condition']}: d' = {apa.num(r['d'])}, c = {apa.num(r['c'])} (pooled, log-linear correction); taken "
+        f"for captured in {apa.num(100 * r['share_captured'], 1)}% of its clips." for r in t.to_dict(orient="records")]
+
+
+def figure(res) -> _plugin.IntervalFigure | None:
+    t = res.tables.get("sdt")
+    if t is None:
+        return None
+    return _plugin.IntervalFigure(
+        list(t["condition"]), t["d_mean"], t["d_ci_low"], t["d_ci_high"],
+        "d' (generated vs captured), mean over participants, t 95% CI",
+        ref=0, clip=False)
