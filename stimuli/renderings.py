@@ -1,5 +1,5 @@
-"""Stimuli of the judged tests (``conventions.paradigms.JUDGED``: ``ab``, ``rating``,
-``real_or_generated``): whole-clip renderings and A/B pairs.
+"""Stimuli of the judged tests (:data:`conventions.paradigms.JUDGED`): whole-clip renderings and
+A/B pairs.
 
 - **Whole-clip rendering**: one per item (a clip of the study) and system. For a condition, the
   model-driven shapes follow that condition's track over the whole clip (no switched intervals, no

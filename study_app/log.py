@@ -84,14 +84,15 @@ from conventions import strictjson
 from conventions.errors import InputError
 from conventions.files import fsync_dir, private_dir
 from conventions.formats import check_header, header
+from conventions.paradigms import TYPE_OF_RECORD
 from conventions.settings import show
 from conventions.strictjson import StrictJSONError
 
 FORMAT = "facestudy.session-log"
 SCHEMA_VERSION = 2
 EVENTS = ("session_start", "consent", "instructions", "clip_start", "mark_press", "mark_release", "clip_end",
-          "clip_interrupted", "intervals_final", "break_start", "break_end", "test_start", "ab_choice", "rating",
-          "real_or_generated", "mushra_ratings", "session_end")
+          "clip_interrupted", "intervals_final", "break_start", "break_end", "test_start", *TYPE_OF_RECORD,
+          "session_end")
 PHASES = ("first", "repeated")  # the detection test's viewing phases
 RECORD_PHASES = (*PHASES, "trial")  # a record's phase: a viewing's, or a judged test's trial
 REQUIRED = ("seq", "event", "app_version", "participant", "session", "stimulus_set", "clip", "clip_sha256", "phase",
@@ -140,8 +141,7 @@ def make_record(seq: int, event: str, *, participant: str, session: int, stimulu
 MAX_LOG_BYTES = 32 << 20  # a session log is at most this large (a 40-clip session writes about 0.5 MB)
 MAX_LINE_BYTES = 1 << 20  # one record (an intervals_final of 500 intervals is about 20 kB)
 MAX_ITEMS = 10_000  # clips in an order, intervals in an intervals_final, logs a start resumes
-RESPONSES = {"ab_choice": "ab", "rating": "rating", "real_or_generated": "real_or_generated",
-             "mushra_ratings": "mushra"}  # event -> test type
+RESPONSES = TYPE_OF_RECORD  # a judged trial's record (event) -> its test type
 CLIP_RECORDS = ("clip_start", "mark_press", "mark_release", "clip_end", "intervals_final", "clip_interrupted",
                 *RESPONSES)
 END_REASONS = ("completed", "consent declined", "window closed")

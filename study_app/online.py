@@ -27,7 +27,7 @@ every rule below is enforced here, whatever the page does.
   only when the session plan allows it now (:class:`~study_app.machine.SessionMachine`: the plan's
   clip and phase, consent first, nothing after the end); media times whole microseconds within
   the clip; data of a bounded size.
-- **Judged tests** (``ab``, ``rating``, ``real_or_generated``): the page sends only the answer
+- **Judged tests** (:data:`conventions.paradigms.JUDGED`): the page sends only the answer
   (and its response time); the server fills in the test, the trial, the stimuli shown and the
   plays it counted, and the plan checks the record (an answer before the clip has played to its
   end, a replay beyond ``max_plays``, a value outside the test's scale: refused, naming the rule).
@@ -61,6 +61,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from conventions.errors import InputError
+from conventions.paradigms import RESPONSE_FIELDS
 from conventions.settings import setting
 
 from .log import RECORD_PHASES, RESPONSES, SessionLog, read_log
@@ -87,9 +88,7 @@ DATA_FIELDS = {  # the data fields a page may send with each event, and their al
     "intervals_final": {"intervals_us": None, "edges_live": None}, "break_start": {}, "break_end": {},
     "session_end": {"reason": ("completed", "consent declined", "window closed")},
     # a judged test: the page sends the answer only; the test, trial, stimuli and plays are the plan's
-    "test_start": {}, "ab_choice": {"choice": None, "rt_ms": None}, "rating": {"score": None, "rt_ms": None},
-    "real_or_generated": {"answer": None, "confidence": None, "rt_ms": None},
-    "mushra_ratings": {"scores": None, "rt_ms": None}}
+    "test_start": {}, **{event: dict.fromkeys(fields) for event, fields in RESPONSE_FIELDS.items()}}
 SESSION = 1  # an online participant has one session
 END_SLACK_US = 100_000  # a media time may lie this far past a clip's end (the last frame's duration, rounding)
 

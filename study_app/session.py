@@ -28,8 +28,7 @@ simulated observers (``analysis.observers``) and any other front end follow this
   (n+1)-th clip shown in this start of the app, when n > 0 and n is a multiple of ``break_every``
   (the practice clip does not count; 0: no breaks).
 - **Tests** (the manifest's ``tests``, in their order; :func:`test_steps`): the detection test's
-  steps are the practice and clip viewings above; each judged test (``ab``, ``rating``,
-  ``real_or_generated``) shows its question on one screen (``test_intro``), then one ``trial``
+  steps are the practice and clip viewings above; each judged test (:data:`conventions.paradigms.JUDGED`) shows its question on one screen (``test_intro``), then one ``trial``
   step per video: the clip plays, may be played again up to the test's ``max_plays``, and is
   answered once it has played to its end. Trials: ``ab``: every pair of slots on every item in
   the orientation and order of ``conventions.paradigms.ab.trials`` for the participant's number
@@ -47,6 +46,8 @@ import hashlib
 import random
 import re
 from dataclasses import dataclass
+
+from conventions.paradigms import RECORDS
 
 
 def default_group(participant: str, n_groups: int) -> int:
@@ -188,7 +189,7 @@ def participant_number(participant: str) -> int:
 
 
 #: the judged tests' records (conventions.paradigms.<type>.RECORD)
-RESPONSE_EVENTS = ("ab_choice", "rating", "real_or_generated", "mushra_ratings")
+RESPONSE_EVENTS = tuple(RECORDS.values())
 
 
 def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -> list[Step]:

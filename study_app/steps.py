@@ -10,8 +10,8 @@ mark key or the left mouse button held marks from press to release; auto-repeat 
 still on at the clip's end is closed there), ``repeated`` (the repeated viewing: Space play/pause,
 Left/Right seek 1 s, Home/End to the start/end, ``[`` and ``]`` set the start and end of an
 interval at the playhead, Delete removes the interval under it, the mouse edits the timeline,
-Enter confirms), ``break`` and ``end`` (writes ``session_end``); for a judged test (``ab``,
-``rating``, ``real_or_generated``), ``test_intro`` (its question and keys; Enter begins) and
+Enter confirms), ``break`` and ``end`` (writes ``session_end``); for a judged test (every type
+of :data:`conventions.paradigms.STEPS`), ``test_intro`` (its question and keys; Enter begins) and
 ``trial`` (the clip plays; once it has played to its end the answer keys or buttons answer: A / B
 (and N, no preference) for A/B, 1-5 for ACR ratings, Left/Right then S (or the button) for the
 slider, C / G then 1-5 for the confidence for real-or-generated; R plays it again up to the test's
@@ -28,6 +28,8 @@ from typing import ClassVar
 
 from PyQt6.QtCore import Qt, QTimer
 from PyQt6.QtMultimedia import QMediaPlayer
+
+from conventions.paradigms import RECORDS, STEPS
 
 from .machine import SessionMachine
 from .session import Step
@@ -317,7 +319,7 @@ class TrialStep(ViewingStep):
     """One trial of a judged test (module docstring): the record it ends with is its type's
     (``conventions.paradigms``), written once, after the clip has played to its end."""
 
-    kind, records = "trial", ("clip_start", "clip_end", "ab_choice", "rating", "real_or_generated")
+    kind, records = "trial", ("clip_start", "clip_end", *(RECORDS[t] for t, step in STEPS.items() if step == "trial"))
 
     def __init__(self, runner, step):
         super().__init__(runner, step)
@@ -397,7 +399,7 @@ class TrialStep(ViewingStep):
                        "confidence": value if self.answer is not None else None}
         self.answerable = False
         self.window.show_answers("", [], slider=False, on_answer=None)
-        self.write(p if p != "ab" else "ab_choice", **self.clip_fields(), **fields, rt_ms=rt_ms, plays=self.plays)
+        self.write(RECORDS[p], **self.clip_fields(), **fields, rt_ms=rt_ms, plays=self.plays)
         self.finish()
 
 

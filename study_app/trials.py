@@ -1,5 +1,5 @@
-"""What a judged test's screens say and which keys answer them (``ab``, ``rating``,
-``real_or_generated``): one definition for the desktop app (:mod:`study_app.steps`) and the page
+"""What a judged test's screens say and which keys answer them (every judged type of
+:data:`conventions.paradigms.JUDGED`): one definition for the desktop app (:mod:`study_app.steps`) and the page
 (the server sends it with the plan, :mod:`study_app.online`). No Qt.
 
 Keys: A / B (and N: no preference) for A/B; 1-5 for ACR ratings (lowest first); the slider moves
@@ -9,6 +9,8 @@ confidence 1-5 when the test asks, for real-or-generated. R plays the clip again
 """
 
 from __future__ import annotations
+
+from conventions.paradigms import RECORDS
 
 
 def answer_keys(paradigm: str, params) -> list[tuple[str, str, object]]:
@@ -54,12 +56,12 @@ def slider_anchors(params) -> list[str]:
 
 
 def page_record(spec) -> dict:
-    """What the page gets of a test (``stimuli.bundle.TestSpec``): its type, shown parameters,
-    opening text and answers (label, key name, value)."""
+    """What the page gets of a test (``stimuli.bundle.TestSpec``): its type, its trial record's
+    event, shown parameters, opening text and answers (label, key name, value)."""
     rec = spec.as_record()
     if spec.type == "detection":
         return {"type": "detection"}
-    return {"type": spec.type, "params": rec["params"],
+    return {"type": spec.type, "record": RECORDS[spec.type], "params": rec["params"],
             "answers": [list(a) for a in answer_keys(spec.type, spec.params)],
             "confidence": [list(a) for a in CONFIDENCE], "intro": intro_text(spec.type, spec.params),
             "anchors": slider_anchors(spec.params) if spec.type == "rating" and spec.params.scale == "slider" else

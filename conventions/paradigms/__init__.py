@@ -33,10 +33,18 @@ from . import ab, detection, mushra, rating, real_or_generated
 #: every test type by its NAME, in the order the docs present them
 TYPES = {m.NAME: m for m in (detection, ab, rating, mushra, real_or_generated)}
 #: the types the app and the page can run today (see the module docstring)
-RUNNABLE = ("detection", "ab", "rating", "real_or_generated", "mushra")
+RUNNABLE = tuple(TYPES)
 #: the types whose trials judge videos of the build's whole-clip renderings (an A/B pair composed
-#: into one video; MUSHRA: every system's rendering of one item on one screen)
-JUDGED = ("ab", "rating", "real_or_generated", "mushra")
+#: into one video; MUSHRA: every system's rendering of one item on one screen): all but detection
+JUDGED = tuple(name for name in TYPES if name != detection.NAME)
+#: each judged type's trial record (the event a trial ends with), and each such event's type
+RECORDS = {name: TYPES[name].RECORD for name in JUDGED}
+TYPE_OF_RECORD = {event: name for name, event in RECORDS.items()}
+#: each judged trial record's fields that the participant's answer sets (what a page may send)
+RESPONSE_FIELDS = {TYPES[name].RECORD: TYPES[name].RESPONSE for name in JUDGED}
+#: each judged type's trial step in a session: "trial" (one clip, then the answer) or "mushra"
+#: (one screen of several clips)
+STEPS = {name: TYPES[name].STEP for name in JUDGED}
 MAX_TESTS = 16
 
 

@@ -15,6 +15,7 @@ from . import _records
 
 NAME = "real_or_generated"
 RECORD = "real_or_generated"
+STEP = "trial"  # its trials' step in a session (study_app.session): one clip, then the answer
 ANSWERS = ("captured", "generated")
 SHOWN = ("question", "confidence", "max_plays")
 STIMULI = ("stimulus",)

@@ -411,7 +411,6 @@ function repeatedViewing(step, mine) {
 // --- a judged test's trial (the keys and texts come from the server: study_app/trials.py) ---
 
 const keyCode = (name) => (/^[0-9]$/.test(name) ? [`Digit${name}`, `Numpad${name}`] : [`Key${name}`]);
-const RESPONSE_EVENT = { ab: "ab_choice", rating: "rating", real_or_generated: "real_or_generated" };
 
 function judgedTrial(step, mine) {
   const spec = plan.tests[step.test];
@@ -487,7 +486,7 @@ function judgedTrial(step, mine) {
       offs.forEach((off) => off());
       delete document.body.dataset.answerable;
       $("answers").hidden = true;
-      await record(RESPONSE_EVENT[spec.type], { ...fields, data });
+      await record(spec.record, { ...fields, data });
       resolve();
     };
     const onKey = (e) => {
