@@ -98,105 +98,127 @@ def likelihood_ratio_tests(data, lmm, glmm, glmm_fit=None, X=None, *, pb_sims: i
     of the parametric bootstrap of each GLMM fixed-effect test (:mod:`analysis.pboot`; columns
     p_pb, pb_sims), seeded by ``seed``."""
     import pandas as pd
-    from scipy.stats import chi2
 
     from .parallel import pool_map
 
     conditions = conditions_of(data)
     X = design(data) if X is None else X
-    rows = []
-    nan4 = (math.nan, math.nan, math.nan, False)
-
-    def row(model, term, hypothesis, df, full, reduced, boundary=False, note="", starts="agree"):
-        """``full``, ``reduced``: (loglik, aic, bic, converged) of each model, or None: not fitted;
-        ``starts``: whether each model's starts reached one optimum ("agree"), or what they reached."""
-        computed = full is not None and reduced is not None
-        lr = max(2.0 * (full[0] - reduced[0]), 0.0) if computed else math.nan
-        p_naive = float(chi2.sf(lr, df)) if df > 0 and computed else math.nan
-        full, reduced = full or nan4, reduced or nan4
-        rows.append({"model": model, "term": term, "hypothesis": hypothesis, "df": df,
-                     "reference": (f"chi-bar-squared mixture of χ²(0..{df})" if boundary else f"χ²({df})"),
-                     "lr": lr, "p": (chibar_p(lr, df) if boundary else p_naive) if computed else math.nan,
-                     "p_naive": p_naive if boundary else math.nan, "loglik_full": full[0], "loglik_reduced": reduced[0],
-                     "aic_full": full[1], "aic_reduced": reduced[1], "bic_full": full[2], "bic_reduced": reduced[2],
-                     "converged": bool(full[3] and reduced[3]),
-                     "note": "" if computed else f"not computed: {note or 'a model could not be fitted'}",
-                     "starts": starts, "p_pb": math.nan, "pb_sims": 0})
-
-    slopes_h = "no by-participant variance in any type's difference from the captured time"
     tests = {t: v for t, v in FIXED_TESTS.items() if t != "condition" or len(conditions) > 1}
-    # every model to fit, as (what it is for, its job): run together, then read in this order
-    plan, jobs = [], []
-    if glmm is not None and glmm_fit is not None:
-        mask = (data["n"] > 0).to_numpy()
-        counted, Xc = data[mask], X[mask]
+    with_glmm = glmm is not None and glmm_fit is not None
+    mask = (data["n"] > 0).to_numpy()
+    counted, Xc = data[mask], X[mask]
+    plan = _plan(data, X, counted, Xc, lmm, glmm if with_glmm else None, glmm_fit, tests, conditions)
+    fits = dict(zip([(m, t) for m, t, _, _ in plan], pool_map(_fit_job, [job for *_, job in plan]), strict=True))
+    widths = {(m, t): w for m, t, w, _ in plan}
+    rows: list[dict] = []
+    if with_glmm:
+        rows += _glmm_rows(glmm, glmm_fit, fits, widths, tests, counted, Xc, conditions, pb_sims, seed)
+    if lmm is not None:
+        rows += _lmm_rows(lmm, fits, widths, tests, X.shape[1])
+    return pd.DataFrame(rows, columns=COLUMNS)
+
+
+_SLOPES_H = "no by-participant variance in any type's difference from the captured time"
+_NAN4 = (math.nan, math.nan, math.nan, False)
+
+
+def _row(model, term, hypothesis, df, full, reduced, boundary=False, note="", starts="agree") -> dict:
+    """One test's row. ``full``, ``reduced``: (loglik, aic, bic, converged) of each model, or None:
+    not fitted; ``starts``: whether each model's starts reached one optimum ("agree"), or what
+    they reached."""
+    from scipy.stats import chi2
+
+    computed = full is not None and reduced is not None
+    lr = max(2.0 * (full[0] - reduced[0]), 0.0) if computed else math.nan
+    p_naive = float(chi2.sf(lr, df)) if df > 0 and computed else math.nan
+    full, reduced = full or _NAN4, reduced or _NAN4
+    return {"model": model, "term": term, "hypothesis": hypothesis, "df": df,
+            "reference": (f"chi-bar-squared mixture of χ²(0..{df})" if boundary else f"χ²({df})"),
+            "lr": lr, "p": (chibar_p(lr, df) if boundary else p_naive) if computed else math.nan,
+            "p_naive": p_naive if boundary else math.nan, "loglik_full": full[0], "loglik_reduced": reduced[0],
+            "aic_full": full[1], "aic_reduced": reduced[1], "bic_full": full[2], "bic_reduced": reduced[2],
+            "converged": bool(full[3] and reduced[3]),
+            "note": "" if computed else f"not computed: {note or 'a model could not be fitted'}",
+            "starts": starts, "p_pb": math.nan, "pb_sims": 0}
+
+
+def _plan(data, X, counted, Xc, lmm, glmm, glmm_fit, tests, conditions) -> list[tuple]:
+    """Every model to fit, as (model, what it is for, its design's width, its job): run together,
+    then read in this order. ``glmm``: None when the GLMM is not tested."""
+    plan = []
+    if glmm is not None:
         for term in tests:
             Xr = reduced_design(Xc, conditions, term)
-            plan.append(("GLMM", term, Xr.shape[1]))
-            jobs.append(("glmm", counted, glmm.slopes, Xr, _start(glmm_fit, term, conditions)))
+            plan.append(("GLMM", term, Xr.shape[1],
+                         ("glmm", counted, glmm.slopes, Xr, _start(glmm_fit, term, conditions))))
         if glmm.slopes:
-            plan.append(("GLMM", SLOPES_TEST, Xc.shape[1]))
-            jobs.append(("glmm", counted, [], Xc, {k: v for k, v in glmm_fit.theta.items()
-                                                   if not k.startswith("slope")}))
+            plan.append(("GLMM", SLOPES_TEST, Xc.shape[1],
+                         ("glmm", counted, [], Xc, {k: v for k, v in glmm_fit.theta.items()
+                                                    if not k.startswith("slope")})))
     if lmm is not None:
         start = lmm.theta  # the REML estimates: the ML ones lie close
-        plan.append(("LMM", "full", X.shape[1]))
-        jobs.append(("lmm", data, lmm.slopes, X, start))
+        plan.append(("LMM", "full", X.shape[1], ("lmm", data, lmm.slopes, X, start)))
         for term in tests:
             Xr = reduced_design(X, conditions, term)
-            plan.append(("LMM", term, Xr.shape[1]))
-            jobs.append(("lmm", data, lmm.slopes, Xr, start))
+            plan.append(("LMM", term, Xr.shape[1], ("lmm", data, lmm.slopes, Xr, start)))
         if lmm.slopes:
-            plan.append(("LMM", SLOPES_TEST, X.shape[1]))
-            jobs.append(("lmm", data, [], X, start))
-    fits = dict(zip([(m, t) for m, t, _ in plan], pool_map(_fit_job, jobs), strict=True))
-    widths = {(m, t): w for m, t, w in plan}
-    if glmm is not None and glmm_fit is not None:
-        n_var = len(glmm.variance)
-        full = (glmm.loglik, glmm.aic, glmm.bic, glmm.converged)
+            plan.append(("LMM", SLOPES_TEST, X.shape[1], ("lmm", data, [], X, start)))
+    return plan
 
-        def crit(fit, n_fixed, n_variances=n_var):
-            k = n_fixed + n_variances
-            return fit.loglik, fit.deviance + 2 * k, fit.deviance + math.log(fit.n_obs) * k, fit.converged
 
-        pb_tests = []
-        for term, (_, hypothesis) in tests.items():
-            fit, why = fits[("GLMM", term)]
-            row("GLMM", term, hypothesis, len(glmm_fit.beta) - widths[("GLMM", term)], full,
-                crit(fit, len(fit.beta)) if fit is not None else None, note=f"the reduced model: {why}",
-                starts=_agreement(glmm_fit, fit))
-            if fit is not None and rows[-1]["p"] >= PB_MIN_P:
-                pb_tests.append({"term": term, "lr": rows[-1]["lr"], "X_red": reduced_design(Xc, conditions, term),
-                                 "beta": fit.beta, "theta": fit.theta, "row": rows[-1]})
-        if pb_sims > 0 and pb_tests:
-            from .pboot import pb_pvalues
+def _glmm_rows(glmm, glmm_fit, fits, widths, tests, counted, Xc, conditions, pb_sims, seed) -> list[dict]:
+    """The GLMM's tests, with the parametric bootstrap of its fixed-effect tests (:mod:`analysis.pboot`)."""
+    n_var = len(glmm.variance)
+    full = (glmm.loglik, glmm.aic, glmm.bic, glmm.converged)
 
-            for t, res in zip(pb_tests, pb_pvalues(pb_tests, counted, glmm.slopes, Xc, pb_sims, seed).values(),
-                              strict=True):
-                t["row"].update(res)
-        if glmm.slopes:
-            fit, why = fits[("GLMM", SLOPES_TEST)]
-            row("GLMM", SLOPES_TEST, slopes_h, len(glmm.slopes), full,
-                crit(fit, len(fit.beta), 2) if fit is not None else None, boundary=True,
-                note=f"the reduced model: {why}", starts=_agreement(glmm_fit, fit))
-    if lmm is not None:
-        ml, why_full = fits[("LMM", "full")]
-        full = (ml.loglik, ml.aic, ml.bic, ml.converged) if ml is not None else None
+    def crit(fit, n_fixed, n_variances=n_var):
+        k = n_fixed + n_variances
+        return fit.loglik, fit.deviance + 2 * k, fit.deviance + math.log(fit.n_obs) * k, fit.converged
 
-        def reduced(key):
-            if ml is None:
-                return None, f"the full model's ML fit: {why_full}", "agree"
-            fit, why = fits[key]
-            return ((fit.loglik, fit.aic, fit.bic, fit.converged) if fit is not None else None,
-                    f"the reduced model: {why}", _agreement(ml, fit))
+    rows, pb_tests = [], []
+    for term, (_, hypothesis) in tests.items():
+        fit, why = fits[("GLMM", term)]
+        rows.append(_row("GLMM", term, hypothesis, len(glmm_fit.beta) - widths[("GLMM", term)], full,
+                         crit(fit, len(fit.beta)) if fit is not None else None, note=f"the reduced model: {why}",
+                         starts=_agreement(glmm_fit, fit)))
+        if fit is not None and rows[-1]["p"] >= PB_MIN_P:
+            pb_tests.append({"term": term, "lr": rows[-1]["lr"], "X_red": reduced_design(Xc, conditions, term),
+                             "beta": fit.beta, "theta": fit.theta, "row": rows[-1]})
+    if pb_sims > 0 and pb_tests:
+        from .pboot import pb_pvalues
 
-        for term, (_, hypothesis) in tests.items():
-            red, why, agree = reduced(("LMM", term))
-            row("LMM", term, hypothesis, X.shape[1] - widths[("LMM", term)], full, red, note=why, starts=agree)
-        if lmm.slopes:
-            red, why, agree = reduced(("LMM", SLOPES_TEST))
-            row("LMM", SLOPES_TEST, slopes_h, len(lmm.slopes), full, red, boundary=True, note=why, starts=agree)
-    return pd.DataFrame(rows, columns=COLUMNS)
+        for t, res in zip(pb_tests, pb_pvalues(pb_tests, counted, glmm.slopes, Xc, pb_sims, seed).values(),
+                          strict=True):
+            t["row"].update(res)
+    if glmm.slopes:
+        fit, why = fits[("GLMM", SLOPES_TEST)]
+        rows.append(_row("GLMM", SLOPES_TEST, _SLOPES_H, len(glmm.slopes), full,
+                         crit(fit, len(fit.beta), 2) if fit is not None else None, boundary=True,
+                         note=f"the reduced model: {why}", starts=_agreement(glmm_fit, fit)))
+    return rows
+
+
+def _lmm_rows(lmm, fits, widths, tests, width) -> list[dict]:
+    """The LMM's tests, by maximum likelihood (its ML fit is the full model)."""
+    ml, why_full = fits[("LMM", "full")]
+    full = (ml.loglik, ml.aic, ml.bic, ml.converged) if ml is not None else None
+
+    def reduced(key):
+        if ml is None:
+            return None, f"the full model's ML fit: {why_full}", "agree"
+        fit, why = fits[key]
+        return ((fit.loglik, fit.aic, fit.bic, fit.converged) if fit is not None else None,
+                f"the reduced model: {why}", _agreement(ml, fit))
+
+    rows = []
+    for term, (_, hypothesis) in tests.items():
+        red, why, agree = reduced(("LMM", term))
+        rows.append(_row("LMM", term, hypothesis, width - widths[("LMM", term)], full, red, note=why, starts=agree))
+    if lmm.slopes:
+        red, why, agree = reduced(("LMM", SLOPES_TEST))
+        rows.append(_row("LMM", SLOPES_TEST, _SLOPES_H, len(lmm.slopes), full, red, boundary=True, note=why,
+                         starts=agree))
+    return rows
 
 
 def _start(fit, term: str, conditions) -> dict[str, float]:

@@ -213,21 +213,37 @@ def _firmness(row: dict | None) -> str:
     return (" <strong>Firmness</strong>: " + e("; ".join(out)) + ".") if out else " Firm: every method and lag agree."
 
 
+TEST_COLUMNS = ["contrast", "n", "mean_x", "mean_y", "t_t", "t_df", "t_p", "t_p_holm", "t_dz", "w_V", "w_p",
+                "w_p_holm", "w_rank_biserial", "w_rb_ci_low", "w_rb_ci_high", "tost_ci90_low", "tost_ci90_high",
+                "tost_verdict", "tost_p", "tost_p_holm", "tost_p_min_effect", "min_effect_p_holm"]
+
+
 def render(stats: dict, r: StudyResults, figs) -> str:
-    """The page (module docstring)."""
-    s = r.settings
-    d = stats["data"]
+    """The page (module docstring): each section's parts, in order, one per line."""
+    summary_png = next((b for i, _, b in figs if i == "summary"), None)
+    parts = [_head(stats, r), _summary(r, stats, summary_png), _settings(stats, r)]
+    parts += _results(stats, r)
+    parts += _models(stats, r)
+    parts += _planning(stats, r)
+    parts.append(judged_section(stats, r, figs))
+    parts.append("<h2>Figures</h2>")
+    parts += [f'<figure id="{i}"><img alt="{e(c)}" src="data:image/png;base64,{b}"><figcaption>{e(c)}</figcaption>'
+              f"</figure>" for i, c, b in figs if i != "summary" and not i.startswith("test-")]
     versions = ", ".join(f"{k} {v}" for k, v in stats["versions"].items())
+    parts.append(f"<h2>Provenance</h2><p>{e(versions)}. Created {stats['created']}. Key SHA-256 "
+                 f"<code>{stats['inputs']['key']['sha256']}</code>; {len(stats['inputs']['logs'])} logs (SHA-256 in "
+                 "stats.json). Tables: <code>tables/*.csv</code>.</p></body></html>")
+    return "\n".join(parts)
+
+
+def _head(stats: dict, r: StudyResults) -> str:
+    """The page's head and the data's first paragraph, with the notes a reader needs first."""
+    d = stats["data"]
     excluded = "; ".join(f"{p} ({why})" for p, why in d["excluded_participants"].items()) or "none"
-    cols = ["contrast", "n", "mean_x", "mean_y", "t_t", "t_df", "t_p", "t_p_holm", "t_dz", "w_V", "w_p",
-            "w_p_holm", "w_rank_biserial", "w_rb_ci_low", "w_rb_ci_high", "tost_ci90_low", "tost_ci90_high",
-            "tost_verdict", "tost_p", "tost_p_holm", "tost_p_min_effect", "min_effect_p_holm"]
     simulated = (f"<strong>{d['simulated_sessions']} of the {d['sessions']} scored sessions are simulated</strong> "
                  "(their logs say so)." if d["simulated_sessions"] else "")
     not_scored = ", ".join(f"{n} {why}" for why, n in sorted(d["rows_excluded"].items())) or "none"
-    summary_png = next((b for i, _, b in figs if i == "summary"), None)
-    plan = _plan_section(stats.get("plan"))
-    parts = [f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
+    return f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
 <title>Report: {e(stats['inputs']['key']['stimulus_set'][:12])}</title><style>{STYLE}</style></head><body>
 <h1>Perception study report</h1>
 <p>Stimulus set <code>{e(stats['inputs']['key']['stimulus_set'])}</code>; {d['participants']} participants
@@ -235,57 +251,77 @@ def render(stats: dict, r: StudyResults, figs) -> str:
 ({d['log_files']} log files), {d['rows_scored']} scored clip viewings; incomplete sessions:
 {len(d['incomplete'])}; logs with a cut-short last line: {len(d['truncated'])}.
 {simulated} Clip viewings not scored: {e(not_scored)}.</p>
-{sections.top_notes(stats, r)}{_data_notes(d)}"""]
-    parts.append(_summary(r, stats, summary_png))
-    parts.append(f"""<h2>Settings</h2><p>Reaction lag {s.lag_s:g} s in the first viewing, {s.lag_repeated_s:g} s in
+{sections.top_notes(stats, r)}{_data_notes(d)}"""
+
+
+def _settings(stats: dict, r: StudyResults) -> str:
+    s = r.settings
+    plan = _plan_section(stats.get("plan"))
+    return f"""<h2>Settings</h2><p>Reaction lag {s.lag_s:g} s in the first viewing, {s.lag_repeated_s:g} s in
 the repeated one (only on the edges set while the clip played); equivalence margin &plusmn;{s.margin:g} on
 detection &minus; ambiguity; alpha {s.alpha:g} (the TOST's CI is the {100 - 200 * s.alpha:g}% CI); transition zones
 {'excluded' if s.exclude_transitions else 'included'}; catch intervals {'excluded' if s.exclude_catch else 'included'};
 bootstrap {s.n_boot} resamples, seed {s.seed}.</p>
 {sections.lag_paragraph(r)}
 <p>Multiple comparisons: {e(families_text(stats['multiple_comparisons']['families']))}</p>
-<p>Primary model: {e(stats['models']['primary'])}</p>{plan}""")
-    parts.append("<h2>Results</h2>" + "".join(f"<p>{e(t)}</p>" for t in stats["text"]))
+<p>Primary model: {e(stats['models']['primary'])}</p>{plan}"""
+
+
+def _results(stats: dict, r: StudyResults) -> list[str]:
+    """The sentences, the pooled tests and, with several conditions, each condition's."""
+    import pandas as pd
+
+    parts = ["<h2>Results</h2>" + "".join(f"<p>{e(t)}</p>" for t in stats["text"])]
     conds = [str(c) for c in r.key.conditions]
     scope = f", pooled over {e(', '.join(conds))}" if len(conds) > 1 else ""
-    parts.append(f"<h3>Tests (all predicted intervals{scope})</h3>" + table(r.tests, cols))
+    parts.append(f"<h3>Tests (all predicted intervals{scope})</h3>" + table(r.tests, TEST_COLUMNS))
     if "conditions" in stats and len(stats["conditions"]["names"]) > 1:
-        import pandas as pd
-
         c = stats["conditions"]
         parts.append(f"<h3>Conditions</h3><p>{len(c['names'])} conditions: {e(', '.join(c['names']))}. Detection "
                      "(eq. 7) with P = each condition's intervals; ambiguity (eq. 8) as above.</p>"
                      + table(pd.DataFrame(c["summary"])))
         parts += [f"<p>{e(t)}</p>" for t in c["text"]]
-        parts.append("<h4>Each condition against ambiguity</h4>" + table(r.condition_tests, ["condition", *cols]))
+        parts.append("<h4>Each condition against ambiguity</h4>" + table(r.condition_tests,
+                                                                         ["condition", *TEST_COLUMNS]))
         if len(r.condition_pairs):
             parts.append("<h4>Pairs of conditions (detection)</h4>" + table(r.condition_pairs))
         if r.condition_bootstrap is not None and len(r.condition_bootstrap):
             parts.append("<h4>Cluster bootstrap per condition (detection &minus; ambiguity)</h4>"
                          + table(r.condition_bootstrap))
-    parts.append("<h2>Mixed models</h2>")
-    parts.append(_model_section("Binomial GLMM of marked segments", stats["glmm"],
-                                r.glmm.fixed if r.glmm is not None else None, primary=True))
-    parts.append(_model_section("Linear mixed model of the rates", stats["mixed_model"],
-                                r.mixed.fixed if r.mixed is not None else None, primary=False))
+    return parts
+
+
+def _models(stats: dict, r: StudyResults) -> list[str]:
+    """The two mixed models and their comparison."""
+    import pandas as pd
+
+    parts = ["<h2>Mixed models</h2>",
+             _model_section("Binomial GLMM of marked segments", stats["glmm"],
+                            r.glmm.fixed if r.glmm is not None else None, primary=True),
+             _model_section("Linear mixed model of the rates", stats["mixed_model"],
+                            r.mixed.fixed if r.mixed is not None else None, primary=False)]
     mc = stats.get("model_comparison", {})
     if r.lrt is not None and len(r.lrt):
         parts.append("<h3>Model comparison</h3><p>Likelihood-ratio tests: each model against one without the term, "
                      "with the same random part (the LMM by maximum likelihood). A variance tested at 0 lies on the "
                      "boundary: its p is from the chi-bar-squared mixture (p_naive: the plain chi-square). Not "
                      "adjusted for multiplicity.</p>" + table(r.lrt))
-        import pandas as pd
-
         crit = pd.DataFrame([{"model": k, **v} for k, v in mc.get("criteria", {}).items()])
         parts.append("<h4>Information criteria</h4>" + table(crit))
-    parts.append("<h2>Sensitivity and planning</h2>")
-    parts += [sections.sensitivity_section(r), sections.exclusions_section(r), sections.speech_section(r, stats)]
+    return parts
+
+
+def _planning(stats: dict, r: StudyResults) -> list[str]:
+    """Sensitivity, the lag table, power, the observers' parameters, items and the bootstrap."""
+    import pandas as pd
+
+    s = r.settings
+    parts = ["<h2>Sensitivity and planning</h2>", sections.sensitivity_section(r), sections.exclusions_section(r),
+             sections.speech_section(r, stats)]
     parts.append("<h3>Main results at other reaction lags</h3><p>Both viewings' lags set to each value (the repeated "
                  "viewing's only on edges set while the clip played); the TOST's 90% CI and verdict against the "
                  f"margin ±{s.margin:g}; unadjusted t test p.</p>" + table(r.lag_table))
     if stats["power"]["rows"]:
-        import pandas as pd
-
         parts.append(f"<h3>Participants needed</h3><p>{e(stats['power']['method'])}, power {s.power_target:g}: for "
                      "all predicted intervals and for each condition, with that condition's own sd of differences "
                      "(an empty n: equivalence cannot be shown if the true difference is the observed one, beyond "
@@ -298,14 +334,7 @@ bootstrap {s.n_boot} resamples, seed {s.seed}.</p>
         parts.append("<h3>Per-item rates</h3><p>Pooled over the participants who saw each item "
                      "(<code>tables/items.csv</code>).</p>" + table(r.items))
     parts.append("<h3>Cluster bootstrap</h3>" + table(r.bootstrap))
-    parts.append(judged_section(stats, r, figs))
-    parts.append("<h2>Figures</h2>")
-    parts += [f'<figure id="{i}"><img alt="{e(c)}" src="data:image/png;base64,{b}"><figcaption>{e(c)}</figcaption>'
-              f"</figure>" for i, c, b in figs if i != "summary" and not i.startswith("test-")]
-    parts.append(f"<h2>Provenance</h2><p>{e(versions)}. Created {stats['created']}. Key SHA-256 "
-                 f"<code>{stats['inputs']['key']['sha256']}</code>; {len(stats['inputs']['logs'])} logs (SHA-256 in "
-                 "stats.json). Tables: <code>tables/*.csv</code>.</p></body></html>")
-    return "\n".join(parts)
+    return parts
 
 
 def judged_figures(r: StudyResults) -> list[tuple[str, str, str]]:

@@ -223,13 +223,32 @@ def _heap_frozen():
         gc.unfreeze()
 
 
-def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyResults:
+def _score(sessions, s: ReportSettings):
+    """(the settings with the lag rule's lag, the lag choice, scores, condition scores): the lag
+    rule applied before any scored clip is scored, then every viewing scored."""
     from dataclasses import replace
 
+    from .latency import choose_lag
+    from .table import score_tables, single_condition_scores
+
+    lag_choice = choose_lag(sessions, s)
+    if lag_choice.lag_s != s.lag_s:
+        s = replace(s, lag_s=lag_choice.lag_s)
+    several = len(sessions.key.conditions) > 1
+    scores, cond_scores = score_tables(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s,
+                                       lag_repeated=s.lag_repeated_s, by_condition=several,
+                                       exclude_transitions=s.exclude_transitions, exclude_catch=s.exclude_catch)
+    if scores.empty or (scores["excluded"] == "").sum() == 0:
+        raise ReportError("no scored clip viewings in these logs (every session incomplete or practice only)")
+    if not several:  # the same numbers as scoring again, from the pooled rows
+        cond_scores = single_condition_scores(scores, sessions.key.conditions[0])
+    return s, lag_choice, scores, cond_scores
+
+
+def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyResults:
     import pandas as pd
 
     from .bootstrap import cluster_bootstrap
-    from .latency import choose_lag, with_scored
     from .stats import compare, compare_conditions, condition_pairs
     from .table import (
         SWEEP_LAGS,
@@ -242,21 +261,11 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
         lag_table,
         marks_table,
         participant_table,
-        score_tables,
-        single_condition_scores,
     )
 
-    lag_choice = choose_lag(sessions, s)  # the lag rule, applied before any scored clip is scored
-    if lag_choice.lag_s != s.lag_s:
-        s = replace(s, lag_s=lag_choice.lag_s)
+    s, lag_choice, scores, cond_scores = _score(sessions, s)
     kw = {"exclude_transitions": s.exclude_transitions, "exclude_catch": s.exclude_catch}
     several = len(sessions.key.conditions) > 1
-    scores, cond_scores = score_tables(sessions, lag=s.lag_s, segment_s=s.segment_s, tolerance_s=s.tolerance_s,
-                                       lag_repeated=s.lag_repeated_s, by_condition=several, **kw)
-    if scores.empty or (scores["excluded"] == "").sum() == 0:
-        raise ReportError("no scored clip viewings in these logs (every session incomplete or practice only)")
-    if not several:  # the same numbers as scoring again, from the pooled rows
-        cond_scores = single_condition_scores(scores, sessions.key.conditions[0])
     lap("score")
     catches = catch_table(sessions, tolerance_s=s.tolerance_s)
     excluded = _excluded(scores, catches, s)
@@ -295,23 +304,32 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
                        models["lmm"], models["lmm_why"], boot, sweep, marks_table(sessions), estimates, simulated,
                        power, power_curve, lap.timings, cond_scores, conditions, cond_tests, pairs, cond_boot,
                        models["glmm"], models["glmm_why"], models["lrt"], models["criteria"], lag_results, items)
+    _firmness(out, lag_choice)
+    lap("sensitivity, exclusions, speech states")
+    return out
+
+
+def _firmness(out: StudyResults, lag_choice) -> None:
+    """How firm the results are: the lag beside the latencies, the sensitivity table, the
+    exclusions with and without, detection by speech state (with its GLMM)."""
+    from .latency import with_scored
     from .robustness import exclusion_table
     from .sensitivity import sensitivity_table
     from .speech_state import state_glmm, state_rows, state_table
 
-    out.lag_choice = with_scored(lag_choice, scores)
+    s = out.settings
+    out.lag_choice = with_scored(lag_choice, out.scores)
     out.sensitivity = sensitivity_table(out)
     out.exclusions = exclusion_table(out)
-    rows = state_rows(sessions, lag=s.lag_s, lag_repeated=s.lag_repeated_s, segment_s=s.segment_s,
-                      tolerance_s=s.tolerance_s, exclude_participants=excluded, **kw)
+    rows = state_rows(out.sessions, lag=s.lag_s, lag_repeated=s.lag_repeated_s, segment_s=s.segment_s,
+                      tolerance_s=s.tolerance_s, exclude_participants=out.excluded,
+                      exclude_transitions=s.exclude_transitions, exclude_catch=s.exclude_catch)
     if len(rows):
         from threadpoolctl import threadpool_limits
 
         out.speech_states = state_table(rows)
         with threadpool_limits(limits=1, user_api="blas"):
             out.glmm_state, out.glmm_state_why = state_glmm(rows)
-    lap("sensitivity, exclusions, speech states")
-    return out
 
 
 def summary_table(r: StudyResults):

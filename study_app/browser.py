@@ -10,10 +10,10 @@ plays (it seeks to just before one, lets it play and presses ``[`` on the frame 
 ``]`` on the frame at its end), then pauses, and for each other stretch seeks to its start,
 presses ``[``, seeks to its end, presses ``]`` (edges placed while paused), then confirms with
 Enter. Stimuli or phases the plan leaves out are watched without marking. A judged test's trial
-(every type whose step is ``trial``, :data:`conventions.paradigms.STEPS`) is watched to its end and answered as ``answers`` says
-(per test type: the keys to press, or ``click`` to press the buttons with the pointer; default:
-A, the fourth category or three steps right on the slider, C with confidence 3). Each screen is
-recognised by the page's ``document.body.dataset.screen`` and ``screenNo``.
+(every type whose step is ``trial``, :data:`conventions.paradigms.STEPS`) is watched to its end
+and answered as ``answers`` says (per test type: the keys to press, or ``click`` to press the
+buttons with the pointer; default: A, the fourth category or three steps right on the slider, C
+with confidence 3). Each screen is recognised by the page's ``document.body.dataset.screen`` and ``screenNo``.
 """
 
 from __future__ import annotations

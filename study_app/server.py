@@ -116,53 +116,80 @@ def make_app(study: OnlineStudy, *, external_ids: bool = False, return_url: str 
     platform's id must have (a regular expression matched in full)."""
     from aiohttp import web
 
-    web_files = files("study_app") / "web"
-    page = (web_files / "index.html").read_text(encoding="utf-8")
-    statics = {name: (web_files / name).read_bytes() for name in STATIC}
-    tone = check_tone()
-    per_token, per_address = RateLimit(*token_rate), RateLimit(*address_rate)
-    ids = study.settings
-    new_ids = RateLimit(ids.new_ids_per_hour / 3600.0, ids.new_ids_burst)
-    # session work (each record fsync-ed) runs in threads, so that one slow disk write does not
-    # hold up other participants' requests; enough of them for the writes to overlap
-    from concurrent.futures import ThreadPoolExecutor
-
-    pool = ThreadPoolExecutor(max_workers=32, thread_name_prefix="session")
-    ext_secret = server_secret(study.logs) if external_ids else b""
-
-    def reply(doc, status=200):
-        return web.json_response(doc, status=status, headers=HEADERS | {"Cache-Control": "no-store"})
-
-    def refuse(status: int, message: str, rule: str, **extra):
-        return reply({"error": message, "rule": rule, **extra}, status)
-
-    def too_many(what: str = "too many requests"):
-        return SessionError(what, status=429, rule="rate")
-
-    def code_of(token, request) -> str:
-        try:
-            code = study.store.code_for_token(token)
-        except AccessError:
-            if not per_address.allow(client_address(request)):
-                raise too_many() from None
-            raise
-        if not per_token.allow(code):
-            raise too_many()
-        return code
+    site = _Site(study, external_ids, return_url, id_pattern, token_rate, address_rate)
 
     @web.middleware
     async def errors(request, handler):
         try:
             return await handler(request)
         except AccessError as exc:
-            return refuse(403, str(exc), "access")
+            return site.refuse(403, str(exc), "access")
         except SessionError as exc:
-            return refuse(exc.status, str(exc), exc.rule, **exc.extra)
+            return site.refuse(exc.status, str(exc), exc.rule, **exc.extra)
         except InputError as exc:  # e.g. the participant store cannot be read: the operator's to mend
             log.error("%s %s: %s", request.method, request.path, exc)
-            return refuse(409, "the study server cannot take this request now; please contact the experimenter",
-                          "server")
+            return site.refuse(409, "the study server cannot take this request now; please contact the "
+                               "experimenter", "server")
 
+    app = web.Application(client_max_size=MAX_BODY, middlewares=[errors])
+    app.add_routes([web.get("/s/{token}", site.participant_page), web.get("/p", site.external),
+                    web.get("/static/{name}", site.static), web.get("/sound/check.wav", site.sound),
+                    web.get("/favicon.ico", site.no_icon),
+                    web.post("/api/start", site.start), web.post("/api/events", site.events),
+                    web.get("/clip/{token}/{clip}.mp4", site.clip)])
+
+    async def cleanup(_app):
+        await asyncio.get_running_loop().run_in_executor(site.pool, study.close)
+        site.pool.shutdown(wait=True)
+
+    app.on_cleanup.append(cleanup)
+    return app
+
+
+class _Site:
+    """The request handlers of one study (:func:`make_app`'s routes) and what they share: the
+    page and static files, the rate limits, the worker threads for session work."""
+
+    def __init__(self, study: OnlineStudy, external_ids: bool, return_url, id_pattern, token_rate, address_rate):
+        # session work (each record fsync-ed) runs in threads, so that one slow disk write does not
+        # hold up other participants' requests; enough of them for the writes to overlap
+        from concurrent.futures import ThreadPoolExecutor
+
+        web_files = files("study_app") / "web"
+        self.study, self.external_ids, self.return_url, self.id_pattern = study, external_ids, return_url, id_pattern
+        self.page = (web_files / "index.html").read_text(encoding="utf-8")
+        self.statics = {name: (web_files / name).read_bytes() for name in STATIC}
+        self.tone = check_tone()
+        self.per_token, self.per_address = RateLimit(*token_rate), RateLimit(*address_rate)
+        self.new_ids = RateLimit(study.settings.new_ids_per_hour / 3600.0, study.settings.new_ids_burst)
+        self.pool = ThreadPoolExecutor(max_workers=32, thread_name_prefix="session")
+        self.ext_secret = server_secret(study.logs) if external_ids else b""
+
+    @staticmethod
+    def reply(doc, status=200):
+        from aiohttp import web
+
+        return web.json_response(doc, status=status, headers=HEADERS | {"Cache-Control": "no-store"})
+
+    def refuse(self, status: int, message: str, rule: str, **extra):
+        return self.reply({"error": message, "rule": rule, **extra}, status)
+
+    @staticmethod
+    def too_many(what: str = "too many requests"):
+        return SessionError(what, status=429, rule="rate")
+
+    def code_of(self, token, request) -> str:
+        try:
+            code = self.study.store.code_for_token(token)
+        except AccessError:
+            if not self.per_address.allow(client_address(request)):
+                raise self.too_many() from None
+            raise
+        if not self.per_token.allow(code):
+            raise self.too_many()
+        return code
+
+    @staticmethod
     async def body(request) -> dict:
         raw = await request.read()
         try:
@@ -173,74 +200,75 @@ def make_app(study: OnlineStudy, *, external_ids: bool = False, return_url: str 
             raise SessionError("the request body must be a JSON object", rule="json")
         return doc
 
-    async def participant_page(request):
-        code_of(request.match_info["token"], request)
-        return web.Response(text=page, content_type="text/html", headers=HEADERS | {"Cache-Control": "no-store"})
+    def with_return(self, out: dict) -> dict:
+        if self.return_url and out.get("completion"):
+            return out | {"return_url": self.return_url.replace("{code}", out["completion"])}
+        return out
 
-    async def external(request):
-        if not external_ids:
-            return refuse(404, "this study takes part by personal links only", "access")
+    async def participant_page(self, request):
+        from aiohttp import web
+
+        self.code_of(request.match_info["token"], request)
+        return web.Response(text=self.page, content_type="text/html", headers=HEADERS | {"Cache-Control": "no-store"})
+
+    async def external(self, request):
+        from aiohttp import web
+
+        if not self.external_ids:
+            return self.refuse(404, "this study takes part by personal links only", "access")
         pid = request.query.get("pid", "")
-        if not study.store.knows_external(pid) and not new_ids.allow(client_address(request)):
-            raise too_many("too many new participant ids from this address; try again later")
-        code = study.store.code_for_external(pid, id_pattern)
-        token = _external_token(ext_secret, pid)
-        study.store.register_token(token, code)
+        if not self.study.store.knows_external(pid) and not self.new_ids.allow(client_address(request)):
+            raise self.too_many("too many new participant ids from this address; try again later")
+        code = self.study.store.code_for_external(pid, self.id_pattern)
+        token = _external_token(self.ext_secret, pid)
+        self.study.store.register_token(token, code)
         raise web.HTTPFound(f"/s/{token}", headers=HEADERS)
 
-    async def static(request):
+    async def static(self, request):
+        from aiohttp import web
+
         name = request.match_info["name"]
         if name not in STATIC:  # a fixed list: no path from the request reaches the file system
-            return refuse(404, "no such file", "path")
-        return web.Response(body=statics[name], content_type=STATIC[name], headers=HEADERS)
+            return self.refuse(404, "no such file", "path")
+        return web.Response(body=self.statics[name], content_type=STATIC[name], headers=HEADERS)
 
-    async def no_icon(request):
+    async def no_icon(self, request):
+        from aiohttp import web
+
         return web.Response(status=204, headers=HEADERS)
 
-    async def sound(request):
-        return web.Response(body=tone, content_type="audio/wav", headers=HEADERS)
+    async def sound(self, request):
+        from aiohttp import web
 
-    async def start(request):
-        doc = await body(request)
-        code = code_of(doc.get("token"), request)
+        return web.Response(body=self.tone, content_type="audio/wav", headers=HEADERS)
+
+    async def start(self, request):
+        doc = await self.body(request)
+        code = self.code_of(doc.get("token"), request)
         env = doc.get("environment")
         if not (isinstance(env, dict) and env.get("audio_confirmed") is True):
             raise SessionError("the audio check must be passed before the session starts", rule="audio")
-        out = await asyncio.get_running_loop().run_in_executor(pool, study.start, code, env, client_address(request))
-        return reply(with_return(out) if out.get("done") else out)
+        out = await asyncio.get_running_loop().run_in_executor(self.pool, self.study.start, code, env,
+                                                               client_address(request))
+        return self.reply(self.with_return(out) if out.get("done") else out)
 
-    def with_return(out: dict) -> dict:
-        if return_url and out.get("completion"):
-            return out | {"return_url": return_url.replace("{code}", out["completion"])}
-        return out
-
-    async def events(request):
-        doc = await body(request)
-        code = code_of(doc.get("token"), request)
-        out = await asyncio.get_running_loop().run_in_executor(pool, study.events, code, doc.get("start"),
+    async def events(self, request):
+        doc = await self.body(request)
+        code = self.code_of(doc.get("token"), request)
+        out = await asyncio.get_running_loop().run_in_executor(self.pool, self.study.events, code, doc.get("start"),
                                                                doc.get("events"), doc.get("page"))
-        return reply(with_return(out))
+        return self.reply(self.with_return(out))
 
-    async def clip(request):
-        code = code_of(request.match_info["token"], request)
+    async def clip(self, request):
+        from aiohttp import web
+
+        code = self.code_of(request.match_info["token"], request)
         cid = request.match_info["clip"]
-        if not study.serve_clip(code, cid):
-            return refuse(404, "no such clip in this session now (a clip is served when its viewing comes)", "clip")
-        path = study.manifest.path(study.manifest.stimulus(cid))
+        if not self.study.serve_clip(code, cid):
+            return self.refuse(404, "no such clip in this session now (a clip is served when its viewing comes)",
+                               "clip")
+        path = self.study.manifest.path(self.study.manifest.stimulus(cid))
         return web.FileResponse(path, headers=HEADERS | {"Cache-Control": "private, no-cache"})
-
-    app = web.Application(client_max_size=MAX_BODY, middlewares=[errors])
-    app.add_routes([web.get("/s/{token}", participant_page), web.get("/p", external),
-                    web.get("/static/{name}", static), web.get("/sound/check.wav", sound),
-                    web.get("/favicon.ico", no_icon),
-                    web.post("/api/start", start), web.post("/api/events", events),
-                    web.get("/clip/{token}/{clip}.mp4", clip)])
-    async def cleanup(_app):
-        await asyncio.get_running_loop().run_in_executor(pool, study.close)
-        pool.shutdown(wait=True)
-
-    app.on_cleanup.append(cleanup)
-    return app
 
 
 def server_secret(logs: Path) -> bytes:

@@ -28,8 +28,9 @@ simulated observers (``analysis.observers``) and any other front end follow this
   (n+1)-th clip shown in this start of the app, when n > 0 and n is a multiple of ``break_every``
   (the practice clip does not count; 0: no breaks).
 - **Tests** (the manifest's ``tests``, in their order; :func:`test_steps`): the detection test's
-  steps are the practice and clip viewings above; each judged test (:data:`conventions.paradigms.JUDGED`) shows its question on one screen (``test_intro``), then one ``trial``
-  step per video: the clip plays, may be played again up to the test's ``max_plays``, and is
+  steps are the practice and clip viewings above; each judged test
+  (:data:`conventions.paradigms.JUDGED`) shows its question on one screen (``test_intro``), then
+  one ``trial`` step per video: the clip plays, may be played again up to the test's ``max_plays``, and is
   answered once it has played to its end. Trials: ``ab``: every pair of slots on every item in
   the orientation and order of ``conventions.paradigms.ab.trials`` for the participant's number
   (the code's digits minus one: P001 is 0) and the seed :func:`order_seed` of ``"test<k>"``;

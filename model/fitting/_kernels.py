@@ -176,6 +176,30 @@ def _factor_free(h, state, free, chol):
     return nf
 
 
+@numba.njit(cache=True, inline="always")
+def _solve_free(h, c, e, state, chol, free, nf, x):
+    """The minimiser over the free weights (``chol`` factors their block), the others at their
+    bounds, into ``e``."""
+    m = c.shape[0]
+    for i in range(m):
+        e[i] = 1.0 if state[i] > 0 else 0.0
+    for a in range(nf):
+        i = free[a]
+        s = c[i]
+        for j in range(m):
+            if state[j] > 0:
+                s -= h[i, j]
+        for k in range(a):
+            s -= chol[a, k] * x[k]
+        x[a] = s / chol[a, a]
+    for a in range(nf - 1, -1, -1):
+        s = x[a]
+        for k in range(a + 1, nf):
+            s -= chol[k, a] * x[k]
+        x[a] = s / chol[a, a]
+        e[free[a]] = x[a]
+
+
 @numba.njit(cache=True)
 def solve_frame(h, c, e, state, factored, tol, max_iter, chol, free, nf0, x, g):
     """One frame by block principal pivoting. ``state`` (-1 at 0, +1 at 1, 0 free) is the starting
@@ -201,24 +225,7 @@ def solve_frame(h, c, e, state, factored, tol, max_iter, chol, free, nf0, x, g):
             nf = _factor_free(h, state, free, chol)
             for i in range(m):
                 factored[i] = state[i]
-        # minimiser over the free weights, the others at their bounds
-        for i in range(m):
-            e[i] = 1.0 if state[i] > 0 else 0.0
-        for a in range(nf):
-            i = free[a]
-            s = c[i]
-            for j in range(m):
-                if state[j] > 0:
-                    s -= h[i, j]
-            for k in range(a):
-                s -= chol[a, k] * x[k]
-            x[a] = s / chol[a, a]
-        for a in range(nf - 1, -1, -1):
-            s = x[a]
-            for k in range(a + 1, nf):
-                s -= chol[k, a] * x[k]
-            x[a] = s / chol[a, a]
-            e[free[a]] = x[a]
+        _solve_free(h, c, e, state, chol, free, nf, x)
         # primal infeasibility (free weights outside the box), dual (bound weights whose gradient
         # points into the box)
         violations = 0
