@@ -92,7 +92,7 @@ def _plan(args) -> int:
 
 
 def _simulate(args) -> int:
-    from stimuli.bundle import read_key
+    from stimuli.key import read_key
 
     from .observers import participant_codes, write_logs, write_plans
 
@@ -115,7 +115,7 @@ def _simulate(args) -> int:
 
 def _power(args) -> int:
 
-    from stimuli.bundle import read_key
+    from stimuli.key import read_key
 
     from .power import power_analysis
 

@@ -71,7 +71,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from conventions.errors import InputError
-from stimuli.bundle import Key, read_key
+from stimuli.key import Key, read_key
 from study_app.log import LogData, LogError, read_log
 from study_app.machine import PlanError, SessionMachine, replay
 from study_app.session import clip_order, session_steps

@@ -42,7 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from conventions.errors import InputError
-from stimuli.bundle import Key, SessionSettings
+from stimuli.bundle import SessionSettings
+from stimuli.key import Key
 from study_app.log import LogData, SessionLog, make_record
 from study_app.session import clip_order, default_group, session_steps
 

@@ -261,7 +261,7 @@ def condition_scores(sessions: Sessions, *, lag: float = DEFAULT_LAG_S, exclude_
                      exclude_catch: bool = True, segment_s: float = 1.0, tolerance_s: float = 1.5,
                      lag_repeated: float | None = None):
     """One row per participant x clip x phase x condition (scored viewings only; the key's
-    conditions, :class:`stimuli.bundle.Key`): participant, stimulus, item, clip, version, phase,
+    conditions, :class:`stimuli.key.Key`): participant, stimulus, item, clip, version, phase,
     condition, detection (eq. 7 with P = that condition's intervals), predicted_s,
     predicted_marked_s, hits and signals (segments of P), event_hits and event_predicted. The
     other conditions' intervals are left out of P and of C, so the captured time C, and eq. 8's

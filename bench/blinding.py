@@ -50,7 +50,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--out", type=Path, default=Path("demo-output/study"), help="a build folder (OUT)")
     args = p.parse_args()
-    from stimuli.bundle import read_key, read_manifest
+    from stimuli.bundle import read_manifest
+    from stimuli.key import read_key
 
     key, m = read_key(args.out / "key"), read_manifest(args.out / "bundle")
     by_item: dict[str, list] = {}

@@ -131,7 +131,7 @@ def main() -> None:
 
     from analysis.observers import ObserverModel, write_plans
     from analysis.report import ReportSettings, build_report
-    from stimuli.bundle import read_key
+    from stimuli.key import read_key
     from study_app.log import read_log
     from study_app.participants import ParticipantStore
     from study_app.server import ServerProcess

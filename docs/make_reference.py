@@ -16,7 +16,7 @@ PAGES = {  # page -> (title, owning modules)
     "conventions": ("Conventions every format follows (format marker, atomic writes)",
                     ["conventions/formats.py", "conventions/files.py"]),
     "study-file": ("Study definition (TOML)", ["stimuli/study.py"]),
-    "bundle-and-key": ("Bundle manifest and hidden key", ["stimuli/bundle.py"]),
+    "bundle-and-key": ("Bundle manifest and hidden key", ["stimuli/bundle.py", "stimuli/key.py"]),
     "build": ("Build cache and build log", ["stimuli/cache.py", "stimuli/build.py"]),
     "conditions": ("Conditions: the systems a study compares", ["stimuli/conditions.py"]),
     "session-log": ("Session log (JSON Lines)", ["study_app/log.py", "study_app/session.py", "study_app/machine.py"]),

@@ -35,6 +35,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from . import bundle as fmt
+from . import key as key_fmt
 from .cache import checkpoint_digest
 from .compose import transition_zones
 from .encode import probe_mp4
@@ -126,7 +127,7 @@ def key_entry(p, sha256: str, render_digest: str | None, names: tuple[str, ...] 
     """The key record of planned stimulus ``p`` (its schedule, in seconds and frames; ``names``:
     the study's conditions)."""
     m, s, params = p.material, p.schedule, p.clip.schedule
-    return fmt.key_entry(p.id, p.item, p.clip.name, p.version, p.practice, m.duration, m.frames, m.fps,
+    return key_fmt.key_entry(p.id, p.item, p.clip.name, p.version, p.practice, m.duration, m.frames, m.fps,
                          seed=p.seed, schedule=params.as_dict(), predicted=s.predicted,
                          transitions=transition_zones(s.predicted, params.crossfade),
                          catch=[(c.start, c.end, c.kind) for c in s.catch], segments=m.segments,
@@ -203,13 +204,14 @@ def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = 
               "takes": {n: t.fingerprint.as_dict() for n, t in sorted(plan_.takes.items())}}
     names = tuple(c.name for c in st.conditions)
     entries = [key_entry(p, records[p.id].sha256, (digests or {}).get(p.id), names) for p in plan_.stimuli]
-    key = fmt.key_document(st.study_id, manifest["stimulus_set"], st.seed, st.versions, entries, latin_square=square,
-                           groups=groups, id_secret=plan_.id_secret, created_by=made, study_file=str(st.path),
-                           conditions=[{"name": c.name, "source": c.source} for c in st.conditions],
-                           inputs=inputs,
-                           driven_shapes=list(plan_.driven),
-                           settings={"render": asdict(st.render), "encode": asdict(st.encode),
-                                     "idle": asdict(st.idle)})
+    key = key_fmt.key_document(st.study_id, manifest["stimulus_set"], st.seed, st.versions, entries,
+                               latin_square=square,
+                               groups=groups, id_secret=plan_.id_secret, created_by=made, study_file=str(st.path),
+                               conditions=[{"name": c.name, "source": c.source} for c in st.conditions],
+                               inputs=inputs,
+                               driven_shapes=list(plan_.driven),
+                               settings={"render": asdict(st.render), "encode": asdict(st.encode),
+                                         "idle": asdict(st.idle)})
     if tests is not None and tests.tests:
         sizes = {r["id"]: r for r in manifest["stimuli"]}
         key["tests"] = key_tests
@@ -291,7 +293,7 @@ def write_bundle(plan_, renders: dict[str, Path], out: Path, *, replace_existing
             _archive_key(key_dir)
         fmt.write_manifest(staging, manifest)
         _fix_mtimes(staging)
-        fmt.write_key(key_dir, key)
+        key_fmt.write_key(key_dir, key)
         _swap(staging, bundle_dir, out)
     finally:
         shutil.rmtree(staging, ignore_errors=True)

@@ -6,15 +6,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .bundle import group_records, key_document, key_entry, read_key, stimulus_set_id
-from .bundle import write_key as write
+from .bundle import group_records, stimulus_set_id
+from .key import key_document, key_entry, read_key
+from .key import write_key as write
 from .schedule import ScheduleParams, draw_versions, latin_square
 
 
 def write_key(path: Path, n_items: int = 4, versions: int = 2, duration_s: float = 20.0, *, fps: float = 30.0,
               params: ScheduleParams = ScheduleParams(count=2, catch=1), seed: int = 7, practice: bool = True,
               conditions: tuple[str, ...] = ("model",), speaking: tuple[tuple[float, float], ...] = ()):
-    """Write ``path`` (key.json) and return the key as :func:`stimuli.bundle.read_key` reads it;
+    """Write ``path`` (key.json) and return the key as :func:`stimuli.key.read_key` reads it;
     ``conditions``: the conditions' names, given to the intervals as a build does; ``speaking``:
     the avatar's speaking time (start, end seconds) recorded for every clip (default: none)."""
     h = params.crossfade / 2

@@ -198,6 +198,6 @@ def three_path(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def three(three_path):
-    from stimuli.bundle import read_key
+    from stimuli.key import read_key
 
     return read_key(three_path)

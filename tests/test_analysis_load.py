@@ -72,7 +72,7 @@ def test_marks_past_the_end_are_clamped_within_a_frame_and_refused_beyond(study)
             nonlocal end_us
             for r in recs:
                 if r["event"] == "intervals_final" and r["clip"] == entry["clip"]:
-                    from stimuli.bundle import read_key
+                    from stimuli.key import read_key
 
                     end_us = int(round(read_key(key).entries[r["clip"]].duration_s * 1e6))
                     r["data"]["intervals_us"] = [[end_us - 500_000, end_us + by_us]]
@@ -112,7 +112,7 @@ def test_negative_or_swapped_marks_are_invalid(study, change):
 
 def test_a_second_session_of_a_participant_is_left_out(study, tmp_path):
     key, logs = study
-    from stimuli.bundle import read_key
+    from stimuli.key import read_key
 
     write_logs(read_key(key), tmp_path / "other", 3, ObserverModel(), seed=5)  # other marks, same codes
     src = log_of(tmp_path / "other", "S001")
@@ -201,7 +201,7 @@ def test_a_report_over_a_forged_a_conflicting_and_a_silent_log_analyses_the_rest
 
     import pandas as pd
 
-    from stimuli.bundle import read_key
+    from stimuli.key import read_key
 
     key = write_key(tmp_path / "key" / "key.json", n_items=4)
     logs = tmp_path / "logs"

@@ -91,7 +91,7 @@ def test_marks_from_log_records():
 def _key(tmp_path, stimulus_set="set1"):
     """A key in the stimuli key format with one item in two versions and a practice clip."""
 
-    from stimuli.bundle import key_document, key_entry, write_key
+    from stimuli.key import key_document, key_entry, write_key
 
     def entry(sid, version, predicted, practice=False):
         trans = [(x - 0.075, x + 0.075) for p in predicted for x in p]

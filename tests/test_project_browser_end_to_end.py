@@ -48,7 +48,7 @@ def parallel_starts(url: str, token: str, n: int) -> list[int]:
 def online(tmp_path_factory, tiny_build):
     need_tool("chromium", "chromedriver")
     from analysis.observers import ObserverModel, PhaseModel, write_plans
-    from stimuli.bundle import read_key
+    from stimuli.key import read_key
     from study_app.browser import BrowserParticipant, chromium
     from study_app.simulate import read_plan
 

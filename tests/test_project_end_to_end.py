@@ -17,7 +17,8 @@ CODES = [f"P{k:03d}" for k in range(1, 9)]
 @pytest.fixture(scope="module")
 def chain(tmp_path_factory, tiny_build):
     from analysis.observers import ObserverModel, PhaseModel, write_plans
-    from stimuli.bundle import read_key, read_manifest
+    from stimuli.bundle import read_manifest
+    from stimuli.key import read_key
     from study_app.simulate import read_plan, run_session
 
     root = tmp_path_factory.mktemp("e2e")

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from tiny_study import STUDY, write_study
 
-from stimuli.bundle import BundleError, read_key, read_manifest, verify_bundle
+from stimuli.bundle import BundleError, read_manifest, verify_bundle
+from stimuli.key import read_key
 
 
 @pytest.fixture(scope="module")
@@ -125,9 +126,9 @@ def test_key_records_the_truth(built, data_dir):
 
 def _reference_renders(study_path, out: Path, stimulus_id: str):
     """Uncompressed renders of one stimulus with the captured-only and predicted-only face."""
-    from stimuli.bundle import read_key
     from stimuli.cache import predicted_track
     from stimuli.compose import compose_stimulus
+    from stimuli.key import read_key
     from stimuli.plan import plan
     from stimuli.render import RenderPool
     from stimuli.study import load_study

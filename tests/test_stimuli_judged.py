@@ -8,8 +8,9 @@ import json
 
 import numpy as np
 
-from stimuli.bundle import read_key, read_manifest, verify_bundle
+from stimuli.bundle import read_manifest, verify_bundle
 from stimuli.encode import decode_frames, probe_mp4
+from stimuli.key import read_key
 
 
 def _walk(x, keys, values, path=""):

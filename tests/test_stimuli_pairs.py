@@ -10,7 +10,7 @@ import pytest
 
 @pytest.fixture(scope="module")
 def two_versions(tiny_build):
-    from stimuli.bundle import read_key
+    from stimuli.key import read_key
 
     key = read_key(tiny_build / "key")
     by_item: dict = {}

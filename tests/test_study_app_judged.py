@@ -15,7 +15,8 @@ need_module("PyQt6.QtMultimedia")
 from xwindow import newest_log, wait_for  # noqa: E402
 
 from conventions.paradigms import record_problems  # noqa: E402
-from stimuli.bundle import read_key, read_manifest  # noqa: E402
+from stimuli.bundle import read_manifest  # noqa: E402
+from stimuli.key import read_key  # noqa: E402
 from study_app.log import read_log  # noqa: E402
 
 RESPONSES = ("ab_choice", "rating", "real_or_generated", "mushra_ratings")

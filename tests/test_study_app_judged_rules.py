@@ -8,7 +8,8 @@ import json
 
 import pytest
 
-from stimuli.bundle import read_key, read_manifest
+from stimuli.bundle import read_manifest
+from stimuli.key import read_key
 from study_app.log import read_log
 from study_app.online import OnlineSettings, OnlineStudy, SessionError
 
