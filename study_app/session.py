@@ -73,7 +73,6 @@ STEP_KINDS = ("consent", "continue", "instructions", "first", "repeated", "break
               "end")
 TRIAL_PHASE = "trial"  # the phase a judged test's clip records carry
 JUDGED_KINDS = ("trial", "mushra")  # a judged test's trial: one video, or MUSHRA's screen of several
-MUSHRA_PLAYS = 100  # plays of a MUSHRA screen's clips, all together
 
 
 @dataclass(frozen=True)
@@ -196,44 +195,25 @@ RESPONSE_EVENTS = tuple(RECORDS.values())
 def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -> list[Step]:
     """The steps of the judged tests among ``tests`` (``stimuli.bundle.TestSpec``, in the session's
     order), each test's ``test_intro`` then its trials not yet answered in ``earlier`` logs
-    (module docstring); the detection test's place is marked by one ``Step("detection")``."""
-    from conventions.paradigms import ab
+    (module docstring; each type's plugin plans its trials, :mod:`study_app.paradigms`); the
+    detection test's place is marked by one ``Step("detection")``."""
+    from conventions.paradigms import STEPS
+
+    from .paradigms import PLUGINS
 
     answered = {(r["data"].get("test"), r["data"].get("trial")) for log in earlier for r in log.records
                 if r["event"] in RESPONSE_EVENTS}
     out: list[Step] = []
     for k, t in enumerate(tests):
-        if t.type == "detection":
+        if t.type not in PLUGINS:  # the detection test
             out.append(Step("detection"))
             continue
-        if t.type == "mushra":
-            items = sorted({c.item for c in t.clips})
-            random.Random(order_seed(stimulus_set, f"{participant}:test{k}")).shuffle(items)
-            trials = []
-            for i, item in enumerate(items):
-                samples = [c.clip for c in t.clips if c.item == item]
-                random.Random(order_seed(stimulus_set, f"{participant}:test{k}:{item}")).shuffle(samples)
-                if (k, i) not in answered:
-                    trials.append(Step("mushra", t.reference[item], position=i + 1, test=k, trial=i, paradigm="mushra",
-                                       shown=tuple(samples), max_plays=MUSHRA_PLAYS, total=len(items)))
-            if trials:
-                out += [Step("test_intro", test=k, paradigm=t.type, total=len(items)), *trials]
-            continue
-        if t.type == "ab":
-            by_pair = {(c.item, c.a, c.b): c for c in t.clips}
-            items = sorted({c.item for c in t.clips})
-            plan = ab.trials(list(t.slots), items, participant_number(participant),
-                             order_seed(stimulus_set, f"test{k}"))
-            clips = [by_pair[(tr.item, tr.a, tr.b)] for tr in plan]
-        else:
-            clips = list(t.clips)
-            random.Random(order_seed(stimulus_set, f"{participant}:test{k}")).shuffle(clips)
-        trials = [Step("trial", c.clip, position=i + 1, test=k, trial=i, paradigm=t.type,
-                       shown=(c.stimulus_a, c.stimulus_b) if t.type == "ab" else (c.stimulus_a,),
-                       max_plays=t.params.max_plays, total=len(clips))
-                  for i, c in enumerate(clips) if (k, i) not in answered]
+        planned = PLUGINS[t.type].trials(t, k, participant, stimulus_set)
+        trials = [Step(STEPS[t.type], clip, position=i + 1, test=k, trial=i, paradigm=t.type, shown=shown,
+                       max_plays=plays, total=len(planned))
+                  for i, (clip, shown, plays) in enumerate(planned) if (k, i) not in answered]
         if trials:
-            out.append(Step("test_intro", test=k, paradigm=t.type, total=len(clips)))
+            out.append(Step("test_intro", test=k, paradigm=t.type, total=len(planned)))
             out += trials
     return out
 

@@ -29,7 +29,8 @@ from typing import ClassVar
 from PyQt6.QtCore import Qt, QTimer
 from PyQt6.QtMultimedia import QMediaPlayer
 
-from conventions.paradigms import RECORDS, STEPS
+from conventions.paradigms import RECORDS
+from conventions.paradigms import STEPS as TYPE_STEPS
 
 from .machine import SessionMachine
 from .session import Step
@@ -319,7 +320,8 @@ class TrialStep(ViewingStep):
     """One trial of a judged test (module docstring): the record it ends with is its type's
     (``conventions.paradigms``), written once, after the clip has played to its end."""
 
-    kind, records = "trial", ("clip_start", "clip_end", *(RECORDS[t] for t, step in STEPS.items() if step == "trial"))
+    kind = "trial"
+    records = ("clip_start", "clip_end", *(RECORDS[t] for t, step in TYPE_STEPS.items() if step == "trial"))
 
     def __init__(self, runner, step):
         super().__init__(runner, step)
@@ -483,9 +485,9 @@ class MushraStep(StepScreen):
 
 def mushra_anchors() -> list[str]:
     """The labels MUSHRA's sliders show (ITU-T P.910's five, 0-100)."""
-    from .trials import _acr, slider_anchors
+    from .paradigms.mushra import anchors
 
-    return slider_anchors(_acr())
+    return anchors(None)
 
 
 STEPS: dict[str, type[StepScreen]] = {cls.kind: cls for cls in (

@@ -1,0 +1,19 @@
+"""The judged test types in the participant app and on the page, one plugin per type, registered
+in :data:`PLUGINS` by the type's name (:mod:`conventions.paradigms` declares each type; this is its
+protocol side, without Qt). A plugin holds
+
+- ``answer_keys(params)``: (button label, key name, value) of its answers;
+- ``how(params)``: the opening screen's sentence on what a trial shows, and ``UNIT`` (what a
+  trial is called on that screen: "clips", "screens");
+- ``anchors(params)``: the labels of its slider on the page ([] without one);
+- ``trials(test, k, participant, stimulus_set)``: its trials for one participant, in order, as
+  (clip, shown stimulus ids, plays allowed): the session plan (:func:`study_app.session.test_steps`)
+  makes them steps of the type's ``STEP`` kind.
+
+:mod:`study_app.trials` (the screens' texts) and :mod:`study_app.session` loop over the registry.
+"""
+
+from . import ab, mushra, rating, real_or_generated
+
+#: every judged test type's app plugin by its name
+PLUGINS = {m.NAME: m for m in (ab, rating, mushra, real_or_generated)}

@@ -1,0 +1,35 @@
+"""A/B in the app and on the page (:mod:`conventions.paradigms.ab`): A / B, and N for no
+preference where the test offers it; every pair of slots on every item, in the orientation and
+order of :func:`conventions.paradigms.ab.trials` for the participant's number."""
+
+from __future__ import annotations
+
+from conventions.paradigms import ab as _spec
+
+NAME = _spec.NAME
+UNIT = "clips"
+
+
+def answer_keys(params) -> list[tuple[str, str, object]]:
+    a, b = ("left", "right") if params.layout == "side_by_side" else ("first", "second")
+    keys = [(f"A: the {a} one", "A", "a"), (f"B: the {b} one", "B", "b")]
+    return keys + ([("N: no preference", "N", "none")] if params.no_preference else [])
+
+
+def how(params) -> str:
+    return "Each clip shows two faces speaking the same words" + (
+        " side by side." if getattr(params, "layout", "") == "side_by_side" else ", one after the other.")
+
+
+def anchors(params) -> list[str]:
+    return []
+
+
+def trials(test, k: int, participant: str, stimulus_set: str) -> list[tuple[str, tuple[str, ...], int]]:
+    from ..session import order_seed, participant_number
+
+    by_pair = {(c.item, c.a, c.b): c for c in test.clips}
+    items = sorted({c.item for c in test.clips})
+    plan = _spec.trials(list(test.slots), items, participant_number(participant), order_seed(stimulus_set, f"test{k}"))
+    clips = [by_pair[(tr.item, tr.a, tr.b)] for tr in plan]
+    return [(c.clip, (c.stimulus_a, c.stimulus_b), test.params.max_plays) for c in clips]

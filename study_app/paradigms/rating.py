@@ -1,0 +1,31 @@
+"""Ratings in the app and on the page (:mod:`conventions.paradigms.rating`): 1-5 for ACR
+(lowest first), or the slider (Left/Right or the pointer, then S or its button); every clip once,
+in the participant's shuffled order."""
+
+from __future__ import annotations
+
+from conventions.paradigms import rating as _spec
+
+from ._plan import shuffled_clips
+
+NAME = _spec.NAME
+UNIT = "clips"
+
+
+def answer_keys(params) -> list[tuple[str, str, object]]:
+    if params.scale == "slider":
+        return []
+    return [(f"{k}: {label}", str(k), k) for k, label in enumerate(params.labels, 1)]
+
+
+def how(params) -> str:
+    return "Each clip shows one face speaking."
+
+
+def anchors(params) -> list[str]:
+    from ..trials import slider_anchors
+
+    return slider_anchors(params) if params.scale == "slider" else []
+
+
+trials = shuffled_clips
