@@ -29,10 +29,11 @@ from typing import ClassVar
 from PyQt6.QtCore import Qt, QTimer
 from PyQt6.QtMultimedia import QMediaPlayer
 
-from conventions.paradigms import RECORDS
+from conventions.paradigms import RECORDS, TYPES
 from conventions.paradigms import STEPS as TYPE_STEPS
 
 from .machine import SessionMachine
+from .paradigms import PLUGINS
 from .session import Step
 from .trials import CONFIDENCE, answer_keys, intro_text, slider_anchors
 
@@ -308,7 +309,7 @@ class TestIntroStep(TextStep):
 
     def start(self) -> None:
         t = self.runner.manifest.tests[self.step.test]
-        unit = "screens" if t.type == "mushra" else "clips"
+        unit = PLUGINS[t.type].UNIT
         self.window.show_text(f"{intro_text(t.type, t.params)} {self.step.total} {unit}.\n\nPress Enter to begin.")
 
     def confirmed(self) -> None:
@@ -353,7 +354,7 @@ class TrialStep(ViewingStep):
         self._offer(self.keys)
 
     def _offer(self, keys) -> None:
-        slider = self.step.paradigm == "rating" and self.params.scale == "slider" and self.answer is None
+        slider = PLUGINS[self.step.paradigm].slider(self.params) and self.answer is None
         again = f"  R: play again ({self.params.max_plays - self.plays} left)" if self.plays < self.params.max_plays \
             else ""
         self.window.clip.hint.setText(("Left/Right or the mouse move the slider; S submits." if slider else
@@ -386,19 +387,18 @@ class TrialStep(ViewingStep):
             return
         rt_ms = round((time.monotonic_ns() - self.ended_ns) / 1e6, 1)
         p = self.step.paradigm
-        if p == "real_or_generated" and self.params.confidence and self.answer is None:
+        plugin = PLUGINS[p]
+        if plugin.asks_confidence(self.params) and self.answer is None:
             self.answer = (value, rt_ms)
             self._offer(CONFIDENCE)
             return
-        fields = {"test": self.step.test, "trial": self.step.trial}
-        if p == "ab":
-            fields |= {"stimulus_a": self.step.shown[0], "stimulus_b": self.step.shown[1], "choice": value}
-        elif p == "rating":
-            fields |= {"stimulus": self.step.shown[0], "score": value}
+        fields = {"test": self.step.test, "trial": self.step.trial,
+                  **dict(zip(TYPES[p].STIMULI, self.step.shown, strict=True))}
+        if self.answer is not None:  # the answer, then its confidence
+            (answer, rt_ms), confidence = self.answer, value
+            fields |= {plugin.ANSWER: answer, "confidence": confidence}
         else:
-            answer, rt_ms = self.answer if self.answer is not None else (value, rt_ms)
-            fields |= {"stimulus": self.step.shown[0], "answer": answer,
-                       "confidence": value if self.answer is not None else None}
+            fields |= {plugin.ANSWER: value} | ({"confidence": None} if plugin.CONFIDENCE_FIELD else {})
         self.answerable = False
         self.window.show_answers("", [], slider=False, on_answer=None)
         self.write(RECORDS[p], **self.clip_fields(), **fields, rt_ms=rt_ms, plays=self.plays)

@@ -52,4 +52,7 @@ def page_record(spec) -> dict:
     return {"type": spec.type, "record": RECORDS[spec.type], "params": rec["params"],
             "answers": [list(a) for a in answer_keys(spec.type, spec.params)],
             "confidence": [list(a) for a in CONFIDENCE], "intro": intro_text(spec.type, spec.params),
-            "anchors": PLUGINS[spec.type].anchors(spec.params)}
+            "anchors": PLUGINS[spec.type].anchors(spec.params), "unit": PLUGINS[spec.type].UNIT,
+            "slider": PLUGINS[spec.type].slider(spec.params),
+            "asks_confidence": PLUGINS[spec.type].asks_confidence(spec.params),
+            "answer_field": PLUGINS[spec.type].ANSWER, "confidence_field": PLUGINS[spec.type].CONFIDENCE_FIELD}

@@ -2,7 +2,10 @@
 in :data:`PLUGINS` by the type's name (:mod:`conventions.paradigms` declares each type; this is its
 protocol side, without Qt). A plugin holds
 
-- ``answer_keys(params)``: (button label, key name, value) of its answers;
+- ``answer_keys(params)``: (button label, key name, value) of its answers; ``ANSWER``: the record
+  field the answer sets, ``CONFIDENCE_FIELD``: whether the record has a ``confidence`` (null when
+  not asked), ``asks_confidence(params)``: whether a confidence follows the answer,
+  ``slider(params)``: whether the answer is given on a slider;
 - ``how(params)``: the opening screen's sentence on what a trial shows, and ``UNIT`` (what a
   trial is called on that screen: "clips", "screens");
 - ``anchors(params)``: the labels of its slider on the page ([] without one);

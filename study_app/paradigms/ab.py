@@ -8,6 +8,7 @@ from conventions.paradigms import ab as _spec
 
 NAME = _spec.NAME
 UNIT = "clips"
+ANSWER, CONFIDENCE_FIELD = "choice", False  # the record field the answer sets; no confidence field
 
 
 def answer_keys(params) -> list[tuple[str, str, object]]:
@@ -33,3 +34,11 @@ def trials(test, k: int, participant: str, stimulus_set: str) -> list[tuple[str,
     plan = _spec.trials(list(test.slots), items, participant_number(participant), order_seed(stimulus_set, f"test{k}"))
     clips = [by_pair[(tr.item, tr.a, tr.b)] for tr in plan]
     return [(c.clip, (c.stimulus_a, c.stimulus_b), test.params.max_plays) for c in clips]
+
+
+def slider(params) -> bool:
+    return False
+
+
+def asks_confidence(params) -> bool:
+    return False

@@ -10,6 +10,7 @@ from conventions.paradigms import mushra as _spec
 
 NAME = _spec.NAME
 UNIT = "screens"
+ANSWER, CONFIDENCE_FIELD = "scores", False  # the record field the screen's answers set
 PLAYS = 100  # plays of a screen's clips, all together
 
 
@@ -43,3 +44,11 @@ def trials(test, k: int, participant: str, stimulus_set: str) -> list[tuple[str,
         random.Random(order_seed(stimulus_set, f"{participant}:test{k}:{item}")).shuffle(samples)
         out.append((test.reference[item], tuple(samples), PLAYS))
     return out
+
+
+def slider(params) -> bool:
+    return True
+
+
+def asks_confidence(params) -> bool:
+    return False

@@ -10,6 +10,7 @@ from ._plan import shuffled_clips
 
 NAME = _spec.NAME
 UNIT = "clips"
+ANSWER, CONFIDENCE_FIELD = "score", False  # the record field the answer sets; no confidence field
 
 
 def answer_keys(params) -> list[tuple[str, str, object]]:
@@ -29,3 +30,11 @@ def anchors(params) -> list[str]:
 
 
 trials = shuffled_clips
+
+
+def slider(params) -> bool:
+    return params.scale == "slider"
+
+
+def asks_confidence(params) -> bool:
+    return False

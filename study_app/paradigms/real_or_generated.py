@@ -10,6 +10,7 @@ from ._plan import shuffled_clips
 
 NAME = _spec.NAME
 UNIT = "clips"
+ANSWER, CONFIDENCE_FIELD = "answer", True  # the record field the answer sets; it has a confidence (null: not asked)
 
 
 def answer_keys(params) -> list[tuple[str, str, object]]:
@@ -25,3 +26,11 @@ def anchors(params) -> list[str]:
 
 
 trials = shuffled_clips
+
+
+def slider(params) -> bool:
+    return False
+
+
+def asks_confidence(params) -> bool:
+    return bool(params.confidence)

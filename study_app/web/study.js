@@ -197,7 +197,7 @@ const STEPS = {
   repeated: (step, mine) => viewing(step, mine, repeatedViewing),
   async test_intro(step) {
     const spec = plan.tests[step.test];
-    await showText(`${spec.intro} ${step.total} ${spec.type === "mushra" ? "screens" : "clips"}.`,
+    await showText(`${spec.intro} ${step.total} ${spec.unit}.`,
                    [["Begin (Enter)", "Enter", true]], "test_intro");
     await record("test_start");
   },
@@ -414,7 +414,7 @@ const keyCode = (name) => (/^[0-9]$/.test(name) ? [`Digit${name}`, `Numpad${name
 
 function judgedTrial(step, mine) {
   const spec = plan.tests[step.test];
-  const slider = spec.type === "rating" && spec.params.scale === "slider";
+  const slider = spec.slider;
   const durationUs = Math.round(plan.clips[step.clip].duration_s * 1e6);
   const fields = { clip: step.clip, phase: "trial" };
   screenShown("trial", step.clip);
@@ -473,15 +473,13 @@ function judgedTrial(step, mine) {
       if (!answerable || mine !== generation) return;
       const rt = Math.round((performance.now() - endedAt) * 10) / 10;
       let data;
-      if (spec.type === "real_or_generated" && spec.params.confidence && first === null) {
+      if (spec.asks_confidence && first === null) {
         first = [value, rt];
         offer(spec.confidence, "How sure are you?");
         return;
       }
-      if (spec.type === "ab") data = { choice: value, rt_ms: rt };
-      else if (spec.type === "rating") data = { score: value, rt_ms: rt };
-      else if (first !== null) data = { answer: first[0], confidence: value, rt_ms: first[1] };
-      else data = { answer: value, confidence: null, rt_ms: rt };
+      if (first !== null) data = { [spec.answer_field]: first[0], confidence: value, rt_ms: first[1] };
+      else data = { [spec.answer_field]: value, ...(spec.confidence_field ? { confidence: null } : {}), rt_ms: rt };
       answerable = false;
       offs.forEach((off) => off());
       delete document.body.dataset.answerable;
