@@ -169,17 +169,18 @@ class BrowserParticipant:
             else:
                 self.keys(Keys.ARROW_RIGHT, Keys.ARROW_RIGHT, Keys.ARROW_RIGHT, "s")
             return
+        from .paradigms import PLUGINS
+
         buttons = self._buttons()
-        choice = 3 if self._kind() == "rating" else 0  # the fourth category; A; C
+        choice = PLUGINS[self._kind()].DEFAULT_BUTTON  # the fourth category; A; C
         if click:
             buttons[choice].click()
         else:
             self.keys(buttons[choice].text.split(":", 1)[0].lower())
-        if self._kind() == "real_or_generated":
-            time.sleep(0.1)
-            if self.driver.execute_script("return document.body.dataset.answerable || ''") == "true":
-                confidence = self._buttons()  # confidence 3
-                (confidence[2].click() if click else self.keys("3"))
+        time.sleep(0.1)
+        if self.driver.execute_script("return document.body.dataset.answerable || ''") == "true":
+            confidence = self._buttons()  # a confidence asked after the answer: 3
+            (confidence[2].click() if click else self.keys("3"))
 
     def mushra_screen(self) -> None:
         """Each sample played to its end (its digit), its slider moved with Up/Down to the plan's
@@ -222,21 +223,16 @@ class BrowserParticipant:
         """The plan's answer, with the keys a participant would press (module docstring)."""
         from selenium.webdriver.common.keys import Keys
 
-        kind = self._kind()
-        if kind == "ab":
-            self.keys("n" if answer == "none" else answer)
-        elif kind == "rating" and slider:
-            steps = int(answer) - 50
-            self.keys(*([Keys.ARROW_RIGHT if steps > 0 else Keys.ARROW_LEFT] * abs(steps)
-                        or [Keys.ARROW_RIGHT, Keys.ARROW_LEFT]), "s")
-        elif kind == "rating":
-            self.keys(str(int(answer)))
-        else:
-            said, confidence = answer
-            self.keys("c" if said == "captured" else "g")
-            if confidence is not None:
-                time.sleep(0.1)
-                self.keys(str(int(confidence)))
+        from .paradigms import PLUGINS
+
+        plugin = PLUGINS[self._kind()]
+        names = [{"Right": Keys.ARROW_RIGHT, "Left": Keys.ARROW_LEFT}.get(n, n.lower())
+                 for n in plugin.keys_for(answer, slider)]
+        if plugin.CONFIDENCE_FIELD and len(names) > 1:  # the answer, then its confidence on the next screen
+            self.keys(*names[:1])
+            time.sleep(0.1)
+            names = names[1:]
+        self.keys(*names)
 
     def _kind(self) -> str:
         return self.driver.execute_script("return document.body.dataset.trialType || ''")

@@ -169,30 +169,16 @@ class _Participant:
         would press (the slider moved step by step from its middle)."""
         from PyQt6.QtCore import Qt
 
+        from .paradigms import PLUGINS
+
         test, clip, kind, params = self.d.trial
+        plugin = PLUGINS[kind]
         answer = (self.plan or {}).get("answers", {}).get(str(test), {}).get(clip)
         if answer is None:
-            answer = {"ab": lambda: self.rng.choice("ab"),
-                      "rating": lambda: self.rng.randint(1, 5) if params.scale == "acr5" else self.rng.randint(0, 100),
-                      "real_or_generated": lambda: [self.rng.choice(("captured", "generated")),
-                                                    self.rng.randint(1, 5) if params.confidence else None]}[kind]()
+            answer = plugin.random_answer(self.rng, params)
         self.shoot(f"test-{kind}")
-        if kind == "ab":
-            self.d.key(getattr(Qt.Key, f"Key_{'N' if answer == 'none' else answer.upper()}"))
-        elif kind == "rating" and params.scale == "slider":
-            for _ in range(abs(int(answer) - 50)):
-                self.d.key(Qt.Key.Key_Right if answer > 50 else Qt.Key.Key_Left)
-            if answer == 50:  # moved away and back: the slider counts as touched
-                self.d.key(Qt.Key.Key_Right)
-                self.d.key(Qt.Key.Key_Left)
-            self.d.key(Qt.Key.Key_S)
-        elif kind == "rating":
-            self.d.key(getattr(Qt.Key, f"Key_{int(answer)}"))
-        else:
-            said, confidence = answer
-            self.d.key(Qt.Key.Key_C if said == "captured" else Qt.Key.Key_G)
-            if confidence is not None:
-                self.d.key(getattr(Qt.Key, f"Key_{int(confidence)}"))
+        for name in plugin.keys_for(answer, plugin.slider(params)):
+            self.d.key(getattr(Qt.Key, f"Key_{name}"))
 
     def _mushra(self) -> None:
         """MUSHRA: each sample in turn played to its end, then its slider moved to the planned

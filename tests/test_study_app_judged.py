@@ -148,3 +148,22 @@ def test_every_judged_test_runs_in_the_app_with_real_keys(xscreen, judged_build,
         a, b = key.renderings[r["data"]["stimulus_a"]], key.renderings[r["data"]["stimulus_b"]]
         assert a.item == b.item and {a.condition, b.condition} == {"captured", "model"}
         assert key.pairs[r["clip"]].a == r["data"]["stimulus_a"]
+
+
+def test_a_simulated_participant_answers_every_judged_test_in_the_app(judged_build, tmp_path):
+    """A simulated participant without a plan (study_app.simulate: each type's plugin draws its
+    answer and presses the keys that give it) answers every trial of every judged test, and each
+    record passes its type's own check with the test's parameters."""
+    from study_app.simulate import run_session
+
+    manifest = read_manifest(judged_build / "bundle")
+    path = run_session(manifest, tmp_path / "logs", "P005", seed=4, rate=8.0)
+    recs = read_log(path).records
+    answers = [r for r in recs if r["event"] in RESPONSES]
+    assert recs[-1]["event"] == "session_end" and recs[-1]["data"]["reason"] == "completed"
+    per_test = {}
+    for r in answers:
+        t = manifest.tests[r["data"]["test"]]
+        assert record_problems(t.type, r["data"], t.params) == [], (t.type, r["data"])
+        per_test[t.type] = per_test.get(t.type, 0) + 1
+    assert per_test == {"ab": 2, "rating": 4, "real_or_generated": 4, "mushra": 2}

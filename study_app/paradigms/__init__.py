@@ -6,6 +6,9 @@ protocol side, without Qt). A plugin holds
   field the answer sets, ``CONFIDENCE_FIELD``: whether the record has a ``confidence`` (null when
   not asked), ``asks_confidence(params)``: whether a confidence follows the answer,
   ``slider(params)``: whether the answer is given on a slider;
+- ``random_answer(rng, params)`` and ``keys_for(answer, slider)``: a simulated participant's
+  answer when its plan gives none, and the keys that give an answer; ``DEFAULT_BUTTON``: the
+  answer button a test driver presses when told none;
 - ``how(params)``: the opening screen's sentence on what a trial shows, and ``UNIT`` (what a
   trial is called on that screen: "clips", "screens");
 - ``anchors(params)``: the labels of its slider on the page ([] without one);

@@ -9,6 +9,7 @@ from conventions.paradigms import ab as _spec
 NAME = _spec.NAME
 UNIT = "clips"
 ANSWER, CONFIDENCE_FIELD = "choice", False  # the record field the answer sets; no confidence field
+DEFAULT_BUTTON = 0  # the answer a test driver gives when told none: its button's place
 
 
 def answer_keys(params) -> list[tuple[str, str, object]]:
@@ -42,3 +43,13 @@ def slider(params) -> bool:
 
 def asks_confidence(params) -> bool:
     return False
+
+
+def random_answer(rng, params):
+    """A simulated participant's answer when its plan gives none (``rng``: random.Random)."""
+    return rng.choice("ab")
+
+
+def keys_for(answer, slider: bool) -> list[str]:
+    """The keys (Qt's names without ``Key_``) a participant presses to give ``answer``."""
+    return ["N" if answer == "none" else answer.upper()]

@@ -11,6 +11,7 @@ from ._plan import shuffled_clips
 NAME = _spec.NAME
 UNIT = "clips"
 ANSWER, CONFIDENCE_FIELD = "score", False  # the record field the answer sets; no confidence field
+DEFAULT_BUTTON = 3  # the answer a test driver gives when told none: its button's place
 
 
 def answer_keys(params) -> list[tuple[str, str, object]]:
@@ -38,3 +39,18 @@ def slider(params) -> bool:
 
 def asks_confidence(params) -> bool:
     return False
+
+
+def random_answer(rng, params):
+    """A simulated participant's answer when its plan gives none (``rng``: random.Random)."""
+    return rng.randint(1, 5) if params.scale == "acr5" else rng.randint(0, 100)
+
+
+def keys_for(answer, slider: bool) -> list[str]:
+    """The keys (Qt's names without ``Key_``) a participant presses to give ``answer``: on the
+    slider (``slider``), step by step from its middle (moved away and back for 50, so that it
+    counts as touched), then S."""
+    if not slider:
+        return [str(int(answer))]
+    steps = ["Right" if answer > 50 else "Left"] * abs(int(answer) - 50) or ["Right", "Left"]
+    return [*steps, "S"]

@@ -11,6 +11,7 @@ from ._plan import shuffled_clips
 NAME = _spec.NAME
 UNIT = "clips"
 ANSWER, CONFIDENCE_FIELD = "answer", True  # the record field the answer sets; it has a confidence (null: not asked)
+DEFAULT_BUTTON = 0  # the answer a test driver gives when told none: its button's place
 
 
 def answer_keys(params) -> list[tuple[str, str, object]]:
@@ -34,3 +35,15 @@ def slider(params) -> bool:
 
 def asks_confidence(params) -> bool:
     return bool(params.confidence)
+
+
+def random_answer(rng, params):
+    """A simulated participant's answer, [what it says, its confidence or None], when its plan
+    gives none (``rng``: random.Random)."""
+    return [rng.choice(("captured", "generated")), rng.randint(1, 5) if params.confidence else None]
+
+
+def keys_for(answer, slider: bool) -> list[str]:
+    """The keys (Qt's names without ``Key_``) a participant presses to give ``answer``."""
+    said, confidence = answer
+    return ["C" if said == "captured" else "G"] + ([str(int(confidence))] if confidence is not None else [])
