@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 
 from conventions.errors import InputError
 
-from .session import RESPONSE_EVENTS, Step
+from .session import JUDGED_KINDS, RESPONSE_EVENTS, Step
 
 NEXT, END = "NEXT", "END"
 READY = "ready"
@@ -222,7 +222,7 @@ class SessionMachine:
         self.index, self.state = index, state
         if event == "clip_interrupted":
             self.recorded_interrupted.add(clip)
-        if s.kind in ("trial", "mushra") and event == "clip_start":
+        if s.kind in JUDGED_KINDS and event == "clip_start":
             self.plays += 1
             self.playing = clip
         elif s.kind == "mushra" and event == "clip_end":

@@ -67,7 +67,7 @@ from conventions.settings import setting
 from .log import RECORD_PHASES, RESPONSES, SessionLog, read_log
 from .machine import PlanError, SessionMachine
 from .participants import ParticipantStore
-from .session import INTERRUPTED_RULE, clip_order, session_steps
+from .session import INTERRUPTED_RULE, JUDGED_KINDS, clip_order, session_steps
 from .trials import page_record
 
 log = logging.getLogger("study_app.online")
@@ -190,7 +190,7 @@ class OnlineStudy:
         new_interrupted = plan.not_yet_recorded_interrupted(earlier)
         allowed = {s: m.stimulus(s) for s in order} | ({m.practice.id: m.practice} if m.practice else {})
         files = {x.id for x in m.stimuli}
-        allowed |= {c: m.stimulus(c) for s in steps if s.kind in ("trial", "mushra") for c in (s.clip, *s.shown)
+        allowed |= {c: m.stimulus(c) for s in steps if s.kind in JUDGED_KINDS for c in (s.clip, *s.shown)
                     if c in files}
         old = self.starts.pop(self.current.get(code, ""), None)
         if old is not None:

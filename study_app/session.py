@@ -48,7 +48,7 @@ import random
 import re
 from dataclasses import dataclass
 
-from conventions.paradigms import RECORDS
+from conventions.paradigms import RECORDS, STEPS
 
 
 def default_group(participant: str, n_groups: int) -> int:
@@ -72,7 +72,7 @@ def clip_order(stimuli: list[str], stimulus_set: str, participant: str) -> tuple
 STEP_KINDS = ("consent", "continue", "instructions", "first", "repeated", "break", "test_intro", "trial", "mushra",
               "end")
 TRIAL_PHASE = "trial"  # the phase a judged test's clip records carry
-JUDGED_KINDS = ("trial", "mushra")  # a judged test's trial: one video, or MUSHRA's screen of several
+JUDGED_KINDS = tuple(dict.fromkeys(STEPS.values()))  # a judged test's trial: one video, or MUSHRA's screen
 
 
 @dataclass(frozen=True)
@@ -101,7 +101,7 @@ class Step:
     def as_record(self) -> dict:
         """What a page gets of the step (``study_app.online``)."""
         d = {"kind": self.kind, "clip": self.clip, "practice": self.practice, "position": self.position}
-        if self.kind in ("trial", "mushra", "test_intro"):
+        if self.kind in (*JUDGED_KINDS, "test_intro"):
             d |= {"test": self.test, "trial": self.trial, "paradigm": self.paradigm, "max_plays": self.max_plays,
                   "total": self.total}
         if self.kind == "mushra":
@@ -197,8 +197,6 @@ def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -
     order), each test's ``test_intro`` then its trials not yet answered in ``earlier`` logs
     (module docstring; each type's plugin plans its trials, :mod:`study_app.paradigms`); the
     detection test's place is marked by one ``Step("detection")``."""
-    from conventions.paradigms import STEPS
-
     from .paradigms import PLUGINS
 
     answered = {(r["data"].get("test"), r["data"].get("trial")) for log in earlier for r in log.records
