@@ -42,6 +42,7 @@ from .steps import SessionRunner, StepScreen, merge
 log = logging.getLogger(__name__)
 
 TITLE = "Study session"  # the same for every screen and clip: nothing about conditions
+STALE_SLACK_US = 200_000  # a new clip's frame may lead its playback position by this much (us)
 
 
 class TextScreen(QWidget):
@@ -286,6 +287,11 @@ class StudyWindow(QMainWindow):
         self.clip.video.videoSink().videoFrameChanged.connect(self._frame)
         self.player.mediaStatusChanged.connect(self._status)
         self.frame_us: int | None = None  # startTime of the last frame delivered
+        # after a change of clip, frames still queued from the clip before are dropped: a frame
+        # timed beyond the new clip's playback position (plus STALE_SLACK_US) until the first that
+        # is not (one arriving first would give a mark at the new clip's start the previous
+        # clip's media time)
+        self._switched = False
         self.slider_touched = False  # a judged trial's slider was moved by the participant
         self.mushra_sliders: list = []
         self.mushra_touched: set = set()  # MUSHRA: the samples (1-based) whose slider was moved
@@ -461,7 +467,9 @@ class StudyWindow(QMainWindow):
 
     def play(self, stimulus) -> None:
         self.frame_us = None
-        self.player.setSource(QUrl.fromLocalFile(str(self.manifest.path(stimulus))))
+        url = QUrl.fromLocalFile(str(self.manifest.path(stimulus)))
+        self._switched = url != self.player.source()  # the same clip again: nothing is reloaded
+        self.player.setSource(url)
         self.player.setPosition(0)
         self.player.play()
 
@@ -477,6 +485,10 @@ class StudyWindow(QMainWindow):
         super().closeEvent(e)
 
     def _frame(self, frame) -> None:
+        if self._switched and frame.isValid():
+            if frame.startTime() > self.player.position() * 1000 + STALE_SLACK_US:
+                return  # a frame of the clip before, delivered after the change
+            self._switched = False
         if frame.isValid():
             self.frame_us = int(frame.startTime())
         if self.step is not None and self.frame_us is not None:

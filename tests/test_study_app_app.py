@@ -432,3 +432,25 @@ def test_a_simulated_participant_sets_planned_stretches_while_the_clip_plays(bun
         # live: the key on the first frame at or after the planned time (frames at 2x speed), paused: exact
         assert 0.4 * d - 0.02 <= a <= 0.4 * d + 0.2 and 0.6 * d - 0.02 <= b <= 0.6 * d + 0.2, (a, b)
         assert c == pytest.approx(0.75 * d, abs=1e-3) and e == pytest.approx(0.9 * d, abs=1e-3)
+
+
+def test_a_frame_of_the_clip_before_does_not_time_a_mark_in_the_next(qtbot, bundle, tmp_path):
+    """After a change of clip, a frame still queued from the clip before (here the frame at
+    0.667 s that a repeated viewing's seek showed) is dropped until the new clip has loaded: a
+    press at the new clip's start waits for the new clip's first frame instead of taking the old
+    clip's media time (seen in CI: a release at 0.2 s after its press at 0.667 s)."""
+    from PyQt6.QtCore import QSize
+    from PyQt6.QtMultimedia import QVideoFrame, QVideoFrameFormat
+
+    w, _ = window(qtbot, bundle, tmp_path)
+    first, second = bundle.stimuli[0], bundle.stimuli[1]
+    w.play(first)
+    qtbot.waitUntil(lambda: w.frame_us is not None, timeout=10000)
+    w.play(second)  # a new clip: its frames come once it has loaded
+    stale = QVideoFrame(QVideoFrameFormat(QSize(16, 16), QVideoFrameFormat.PixelFormat.Format_RGBA8888))
+    stale.setStartTime(666_667)
+    assert stale.isValid()
+    w._frame(stale)
+    assert w.frame_us is None or w.frame_us < 300_000  # not the old clip's 0.667 s
+    qtbot.waitUntil(lambda: w.frame_us is not None, timeout=10000)
+    w.player.stop()
