@@ -23,6 +23,12 @@ class IntervalFigure:
     clip: bool = True
 
 
+def records(res, name: str) -> list[dict]:
+    """The rows of ``res.tables[name]`` as dicts ([] where the analysis made no such table)."""
+    t = res.tables.get(name)
+    return [] if t is None else t.to_dict(orient="records")
+
+
 def participants(df) -> int:
     return int(df["participant"].nunique())
 

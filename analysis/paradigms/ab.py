@@ -212,8 +212,8 @@ def sentences(res) -> list[str]:
     from .. import apa
 
     out = []
-    prefs = res.tables.get("preferences")
-    for r in ([] if prefs is None else prefs.to_dict(orient="records")):
+    prefs = _plugin.records(res, "preferences")
+    for r in prefs:
         if r["n"]:
             out.append(
                 f"{r['condition_x']} was preferred to {r['condition_y']} in {r['wins_x']} of {r['n']} comparisons "

@@ -115,8 +115,7 @@ def sentences(res) -> list[str]:
         flagged = ", ".join(f"{k} ({apa.num(100 * v, 0)}% of items)" for k, v in sc["flagged"].items())
         out.append(f"Post-screening (ITU-R BS.1534-3): {sc['rule']}. Flagged: {flagged or 'none'}; left "
                    f"out: {', '.join(sc['excluded']) or 'none'}.")
-    t = res.tables.get("summary")
-    for r in ([] if t is None else t.to_dict(orient="records")):
+    for r in _plugin.records(res, "summary"):
         out.append(f"{r['condition']}{' (hidden reference)' if r['condition'] == CAPTURED else ''}"
                    f"{' (anchor)' if r['condition'] == p.anchor else ''}: median {apa.num(r['median'], 1)}, "
                    f"{apa.ci(r['median_ci_low'], r['median_ci_high'], digits=1)}; mean {apa.num(r['mean'], 1)}, "

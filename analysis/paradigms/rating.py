@@ -172,23 +172,18 @@ def sentences(res) -> list[str]:
     from .. import apa
 
     out = []
-    for r in _records(res, "mos"):
+    for r in _plugin.records(res, "mos"):
         out.append(f"{r['condition']}: MOS = {apa.num(r['mos'])}, "
                    f"{apa.ci(r['ci_low'], r['ci_high'])} over {r['participants']} participant(s).")
-    for r in _records(res, "contrasts"):
+    for r in _plugin.records(res, "contrasts"):
         if "t" in r and math.isfinite(r.get("t", math.nan)):
             out.append(f"{r['condition_x']} - {r['condition_y']}: M = {apa.num(r['mean_diff'])}, "
                        f"{apa.ci(r['ci_low'], r['ci_high'])}, t({r['df']:.0f}) = {apa.num(r['t'])}, "
                        f"{apa.p(r['t_p'])} (Holm: {apa.p(r['t_p_holm'])}).")
-    for r in _records(res, "rating_clmm"):
+    for r in _plugin.records(res, "rating_clmm"):
         out.append(f"CLMM (ordinal), {r['term']}: b = {apa.num(r['estimate'])} (log odds of a higher rating), SE = "
                    f"{apa.num(r['se'])}, OR = {apa.num(math.exp(r['estimate']))}.")
     return out
-
-
-def _records(res, name: str) -> list[dict]:
-    t = res.tables.get(name)
-    return [] if t is None else t.to_dict(orient="records")
 
 
 def figure(res) -> _plugin.IntervalFigure | None:

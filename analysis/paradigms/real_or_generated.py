@@ -86,10 +86,9 @@ def analyse(res, seed: int, n_boot: int) -> None:
 def sentences(res) -> list[str]:
     from .. import apa
 
-    t = res.tables.get("sdt")
-    return [] if t is None else [
-        f"{r['condition']}: d' = {apa.num(r['d'])}, c = {apa.num(r['c'])} (pooled, log-linear correction); taken "
-        f"for captured in {apa.num(100 * r['share_captured'], 1)}% of its clips." for r in t.to_dict(orient="records")]
+    return [f"{r['condition']}: d' = {apa.num(r['d'])}, c = {apa.num(r['c'])} (pooled, log-linear correction); "
+            f"taken for captured in {apa.num(100 * r['share_captured'], 1)}% of its clips."
+            for r in _plugin.records(res, "sdt")]
 
 
 def figure(res) -> _plugin.IntervalFigure | None:
