@@ -139,6 +139,7 @@ def key_entry(p, sha256: str, render_digest: str | None, names: tuple[str, ...] 
 def _judged(tests, paths: dict[str, Path]) -> tuple[list, list, dict]:
     """(manifest stimuli, manifest test records, key records) of the judged tests' videos placed at
     ``paths[id]`` (:mod:`stimuli.renderings`)."""
+    from .paradigms import PLUGINS
     from .renderings import PairVideo
 
     if tests is None:
@@ -159,7 +160,7 @@ def _judged(tests, paths: dict[str, Path]) -> tuple[list, list, dict]:
             else:
                 clips.append(fmt.TestClip(v.id, v.item, by_cond[v.condition], None, v.id, None))
         reference = {v.item: v.id for v in t.videos if getattr(v, "condition", None) == fmt.CAPTURED} \
-            if t.type == "mushra" else {}
+            if PLUGINS[t.type].REFERENCE else {}
         spec = fmt.TestSpec(t.type, t.params, tuple(sorted(t.slots)), tuple(clips), reference)
         specs.append((t.index, spec))
         key_tests.append((t.index, {**spec.as_record(), "params": asdict(t.params), "conditions": dict(t.slots)}))

@@ -28,14 +28,16 @@ manifest and key, the build's and the test and timing bundles', is made by them.
     instructions, consent,
     session: {phases: ["first", "repeated"], break_every, mark_key}   (:class:`SessionSettings`)
     tests: [ {type: "detection"}                                        the paper's test: groups, practice
-           | {type: "ab" | "rating" | "real_or_generated",
+           | {type: a judged type (conventions.paradigms.JUDGED),
               params: {the type's participant-facing parameters: conventions.paradigms.<type>.SHOWN},
               slots: ["v1", "v2", ...]          the systems compared, as opaque labels
-              clips: [ {clip (a stimulus id), item, a (slot), b (slot; ab only),
-                        stimulus_a, stimulus_b (ab: the ids of the renderings shown left/first and
-                        right/second; else stimulus_a = clip)} ],
-              reference: {item: clip}   mushra only: the labelled reference (captured motion; the
-                                        same clip is among the samples: the hidden reference)} ]
+              clips: [ {clip (a stimulus id), item, a (slot), b (slot; a PAIRED type's only),
+                        stimulus_a, stimulus_b (PAIRED: the ids of the renderings shown left/first
+                        and right/second; else stimulus_a = clip)} ],
+              reference: {item: clip}   a REFERENCE type's only (MUSHRA's): the labelled reference
+                                        (captured motion; the same clip is among the samples: the
+                                        hidden reference)} ]
+           PAIRED, REFERENCE: what each type's build plugin declares (stimuli.paradigms)
            in the order the session runs them (absent in bundles written before: detection alone)
     subset: {groups: [g]}    only in a group bundle (stimuli.assemble.write_group_bundle)
 
@@ -44,8 +46,8 @@ run): at most 16 MB of manifest and 10,000 stimuli, texts of at most 20,000 char
 stimulus's ``file`` = ``clips/<id>.mp4``, finite durations up to an hour, at least one group, each
 group showing every item at most once, and session settings in their ranges.
 
-A judged test's videos (whole-clip renderings, one per item and system, and A/B pairs composed
-into one video, both orders of every pair) are stimuli like the rest; their slots are assigned to
+A judged test's videos (whole-clip renderings, one per item and system, and for a paired type
+the pairs composed into one video, both orders of every pair) are stimuli like the rest; their slots are assigned to
 the systems in an order drawn from the id secret, so neither a slot nor an id names a condition.
 Which trials a participant gets, in which order and orientation, follows from this record and the
 participant's code alone (``study_app.session.test_steps``).
@@ -73,6 +75,8 @@ from conventions.files import sha256_file, write_json_atomic
 from conventions.formats import check_header, header
 from conventions.paradigms import JUDGED, TYPES
 from conventions.settings import from_table, setting, show
+
+from .paradigms import PLUGINS
 
 MANIFEST_FORMAT = "facestudy.manifest"
 SCHEMA_VERSION = 1
@@ -180,7 +184,7 @@ class TestSpec:
     params: object
     slots: tuple[str, ...] = ()
     clips: tuple[TestClip, ...] = ()
-    reference: dict = field(default_factory=dict)  # mushra: item -> the labelled reference's clip
+    reference: dict = field(default_factory=dict)  # a REFERENCE type's: item -> the labelled reference's clip
 
     def as_record(self) -> dict:
         if self.type not in JUDGED:
@@ -188,7 +192,7 @@ class TestSpec:
         shown = {k: getattr(self.params, k) for k in TYPES[self.type].SHOWN}
         out = {"type": self.type, "params": {k: list(v) if isinstance(v, tuple) else v for k, v in shown.items()},
                "slots": list(self.slots), "clips": [c.as_record() for c in self.clips]}
-        if self.type == "mushra":
+        if PLUGINS[self.type].REFERENCE:
             out["reference"] = dict(self.reference)
         return out
 
@@ -369,7 +373,8 @@ MAX_TESTS = 16
 def tests_from_records(raw, by_id: Mapping[str, Stimulus], where: str, problems: list[str]) -> tuple[TestSpec, ...]:
     """The manifest's ``tests`` (module docstring), each checked on its own: known types the app
     runs, parameters in range, videos that are stimuli of the bundle, slots that exist, and for
-    each item every slot once (rating, real_or_generated) or every pair of slots both ways (ab)."""
+    each item every slot once, or every pair of slots both ways for a PAIRED type
+    (:mod:`stimuli.paradigms`)."""
     from conventions.paradigms import RUNNABLE
 
     if raw is None:
@@ -401,7 +406,8 @@ def _judged_test(t: dict, kind: str, by_id: Mapping[str, Stimulus], w: str, prob
     import itertools
 
     found: list[str] = []
-    extra = set(t) - {"type", "params", "slots", "clips"} - ({"reference"} if kind == "mushra" else set())
+    plugin = PLUGINS[kind]  # what its record holds (stimuli.paradigms)
+    extra = set(t) - {"type", "params", "slots", "clips"} - ({"reference"} if plugin.REFERENCE else set())
     if extra:
         found.append(f"{w}: unknown field(s) {', '.join(sorted(map(str, extra)))}")
     raw_params = t.get("params") if isinstance(t.get("params"), dict) else None
@@ -422,7 +428,7 @@ def _judged_test(t: dict, kind: str, by_id: Mapping[str, Stimulus], w: str, prob
         raw_clips = []
     for j, c in enumerate(raw_clips):
         cw = f"{w}.clips[{j}]"
-        keys = {"clip", "item", "a", "stimulus_a"} | ({"b", "stimulus_b"} if kind == "ab" else set())
+        keys = {"clip", "item", "a", "stimulus_a"} | ({"b", "stimulus_b"} if plugin.PAIRED else set())
         if not isinstance(c, dict) or set(c) != keys or not all(
                 isinstance(c[x], str) and re.fullmatch(ID_PATTERN, c[x]) for x in keys):
             found.append(f"{cw}: must be {{{', '.join(sorted(keys))}}}, each an id")
@@ -432,25 +438,25 @@ def _judged_test(t: dict, kind: str, by_id: Mapping[str, Stimulus], w: str, prob
             found.append(f"{cw}.clip = {show(c['clip'])}: not a stimulus of this bundle")
         elif stim.item != c["item"]:
             found.append(f"{cw}.item = {show(c['item'])}: the clip shows item {stim.item}")
-        shown = (c["a"], c["b"]) if kind == "ab" else (c["a"],)
+        shown = (c["a"], c["b"]) if plugin.PAIRED else (c["a"],)
         if any(x not in slots for x in shown) or len(set(shown)) != len(shown):
             found.append(f"{cw}: slots {', '.join(shown)} must be distinct slots of the test")
-        if kind != "ab" and c["stimulus_a"] != c["clip"]:
+        if not plugin.PAIRED and c["stimulus_a"] != c["clip"]:
             found.append(f"{cw}.stimulus_a: must be the clip itself")
         if (c["item"], shown) in seen:
             found.append(f"{cw}: item {c['item']} with {'/'.join(shown)} appears twice")
         seen.add((c["item"], shown))
         clips.append(TestClip(c["clip"], c["item"], c["a"], c.get("b"), c["stimulus_a"], c.get("stimulus_b")))
     items = sorted({c.item for c in clips})
-    want = {(i, p) for i in items for p in (itertools.permutations(slots, 2) if kind == "ab" else
+    want = {(i, p) for i in items for p in (itertools.permutations(slots, 2) if plugin.PAIRED else
                                            ((x,) for x in slots))}
     if not found and seen != want:
-        found.append(f"{w}.clips: every item needs {'every pair of slots both ways' if kind == 'ab' else 'every slot'}"
+        found.append(f"{w}.clips: every item needs {'every pair of slots both ways' if plugin.PAIRED else 'every slot'}"
                      f" once ({len(want - seen)} missing)")
-    if kind == "ab" and len(slots) < 2:
+    if plugin.PAIRED and len(slots) < 2:
         found.append(f"{w}.slots: a paired comparison needs at least two")
-    reference = t.get("reference") if kind == "mushra" else {}
-    if kind == "mushra" and not (isinstance(reference, dict) and set(reference) == set(items) and all(
+    reference = t.get("reference") if plugin.REFERENCE else {}
+    if plugin.REFERENCE and not (isinstance(reference, dict) and set(reference) == set(items) and all(
             (i, c) in {(x.item, x.clip) for x in clips} for i, c in reference.items())):
         found.append(f"{w}.reference: must name, for each item, one of its clips")
     problems += found

@@ -12,9 +12,9 @@ A/B pairs.
   each participant's orientation (``conventions.paradigms.ab.trials``) has its video. Cached under
   a digest of the two renderings and the layout.
 
-Which systems a test compares: ``ab`` its ``conditions`` (default every condition) plus captured
-motion when ``include_captured``; ``rating`` every condition plus captured when
-``include_captured``; ``real_or_generated`` every condition and captured motion. The bundle names
+Which systems a test compares: its ``conditions`` where the type has that parameter (A/B; default
+every condition), plus captured motion where the type's plugin says so (:mod:`stimuli.paradigms`:
+``with_captured``); which videos it needs: the renderings, or for a ``PAIRED`` type the pairs. The bundle names
 them by slots ``v1, v2, ...`` assigned in an order drawn from the build's id secret; the key
 holds the slots' conditions (:mod:`stimuli.bundle`).
 """
@@ -27,8 +27,6 @@ import itertools
 import random
 from dataclasses import dataclass
 from pathlib import Path
-
-from conventions.paradigms import JUDGED
 
 from .bundle import CAPTURED
 
@@ -67,7 +65,7 @@ class JudgedTest:
     type: str
     params: object
     slots: dict[str, str]  # slot -> condition
-    videos: tuple  # WholeClip (rating, real_or_generated) or PairVideo (ab), in item then slot order
+    videos: tuple  # WholeClip, or PairVideo for a PAIRED type (stimuli.paradigms), in item then slot order
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,9 +94,10 @@ def derived_id(id_secret: str, *parts: str) -> str:
 
 def compared(kind: str, params, conditions: tuple[str, ...]) -> list[str]:
     """The systems a judged test compares (module docstring), in the study's order, captured first."""
+    from .paradigms import PLUGINS
+
     chosen = list(getattr(params, "conditions", ()) or conditions)
-    with_captured = kind == "real_or_generated" or getattr(params, "include_captured", True)
-    return ([CAPTURED] if with_captured else []) + chosen
+    return ([CAPTURED] if PLUGINS[kind].with_captured(params) else []) + chosen
 
 
 def plan_tests(plan_) -> TestsPlan:
@@ -118,10 +117,13 @@ def plan_tests(plan_) -> TestsPlan:
                                                  first[item])
         return renderings[(item, cond)]
 
-    tests, pairs = [], {}  # pairs by id: two A/B tests of one layout share their videos
+    from .paradigms import PLUGINS
+
+    tests, pairs = [], {}  # pairs by id: two paired tests of one layout share their videos
     for k, (kind, params) in enumerate(st.tests):
-        if kind not in JUDGED:
+        if kind not in PLUGINS:  # the detection test
             continue
+        plugin = PLUGINS[kind]
         systems = compared(kind, params, names)
         order = list(systems)
         random.Random(derived_id(plan_.id_secret, "slots", str(k))).shuffle(order)
@@ -129,11 +131,12 @@ def plan_tests(plan_) -> TestsPlan:
         by_cond = {c: s for s, c in slots.items()}
         videos = []
         for item in items:
-            if kind == "ab":
+            if plugin.PAIRED:
+                layout = plugin.layout(params)
                 for x, y in itertools.permutations(sorted(slots), 2):
                     a, b = rendering(item, slots[x]), rendering(item, slots[y])
-                    pid = derived_id(plan_.id_secret, item, "pair", params.layout, a.condition, b.condition)
-                    videos.append(pairs.setdefault(pid, PairVideo(pid, item, a, b, params.layout)))
+                    pid = derived_id(plan_.id_secret, item, "pair", layout, a.condition, b.condition)
+                    videos.append(pairs.setdefault(pid, PairVideo(pid, item, a, b, layout)))
             else:
                 videos += [rendering(item, slots[s]) for s in sorted(by_cond.values())]
         tests.append(JudgedTest(k, kind, params, slots, tuple(videos)))

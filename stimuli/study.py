@@ -343,7 +343,10 @@ def load_study(path, *, data_dir=None) -> Study:
 
 
 def _tests(entries, conditions: list[str], problems: list[str]) -> list:
-    """The ``[[tests]]`` list (conventions.paradigms); the conditions they name must be the study's."""
+    """The ``[[tests]]`` list (conventions.paradigms); the conditions they name must be the study's,
+    and each judged type's plugin checks its own (:mod:`stimuli.paradigms`)."""
+    from .paradigms import PLUGINS
+
     tests, found = parse_tests(entries)
     problems += found
     for i, (kind, params) in enumerate(tests, 1):
@@ -351,10 +354,8 @@ def _tests(entries, conditions: list[str], problems: list[str]) -> list:
         if unknown:
             problems.append(f"tests[{i}].conditions: {', '.join(map(repr, unknown))} not among the study's "
                             f"conditions ({', '.join(conditions)})")
-        anchor = getattr(params, "anchor", "")
-        if kind == "mushra" and anchor and anchor not in conditions:
-            problems.append(f"tests[{i}].anchor = {anchor!r}: not among the study's conditions "
-                            f"({', '.join(conditions)}); \"\" for no anchor")
+        if kind in PLUGINS:
+            problems += PLUGINS[kind].study_problems(params, conditions, f"tests[{i}]")
     return tests
 
 

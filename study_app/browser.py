@@ -123,7 +123,7 @@ class BrowserParticipant:
                 self.keys(Keys.RETURN)
             elif kind == "trial":
                 self.judged_trial()
-            elif kind == "mushra":
+            elif kind == "screen":
                 self.mushra_screen()
             elif kind == "first":
                 self.first_viewing(s["clip"])

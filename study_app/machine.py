@@ -79,9 +79,9 @@ TABLE: dict[tuple[str, str], dict[str, str]] = {
     ("trial", READY): {"clip_start": "playing"},
     ("trial", "playing"): {"clip_end": "answer"},
     ("trial", "answer"): {"clip_start": "playing", **{e: NEXT for e in RESPONSE_EVENTS}},
-    ("mushra", READY): {"clip_start": "playing"},
-    ("mushra", "playing"): {"clip_start": "playing", "clip_end": "open"},
-    ("mushra", "open"): {"clip_start": "playing", "mushra_ratings": NEXT},
+    ("screen", READY): {"clip_start": "playing"},
+    ("screen", "playing"): {"clip_start": "playing", "clip_end": "open"},
+    ("screen", "open"): {"clip_start": "playing", **{e: NEXT for e in RESPONSE_EVENTS}},
     ("end", READY): {"session_end completed": END},
 }
 #: States left for the next step's event when the event is not theirs (they record nothing more).
@@ -225,7 +225,7 @@ class SessionMachine:
         if s.kind in JUDGED_KINDS and event == "clip_start":
             self.plays += 1
             self.playing = clip
-        elif s.kind == "mushra" and event == "clip_end":
+        elif s.kind == "screen" and event == "clip_end":
             self.played_out.add(clip)
             self.playing = None
         if nxt == NEXT:
@@ -282,30 +282,35 @@ class SessionMachine:
         if problems:
             raise PlanError(f"{event}: " + "; ".join(problems), rule="fields")
 
-    def _check_mushra(self, s: Step, event: str, clip, phase, data: dict) -> None:
-        from conventions.paradigms import record_problems
+    def _check_screen(self, s: Step, event: str, clip, phase, data: dict) -> None:
+        """A screen of several clips (MUSHRA's): any of them may play, the record comes once each
+        was played to its end."""
+        from conventions.paradigms import TYPES, record_problems
 
+        kind = TYPES[s.paradigm]
         if event in CLIP_EVENTS and (phase != "trial" or (clip not in s.shown and clip != s.clip)):
-            raise PlanError(f"{event}: clip {str(clip)[:40]!r} ({phase}) is not on this MUSHRA screen", rule="plan")
+            raise PlanError(f"{event}: clip {str(clip)[:40]!r} ({phase}) is not on this screen", rule="plan")
         if event == "clip_end" and clip != self.playing:
             raise PlanError(f"clip_end: clip {str(clip)[:40]!r} is not the one playing", rule="plan")
         if event == "clip_start" and self.plays >= s.max_plays:
             raise PlanError(f"clip_start: {self.plays} plays on this screen; at most {s.max_plays}", rule="plays")
-        if event != "mushra_ratings":
+        if event not in RESPONSE_EVENTS:
             return
+        if event != kind.RECORD:
+            raise PlanError(f"{event}: screen {s.trial} of test {s.test} is answered by {kind.RECORD}", rule="plan")
         params = self.tests[s.test].params if s.test < len(self.tests) else None
-        problems = record_problems("mushra", data, params)
-        expected = {"test": s.test, "trial": s.trial, "stimuli": list(s.shown)}
+        problems = record_problems(s.paradigm, data, params)
+        expected = {"test": s.test, "trial": s.trial, kind.STIMULI[0]: list(s.shown)}
         problems += [f"{k} = {data.get(k)!r}: the plan's is {v!r}" for k, v in expected.items() if data.get(k) != v]
         unplayed = [c for c in s.shown if c not in self.played_out]
         if unplayed:
             problems.append(f"{len(unplayed)} sample(s) not played to their end: {', '.join(unplayed)}")
         if problems:
-            raise PlanError("mushra_ratings: " + "; ".join(problems), rule="fields")
+            raise PlanError(f"{event}: " + "; ".join(problems), rule="fields")
 
     def _check_clip(self, s: Step, event: str, clip, phase, data: dict | None = None) -> None:
-        if s.kind == "mushra":
-            return self._check_mushra(s, event, clip, phase, data or {})
+        if s.kind == "screen":
+            return self._check_screen(s, event, clip, phase, data or {})
         if s.kind in ("trial", "test_intro"):
             self._check_trial(s, event, data or {})
         if event == "clip_interrupted":

@@ -262,7 +262,7 @@ class OnlineStudy:
         if st is None or st.closed is not None or clip not in st.allowed:
             return False
         step = st.machine.next_viewing()
-        if step is None or (clip != step.clip and not (step.kind == "mushra" and clip in step.shown)):
+        if step is None or (clip != step.clip and not (step.kind == "screen" and clip in step.shown)):
             return False
         st.fetched.setdefault(clip, time.monotonic())
         return True
@@ -451,8 +451,8 @@ def _filled(machine: SessionMachine, f: dict) -> dict:
     s = machine.upcoming()
     if f["event"] == "test_start" and s is not None and s.kind == "test_intro":
         f = {**f, "data": {**f["data"], "test": s.test, "type": s.paradigm}}
-    elif f["event"] == "mushra_ratings" and s is not None and s.kind == "mushra":
-        f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, "stimuli": list(s.shown)}}
+    elif f["event"] in RESPONSES and s is not None and s.kind == "screen":
+        f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, TYPES[s.paradigm].STIMULI[0]: list(s.shown)}}
     elif f["event"] in RESPONSES and s is not None and s.kind == "trial":
         f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, "plays": machine.plays,
                            **dict(zip(TYPES[s.paradigm].STIMULI, s.shown, strict=True))}}

@@ -35,7 +35,7 @@ simulated observers (``analysis.observers``) and any other front end follow this
   the orientation and order of ``conventions.paradigms.ab.trials`` for the participant's number
   (the code's digits minus one: P001 is 0) and the seed :func:`order_seed` of ``"test<k>"``;
   ``rating`` and ``real_or_generated``: every video of the test, shuffled with the seed of
-  ``"<participant>:test<k>"``; ``mushra``: one screen (``Step("mushra")``) per item, the items
+  ``"<participant>:test<k>"``; ``mushra``: one screen (``Step("screen")``) per item, the items
   shuffled with that seed, the samples with the seed of ``"<participant>:test<k>:<item>"``. A
   resumed session leaves out the trials answered in earlier logs; a trial cut short is shown
   again from its start.
@@ -69,8 +69,9 @@ def clip_order(stimuli: list[str], stimulus_set: str, participant: str) -> tuple
     return order, seed
 
 
-STEP_KINDS = ("consent", "continue", "instructions", "first", "repeated", "break", "test_intro", "trial", "mushra",
+STEP_KINDS = ("consent", "continue", "instructions", "first", "repeated", "break", "test_intro", "trial", "screen",
               "end")
+VIEWINGS = "viewings"  # test_steps: where the detection test's clip viewings go (its practice and clips)
 TRIAL_PHASE = "trial"  # the phase a judged test's clip records carry
 JUDGED_KINDS = tuple(dict.fromkeys(STEPS.values()))  # a judged test's trial: one video, or MUSHRA's screen
 
@@ -104,7 +105,7 @@ class Step:
         if self.kind in (*JUDGED_KINDS, "test_intro"):
             d |= {"test": self.test, "trial": self.trial, "paradigm": self.paradigm, "max_plays": self.max_plays,
                   "total": self.total}
-        if self.kind == "mushra":
+        if self.kind == "screen":
             d["samples"] = list(self.shown)
         return d
 
@@ -196,7 +197,7 @@ def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -
     """The steps of the judged tests among ``tests`` (``stimuli.bundle.TestSpec``, in the session's
     order), each test's ``test_intro`` then its trials not yet answered in ``earlier`` logs
     (module docstring; each type's plugin plans its trials, :mod:`study_app.paradigms`); the
-    detection test's place is marked by one ``Step("detection")``."""
+    detection test's place is marked by one ``Step(VIEWINGS)``."""
     from .paradigms import PLUGINS
 
     answered = {(r["data"].get("test"), r["data"].get("trial")) for log in earlier for r in log.records
@@ -204,7 +205,7 @@ def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -
     out: list[Step] = []
     for k, t in enumerate(tests):
         if t.type not in PLUGINS:  # the detection test
-            out.append(Step("detection"))
+            out.append(Step(VIEWINGS))
             continue
         planned = PLUGINS[t.type].trials(t, k, participant, stimulus_set)
         trials = [Step(STEPS[t.type], clip, position=i + 1, test=k, trial=i, paradigm=t.type, shown=shown,
@@ -222,8 +223,8 @@ def session_steps(order: list[str], phases: tuple[str, ...], break_every: int, *
     """Every screen of a session, in order (module docstring), and the resume plan it follows.
     ``tests``: the manifest's (default: the detection test alone); ``participant`` and
     ``stimulus_set`` seed the judged tests' trials."""
-    judged = test_steps(tests, participant, stimulus_set, earlier) if tests is not None else [Step("detection")]
-    detection = any(s.kind == "detection" for s in judged)
+    judged = test_steps(tests, participant, stimulus_set, earlier) if tests is not None else [Step(VIEWINGS)]
+    detection = any(s.kind == VIEWINGS for s in judged)
     if not detection:
         order, practice = [], None
     resume = plan_session(order, phases, earlier)
@@ -245,6 +246,6 @@ def session_steps(order: list[str], phases: tuple[str, ...], break_every: int, *
             shown, last = shown + 1, s.clip
         viewings.append(Step(s.kind, s.clip, position=position[s.clip]))
     for s in judged:
-        steps += viewings if s.kind == "detection" else [s]
+        steps += viewings if s.kind == VIEWINGS else [s]
     steps.append(Step("end"))
     return steps, resume

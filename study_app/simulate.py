@@ -150,7 +150,7 @@ class _Participant:
             self.d.key(Qt.Key.Key_Y if s == "consent" else Qt.Key.Key_Return)
         elif s == "trial" and self.d.answerable:
             self._answer()
-        elif s == "mushra":
+        elif s == "screen":
             self._mushra()
         elif s == "first" and self.plan is None:
             self._random_marks()

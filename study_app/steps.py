@@ -411,7 +411,8 @@ class MushraStep(StepScreen):
     plays and moves any; S (or Submit) records ``mushra_ratings`` once every sample has played to
     its end and every slider was moved."""
 
-    kind, records = "mushra", ("clip_start", "clip_end", "mushra_ratings")
+    kind = "screen"
+    records = ("clip_start", "clip_end", *(RECORDS[t] for t, step in TYPE_STEPS.items() if step == "screen"))
 
     def __init__(self, runner, step):
         super().__init__(runner, step)
@@ -477,7 +478,7 @@ class MushraStep(StepScreen):
                        f"{', '.join(map(str, unrated)) or 'none'}")
             return
         self.window.player.pause()
-        self.write("mushra_ratings", **self._fields(self.reference), test=self.step.test, trial=self.step.trial,
+        self.write(RECORDS[self.step.paradigm], **self._fields(self.reference), test=self.step.test, trial=self.step.trial,
                    stimuli=[s.id for s in self.samples], scores=self.window.mushra_scores(),
                    rt_ms=round((time.monotonic_ns() - self.started_ns) / 1e6, 1))
         self.finish()

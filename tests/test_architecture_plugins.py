@@ -8,8 +8,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = "ab|rating|mushra|real_or_generated|detection"
 QUOTED = rf"""["'](?:{NAMES})["']"""
@@ -20,7 +18,7 @@ COMPARISONS = [
     re.compile(rf"\bcase\s+{QUOTED}\s*:"),  # JS switch
 ]
 #: the plugins and their registries, where a type's name belongs
-PLUGIN_PLACES = ("analysis/paradigms/",)
+PLUGIN_PLACES = ("analysis/paradigms/", "stimuli/paradigms/", "study_app/paradigms/", "study_app/web/paradigms/")
 
 
 def comparisons(package: str) -> list[str]:
@@ -50,7 +48,7 @@ def test_analysis_never_branches_on_a_test_type():
     assert comparisons("analysis") == []
 
 
-@pytest.mark.xfail(strict=True, reason="unfinished (issue 37): stimuli/ and study_app/ (JS included) still branch "
-                                       "on the test type; their plugins are not written yet")
 def test_stimuli_and_the_app_never_branch_on_a_test_type():
+    """The build loops over stimuli.paradigms.PLUGINS, the app and the page over
+    study_app.paradigms.PLUGINS (and the page loads each type's screen module by its name)."""
     assert comparisons("stimuli") + comparisons("study_app") == []

@@ -62,7 +62,7 @@ def test_each_judged_test_runs_on_the_page_with_keys_and_pointer(judged_online, 
         "mushra_ratings"] * 2
     assert pages[code].completion
     screens = [s for s, _ in pages[code].seen]
-    assert screens.count("test_intro") == 4 and screens.count("trial") == 10 and screens.count("mushra") == 2
+    assert screens.count("test_intro") == 4 and screens.count("trial") == 10 and screens.count("screen") == 2
     for r in answers[10:]:  # MUSHRA by the keys: each sample played, then Up ten times from the middle
         assert r["data"]["scores"] == [60, 60] and len(set(r["data"]["stimuli"])) == 2
     answers = answers[:10]

@@ -120,7 +120,7 @@ def run_session(study, code, answer) -> None:
             page.trial_clip(step)
             page.send({"ab": "ab_choice"}.get(step["paradigm"], step["paradigm"]), clip=step["clip"], phase="trial",
                       data=answer(step["paradigm"], step, code))
-        elif step["kind"] == "mushra":
+        elif step["kind"] == "screen":
             for i, clip in enumerate(step["samples"]):
                 page.trial_clip({**step, "clip": clip})
                 if i == 0:  # a sample still to play: the ratings are refused

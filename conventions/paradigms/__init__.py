@@ -42,8 +42,8 @@ RECORDS = {name: TYPES[name].RECORD for name in JUDGED}
 TYPE_OF_RECORD = {event: name for name, event in RECORDS.items()}
 #: each judged trial record's fields that the participant's answer sets (what a page may send)
 RESPONSE_FIELDS = {TYPES[name].RECORD: TYPES[name].RESPONSE for name in JUDGED}
-#: each judged type's trial step in a session: "trial" (one clip, then the answer) or "mushra"
-#: (one screen of several clips)
+#: each judged type's trial step in a session: "trial" (one clip, then the answer) or "screen"
+#: (one screen of several clips, as MUSHRA's)
 STEPS = {name: TYPES[name].STEP for name in JUDGED}
 MAX_TESTS = 16
 

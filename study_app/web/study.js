@@ -202,7 +202,7 @@ const STEPS = {
     await record("test_start");
   },
   trial: (step, mine) => judgedTrial(step, mine),
-  mushra: (step, mine) => mushraScreen(step, mine),
+  screen: (step, mine) => mushraScreen(step, mine),
 };
 
 // The end screen: the completion code (and the way back to the platform), or why the server
@@ -529,7 +529,7 @@ function mushraScreen(step, mine) {
   const spec = plan.tests[step.test];
   const samples = step.samples;
   window.__mushraSamples = samples; // for the simulated participant (study_app/browser.py)
-  screenShown("mushra", step.clip);
+  screenShown("screen", step.clip);
   document.body.dataset.trialType = "mushra";
   document.body.dataset.test = String(step.test);
   $("text-screen").hidden = true;
@@ -608,7 +608,7 @@ function mushraScreen(step, mine) {
       offs.forEach((off) => off());
       video.pause();
       box.hidden = $("answers").hidden = $("anchors").hidden = true;
-      await record("mushra_ratings", { clip: step.clip, phase: "trial",
+      await record(spec.record, { clip: step.clip, phase: "trial",
                                        data: { scores: sliders.map(([s]) => Number(s.value)),
                                                rt_ms: Math.round((performance.now() - t0) * 10) / 10 } });
       resolve();
