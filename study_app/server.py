@@ -7,7 +7,7 @@ Routes (every one but the page's static files needs the participant's token)::
 
     GET  /s/{token}                  the participant page
     GET  /p?pid=ID                   an external (platform) id: redirects to the page (--external-ids)
-    GET  /static/{file}              the page's script and style (a fixed list of files)
+    GET  /static/{file}              the page's scripts and style (a fixed list of files, STATIC)
     GET  /sound/check.wav            the audio check's tone
     POST /api/start                  {token, environment} -> the steps left, clips, texts
     POST /api/events                 {token, start, events: [...]} -> {ack, ...}
@@ -46,13 +46,18 @@ from conventions import strictjson
 from conventions.errors import InputError
 
 from .online import OnlineSettings, OnlineStudy, SessionError
+from .paradigms import PLUGINS
 from .participants import AccessError
 
 log = logging.getLogger("study_app.server")
 
 MAX_BODY = 64 * 1024
 MAX_DEPTH = 8  # nesting levels of a request body (the deepest the page sends is 5)
-STATIC = {"study.js": "text/javascript", "timeline.js": "text/javascript", "style.css": "text/css"}
+#: the page's files: its script, style, shared screens and each registered judged type's screen
+#: module (web/paradigms/<type>.js, loaded by the page by the type's name)
+STATIC = {"study.js": "text/javascript", "timeline.js": "text/javascript", "style.css": "text/css",
+          "screens/trial.js": "text/javascript",
+          **{f"paradigms/{name}.js": "text/javascript" for name in PLUGINS}}
 HEADERS = {"Content-Security-Policy": "default-src 'self'; media-src 'self'; img-src 'self' data:; "
                                       "object-src 'none'; base-uri 'none'; frame-ancestors 'none'",
            "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer", "X-Frame-Options": "DENY"}
@@ -133,7 +138,8 @@ def make_app(study: OnlineStudy, *, external_ids: bool = False, return_url: str 
 
     app = web.Application(client_max_size=MAX_BODY, middlewares=[errors])
     app.add_routes([web.get("/s/{token}", site.participant_page), web.get("/p", site.external),
-                    web.get("/static/{name}", site.static), web.get("/sound/check.wav", site.sound),
+                    web.get(r"/static/{name:[a-z_]+(?:/[a-z_]+)?\.[a-z]+}", site.static),
+                    web.get("/sound/check.wav", site.sound),
                     web.get("/favicon.ico", site.no_icon),
                     web.post("/api/start", site.start), web.post("/api/events", site.events),
                     web.get("/clip/{token}/{clip}.mp4", site.clip)])
@@ -158,7 +164,7 @@ class _Site:
         web_files = files("study_app") / "web"
         self.study, self.external_ids, self.return_url, self.id_pattern = study, external_ids, return_url, id_pattern
         self.page = (web_files / "index.html").read_text(encoding="utf-8")
-        self.statics = {name: (web_files / name).read_bytes() for name in STATIC}
+        self.statics = {name: web_files.joinpath(*name.split("/")).read_bytes() for name in STATIC}
         self.tone = check_tone()
         self.per_token, self.per_address = RateLimit(*token_rate), RateLimit(*address_rate)
         self.new_ids = RateLimit(study.settings.new_ids_per_hour / 3600.0, study.settings.new_ids_burst)

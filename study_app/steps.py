@@ -478,8 +478,8 @@ class MushraStep(StepScreen):
                        f"{', '.join(map(str, unrated)) or 'none'}")
             return
         self.window.player.pause()
-        self.write(RECORDS[self.step.paradigm], **self._fields(self.reference), test=self.step.test, trial=self.step.trial,
-                   stimuli=[s.id for s in self.samples], scores=self.window.mushra_scores(),
+        self.write(RECORDS[self.step.paradigm], **self._fields(self.reference), test=self.step.test,
+                   trial=self.step.trial, stimuli=[s.id for s in self.samples], scores=self.window.mushra_scores(),
                    rt_ms=round((time.monotonic_ns() - self.started_ns) / 1e6, 1))
         self.finish()
 

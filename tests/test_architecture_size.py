@@ -7,8 +7,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("conventions", "model", "stimuli", "study_app", "analysis")
 MAX_MODULE, MAX_FUNCTION = 600, 80
@@ -43,9 +41,10 @@ def test_no_function_over_80_lines():
     assert long == []
 
 
-@pytest.mark.xfail(strict=True, reason="unfinished (issue 37): study.js is 638 lines; its judged screens are to "
-                                       "become one module per test type")
 def test_no_page_script_over_600_lines():
-    long = [f"{p.relative_to(ROOT)}: {n}" for p in sorted((ROOT / "study_app" / "web").glob("*.js"))
+    """The page's core (study.js), its shared screens and each type's screen module."""
+    scripts = sorted((ROOT / "study_app" / "web").rglob("*.js"))
+    assert {"study.js", "trial.js", "mushra.js"} <= {p.name for p in scripts}
+    long = [f"{p.relative_to(ROOT)}: {n}" for p in scripts
             if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE]
     assert long == []

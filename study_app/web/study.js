@@ -139,6 +139,8 @@ async function begin() {
   if (mine !== generation) return;
   if (reply.done) return finished(reply);
   plan = reply;
+  await loadScreens(plan.steps);
+  if (mine !== generation) return;
   outbox = new Outbox((events) => api("/api/events", { start: plan.start, events, page: pageId }));
   for (const step of plan.steps) {
     if (mine !== generation) return;
@@ -201,9 +203,26 @@ const STEPS = {
                    [["Begin (Enter)", "Enter", true]], "test_intro");
     await record("test_start");
   },
-  trial: (step, mine) => judgedTrial(step, mine),
-  screen: (step, mine) => mushraScreen(step, mine),
+  // a judged test's trial or screen: its type's module (paradigms/<type>.js, loaded by name)
+  trial: (step, mine) => typeScreens[step.paradigm](step, mine, page),
+  screen: (step, mine) => typeScreens[step.paradigm](step, mine, page),
 };
+
+// What a type's screen module gets of the page (the plan and the generation as they are now).
+const page = {
+  $, video, record, listen, banner, screenShown, token,
+  get plan() { return plan; },
+  get generation() { return generation; },
+};
+const typeScreens = {}; // a judged type's name -> its screen (step, mine, page) => Promise
+
+async function loadScreens(steps) {
+  // each judged type of the session's steps: /static/paradigms/<type>.js (the server serves the
+  // registered types' modules only: study_app/server.py)
+  for (const name of new Set(steps.map((s) => s.paradigm).filter(Boolean))) {
+    if (!(name in typeScreens)) typeScreens[name] = (await import(`/static/paradigms/${name}.js`)).default;
+  }
+}
 
 // The end screen: the completion code (and the way back to the platform), or why the server
 // withheld the code.
@@ -405,228 +424,6 @@ function repeatedViewing(step, mine) {
     video.currentTime = 0;
     draw();
     video.play().catch((err) => banner(`The video could not start: ${err.message}`));
-  });
-}
-
-// --- a judged test's trial (the keys and texts come from the server: study_app/trials.py) ---
-
-const keyCode = (name) => (/^[0-9]$/.test(name) ? [`Digit${name}`, `Numpad${name}`] : [`Key${name}`]);
-
-function judgedTrial(step, mine) {
-  const spec = plan.tests[step.test];
-  const slider = spec.slider;
-  const durationUs = Math.round(plan.clips[step.clip].duration_s * 1e6);
-  const fields = { clip: step.clip, phase: "trial" };
-  screenShown("trial", step.clip);
-  document.body.dataset.trialType = spec.type;
-  document.body.dataset.test = String(step.test);
-  $("text-screen").hidden = true;
-  $("clip-screen").hidden = false;
-  $("timeline").hidden = $("controls").hidden = true;
-  $("progress").textContent = `Clip ${step.position} of ${step.total}`;
-  $("answers").hidden = $("mushra").hidden = true;
-  video.src = `/clip/${token}/${step.clip}.mp4`;
-  let plays = 0;
-  let answerable = false;
-  let endedAt = 0;
-  let first = null; // real_or_generated with a confidence: the answer waiting for it
-  let touched = false;
-  return new Promise((resolve) => {
-    const offer = (options, question) => {
-      $("question").textContent = question;
-      const box = $("answer-buttons");
-      box.replaceChildren();
-      for (const [label, , value] of options) {
-        const b = document.createElement("button");
-        b.textContent = label;
-        b.addEventListener("click", (e) => { e.currentTarget.blur(); answer(value); });
-        box.appendChild(b);
-      }
-      const onSlider = slider && first === null;
-      $("slider").hidden = $("submit").hidden = $("anchors").hidden = !onSlider;
-      $("anchors").replaceChildren(...(spec.anchors || []).map((t) => Object.assign(document.createElement("span"),
-                                                                                    { textContent: t })));
-      $("answers").hidden = false;
-      document.body.dataset.answerable = "true";
-      const again = plays < step.max_plays ? `  R: play again (${step.max_plays - plays} left)` : "";
-      $("hint").textContent = (onSlider ? "Move the slider (Left/Right or the mouse), then S or Submit."
-        : "Answer with the keys or the buttons.") + again;
-    };
-    const play = async () => {
-      plays += 1;
-      answerable = false;
-      delete document.body.dataset.answerable;
-      $("answers").hidden = true;
-      $("hint").textContent = "Watch the clip to its end, then answer.";
-      await record("clip_start", { ...fields, media_time_us: 0 });
-      video.currentTime = 0;
-      video.play().catch((err) => banner(`The video could not start: ${err.message}`));
-    };
-    video.onended = async () => {
-      if (mine !== generation) return resolve("stop");
-      await record("clip_end", { ...fields, media_time_us: durationUs });
-      answerable = true;
-      endedAt = performance.now();
-      offer(spec.answers, spec.params.question);
-    };
-    const answer = async (value) => {
-      if (!answerable || mine !== generation) return;
-      const rt = Math.round((performance.now() - endedAt) * 10) / 10;
-      let data;
-      if (spec.asks_confidence && first === null) {
-        first = [value, rt];
-        offer(spec.confidence, "How sure are you?");
-        return;
-      }
-      if (first !== null) data = { [spec.answer_field]: first[0], confidence: value, rt_ms: first[1] };
-      else data = { [spec.answer_field]: value, ...(spec.confidence_field ? { confidence: null } : {}), rt_ms: rt };
-      answerable = false;
-      offs.forEach((off) => off());
-      delete document.body.dataset.answerable;
-      $("answers").hidden = true;
-      await record(spec.record, { ...fields, data });
-      resolve();
-    };
-    const onKey = (e) => {
-      if (e.code === "KeyR" && answerable && plays < step.max_plays && first === null) {
-        e.preventDefault();
-        return play();
-      }
-      if (!answerable) return;
-      if (slider && first === null) {
-        const s = $("slider");
-        if (e.code === "ArrowLeft" || e.code === "ArrowRight") {
-          e.preventDefault();
-          s.value = String(Number(s.value) + (e.code === "ArrowLeft" ? -1 : 1));
-          touch();
-        } else if (e.code === "KeyS" && touched) {
-          e.preventDefault();
-          answer(Number(s.value));
-        }
-        return;
-      }
-      for (const [, name, value] of (first === null ? spec.answers : spec.confidence)) {
-        if (keyCode(name).includes(e.code)) {
-          e.preventDefault();
-          return answer(value);
-        }
-      }
-    };
-    const touch = () => { touched = true; $("submit").disabled = false; };
-    $("slider").value = "50";
-    $("submit").disabled = true;
-    const onSubmit = (e) => { e.currentTarget.blur(); if (touched) answer(Number($("slider").value)); };
-    const offs = [listen(document, "keydown", onKey), listen($("slider"), "input", () => { $("slider").blur(); touch(); }),
-                  listen($("submit"), "click", onSubmit)];
-    play();
-  });
-}
-
-// MUSHRA: one screen per item (study_app/steps.py MushraStep): R the reference, a digit a sample,
-// Up/Down (PageUp/PageDown: 10) the last sample's slider, S submits once every sample has played
-// to its end and every slider was moved.
-function mushraScreen(step, mine) {
-  const spec = plan.tests[step.test];
-  const samples = step.samples;
-  window.__mushraSamples = samples; // for the simulated participant (study_app/browser.py)
-  screenShown("screen", step.clip);
-  document.body.dataset.trialType = "mushra";
-  document.body.dataset.test = String(step.test);
-  $("text-screen").hidden = true;
-  $("clip-screen").hidden = false;
-  $("timeline").hidden = $("controls").hidden = true;
-  $("answer-buttons").replaceChildren();
-  $("slider").hidden = true;
-  $("progress").textContent = `Screen ${step.position} of ${step.total}`;
-  $("question").textContent = spec.params.question;
-  $("anchors").hidden = false;
-  $("anchors").replaceChildren(...spec.anchors.map((t) => Object.assign(document.createElement("span"),
-                                                                        { textContent: t })));
-  const box = $("mushra");
-  box.replaceChildren();
-  box.hidden = false;
-  $("answers").hidden = false;
-  $("submit").hidden = false;
-  $("submit").disabled = false;
-  const ended = new Set();
-  const touched = new Set();
-  let playing = null;
-  let selected = 1;
-  const t0 = performance.now();
-  const sliders = [];
-  const row = (label, k) => {
-    const div = document.createElement("div");
-    div.className = "mushra-row";
-    const b = document.createElement("button");
-    b.textContent = label;
-    b.addEventListener("click", (e) => { e.currentTarget.blur(); play(k); });
-    div.appendChild(b);
-    if (k > 0) {
-      const s = Object.assign(document.createElement("input"), { type: "range", min: 0, max: 100, step: 1, value: 50 });
-      const v = Object.assign(document.createElement("span"), { textContent: "-", className: "mushra-value" });
-      s.addEventListener("input", () => { s.blur(); touched.add(k); v.textContent = s.value; selected = k; });
-      div.append(s, v);
-      sliders.push([s, v]);
-    }
-    box.appendChild(div);
-  };
-  row("R: the reference", 0);
-  samples.forEach((_, i) => row(`${i + 1}: sample ${i + 1}`, i + 1));
-  const hint = (extra = "") => {
-    const left = samples.filter((c) => !ended.has(c)).length;
-    $("hint").textContent = `R: reference  1-${samples.length}: play a sample  Up/Down: its score  S: submit ` +
-      `(${left} sample(s) still to play to the end)${extra}`;
-    document.body.dataset.left = String(left);
-  };
-  hint();
-  const play = async (k) => {
-    const clip = k === 0 ? step.clip : samples[k - 1];
-    if (k) selected = k;
-    playing = clip;
-    video.src = `/clip/${token}/${clip}.mp4`;
-    await record("clip_start", { clip, phase: "trial", media_time_us: 0 });
-    video.currentTime = 0;
-    video.play().catch((err) => banner(`The video could not start: ${err.message}`));
-  };
-  return new Promise((resolve) => {
-    video.onended = async () => {
-      if (mine !== generation) return resolve("stop");
-      if (playing === null) return;
-      const clip = playing;
-      playing = null;
-      await record("clip_end", { clip, phase: "trial",
-                                 media_time_us: Math.round(plan.clips[clip].duration_s * 1e6) });
-      ended.add(clip);
-      hint();
-    };
-    const submit = async () => {
-      const unplayed = samples.filter((c) => !ended.has(c)).length;
-      if (unplayed || touched.size < samples.length || playing !== null) {
-        hint(`; still to play: ${unplayed}, to rate: ${samples.length - touched.size}`);
-        return;
-      }
-      offs.forEach((off) => off());
-      video.pause();
-      box.hidden = $("answers").hidden = $("anchors").hidden = true;
-      await record(spec.record, { clip: step.clip, phase: "trial",
-                                       data: { scores: sliders.map(([s]) => Number(s.value)),
-                                               rt_ms: Math.round((performance.now() - t0) * 10) / 10 } });
-      resolve();
-    };
-    const onKey = (e) => {
-      const digit = /^Digit([1-9])$/.exec(e.code) || /^Numpad([1-9])$/.exec(e.code);
-      if (e.code === "KeyR") { e.preventDefault(); play(0); }
-      else if (digit && Number(digit[1]) <= samples.length) { e.preventDefault(); play(Number(digit[1])); }
-      else if (["ArrowUp", "ArrowDown", "PageUp", "PageDown"].includes(e.code)) {
-        e.preventDefault();
-        const [s, v] = sliders[selected - 1];
-        s.value = String(Number(s.value) + { ArrowUp: 1, ArrowDown: -1, PageUp: 10, PageDown: -10 }[e.code]);
-        touched.add(selected);
-        v.textContent = s.value;
-      } else if (e.code === "KeyS") { e.preventDefault(); submit(); }
-    };
-    const onSubmit = (e) => { e.currentTarget.blur(); submit(); };
-    const offs = [listen(document, "keydown", onKey), listen($("submit"), "click", onSubmit)];
   });
 }
 

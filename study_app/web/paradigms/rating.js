@@ -1,0 +1,4 @@
+// Ratings (conventions/paradigms/rating.py) on the page: one clip, then the answer, on the
+// screen every one-clip trial shares (its keys and texts come from the server).
+
+export { default } from "/static/screens/trial.js";
