@@ -26,14 +26,8 @@ CONFIDENCE = [(f"{k}: {label}", str(k), k) for k, label in enumerate(
 
 def intro_text(paradigm: str, params) -> str:
     """A judged test's opening screen: its question and how to answer (the screen adds the number
-    of clips and how to begin); a plugin with its own ``intro`` (MUSHRA's screen) says it all."""
-    plugin = PLUGINS[paradigm]
-    if hasattr(plugin, "intro"):
-        return plugin.intro(params)
-    keys = ", ".join(label for label, _, _ in answer_keys(paradigm, params)) or "move the slider with Left/Right " \
-        "or the mouse, then S or the Submit button"
-    return (f"{plugin.how(params)} After each clip, answer:\n\n{params.question}\n\n{keys}.\nR plays the clip again "
-            f"(up to {params.max_plays} plays).")
+    of clips and how to begin), as the type's plugin words it."""
+    return PLUGINS[paradigm].intro(params)
 
 
 def slider_anchors(params) -> list[str]:

@@ -24,7 +24,9 @@ the registry and names no type. A plugin holds
 - ``analyse(res, seed, n_boot)``: the results, into ``res.tables``, ``res.values`` and
   ``res.notes`` (nothing rendered);
 - ``sentences(res)`` and ``figure(res)``: their rendering, APA sentences and an
-  :class:`~analysis.paradigms._plugin.IntervalFigure` (:func:`analysis.figures.judged` draws it).
+  :class:`~analysis.paradigms._plugin.IntervalFigure` (:func:`analysis.figures.judged` draws it);
+- ``simulated(step, params, q, rng, observers, u, v_item)``: a simulated judge's answers to one
+  of its trials, by clip (:func:`.simulate.plan_answers` asks each type's plugin).
 """
 
 from . import ab, mushra, rating, real_or_generated

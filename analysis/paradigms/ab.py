@@ -229,6 +229,18 @@ def sentences(res) -> list[str]:
     return out
 
 
+def simulated(step, params, q, rng, obs, u: float, v_item: float) -> dict:
+    """A simulated judge's answer to a trial (:mod:`.simulate`: ``logit P(a) = side_bias + q_a - q_b
+    + u + v``; "no preference" with probability ``tie_prob`` where the test offers it), by clip;
+    ``q(stimulus)``: the quality of the stimulus's condition."""
+    from .simulate import logistic
+
+    if params.no_preference and rng.random() < obs.tie_prob:
+        return {step.clip: "none"}
+    eta = obs.side_bias + q(step.shown[0]) - q(step.shown[1]) + u + v_item
+    return {step.clip: "a" if rng.random() < logistic(eta) else "b"}
+
+
 def figure(res) -> _plugin.IntervalFigure | None:
     t = res.tables.get("preferences")
     if t is None:

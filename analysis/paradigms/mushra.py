@@ -124,6 +124,20 @@ def sentences(res) -> list[str]:
     return out
 
 
+def simulated(step, params, q, rng, obs, u: float, v_item: float) -> dict:
+    """A simulated judge's scores of a screen (:mod:`.simulate`: ``100 * logistic(q + u + v)``
+    plus noise), by sample clip."""
+    import numpy as np
+
+    from .simulate import logistic
+
+    out = {}
+    for clip in step.shown:
+        score = 100 * logistic(q(clip) + u + v_item) + rng.normal(0, obs.noise)
+        out[clip] = round(float(np.clip(score, 0, 100)))
+    return out
+
+
 def figure(res) -> _plugin.IntervalFigure | None:
     t = res.tables.get("summary")
     if t is None:

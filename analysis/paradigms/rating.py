@@ -186,6 +186,17 @@ def sentences(res) -> list[str]:
     return out
 
 
+def simulated(step, params, q, rng, obs, u: float, v_item: float) -> dict:
+    """A simulated judge's score of a clip (:mod:`.simulate`: ACR by the cumulative logit on
+    ``q + u + v``; the slider ``100 * logistic(q + u + v)`` plus noise), by clip."""
+    from .simulate import acr_probabilities, logistic
+
+    eta = q(step.shown[0]) + u + v_item
+    if params.scale == "acr5":
+        return {step.clip: int(rng.choice(5, p=acr_probabilities(eta, obs.cuts))) + 1}
+    return {step.clip: round(float(np.clip(100 * logistic(eta) + rng.normal(0, obs.noise), 0, 100)))}
+
+
 def figure(res) -> _plugin.IntervalFigure | None:
     t = res.tables.get("mos")
     if t is None:

@@ -91,6 +91,16 @@ def sentences(res) -> list[str]:
             for r in _plugin.records(res, "sdt")]
 
 
+def simulated(step, params, q, rng, obs, u: float, v_item: float) -> dict:
+    """A simulated judge's answer (:mod:`.simulate`: ``P("captured") = logistic(q - criterion +
+    u)``; the confidence, where asked, grows with the evidence, 1-5), by clip."""
+    from .simulate import logistic
+
+    eta = q(step.shown[0]) - obs.criterion + u
+    said = "captured" if rng.random() < logistic(eta) else "generated"
+    return {step.clip: [said, int(min(5, 1 + abs(eta) * 2)) if params.confidence else None]}
+
+
 def figure(res) -> _plugin.IntervalFigure | None:
     t = res.tables.get("sdt")
     if t is None:

@@ -23,7 +23,7 @@ import numpy as np
 from conventions.paradigms import ab as ab_plan
 
 
-def _logistic(x):
+def logistic(x):
     return 1 / (1 + np.exp(-x))
 
 
@@ -57,7 +57,7 @@ def ab_trials(obs: Observers, conditions: list[str], items: list[str], participa
                 choice = "none"
             else:
                 eta = obs.side_bias + obs.quality[t.a] - obs.quality[t.b] + u[p] + v[t.item]
-                choice = "a" if rng.random() < _logistic(eta) else "b"
+                choice = "a" if rng.random() < logistic(eta) else "b"
             rows.append({"participant": f"S{p + 1:03d}", "item": t.item, "trial": t.index, "a": t.a, "b": t.b,
                          "choice": choice, "rt_ms": float(rng.lognormal(np.log(2500), 0.4))})
     return pd.DataFrame(rows)
@@ -65,7 +65,7 @@ def ab_trials(obs: Observers, conditions: list[str], items: list[str], participa
 
 def acr_probabilities(eta: float, cuts) -> np.ndarray:
     """P(score = 1..5) under the cumulative logit ``P(score <= k) = logistic(cut_k - eta)``."""
-    cum = np.concatenate([_logistic(np.asarray(cuts, float) - eta), [1.0]])
+    cum = np.concatenate([logistic(np.asarray(cuts, float) - eta), [1.0]])
     return np.diff(np.concatenate([[0.0], cum]))
 
 
@@ -90,7 +90,7 @@ def ratings(obs: Observers, conditions: list[str], items: list[str], participant
 
 def mushra(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
     def respond(rng, p, eta):
-        score = rng.uniform(0, 100) if p in obs.careless else 100 * _logistic(eta) + rng.normal(0, obs.noise)
+        score = rng.uniform(0, 100) if p in obs.careless else 100 * logistic(eta) + rng.normal(0, obs.noise)
         return {"score": float(np.clip(score, 0, 100))}
 
     return _crossed(obs, conditions, items, participants, seed, respond)
@@ -98,7 +98,7 @@ def mushra(obs: Observers, conditions: list[str], items: list[str], participants
 
 def real_or_generated(obs: Observers, conditions: list[str], items: list[str], participants: int, seed: int):
     def respond(rng, p, eta):
-        return {"answer": "captured" if rng.random() < _logistic(eta - obs.criterion) else "generated"}
+        return {"answer": "captured" if rng.random() < logistic(eta - obs.criterion) else "generated"}
 
     return _crossed(obs, conditions, items, participants, seed, respond)
 
@@ -112,10 +112,12 @@ def plan_answers(key, code: str, obs: Observers, seed: int) -> dict[str, dict[st
     grows with the evidence, 1-5). The item offsets are
     drawn from ``seed`` alone (one per item for everybody), the participant's from ``seed`` and the
     code's number."""
-    from study_app.session import participant_number, test_steps
+    from study_app.session import JUDGED_KINDS, participant_number, test_steps
+
+    from . import PLUGINS
 
     steps = [s for s in test_steps(tuple(t.spec for t in key.tests), code, key.stimulus_set)
-             if s.kind in ("trial", "mushra")]
+             if s.kind in JUDGED_KINDS]
     items = sorted({r.item for r in key.renderings.values()})
     v = dict(zip(items, np.random.default_rng([seed, 0]).normal(0, obs.item_sd, len(items)), strict=True))
     rng = np.random.default_rng([seed, 1, participant_number(code)])
@@ -125,29 +127,8 @@ def plan_answers(key, code: str, obs: Observers, seed: int) -> dict[str, dict[st
         return obs.quality.get(key.renderings[stim].condition, 0.0)
 
     out: dict[str, dict[str, object]] = {}
-    for s in steps:
-        params = key.tests[s.test].params
+    for s in steps:  # each type's plugin draws its answers (analysis.paradigms: simulated)
         item = key.renderings[s.shown[0]].item
-        if s.paradigm == "mushra":  # a score per sample (the screen's clips)
-            for clip in s.shown:
-                score = 100 * _logistic(q(clip) + u + v[item]) + rng.normal(0, obs.noise)
-                out.setdefault(str(s.test), {})[clip] = round(float(np.clip(score, 0, 100)))
-            continue
-        if s.paradigm == "ab":
-            if params.no_preference and rng.random() < obs.tie_prob:
-                answer = "none"
-            else:
-                eta = obs.side_bias + q(s.shown[0]) - q(s.shown[1]) + u + v[item]
-                answer = "a" if rng.random() < _logistic(eta) else "b"
-        elif s.paradigm == "rating":
-            eta = q(s.shown[0]) + u + v[item]
-            if params.scale == "acr5":
-                answer = int(rng.choice(5, p=acr_probabilities(eta, obs.cuts))) + 1
-            else:
-                answer = round(float(np.clip(100 * _logistic(eta) + rng.normal(0, obs.noise), 0, 100)))
-        else:
-            eta = q(s.shown[0]) - obs.criterion + u
-            said = "captured" if rng.random() < _logistic(eta) else "generated"
-            answer = [said, int(min(5, 1 + abs(eta) * 2)) if params.confidence else None]
-        out.setdefault(str(s.test), {})[s.clip] = answer
+        answers = PLUGINS[s.paradigm].simulated(s, key.tests[s.test].params, q, rng, obs, u, v[item])
+        out.setdefault(str(s.test), {}).update(answers)
     return out

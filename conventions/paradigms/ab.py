@@ -14,12 +14,11 @@ plays}``: ``a`` is the left (side by side) or first (sequential) rendering.
 
 from __future__ import annotations
 
-import itertools
-import random
 from dataclasses import dataclass
 
 from ..settings import setting
-from . import _records
+from . import _pairs, _records
+from ._pairs import Trial
 
 NAME = "ab"
 RECORD = "ab_choice"
@@ -46,30 +45,10 @@ def params_problems(p: Params) -> list[str]:
     return []
 
 
-@dataclass(frozen=True)
-class Trial:
-    """One A/B trial of one participant: ``item`` (a clip's content), shown as ``a`` (left / first)
-    and ``b`` (right / second)."""
-    index: int
-    item: str
-    a: str  # condition
-    b: str
-
-
 def trials(conditions: list[str], items: list[str], participant: int, seed: int) -> list[Trial]:
     """The trials of participant number ``participant`` (0, 1, ...): every pair of ``conditions``
     on every item (module docstring), in an order drawn from ``seed`` and the participant number."""
-    if len(conditions) < 2 or len(set(conditions)) != len(conditions):
-        raise ValueError(f"a paired comparison needs two or more distinct conditions, got {conditions}")
-    if not items:
-        raise ValueError("a paired comparison needs at least one item")
-    out = []
-    for i, item in enumerate(items):
-        for j, (x, y) in enumerate(itertools.combinations(conditions, 2)):
-            flip = (participant + i + j) % 2 == 1
-            out.append((item, y, x) if flip else (item, x, y))
-    random.Random(f"{seed}:ab:{participant}").shuffle(out)
-    return [Trial(k, item, a, b) for k, (item, a, b) in enumerate(out)]
+    return _pairs.balanced(conditions, items, participant, seed, NAME)
 
 
 def record_problems(data, params: Params | None = None) -> list[str]:

@@ -9,8 +9,9 @@ protocol side, without Qt). A plugin holds
 - ``random_answer(rng, params)`` and ``keys_for(answer, slider)``: a simulated participant's
   answer when its plan gives none, and the keys that give an answer; ``DEFAULT_BUTTON``: the
   answer button a test driver presses when told none;
-- ``how(params)``: the opening screen's sentence on what a trial shows, and ``UNIT`` (what a
-  trial is called on that screen: "clips", "screens");
+- ``intro(params)``: the opening screen's text (the question and how to answer; a type of one-clip
+  trials words it with :func:`._shared.clip_intro` from ``how(params)``, what a clip shows), and
+  ``UNIT`` (what a trial is called on that screen: "clips", "screens");
 - ``anchors(params)``: the labels of its slider on the page ([] without one);
 - ``trials(test, k, participant, stimulus_set)``: its trials for one participant, in order, as
   (clip, shown stimulus ids, plays allowed): the session plan (:func:`study_app.session.test_steps`)

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from conventions.paradigms import ab as _spec
 
+from ._shared import clip_intro, paired_clips
+
 NAME = _spec.NAME
 UNIT = "clips"
 ANSWER, CONFIDENCE_FIELD = "choice", False  # the record field the answer sets; no confidence field
@@ -27,14 +29,11 @@ def anchors(params) -> list[str]:
     return []
 
 
-def trials(test, k: int, participant: str, stimulus_set: str) -> list[tuple[str, tuple[str, ...], int]]:
-    from ..session import order_seed, participant_number
+trials = paired_clips(_spec.trials)
 
-    by_pair = {(c.item, c.a, c.b): c for c in test.clips}
-    items = sorted({c.item for c in test.clips})
-    plan = _spec.trials(list(test.slots), items, participant_number(participant), order_seed(stimulus_set, f"test{k}"))
-    clips = [by_pair[(tr.item, tr.a, tr.b)] for tr in plan]
-    return [(c.clip, (c.stimulus_a, c.stimulus_b), test.params.max_plays) for c in clips]
+
+def intro(params) -> str:
+    return clip_intro(how(params), answer_keys(params), params)
 
 
 def slider(params) -> bool:

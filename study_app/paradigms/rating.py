@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from conventions.paradigms import rating as _spec
 
-from ._plan import shuffled_clips
+from ._shared import clip_intro, shuffled_clips
 
 NAME = _spec.NAME
 UNIT = "clips"
@@ -31,6 +31,10 @@ def anchors(params) -> list[str]:
 
 
 trials = shuffled_clips
+
+
+def intro(params) -> str:
+    return clip_intro(how(params), answer_keys(params), params)
 
 
 def slider(params) -> bool:

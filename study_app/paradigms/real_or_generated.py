@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from conventions.paradigms import real_or_generated as _spec
 
-from ._plan import shuffled_clips
+from ._shared import clip_intro, shuffled_clips
 
 NAME = _spec.NAME
 UNIT = "clips"
@@ -27,6 +27,10 @@ def anchors(params) -> list[str]:
 
 
 trials = shuffled_clips
+
+
+def intro(params) -> str:
+    return clip_intro(how(params), answer_keys(params), params)
 
 
 def slider(params) -> bool:
