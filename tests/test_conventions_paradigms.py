@@ -38,7 +38,7 @@ def test_every_bad_parameter_is_listed_with_its_place():
         "tests[3].reference_min = 120: must be a number (score) in [0, 100]",
         "tests[3].exclude_flagged = 'yes': must be true or false",
         "tests[4].colour: unknown key (known: question, confidence, max_plays)",
-        "tests[5].type = 'mos': must be one of 'detection', 'ab', 'rating', 'mushra', 'real_or_generated'",
+        "tests[5].type = 'mos': must be one of 'detection', 'ab', 'rating', 'mushra', 'real_or_generated', 'ccr'",
         "tests[6]: must be a table with a type, not 'ab'",
     ]
     assert tests[0][1].question == "Which lips match the speech better?"

@@ -29,10 +29,10 @@ the registry and names no type. A plugin holds
   of its trials, by clip (:func:`.simulate.plan_answers` asks each type's plugin).
 """
 
-from . import ab, mushra, rating, real_or_generated
+from . import ab, ccr, mushra, rating, real_or_generated
 
 #: every judged test type's analysis plugin by its NAME
-PLUGINS = {m.NAME: m for m in (ab, rating, mushra, real_or_generated)}
+PLUGINS = {m.NAME: m for m in (ab, rating, mushra, real_or_generated, ccr)}
 
 #: each test type's analysis as a plan states it (analysis.plan)
 PLANS = {

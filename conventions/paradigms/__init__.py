@@ -28,10 +28,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from ..settings import from_table, show
-from . import ab, detection, mushra, rating, real_or_generated
+from . import ab, ccr, detection, mushra, rating, real_or_generated
 
 #: every test type by its NAME, in the order the docs present them
-TYPES = {m.NAME: m for m in (detection, ab, rating, mushra, real_or_generated)}
+TYPES = {m.NAME: m for m in (detection, ab, rating, mushra, real_or_generated, ccr)}
 #: the types the app and the page can run today (see the module docstring)
 RUNNABLE = tuple(TYPES)
 #: the types whose trials judge videos of the build's whole-clip renderings (an A/B pair composed

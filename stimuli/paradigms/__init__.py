@@ -16,7 +16,7 @@ type needs rendered and what its bundle record holds:
 (their checks) and :mod:`stimuli.study` loop over the registry; none of them names a type.
 """
 
-from . import ab, mushra, rating, real_or_generated
+from . import ab, ccr, mushra, rating, real_or_generated
 
 #: every judged test type's build plugin by its name
-PLUGINS = {m.NAME: m for m in (ab, rating, mushra, real_or_generated)}
+PLUGINS = {m.NAME: m for m in (ab, rating, mushra, real_or_generated, ccr)}

@@ -20,7 +20,7 @@ protocol side, without Qt). A plugin holds
 :mod:`study_app.trials` (the screens' texts) and :mod:`study_app.session` loop over the registry.
 """
 
-from . import ab, mushra, rating, real_or_generated
+from . import ab, ccr, mushra, rating, real_or_generated
 
 #: every judged test type's app plugin by its name
-PLUGINS = {m.NAME: m for m in (ab, rating, mushra, real_or_generated)}
+PLUGINS = {m.NAME: m for m in (ab, rating, mushra, real_or_generated, ccr)}
