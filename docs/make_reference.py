@@ -12,6 +12,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from conventions.paradigms import TYPES  # noqa: E402  (standard library only)
+
 PAGES = {  # page -> (title, owning modules)
     "conventions": ("Conventions every format follows (format marker, atomic writes)",
                     ["conventions/formats.py", "conventions/files.py"]),
@@ -34,10 +37,10 @@ PAGES = {  # page -> (title, owning modules)
                                                                       "analysis/judged.py"]),
     "analysis-plan": ("Analysis plan (plan.json)", ["analysis/plan.py"]),
     "tests": ("Perceptual tests: parameters and trial records",
-              ["conventions/paradigms/__init__.py", "conventions/paradigms/detection.py", "conventions/paradigms/ab.py",
-               "conventions/paradigms/rating.py", "conventions/paradigms/mushra.py",
-               "conventions/paradigms/real_or_generated.py", "stimuli/renderings.py", "study_app/trials.py",
-               "analysis/judged.py"]),
+              # every registered type's declaration, in the registry's order (a new type needs no line here)
+              ["conventions/paradigms/__init__.py", *(f"conventions/paradigms/{name}.py" for name in TYPES),
+               "stimuli/paradigms/__init__.py", "stimuli/renderings.py", "study_app/paradigms/__init__.py",
+               "study_app/trials.py", "analysis/paradigms/__init__.py", "analysis/judged.py"]),
 }
 
 

@@ -5,7 +5,7 @@ input, draw the schedules; one :class:`~stimuli.study.StudyError` lists every pr
 anything is rendered), :mod:`stimuli.cache` (predictions and renders stored under digests of what
 they depend on, so an unchanged clip is reused), :mod:`stimuli.compose` (what each stimulus
 shows), :mod:`stimuli.render` and :mod:`stimuli.encode` (the clip files) and
-:mod:`stimuli.renderings` (the judged tests' whole-clip renderings and A/B pairs),
+:mod:`stimuli.renderings` (the judged tests' whole-clip renderings and pairs),
 :mod:`stimuli.assemble` (bundle and key, staged and swapped in; a folder that holds another build
 is refused unless ``replace_existing``). Every file is written under a temporary name and renamed
 when complete.
@@ -120,7 +120,8 @@ def _render_missing(p: Plan, composed: dict[str, Composed], renders: dict[str, P
 
 def _make_pairs(p: Plan, tests: TestsPlan, renders: dict[str, Path], digests: dict[str, str], cache: Path,
                 report: BuildReport) -> dict[str, Path]:
-    """Every A/B pair video composed from its renderings (or reused from the cache); {id: file}."""
+    """Every pair video (of the paired test types) composed from its renderings (or reused from the
+    cache); {id: file}."""
     out = {}
     for q in tests.pairs:
         d = digests[q.id] = pair_digest(digests[q.a.id], digests[q.b.id], q.layout, p.study.encode)
@@ -128,7 +129,7 @@ def _make_pairs(p: Plan, tests: TestsPlan, renders: dict[str, Path], digests: di
         if out[q.id].is_file():
             report.reused.append(q.id)
             continue
-        log.info("composing A/B pair %s (%s: %s | %s, %s)", q.id, q.a.planned.clip.name, q.a.condition,
+        log.info("composing pair %s (%s: %s | %s, %s)", q.id, q.a.planned.clip.name, q.a.condition,
                  q.b.condition, q.layout)
         make_pair(q, renders, out[q.id], p.study.encode)
         report.rendered.append(q.id)

@@ -1,4 +1,4 @@
-"""Paired stimuli for the A/B test (``conventions.paradigms.ab``): two renderings of the same
+"""Paired stimuli for the paired test types (``PAIRED`` in :mod:`stimuli.paradigms`): two renderings of the same
 speech composed into one MP4, side by side (``a`` on the left) or one after the other (``a``
 first, then ``gap_s`` seconds of the background colour, then ``b``), so that a plain video player
 shows the pair in sync and a participant's browser or app needs no second player.
@@ -8,7 +8,7 @@ must also have the same number of frames. The audio is ``a``'s (both renderings 
 speech); sequentially, each rendering keeps its own audio with silence in the gap. The result is
 written with :func:`stimuli.encode.write_mp4` (H.264 yuv420p + AAC 48 kHz mono, no tags).
 
-The build composes every A/B test's pairs with them (:mod:`stimuli.renderings`).
+The build composes every paired test's pairs with them (:mod:`stimuli.renderings`).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Stimuli of the judged tests (:data:`conventions.paradigms.JUDGED`): whole-clip renderings and
-A/B pairs.
+the paired types' pairs.
 
 - **Whole-clip rendering**: one per item (a clip of the study) and system. For a condition, the
   model-driven shapes follow that condition's track over the whole clip (no switched intervals, no
@@ -7,10 +7,11 @@ A/B pairs.
   and the head motion are the item's own, drawn from the same seed as its detection versions, so
   the renderings of one item differ only in what the systems drive. Same build, rig, framing and
   encoding as the detection clips; rendered and cached like them (:mod:`stimuli.cache`).
-- **A/B pair**: two renderings of one item composed into one video (:mod:`stimuli.pairs`), side by
-  side or one after the other as the test's ``layout`` says; both orders of every pair are made, so
-  each participant's orientation (``conventions.paradigms.ab.trials``) has its video. Cached under
-  a digest of the two renderings and the layout.
+- **Pair** (a ``PAIRED`` type's video, :mod:`stimuli.paradigms`): two renderings of one item composed
+  into one video (:mod:`stimuli.pairs`), side by side or one after the other as the type's
+  ``layout`` says; both orders of every pair are made, so each participant's orientation
+  (``conventions.paradigms._pairs``) has its video. Cached under a digest of the two renderings
+  and the layout.
 
 Which systems a test compares: its ``conditions`` where the type has that parameter (A/B; default
 every condition), plus captured motion where the type's plugin says so (:mod:`stimuli.paradigms`:

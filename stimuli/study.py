@@ -38,9 +38,9 @@ Top level::
     source = "model"             # "model", "ridge", "tracks", "command" or "mismatched"
 
     [[tests]]                    # optional: the perceptual tests, in the order they run (default:
-    type = "detection"           # the paper's detection test alone); "ab", "rating", "mushra",
-                                 # "real_or_generated" with their parameters (conventions.paradigms;
-                                 # their stimuli: stimuli.renderings)
+    type = "detection"           # the paper's detection test alone); or a judged type with its
+                                 # parameters (conventions.paradigms: "ab", "rating", "mushra",
+                                 # "real_or_generated", "ccr"; their stimuli: stimuli.paradigms)
 
     [practice]                   # one clip, same keys as a [[clips]] table
     [[clips]]

@@ -19,8 +19,9 @@ carries ``simulated_input`` (plan source or seed, rate), so the log cannot pass 
           while the clip plays (its ``[`` and ``]`` pressed on the frames at its start and end) or
           while paused (entered on the timeline); absent: every stretch while paused
     answers: {<test>: {<stimulus id>: answer}}   optional: a judged test's answers (test: its place
-          in the session's tests, "0", "1", ...): "a" | "b" | "none" (A/B), a score (ratings), or
-          [answer, confidence or null] (real-or-generated)
+          in the session's tests, "0", "1", ...), the value of the type's answer
+          (``study_app.paradigms``: "a" | "b" | "none" for A/B, a score for ratings and CCR, one per
+          sample for MUSHRA, [answer, confidence or null] for real-or-generated)
     source: {...}   free-form: what produced the plan (model, parameters, seed)
 
 Stimuli or phases the plan leaves out are watched without marking; a judged trial the plan does

@@ -12,10 +12,11 @@ Left/Right seek 1 s, Home/End to the start/end, ``[`` and ``]`` set the start an
 interval at the playhead, Delete removes the interval under it, the mouse edits the timeline,
 Enter confirms), ``break`` and ``end`` (writes ``session_end``); for a judged test (every type
 of :data:`conventions.paradigms.STEPS`), ``test_intro`` (its question and keys; Enter begins) and
-``trial`` (the clip plays; once it has played to its end the answer keys or buttons answer: A / B
-(and N, no preference) for A/B, 1-5 for ACR ratings, Left/Right then S (or the button) for the
-slider, C / G then 1-5 for the confidence for real-or-generated; R plays it again up to the test's
-``max_plays``). Enter and Space never answer a trial, and no button takes the keyboard focus.
+``trial`` (the clip plays; once it has played to its end the answer keys or buttons its type's
+plugin gives answer (:mod:`study_app.paradigms`), or Left/Right then S (or the button) on a
+slider, then a confidence 1-5 where the test asks; R plays it again up to the test's
+``max_plays``) or ``screen`` (several clips on one screen, MUSHRA's: :class:`MushraStep`).
+Enter and Space never answer a trial, and no button takes the keyboard focus.
 
 Media time of an event: ``QVideoFrame.startTime()`` (microseconds) of the last frame the video
 sink delivered before the event, not ``QMediaPlayer.position()``.

@@ -2,10 +2,11 @@
 :data:`conventions.paradigms.JUDGED`): one definition for the desktop app (:mod:`study_app.steps`) and the page
 (the server sends it with the plan, :mod:`study_app.online`). No Qt.
 
-Keys: A / B (and N: no preference) for A/B; 1-5 for ACR ratings (lowest first); the slider moves
-with Left/Right or the pointer and is submitted with S or its button, once moved; C / G, then a
-confidence 1-5 when the test asks, for real-or-generated. R plays the clip again while the test's
-``max_plays`` allow. Enter and Space answer nothing.
+Keys: each type's plugin gives its answers (:mod:`study_app.paradigms`: A / B and N for A/B, 1-5
+for ACR ratings, 1-7 for CCR, C / G for real-or-generated); the slider moves with Left/Right or
+the pointer and is submitted with S or its button, once moved; a confidence 1-5 follows where
+the test asks. R plays the clip again while the test's ``max_plays`` allow. Enter and Space
+answer nothing.
 """
 
 from __future__ import annotations
