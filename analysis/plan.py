@@ -14,8 +14,9 @@ analysis report --plan plan.json``). The format is owned here.
     tests [{family, size, members, method}]   (analysis.results.holm_families),
     model_comparison [terms tested by likelihood ratio],
     secondary [analyses reported beside the planned tests],
-    perceptual_tests [{type, parameters, analysis}]   (the study's [[tests]] in their order:
-                      conventions.paradigms, analysis.paradigms)
+    perceptual_tests [{type, parameters, analysis, systems, models}]   (the study's [[tests]] in
+                      their order: conventions.paradigms; a judged type's systems compared, captured
+                      first, and its plugin's section: analysis.paradigms ``plan_section``)
 
 A plan file is never overwritten. Reading one checks its format and every field the comparison
 uses; a plan that is not one is refused with the file and the field named.
@@ -32,7 +33,7 @@ from pathlib import Path
 from conventions.errors import InputError
 from conventions.files import sha256_file, write_json_atomic
 
-from .paradigms import PLANS
+from .paradigms import PLANS, PLUGINS
 from .results import ReportSettings, holm_families
 
 PLAN_FORMAT = "facestudy.analysis-plan"
@@ -101,8 +102,21 @@ def make_plan(study_path, settings: ReportSettings, participants: int, *, rule: 
             "secondary": ["Wilcoxon signed-rank tests", "cluster bootstraps", "segment d' and c",
                           "the main results at reaction lags " + ", ".join(f"{x:g}" for x in TABLE_LAGS) + " s",
                           "per-item rates", "observer parameters with bootstrap intervals", "power per condition"],
-            "perceptual_tests": [{"type": kind, "parameters": params, "analysis": PLANS[kind]}
-                                 for kind, params in design.tests]}
+            "perceptual_tests": [test_section(kind, params, design.conditions) for kind, params in design.tests]}
+
+
+def test_section(kind: str, params: dict, conditions) -> dict:
+    """A perceptual test's section of the plan: its type and parameters, and for a judged type the
+    systems it compares (captured motion first) and its plugin's section (the analysis and its
+    models, :mod:`analysis.paradigms`)."""
+    from types import SimpleNamespace
+
+    from stimuli.renderings import compared
+
+    if kind not in PLUGINS:  # the detection test: the plan's other fields
+        return {"type": kind, "parameters": params, "analysis": PLANS[kind]}
+    systems = compared(kind, SimpleNamespace(**params), tuple(conditions))
+    return {"type": kind, "parameters": params, "systems": systems, **PLUGINS[kind].plan_section(params, systems)}
 
 
 def write_plan(doc: dict, out) -> Path:
@@ -158,9 +172,17 @@ def _same(a, b) -> bool:
 
 def deviations(plan: dict, r) -> list[dict]:
     """Every way the analysis ``r`` (:class:`analysis.results.StudyResults`) departs from the plan:
-    [{what, planned, actual, note}], in the plan's order: each setting, the design (conditions,
-    phases), the number of participants analysed, the test families' sizes, and the fitted models
-    where a fallback changed them (noted as the plan's rule)."""
+    [{what, planned, actual, note}], in the plan's order: each setting; for the detection test the
+    design (conditions, phases), the number of participants analysed, the test families' sizes,
+    and the fitted models where a fallback changed them (noted as the plan's rule); then each
+    judged test (:func:`judged_deviations`)."""
+    out = _setting_deviations(plan, r)
+    if r.detection:
+        out += _detection_deviations(plan, r)
+    return out + judged_deviations(plan, r)
+
+
+def _setting_deviations(plan: dict, r) -> list[dict]:
     out = []
     used = asdict(r.settings)
     by_rule = plan.get("settings", {}).get("lag_rule") == "practice-median"  # the lag is the rule's
@@ -169,6 +191,11 @@ def deviations(plan: dict, r) -> list[dict]:
             continue
         if name in used and not _same(planned, used[name]):
             out.append({"what": f"setting {name}", "planned": planned, "actual": used[name], "note": ""})
+    return out
+
+
+def _detection_deviations(plan: dict, r) -> list[dict]:
+    out = []
     study = plan.get("study", {})
     if list(study.get("conditions", [])) != list(r.key.conditions):
         out.append({"what": "conditions", "planned": study.get("conditions"), "actual": list(r.key.conditions),
@@ -198,4 +225,45 @@ def deviations(plan: dict, r) -> list[dict]:
             out.append({"what": f"{name} random part", "planned": random_formula(study.get("conditions", [])),
                         "actual": actual,
                         "note": f"the plan's fallback rule: {m.fallback}"})
+    return out
+
+
+def _plain(value):
+    """A value as JSON holds it (tuples as lists), for comparing planned and used parameters."""
+    return json.loads(json.dumps(value))
+
+
+def judged_deviations(plan: dict, r) -> list[dict]:
+    """Each planned perceptual test against what the report analysed (its plugin's section of the
+    plan): a test not run or of another type, a parameter changed, other systems compared, another
+    number of participants than planned, and a planned model not fitted (with the reason its
+    notes give); a judged test the plan does not name."""
+    out = []
+    planned_n = (plan.get("participants") or {}).get("planned")
+    tests = [t for t in plan.get("perceptual_tests", []) if isinstance(t, dict)]
+    by_index = {res.index: res for res in r.judged}
+    for k, t in enumerate(tests):
+        kind, what = t.get("type"), f"test {k + 1} ({t.get('type')})"
+        if kind not in PLUGINS:
+            if not r.detection:
+                out.append({"what": what, "planned": "run", "actual": "not run", "note": ""})
+            continue
+        res = by_index.get(k)
+        if res is None or res.type != kind:
+            out.append({"what": what, "planned": kind, "actual": res.type if res else "not in the key", "note": ""})
+            continue
+        used = _plain(asdict(res.params))
+        out += [{"what": f"{what} parameter {name}", "planned": value, "actual": used[name], "note": ""}
+                for name, value in (t.get("parameters") or {}).items() if name in used and not _same(value, used[name])]
+        if "systems" in t and list(t["systems"]) != list(res.conditions):
+            out.append({"what": f"{what} systems", "planned": t["systems"], "actual": list(res.conditions),
+                        "note": "the key's systems differ from the plan's"})
+        n = int(res.responses["participant"].nunique()) if len(res.responses) else 0
+        if planned_n is not None and n != planned_n:
+            out.append({"what": f"{what} participants analysed", "planned": planned_n, "actual": n, "note": ""})
+        not_fitted = dict(x.split(" not fitted: ", 1) for x in res.notes if " not fitted: " in x)
+        out += [{"what": f"{what} {model}", "planned": "fitted", "actual": "not fitted", "note": not_fitted[model]}
+                for model in t.get("models", []) if model in not_fitted]
+    out += [{"what": f"test {res.index + 1} ({res.type})", "planned": "not in the plan", "actual": "run", "note": ""}
+            for res in r.judged if res.index >= len(tests)]
     return out

@@ -266,8 +266,10 @@ def _judged_stats(r: StudyResults, plan=None) -> dict:
                       "invalid_viewings": [], "clamped_marks": 0},
              "perceptual_tests": stats_records(r.judged)}
     if plan is not None:
+        from .plan import deviations
+
         stats["plan"] = {"path": str(plan.path), "sha256": plan.sha256, "created": plan.doc.get("created", ""),
-                         "deviations": []}
+                         "deviations": deviations(plan.doc, r)}
     return stats
 
 

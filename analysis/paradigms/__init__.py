@@ -25,6 +25,9 @@ the registry and names no type. A plugin holds
   ``res.notes`` (nothing rendered);
 - ``sentences(res)`` and ``figure(res)``: their rendering, APA sentences and an
   :class:`~analysis.paradigms._plugin.IntervalFigure` (:func:`analysis.figures.judged` draws it);
+- ``plan_section(params, systems)``: its section of the analysis plan (``analysis``, the PLAN in
+  words, and ``models``, the models it fits, by the names its notes give them), against which
+  :func:`analysis.plan.deviations` checks the report;
 - ``simulated(step, params, q, rng, observers, u, v_item)``: a simulated judge's answers to one
   of its trials, by clip (:func:`.simulate.plan_answers` asks each type's plugin).
 """

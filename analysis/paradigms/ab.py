@@ -179,6 +179,13 @@ PLAN = ("per pair of conditions the share preferring each (exact Clopper-Pearson
 RESPONSE_COLUMNS = ["participant", "trial", "item", "a", "b", "choice", "rt_ms", "plays"]
 
 
+def plan_section(params: dict, systems: list[str]) -> dict:
+    """Its section of the analysis plan: the analysis in words and the models it fits (the
+    Bradley-Terry model with three or more systems)."""
+    return {"analysis": PLAN, "models": (["Bradley-Terry model"] if len(systems) > 2 else [])
+            + ["logistic mixed model of the choice"]}
+
+
 def rows(participant: str, d: dict, key) -> list[dict]:
     """A trial record's row of the responses table (its stimuli joined to the key's conditions)."""
     a, b = key.renderings[d["stimulus_a"]], key.renderings[d["stimulus_b"]]

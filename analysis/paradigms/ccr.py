@@ -113,6 +113,11 @@ PLAN = ("per pair of conditions the mean preference score (the second's CCR scor
 RESPONSE_COLUMNS = ["participant", "trial", "item", "a", "b", "score", "rt_ms", "plays"]
 
 
+def plan_section(params: dict, systems: list[str]) -> dict:
+    """Its section of the analysis plan: the analysis in words and the model it fits."""
+    return {"analysis": PLAN, "models": ["linear mixed model of the CCR scores"]}
+
+
 def rows(participant: str, d: dict, key) -> list[dict]:
     """A trial record's row of the responses table (its stimuli joined to the key's conditions)."""
     a, b = key.renderings[d["stimulus_a"]], key.renderings[d["stimulus_b"]]

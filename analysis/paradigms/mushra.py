@@ -80,6 +80,11 @@ PLAN = ("post-screening (ITU-R BS.1534-3: hidden reference below reference_min o
 RESPONSE_COLUMNS = ["participant", "trial", "item", "condition", "score", "rt_ms"]
 
 
+def plan_section(params: dict, systems: list[str]) -> dict:
+    """Its section of the analysis plan: the analysis in words (no model is fitted)."""
+    return {"analysis": PLAN, "models": []}
+
+
 def rows(participant: str, d: dict, key) -> list[dict]:
     """A trial record's rows of the responses table, one per sample rated."""
     out = []

@@ -131,6 +131,14 @@ PLAN = ("mean opinion score per condition over participants' means (t 95% CI); e
 RESPONSE_COLUMNS = ["participant", "trial", "item", "condition", "score", "rt_ms", "plays"]
 
 
+def plan_section(params: dict, systems: list[str]) -> dict:
+    """Its section of the analysis plan: the analysis in words and the models it fits (the CLMM
+    on the ACR scale)."""
+    acr = params.get("scale", "acr5") == "acr5" and len(systems) >= 2
+    return {"analysis": PLAN, "models": ["linear mixed model of the scores"]
+            + (["cumulative link mixed model of the ratings"] if acr else [])}
+
+
 def rows(participant: str, d: dict, key) -> list[dict]:
     """A trial record's row of the responses table (its stimulus joined to the key's condition)."""
     s = key.renderings[d["stimulus"]]

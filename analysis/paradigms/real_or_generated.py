@@ -68,6 +68,11 @@ PLAN = ("per generated condition d' and c against captured motion (log-linear co
 RESPONSE_COLUMNS = ["participant", "trial", "item", "condition", "answer", "confidence", "rt_ms", "plays"]
 
 
+def plan_section(params: dict, systems: list[str]) -> dict:
+    """Its section of the analysis plan: the analysis in words (no model is fitted)."""
+    return {"analysis": PLAN, "models": []}
+
+
 def rows(participant: str, d: dict, key) -> list[dict]:
     """A trial record's row of the responses table (its stimulus joined to the key's condition)."""
     s = key.renderings[d["stimulus"]]
