@@ -89,7 +89,7 @@ echo "  $OUT/predict/*.csv               face tracks predicted from speech (Live
 echo "  $OUT/study/bundle/               blinded bundle for participant machines (manifest.json, clips/*.mp4)"
 echo "  $OUT/study/key/                  the hidden key (key.json), schedules.csv, previews/*.png"
 echo "  $OUT/plans/P0NN.json             what each simulated observer marks (model and seed inside)"
-echo "  $OUT/sessions/P0NN/*.jsonl       the app's session logs (format: study_app/log.py)"
+echo "  $OUT/sessions/P0NN/*.jsonl       the app's session logs (format: study_app/protocol/log.py)"
 echo "  $OUT/sessions/W000N/*.jsonl      two browser sessions (python -m study_app serve, headless Chromium)"
 echo "  $OUT/plan.json                    the analysis plan, written before the sessions"
 echo "  $OUT/report/report.html          the analysis report; tables/*.csv and stats.json beside it"

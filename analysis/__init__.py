@@ -1,17 +1,19 @@
 """Scoring and statistics: detection rate (eq. 7), ambiguity (eq. 8), detection theory, equivalence
-tests and mixed models over session logs and the hidden key. Imports without torch, pyrender or
-the rig (an analyst's machine needs only numpy, scipy, pandas, statsmodels and matplotlib).
+tests, mixed models and the judged tests, over session logs and the hidden key. Imports without
+torch, pyrender or the rig (an analyst's machine needs only numpy, scipy, pandas, statsmodels and
+matplotlib).
 
-Data flow, one module per step:
+Wings, bottom first (each a sub-package whose docstring says what it holds); a module imports
+from its own wing and lower ones only (``tests/test_project_imports.py``):
 
-- :mod:`analysis.load`: the key (``stimuli.bundle``) and session logs (``study_app.log``), checked;
-- :mod:`analysis.intervals`, :mod:`analysis.scoring`, :mod:`analysis.sdt`: exact interval
-  arithmetic, eqs. 7-8, the event view, segment d' and c;
-- :mod:`analysis.table`: tidy participant x clip x phase scores, participant aggregates, lag sweep,
-  catch-interval checks;
-- :mod:`analysis.stats` (paired t, Wilcoxon, TOST, Holm), :mod:`analysis.mixed` (crossed random
-  intercepts), :mod:`analysis.bootstrap` (cluster bootstrap), :mod:`analysis.power`;
-- :mod:`analysis.observers`: simulated observers writing app-format logs;
-- :mod:`analysis.report` (with :mod:`analysis.figures`, :mod:`analysis.apa`): report.html,
-  tables/*.csv, stats.json; ``python -m analysis report|simulate|power``.
+- base: :mod:`analysis.stats` (paired t, Wilcoxon, TOST, Holm) and :mod:`analysis.apa` (numbers
+  as APA style writes them);
+- :mod:`analysis.scoring`: the key and logs, checked; eqs. 7-8; segment d' and c; the tidy tables;
+- :mod:`analysis.models`: the mixed models, likelihood-ratio tests, bootstraps;
+- :mod:`analysis.judged`: the judged tests, one plugin per type;
+- :mod:`analysis.simulation`: simulated observers and judges, power;
+- :mod:`analysis.results` (with :mod:`analysis.sensitivity`, :mod:`analysis.robustness`): the
+  whole analysis of a study as one results object;
+- :mod:`analysis.report`: report.html, tables/*.csv, stats.json and the analysis plan;
+  ``python -m analysis report|plan|simulate|power``.
 """

@@ -16,7 +16,7 @@ log = logging.getLogger("analysis")
 def _model(args):
     from dataclasses import replace
 
-    from .observers import ObserverModel
+    from analysis.simulation.observers import ObserverModel
 
     m = ObserverModel()
     first, repeated = [], []
@@ -46,14 +46,14 @@ def _session_settings(bundle: Path | None) -> dict:
     """The bundle's session settings that shape a simulated session (phases, breaks)."""
     if bundle is None:
         return {}
-    from stimuli.bundle import read_manifest
+    from stimuli.bundle.manifest import read_manifest
 
     session = read_manifest(bundle).session
     return {"phases": tuple(session.phases), "break_every": session.break_every}
 
 
 def _settings(args):
-    from .results import ReportSettings
+    from analysis.results import ReportSettings
 
     return ReportSettings(lag_s=args.lag, lag_repeated_s=args.lag_repeated,
                           margin=args.margin, alpha=args.alpha, tolerance_s=args.tolerance,
@@ -65,7 +65,7 @@ def _settings(args):
 
 
 def _report(args) -> int:
-    from .report import build_report
+    from analysis.report.write import build_report
 
     stats = build_report(args.key, args.logs, args.out, _settings(args), bundle=args.bundle, plan=args.plan)
     for line in stats.get("text", [])[:3] + [t for j in stats.get("perceptual_tests", []) for t in j["text"][:1]]:
@@ -81,10 +81,10 @@ def _report(args) -> int:
 
 
 def _plan(args) -> int:
-    from .plan import make_plan, write_plan
+    from analysis.report.analysis_plan import make_plan, write_analysis_plan
 
     doc = make_plan(args.study, _settings(args), args.participants, rule=args.rule)
-    out = write_plan(doc, args.out)
+    out = write_analysis_plan(doc, args.out)
     log.info("analysis plan of study %s written to %s: %d participants, margin %g, alpha %g, %d test families; "
              "give it to the report with --plan %s", doc["study"]["study_id"], out, args.participants,
              doc["margin"], doc["alpha"], len(doc["tests"]), out)
@@ -92,9 +92,8 @@ def _plan(args) -> int:
 
 
 def _simulate(args) -> int:
-    from stimuli.key import read_key
-
-    from .observers import participant_codes, write_logs, write_plans
+    from analysis.simulation.observers import participant_codes, write_logs, write_plans
+    from stimuli.bundle.key import read_key
 
     key = read_key(args.key)
     codes = participant_codes(args.participants, args.first, args.prefix)
@@ -115,9 +114,8 @@ def _simulate(args) -> int:
 
 def _power(args) -> int:
 
-    from stimuli.key import read_key
-
-    from .power import power_analysis
+    from analysis.simulation.power import power_analysis
+    from stimuli.bundle.key import read_key
 
     key = read_key(args.key)
     r = power_analysis(key, _model(args), margin=args.margin, phase=args.phase, ns=args.n, pool=args.pool,
@@ -142,7 +140,7 @@ def _judges(text: str | None):
     """The simulated judges of ``--quality NAME=Q,...`` (None: the default)."""
     if not text:
         return None
-    from .paradigms.simulate import Observers
+    from analysis.simulation.judges import Observers
 
     quality = {}
     for part in text.split(","):
@@ -155,13 +153,13 @@ def _judges(text: str | None):
 
 
 def _observer_args(p: argparse.ArgumentParser, *, null: bool = False) -> None:
-    """The observer model's options, defaults from :class:`analysis.observers.ObserverModel`;
+    """The observer model's options, defaults from :class:`analysis.simulation.observers.ObserverModel`;
     ``null``: predicted motion not noticed by default (hit probabilities 0, for power analysis)."""
-    from .observers import ObserverModel
+    from analysis.simulation.observers import ObserverModel
 
     m = ObserverModel()
     hit, hit_r = (0.0, 0.0) if null else (m.first.hit_prob, m.repeated.hit_prob)
-    g = p.add_argument_group("observer model (analysis/observers.py)")
+    g = p.add_argument_group("observer model (analysis/simulation/observers.py)")
     g.add_argument("--hit-prob", type=float, default=hit, help="first viewing: probability of noticing a "
                    "predicted interval (default %(default)g)")
     g.add_argument("--hit-prob-repeated", type=float, default=hit_r, help="repeated viewing (default %(default)g)")
@@ -186,7 +184,7 @@ def _observer_args(p: argparse.ArgumentParser, *, null: bool = False) -> None:
 def _settings_args(r: argparse.ArgumentParser) -> None:
     """The analysis settings' options, shared by ``report`` and ``plan`` (defaults from
     :class:`analysis.results.ReportSettings`)."""
-    from .results import ReportSettings
+    from analysis.results import ReportSettings
 
     d = ReportSettings()
     r.add_argument("--lag", type=float, default=d.lag_s, help="first viewing's reaction lag in seconds: marks are "
@@ -260,7 +258,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="seed (recorded in every log)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     s.add_argument("--quality", metavar="NAME=Q,...", help="with --plans, for a key with judged tests (A/B, ratings, "
-                   "real-or-generated): each system's latent quality on the logit scale (analysis/paradigms/"
+                   "real-or-generated): each system's latent quality on the logit scale (analysis/judged/paradigms/"
                    "simulate.py; default captured=1, every condition 0)")
     _observer_args(s)
     s.set_defaults(run=_simulate)

@@ -115,8 +115,8 @@ def tost(r: dict, family: str = "") -> str:
 def sentences(tests, bootstrap, mixed=None, glmm=None, lrt=None, *, pooled=(), robust: bool = True) -> list[str]:
     """The report's results in sentences: per contrast the paired t, Wilcoxon and TOST results
     (rows of :func:`analysis.stats.compare`), per bootstrap row its CI, per fixed effect of each
-    mixed model (:class:`analysis.mixed.MixedResult`, or None) its estimate, per likelihood-ratio
-    test (:func:`analysis.lrt.likelihood_ratio_tests`) its result. ``pooled``: the conditions
+    mixed model (:class:`analysis.models.mixed.MixedResult`, or None) its estimate, per likelihood-ratio
+    test (:func:`analysis.models.lrt.likelihood_ratio_tests`) its result. ``pooled``: the conditions
     whose predicted intervals the pooled tests pool (two or more are named in each sentence);
     ``robust``: the GLMM's coefficients are tested with their cluster-robust standard errors."""
     out = []
@@ -152,7 +152,7 @@ def _names(names) -> str:
 
 
 def model_sentences(m, robust: bool = False) -> list[str]:
-    """A study model (:class:`analysis.mixed.MixedResult`): one sentence saying what it is, then
+    """A study model (:class:`analysis.models.mixed.MixedResult`): one sentence saying what it is, then
     one per fixed effect but the intercept; with ``robust`` (a GLMM with cluster-robust standard
     errors) each coefficient's test and CI are the robust ones, t on participants - 1 df."""
     binomial = m.family == "binomial"
@@ -182,7 +182,7 @@ def model_sentences(m, robust: bool = False) -> list[str]:
 
 
 def lrt_sentences(lrt) -> list[str]:
-    """Each likelihood-ratio test (rows of :func:`analysis.lrt.likelihood_ratio_tests`)."""
+    """Each likelihood-ratio test (rows of :func:`analysis.models.lrt.likelihood_ratio_tests`)."""
     out = []
     for r in lrt.to_dict(orient="records"):
         if r.get("note"):

@@ -1,6 +1,6 @@
 """The analysis of a study, as one results object: :func:`analyse` loads the key and the logs,
 scores every viewing, applies the exclusion rule and runs every statistic; it writes nothing.
-Writers of its HTML, JSON and CSV forms are in :mod:`analysis.report` (as statsmodels keeps its
+Writers of its HTML, JSON and CSV forms are in :mod:`analysis.report.write` (as statsmodels keeps its
 results classes apart from their summaries).
 
 Settings are :class:`ReportSettings`, whose defaults are the command line's
@@ -19,10 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.scoring.load import load_sessions
+from analysis.scoring.table import DEFAULT_LAG_S
 from conventions.errors import InputError
-
-from .load import load_sessions
-from .table import DEFAULT_LAG_S
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +77,7 @@ class ReportSettings:
     n_boot: int = 2000  # bootstrap resamples
     seed: int = 0  # seed of every resampling
     power_target: float = 0.8
-    strict: bool = False  # refuse the whole study for one bad log, instead of excluding it (analysis.load)
+    strict: bool = False  # refuse the whole study for one bad log, instead of excluding it (analysis.scoring.load)
     include_silent: bool = False  # score sessions recorded without sound (simulations, demos)
     # which standard errors the GLMM's tests of coefficients use: "cluster-robust" (CR1 by participant,
     # t on participants - 1 df: holds under overdispersion) or "model" (the Laplace Hessian, Wald z)
@@ -117,13 +116,13 @@ class StudyResults:
 
     settings: ReportSettings
     key_file: Path
-    sessions: object  # analysis.load.Sessions: the key and the logs as loaded
-    scores: object  # participant x clip x phase (analysis.table.score_table)
+    sessions: object  # analysis.scoring.load.Sessions: the key and the logs as loaded
+    scores: object  # participant x clip x phase (analysis.scoring.table.score_table)
     catches: object
     participants: object  # participant x phase aggregates
     excluded: dict[str, str]  # participant -> why left out
     tests: object  # analysis.stats.compare
-    mixed: object | None  # analysis.mixed.MixedResult (the LMM), or None when not fitted
+    mixed: object | None  # analysis.models.mixed.MixedResult (the LMM), or None when not fitted
     mixed_not_fitted: str | None
     bootstrap: object
     lag_sweep: object
@@ -133,22 +132,22 @@ class StudyResults:
     power: dict  # analytic participants needed
     power_curve: dict | None = None  # a simulated power curve, when one is attached
     timings: dict[str, float] = field(default_factory=dict)
-    condition_scores: object = None  # participant x clip x phase x condition (analysis.table.condition_scores)
-    conditions: object = None  # participant x phase x condition (analysis.table.condition_participant_table)
+    condition_scores: object = None  # participant x clip x phase x condition (analysis.scoring.table.condition_scores)
+    conditions: object = None  # participant x phase x condition (analysis.scoring.table.condition_participant_table)
     condition_tests: object = None  # each condition vs ambiguity (analysis.stats.compare_conditions)
     condition_pairs: object = None  # every pair of conditions (analysis.stats.condition_pairs)
-    condition_bootstrap: object = None  # per condition (analysis.bootstrap.condition_bootstrap); None: one condition
-    glmm: object | None = None  # analysis.mixed.MixedResult (the binomial GLMM, the primary model), or None
+    condition_bootstrap: object = None  # per condition (models.bootstrap.condition_bootstrap); None: one condition
+    glmm: object | None = None  # analysis.models.mixed.MixedResult (the binomial GLMM, the primary model), or None
     glmm_not_fitted: str | None = None
-    lrt: object = None  # analysis.lrt.likelihood_ratio_tests
-    criteria: dict = field(default_factory=dict)  # analysis.lrt.criteria
-    lag_table: object = None  # the main results at reaction lags 0.3-0.9 s (analysis.table.lag_table)
-    items: object = None  # per item x phase x type rates (analysis.table.item_rates)
-    judged: list = field(default_factory=list)  # analysis.judged.JudgedResult per judged test
+    lrt: object = None  # analysis.models.lrt.likelihood_ratio_tests
+    criteria: dict = field(default_factory=dict)  # analysis.models.lrt.criteria
+    lag_table: object = None  # the main results at reaction lags 0.3-0.9 s (analysis.scoring.table.lag_table)
+    items: object = None  # per item x phase x type rates (analysis.scoring.table.item_rates)
+    judged: list = field(default_factory=list)  # analysis.judged.analyse.JudgedResult per judged test
     sensitivity: object = None  # each planned test under every model and lag (analysis.sensitivity)
-    lag_choice: object = None  # analysis.latency.LagChoice: the lag used, its rule, the latencies measured
+    lag_choice: object = None  # analysis.scoring.latency.LagChoice: the lag used, its rule, the latencies measured
     exclusions: object = None  # the planned tests with and without the excluded and duplicates (analysis.robustness)
-    speech_states: object = None  # detection per condition, speech state and viewing (analysis.speech_state)
+    speech_states: object = None  # detection per condition, speech state and viewing (analysis.models.speech_state)
     glmm_state: object = None  # the GLMM with speech state as a fixed effect, where both states occur
     glmm_state_why: str | None = None  # why it was not fitted
 
@@ -190,7 +189,7 @@ def analyse(key_path, logs_dirs, settings: ReportSettings = ReportSettings(), *,
     lap = _Laps()
     sessions = _load(key_file(key_path), logs_dirs, bundle, s)
     lap("load and check logs")
-    from .judged import analyse_judged
+    from analysis.judged.analyse import analyse_judged
 
     with _heap_frozen():
         judged = analyse_judged(sessions, seed=s.seed, n_boot=s.n_boot)
@@ -228,8 +227,8 @@ def _score(sessions, s: ReportSettings):
     rule applied before any scored clip is scored, then every viewing scored."""
     from dataclasses import replace
 
-    from .latency import choose_lag
-    from .table import score_tables, single_condition_scores
+    from analysis.scoring.latency import choose_lag
+    from analysis.scoring.table import score_tables, single_condition_scores
 
     lag_choice = choose_lag(sessions, s)
     if lag_choice.lag_s != s.lag_s:
@@ -248,9 +247,8 @@ def _score(sessions, s: ReportSettings):
 def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyResults:
     import pandas as pd
 
-    from .bootstrap import cluster_bootstrap
-    from .stats import compare, compare_conditions, condition_pairs
-    from .table import (
+    from analysis.models.bootstrap import cluster_bootstrap
+    from analysis.scoring.table import (
         SWEEP_LAGS,
         TABLE_LAGS,
         catch_table,
@@ -262,6 +260,7 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
         marks_table,
         participant_table,
     )
+    from analysis.stats import compare, compare_conditions, condition_pairs
 
     s, lag_choice, scores, cond_scores = _score(sessions, s)
     kw = {"exclude_transitions": s.exclude_transitions, "exclude_catch": s.exclude_catch}
@@ -293,7 +292,7 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
     pairs = condition_pairs(conditions, seed=s.seed, n_boot=s.n_boot)
     cond_boot = None
     if several:
-        from .bootstrap import condition_bootstrap
+        from analysis.models.bootstrap import condition_bootstrap
 
         cond_boot = condition_bootstrap(kept_cond, kept, sessions.key.conditions, n_boot=s.n_boot, seed=s.seed,
                                         alpha=s.alpha)
@@ -312,10 +311,10 @@ def _analyse(sessions, key_path, s: ReportSettings, lap, power_curve) -> StudyRe
 def _firmness(out: StudyResults, lag_choice) -> None:
     """How firm the results are: the lag beside the latencies, the sensitivity table, the
     exclusions with and without, detection by speech state (with its GLMM)."""
-    from .latency import with_scored
-    from .robustness import exclusion_table
-    from .sensitivity import sensitivity_table
-    from .speech_state import state_glmm, state_rows, state_table
+    from analysis.models.speech_state import state_glmm, state_rows, state_table
+    from analysis.robustness import exclusion_table
+    from analysis.scoring.latency import with_scored
+    from analysis.sensitivity import sensitivity_table
 
     s = out.settings
     out.lag_choice = with_scored(lag_choice, out.scores)
@@ -389,7 +388,7 @@ def _load(key_file_: Path, logs_dirs, bundle, s: ReportSettings):
     for x in sessions.excluded:
         log.warning("excluded: %s: %s", x.session, x.reason)
     if bundle is not None:
-        from stimuli.bundle import read_manifest
+        from stimuli.bundle.manifest import read_manifest
 
         manifest = read_manifest(bundle)
         if manifest.stimulus_set != sessions.key.stimulus_set:
@@ -403,7 +402,7 @@ def _load(key_file_: Path, logs_dirs, bundle, s: ReportSettings):
 
 def _excluded(scores, catches, s: ReportSettings) -> dict[str, str]:
     """Participants left out by the exclusion rule (catch-interval hit rate), with the reason."""
-    from .table import attentive
+    from analysis.scoring.table import attentive
 
     if s.min_catch_hit_rate is None:
         return {}
@@ -417,13 +416,13 @@ def _excluded(scores, catches, s: ReportSettings) -> dict[str, str]:
 
 
 def _models(kept, kept_cond, s: ReportSettings) -> dict:
-    """The LMM and the GLMM (:mod:`analysis.mixed`), their likelihood-ratio tests and criteria
-    (:mod:`analysis.lrt`); a model that cannot be fitted (too few participants or items, or its
+    """The LMM and the GLMM (:mod:`analysis.models.mixed`), their likelihood-ratio tests and criteria
+    (:mod:`analysis.models.lrt`); a model that cannot be fitted (too few participants or items, or its
     fit fails) is None with the reason."""
     import pandas as pd
 
-    from .lrt import criteria, likelihood_ratio_tests
-    from .mixed import check_data, design, long_rates
+    from analysis.models.lrt import criteria, likelihood_ratio_tests
+    from analysis.models.mixed import check_data, design, long_rates
 
     try:
         data = long_rates(kept, kept_cond)
@@ -450,7 +449,7 @@ _FIT_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
 
 def _fit_glmm(data, X):
     """(the GLMM, its final fit, None) or (None, None, why it was not fitted)."""
-    from .mixed import binomial_model
+    from analysis.models.mixed import binomial_model
 
     try:
         glmm, fit = binomial_model(None, None, data, X)
@@ -462,7 +461,7 @@ def _fit_glmm(data, X):
 
 def _fit_lmm(data, X):
     """(the LMM, None) or (None, why it was not fitted)."""
-    from .mixed import mixed_model
+    from analysis.models.mixed import mixed_model
 
     try:
         return mixed_model(None, None, data, X), None
@@ -474,7 +473,7 @@ def _fit_lmm(data, X):
 def _estimates(kept, sessions, excluded: dict, simulated: dict, s: ReportSettings, cond_scores=None):
     """Observer parameters as the data show them; beside them the known ones when every simulated
     session came from one model."""
-    from .estimates import estimate_parameters
+    from analysis.models.estimates import estimate_parameters
 
     kept_logs = [lg for lg in sessions.logs if lg.participant not in excluded]
     estimates = estimate_parameters(kept, kept_logs, sessions.key, tolerance_s=s.tolerance_s, cond_scores=cond_scores,
@@ -526,7 +525,7 @@ def _power(participants, s: ReportSettings, conditions=None) -> dict:
     sd of differences this study observed, assuming a true difference of 0 and the observed one:
     for all predicted intervals (condition "all") and, with several conditions, for each
     condition with its own sd (its detection - the ambiguity, per participant)."""
-    from .power import participants_needed
+    from analysis.simulation.power import participants_needed
 
     groups = [("all", participants)]
     if conditions is not None and conditions["condition"].nunique() > 1:

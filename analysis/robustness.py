@@ -1,6 +1,6 @@
 """The planned tests with and without the participants a rule set apart: those the preregistered
 attention rule excluded (too few catch intervals marked, ``min_catch_hit_rate``), and the possible
-duplicates (participants who started from one network address, :attr:`analysis.load.Sessions.shared_addresses`:
+duplicates (participants who started from one network address, :attr:`analysis.scoring.load.Sessions.shared_addresses`:
 every one after the first of each address is left out).
 
 Each variant reruns the planned tests (each condition's detection - ambiguity per viewing and its
@@ -30,8 +30,8 @@ def exclusion_table(r, n_boot: int = 200):
     verdicts do not)."""
     import pandas as pd
 
-    from .stats import compare_conditions
-    from .table import condition_participant_table
+    from analysis.scoring.table import condition_participant_table
+    from analysis.stats import compare_conditions
 
     nan = float("nan")
     s = r.settings

@@ -9,7 +9,7 @@ against the margin (:func:`analysis.stats.tost_verdict`), and a test of the diff
 - **t test**: the paired t test and TOST on participants' rates (:func:`analysis.stats.compare_conditions`;
   the summary's verdict; its p Holm-adjusted over the condition family);
 - **bootstrap**: the cluster bootstrap resampling participants (percentile intervals;
-  :mod:`analysis.bootstrap`); "differs from 0" where its 95% interval excludes 0;
+  :mod:`analysis.models.bootstrap`); "differs from 0" where its 95% interval excludes 0;
 - **LMM**: the linear mixed model's coefficients (REML; Wald z on the model's covariance);
 - **GLMM**: the binomial GLMM's log odds, turned into the population-averaged difference in the
   fraction of *segments* marked (each rate the mean of ``expit(eta + b)`` over the random effects b
@@ -41,14 +41,14 @@ def _root(v) -> float:
 
 
 def _verdict(lo: float, hi: float, margin: float) -> str:
-    from .stats import tost_verdict
+    from analysis.stats import tost_verdict
 
     v, side = tost_verdict(lo, hi, margin)
     return f"{v} ({side})" if side else v
 
 
 def _terms(fixed, condition: str) -> dict[str, int]:
-    """Row indices of the coefficients one contrast needs (:func:`analysis.mixed._terms` names)."""
+    """Row indices of the coefficients one contrast needs (:func:`analysis.models.mixed._terms` names)."""
     names = list(fixed["term"])
     want = {"intercept": "intercept (ambiguity, first viewing)", "phase": "repeated - first (captured time)",
             "type": f"{condition} - captured (first viewing)",

@@ -238,7 +238,7 @@ CONTRASTS = {
 
 
 def contrast_pairs(participants) -> dict[str, tuple[np.ndarray, np.ndarray, list[str]]]:
-    """For each contrast, (x, y, participant ids) from :func:`analysis.table.participant_table`."""
+    """For each contrast, (x, y, participant ids) from :func:`analysis.scoring.table.participant_table`."""
     out = {}
     wide = participants.pivot(index="participant", columns="phase", values=["detection", "ambiguity", "difference"])
     for phase in ("first", "repeated"):
@@ -277,7 +277,7 @@ def compare(participants, *, margin: float, alpha: float = 0.05, seed: int = 0, 
 def compare_conditions(cond_participants, *, margin: float, alpha: float = 0.05, seed: int = 0,
                        n_boot: int = 2000):
     """Each condition's detection against the ambiguity (:func:`compare`'s contrasts, on
-    :func:`analysis.table.condition_participant_table` rows of that condition), one row per
+    :func:`analysis.scoring.table.condition_participant_table` rows of that condition), one row per
     condition x contrast with a ``condition`` column; Holm over the whole family (every condition
     and contrast) for each test. With one condition the numbers are :func:`compare`'s."""
     import pandas as pd

@@ -25,7 +25,7 @@ import numpy as np
 
 
 def _frames(path: Path, scale: int = 8) -> np.ndarray:
-    from stimuli.encode import decode_frames
+    from stimuli.rendering.encode import decode_frames
 
     frames = decode_frames(path)
     return np.stack([frames[i][::scale, ::scale].astype(np.float32).mean(axis=2) for i in sorted(frames)])
@@ -50,8 +50,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--out", type=Path, default=Path("demo-output/study"), help="a build folder (OUT)")
     args = p.parse_args()
-    from stimuli.bundle import read_manifest
-    from stimuli.key import read_key
+    from stimuli.bundle.key import read_key
+    from stimuli.bundle.manifest import read_manifest
 
     key, m = read_key(args.out / "key"), read_manifest(args.out / "bundle")
     by_item: dict[str, list] = {}

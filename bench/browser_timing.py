@@ -1,5 +1,5 @@
 """Benchmark: a browser mark's logged media time against the frame on screen, in headless
-Chromium, with the frame-indexed clip of the desktop bench (``study_app.timing``): the real
+Chromium, with the frame-indexed clip of the desktop bench (``study_app.desktop.timing``): the real
 server and page, key presses and releases sent through the browser's input pipeline
 (Selenium, chromedriver) at random moments of the clip, and a probe listener (added by the
 bench, not part of the page) that, when each key event is handled, draws the video element into a
@@ -51,11 +51,11 @@ def main() -> None:
     import numpy as np
     from selenium.webdriver.common.action_chains import ActionChains
 
-    from study_app.browser import BrowserParticipant, chromium
-    from study_app.log import read_log
-    from study_app.participants import ParticipantStore
-    from study_app.server import ServerProcess
-    from study_app.timing import FPS, write_timing_bundle
+    from study_app.desktop.timing import FPS, write_timing_bundle
+    from study_app.online.browser import BrowserParticipant, chromium
+    from study_app.online.participants import ParticipantStore
+    from study_app.online.server import ServerProcess
+    from study_app.protocol.log import read_log
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -1,6 +1,6 @@
 """Benchmark: error of a mark's logged media time against the frame on screen (frames), for
 marks posted through the event queue while a clip plays offscreen in the real app
-(``study_app.timing.measure``). Prints the distribution over several runs.
+(``study_app.desktop.timing.measure``). Prints the distribution over several runs.
 
     QT_QPA_PLATFORM=offscreen .venv/bin/python -m bench.mark_timing [--runs 5]
 """
@@ -23,7 +23,7 @@ def main() -> None:
     args = p.parse_args()
     import numpy as np
 
-    from study_app.timing import measure, write_timing_bundle
+    from study_app.desktop.timing import measure, write_timing_bundle
 
     print(f"machine: {platform.node()} ({os.cpu_count()} cores); Qt platform {os.environ['QT_QPA_PLATFORM']}")
     runs = {"logged": [], "position": []}

@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 async def participant(session, url: str, token: str, plan: dict, rng: random.Random, latencies: list,
                       burst: bool, arrival_s: float = 0.0) -> int:
-    """One session through the API (as study_app/web/study.js posts it), starting at a uniform
+    """One session through the API (as study_app/online/web/study.js posts it), starting at a uniform
     random moment of the first ``arrival_s`` seconds; returns the events acknowledged."""
     await asyncio.sleep(rng.uniform(0, arrival_s))
     async def post(path, doc):
@@ -129,13 +129,13 @@ def main() -> None:
     a = p.parse_args()
     import numpy as np
 
-    from analysis.observers import ObserverModel, write_plans
-    from analysis.report import ReportSettings, build_report
-    from stimuli.key import read_key
-    from study_app.log import read_log
-    from study_app.participants import ParticipantStore
-    from study_app.server import ServerProcess
-    from study_app.simulate import read_plan
+    from analysis.report.write import ReportSettings, build_report
+    from analysis.simulation.observers import ObserverModel, write_plans
+    from stimuli.bundle.key import read_key
+    from study_app.online.participants import ParticipantStore
+    from study_app.online.server import ServerProcess
+    from study_app.protocol.input_plan import read_input_plan
+    from study_app.protocol.log import read_log
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -153,7 +153,7 @@ def main() -> None:
         pairs = ParticipantStore.in_logs(logs).new_tokens(a.participants + 1)
         codes = [c for _, c in pairs]
         write_plans(key, tmp / "plans", codes, ObserverModel(), seed=a.seed)
-        plans = {c: read_plan(tmp / "plans" / f"{c}.json")["marks"] for c in codes}
+        plans = {c: read_input_plan(tmp / "plans" / f"{c}.json")["marks"] for c in codes}
         server = ServerProcess(out / "bundle", logs).start()
         url = server.url
         try:

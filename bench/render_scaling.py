@@ -1,6 +1,6 @@
 """Benchmark: how rendering scales with worker processes and rasteriser threads. Renders the
 same real clip (the ICT rig driven by FACEGOOD take 1114_2_01, 640x480, the pipeline's look)
-four ways, in turn, several times, each in a fresh process with a :class:`~stimuli.render.RenderPool`
+four ways, in turn, several times, each in a fresh process with a :class:`~stimuli.rendering.render.RenderPool`
 started once and warmed up (as a build keeps it for all its clips; the start-up is timed apart),
 and measures the steady state's wall time and the CPU time of every process involved (from
 ``/proc``, over that phase only):
@@ -38,7 +38,7 @@ os.environ["PYOPENGL_PLATFORM"] = "egl"
 os.environ["LP_NUM_THREADS"] = sys.argv[2]
 from model import load_rig
 from bench.render_speed import weights_for
-from stimuli.render import RenderPool, RenderSettings
+from stimuli.rendering.render import RenderPool, RenderSettings
 
 def cpu_of(pids):  # seconds of CPU (user + system) of these processes so far, from /proc
     tick = os.sysconf("SC_CLK_TCK")
@@ -127,9 +127,9 @@ def stages(frames: int) -> dict[str, float]:
     os.environ["LP_NUM_THREADS"] = "1"
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     from model import load_rig
-    from stimuli import pyrender_adapter as adapter
-    from stimuli.kernels import vertex_normals
-    from stimuli.render import FaceRenderer, RenderSettings
+    from stimuli.rendering import pyrender_adapter as adapter
+    from stimuli.rendering.kernels import vertex_normals
+    from stimuli.rendering.render import FaceRenderer, RenderSettings
 
     from .render_speed import weights_for
 

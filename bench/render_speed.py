@@ -1,10 +1,10 @@
 """Benchmark: render + encode throughput (frames/s) of the stimulus pipeline vs a naive baseline,
 side by side in one process, at 640x480 and 1280x720; and peak memory against clip length.
 
-- candidate: a :class:`stimuli.render.RenderPool` of 2 worker processes (one GL context each,
+- candidate: a :class:`stimuli.rendering.render.RenderPool` of 2 worker processes (one GL context each,
   one rasteriser thread each, vertex buffers updated in place, the project's skin shader, back
   faces culled, 1.5x supersampling and the compiled box filter), streamed into
-  ``stimuli.encode.write_mp4`` in the main process. The pool is started once and kept warm, as a
+  ``stimuli.rendering.encode.write_mp4`` in the main process. The pool is started once and kept warm, as a
   build keeps it for all its clips; its start-up is timed apart;
 - baseline (the issue's naive pipeline): one process, a new pyrender mesh per frame with pyrender's
   default shader and 4x MSAA, each frame written as a PNG, then the PNGs encoded;
@@ -13,7 +13,7 @@ side by side in one process, at 640x480 and 1280x720; and peak memory against cl
 Targets: candidate >= 2x the baseline and >= 30 frames/s at 640x480 on 2 cores (issue 25). Memory: the
 candidate's peak RSS (main process + workers) for clips of 150 and 600 frames. And what ICT's eye
 layers (cornea, lacrimal fluid, eye blend, occlusion, lashes: transparent, blended) cost: one
-:class:`stimuli.render.FaceRenderer` with them and one without, rendering the same frames in
+:class:`stimuli.rendering.render.FaceRenderer` with them and one without, rendering the same frames in
 turn in this process; target at most 15% more time per frame.
 
     .venv/bin/python -m bench.render_speed [--frames 90] [--runs 3]
@@ -42,8 +42,9 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 def weights_for(rig, frames: int) -> tuple[np.ndarray, np.ndarray]:
     """A real FACEGOOD weight track (take 1114_2_01) on the rig, and small head motion."""
     from model import FacegoodCorpus
-    from stimuli.compose import rig_weights
-    from stimuli.idle import IdleParams, synthetic_head_motion
+    from stimuli.composition.compose import rig_weights
+    from stimuli.composition.idle import synthetic_head_motion
+    from stimuli.design.study import IdleParams
 
     take = FacegoodCorpus().load("1114_2_01")
     track = take.track.slice_frames(300, 300 + frames)
@@ -53,7 +54,7 @@ def weights_for(rig, frames: int) -> tuple[np.ndarray, np.ndarray]:
 
 def candidate(pool, w, poses, settings, out: Path) -> float:
     """Seconds to render and encode one clip with a started ``pool``."""
-    from stimuli.encode import write_mp4
+    from stimuli.rendering.encode import write_mp4
 
     audio = np.zeros(int(len(w) / settings.fps * 48000), np.float32)
     t = time.perf_counter()
@@ -63,9 +64,9 @@ def candidate(pool, w, poses, settings, out: Path) -> float:
 
 @contextlib.contextmanager
 def started_pool(rig, w, poses, settings):
-    """A :class:`~stimuli.render.RenderPool`, started and warmed up (a first chunk per worker
+    """A :class:`~stimuli.rendering.render.RenderPool`, started and warmed up (a first chunk per worker
     rendered), with the seconds that took: ``with started_pool(...) as (pool, seconds)``."""
-    from stimuli.render import RenderPool
+    from stimuli.rendering.render import RenderPool
 
     t = time.perf_counter()
     with RenderPool(rig, settings) as pool:
@@ -81,12 +82,12 @@ def baseline(rig, w, poses, settings, out: Path) -> float:
     import pyrender
     from PIL import Image
 
-    from stimuli.render import FaceRenderer, rotation_about
+    from stimuli.rendering.render import FaceRenderer, rotation_about
 
     t = time.perf_counter()
     probe = FaceRenderer.__new__(FaceRenderer)  # only for the same camera and lights
     probe.rig, probe.settings = rig, settings
-    from stimuli.framing import framing
+    from stimuli.rendering.framing import framing
 
     probe.framing = framing(rig, settings)
     probe.scene = pyrender.Scene(bg_color=(*settings.background, 1.0), ambient_light=(0.12, 0.12, 0.12))
@@ -111,7 +112,7 @@ def baseline(rig, w, poses, settings, out: Path) -> float:
                 img = np.asarray(Image.open(Path(tmp) / f"{i:06d}.png").convert("RGB"))
                 c.mux(s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")))
             c.mux(s.encode(None))
-    from stimuli.pyrender_adapter import release
+    from stimuli.rendering.pyrender_adapter import release
 
     release(r)  # not r.delete(): that ends the process's EGL display, and the 1-worker pool's context with it
     return time.perf_counter() - t
@@ -127,7 +128,7 @@ def peak_rss_mb(frames: int) -> float:
 
 def _memory_child(frames: int) -> None:
     from model import load_rig
-    from stimuli.render import RenderSettings
+    from stimuli.rendering.render import RenderSettings
 
     rig = load_rig()
     w, poses = weights_for(rig, frames)
@@ -142,7 +143,7 @@ def _memory_child(frames: int) -> None:
 def eye_layer_cost(rig, w, poses, settings, runs: int) -> tuple[float, float]:
     """Median seconds per frame with and without ICT's eye layers, one renderer each, taking
     turns frame by frame (so that this machine's drift falls on both alike)."""
-    from stimuli.render import FaceRenderer
+    from stimuli.rendering.render import FaceRenderer
 
     times = {True: [], False: []}
     with FaceRenderer(rig, settings, eye_layers=True) as on, FaceRenderer(rig, settings, eye_layers=False) as off:
@@ -164,7 +165,7 @@ def main() -> None:
     p.add_argument("--sizes", default="640x480,1280x720")
     args = p.parse_args()
     from model import load_rig
-    from stimuli.render import RenderSettings
+    from stimuli.rendering.render import RenderSettings
 
     rig = load_rig()
     w, poses = weights_for(rig, args.frames)

@@ -1,17 +1,17 @@
 """Benchmark: the full report for 200 participants x 40 clips x 2 phases of simulated logs
 (target: <= 60 s on 2 cores); side by side in one process on the same data: the scoring the
-report uses (analysis.table.score_tables: each clip version's sets prepared once) vs the public
+report uses (analysis.scoring.table.score_tables: each clip version's sets prepared once) vs the public
 per-viewing functions (rates, segment_counts, events, dprime for every viewing and condition: the
 report's scoring before), with their tables checked equal; and the mixed-model fit the report
-uses (analysis.lmm: lme4's penalized least squares on sufficient statistics, random slopes
+uses (analysis.models.lmm: lme4's penalized least squares on sufficient statistics, random slopes
 included) vs statsmodels' MixedLM (sparse variance components, Powell then L-BFGS: the report's
 fit before; with one condition only: statsmodels takes too long with more slopes); and the
-binomial GLMM's Laplace fit (analysis.glmm: L-BFGS-B on the exact gradient of the deviance) vs
+binomial GLMM's Laplace fit (analysis.models.glmm: L-BFGS-B on the exact gradient of the deviance) vs
 the same optimizer from the same start on finite-difference gradients of the same deviance.
 
 The report runs with ``--pb-sims`` parametric-bootstrap simulations per GLMM test (default 0: the
 60 s target is for the report without them); the bootstrap's cost per simulation is measured
-apart (``--pb-cost`` simulations of the type x phase test, analysis.pboot on the machine's cores),
+apart (``--pb-cost`` simulations of the type x phase test, analysis.models.pboot on the machine's cores),
 on the benchmark's data and on a study of the demo's size (14 participants, 3 items x 2
 versions, 2 conditions), with the demo report's bootstrap time at the default number of
 simulations.
@@ -44,9 +44,9 @@ def main() -> None:
     p.add_argument("--pb-cost", type=int, default=20, help="simulations timed for the bootstrap's cost (0: none)")
     a = p.parse_args()
     logging.basicConfig(level=logging.WARNING)
-    from analysis.observers import ObserverModel, write_logs
-    from analysis.report import ReportSettings, build_report
-    from stimuli.schedule import ScheduleParams
+    from analysis.report.write import ReportSettings, build_report
+    from analysis.simulation.observers import ObserverModel, write_logs
+    from stimuli.design.schedule import ScheduleParams
     from stimuli.synthetic import write_key
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -81,8 +81,8 @@ def main() -> None:
             return
         import pandas as pd
 
-        from analysis.load import load_sessions
-        from analysis.table import score_tables
+        from analysis.scoring.load import load_sessions
+        from analysis.scoring.table import score_tables
 
         sessions = load_sessions(tmp / "key.json", [tmp / "logs"])
         t = time.perf_counter()
@@ -99,7 +99,7 @@ def main() -> None:
               f"score_tables {t_cand:.1f} s, per-viewing functions {t_base:.1f} s; tables identical; "
               f"baseline / candidate = {t_base / t_cand:.2f}x")
 
-        from analysis.mixed import fit_model, long_rates
+        from analysis.models.mixed import fit_model, long_rates
 
         scores, cond = _tables(tmp / "report0")
         conditions = list(dict.fromkeys(cond["condition"]))
@@ -114,7 +114,8 @@ def main() -> None:
         t = time.perf_counter()
         base = statsmodels_fit(data, conditions)
         t_base = time.perf_counter() - t
-        print(f"mixed model with {len(conditions)} slope(s), {len(data)} observations: analysis.lmm {t_cand:.1f} s "
+        print(f"mixed model with {len(conditions)} slope(s), {len(data)} observations: analysis.models.lmm "
+              f"{t_cand:.1f} s "
               f"(REML criterion {cand.reml_criterion:.4f}), statsmodels MixedLM (sparse variance components, "
               f"Powell then L-BFGS) {t_base:.1f} s ({-2 * base.llf:.4f}); baseline / candidate = "
               f"{t_base / t_cand:.2f}x")
@@ -135,9 +136,9 @@ def pb_cost(report, nsim: int, what: str) -> float:
     (the GLMM and its reduced model fitted first, as the report does; one BLAS thread)."""
     from threadpoolctl import threadpool_limits
 
-    from analysis.mixed import binomial_model, conditions_of, design, fit_binomial, long_rates, reduced_design
-    from analysis.parallel import cores
-    from analysis.pboot import pb_pvalues
+    from analysis.models.mixed import binomial_model, conditions_of, design, fit_binomial, long_rates, reduced_design
+    from analysis.models.parallel import cores
+    from analysis.models.pboot import pb_pvalues
 
     scores, cond = _tables(report)
     data = long_rates(scores, cond)
@@ -164,9 +165,9 @@ def demo_pb_cost(tmp, nsim: int) -> None:
     the default number of simulations (every GLMM test bootstrapped: its worst case)."""
     from dataclasses import replace
 
-    from analysis.observers import ObserverModel, write_logs
-    from analysis.report import ReportSettings, build_report
-    from stimuli.schedule import ScheduleParams
+    from analysis.report.write import ReportSettings, build_report
+    from analysis.simulation.observers import ObserverModel, write_logs
+    from stimuli.design.schedule import ScheduleParams
     from stimuli.synthetic import write_key
 
     key = write_key(tmp / "demo" / "key.json", n_items=3, versions=2, duration_s=30.0,
@@ -193,8 +194,8 @@ def glmm_side_by_side(data, conditions) -> None:
     from scipy.optimize import minimize
     from threadpoolctl import threadpool_limits
 
-    from analysis.glmm import _glm_start, _Model
-    from analysis.mixed import design, fit_binomial, random_terms
+    from analysis.models.glmm import _glm_start, _Model
+    from analysis.models.mixed import design, fit_binomial, random_terms
 
     data = data[data["n"] > 0]
     X = design(data)
@@ -219,14 +220,14 @@ def glmm_side_by_side(data, conditions) -> None:
 
 
 def score_per_viewing(sessions):
-    """The baseline scoring: the public functions of analysis.scoring and analysis.sdt called per
-    viewing and condition (every set rebuilt each time), as analysis.table scored before."""
+    """The baseline scoring: the public functions of analysis.scoring.viewings and analysis.scoring.sdt called per
+    viewing and condition (every set rebuilt each time), as analysis.scoring.table scored before."""
     import numpy as np
     import pandas as pd
 
-    from analysis.scoring import events, lagged, rates
-    from analysis.sdt import dprime, segment_counts
-    from analysis.table import CONDITION_COLUMNS, DEFAULT_LAG_S, SCORE_COLUMNS, _excluded_zones, _viewings
+    from analysis.scoring.sdt import dprime, segment_counts
+    from analysis.scoring.table import CONDITION_COLUMNS, DEFAULT_LAG_S, SCORE_COLUMNS, _excluded_zones, _viewings
+    from analysis.scoring.viewings import events, lagged, rates
 
     rows, cond_rows = [], []
     for participant, sid, e, phase, raw, reason in _viewings(sessions):
@@ -266,10 +267,10 @@ def score_per_viewing(sessions):
 def statsmodels_fit(data, conditions):
     """The baseline: the same model as statsmodels variance components of one all-covering group
     (its idiom for crossed factors), sparse, Powell polished by L-BFGS (the report's fit before
-    analysis.lmm)."""
+    analysis.models.lmm)."""
     import statsmodels.formula.api as smf
 
-    from analysis.mixed import FORMULA
+    from analysis.models.mixed import FORMULA
 
     terms = {"participant": "0 + C(participant)", "item": "0 + C(item)"}
     data = data.assign(_all=1, **{f"_s{k}": (data["type"] == c).astype(float) for k, c in enumerate(conditions)})

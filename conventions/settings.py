@@ -21,7 +21,7 @@ fixed-length ``tuple[X, Y]``; a TOML array or JSON list becomes a tuple.
 each naming its table and key (``render.fps = 'thirty': must be a number (frames/s) in (0, 240]``);
 :func:`problems` checks an existing instance the same way. Why not pydantic or msgspec: the
 settings are already frozen dataclasses (their one definition, defaults included), and the
-manifest's settings must be checked by ``stimuli.bundle``, which uses the standard library only
+manifest's settings must be checked by ``stimuli.bundle.manifest``, which uses the standard library only
 so that a lab machine needs nothing more to verify a bundle; a hundred lines over
 ``dataclasses.fields`` cover the types the settings use.
 """

@@ -28,7 +28,7 @@ def main() -> None:
 
     from model import load_rig
     from model.rigs.gltf import load_gltf
-    from stimuli.render import RenderSettings, render_frame
+    from stimuli.rendering.render import RenderSettings, render_frame
 
     ict = load_rig()
     face = face_mesh(ict)

@@ -42,14 +42,14 @@ def app_screens(demo: Path, tmp: Path) -> None:
 
 
 def online_screen(demo: Path, tmp: Path) -> None:
-    from study_app.browser import BrowserParticipant, chromium
-    from study_app.participants import ParticipantStore
-    from study_app.server import ServerProcess
-    from study_app.simulate import read_plan
+    from study_app.online.browser import BrowserParticipant, chromium
+    from study_app.online.participants import ParticipantStore
+    from study_app.online.server import ServerProcess
+    from study_app.protocol.input_plan import read_input_plan
 
     logs = tmp / "online-logs"
     ((token, _),) = ParticipantStore.in_logs(logs).new_tokens(1)
-    plan = read_plan(tmp / "plans" / "X001.json")["marks"]
+    plan = read_input_plan(tmp / "plans" / "X001.json")["marks"]
     with ServerProcess(demo / "study" / "bundle", logs) as server:
         driver = chromium()
         try:
@@ -84,9 +84,9 @@ def judged_screens(build: Path, tmp: Path) -> list[Path]:
     from PyQt6.QtCore import QCoreApplication, Qt
     from PyQt6.QtWidgets import QApplication
 
-    from stimuli.bundle import read_manifest
-    from study_app.app import StudyWindow
-    from study_app.driver import Driver
+    from stimuli.bundle.manifest import read_manifest
+    from study_app.desktop.app import StudyWindow
+    from study_app.desktop.driver import Driver
 
     manifest = read_manifest(build / "bundle")
     app = QApplication.instance() or QApplication([])
@@ -144,9 +144,9 @@ def judged_screens(build: Path, tmp: Path) -> list[Path]:
 
 
 def online_judged(build: Path, tmp: Path) -> list[Path]:
-    from study_app.browser import BrowserParticipant, chromium
-    from study_app.participants import ParticipantStore
-    from study_app.server import ServerProcess
+    from study_app.online.browser import BrowserParticipant, chromium
+    from study_app.online.participants import ParticipantStore
+    from study_app.online.server import ServerProcess
 
     logs = tmp / "online-logs"
     [(token, _code)] = ParticipantStore.in_logs(logs).new_tokens(1)
@@ -173,7 +173,7 @@ def online_judged(build: Path, tmp: Path) -> list[Path]:
 
 
 def report_figures(demo: Path) -> None:
-    from analysis.page import figures_of
+    from analysis.report.page import figures_of
     from analysis.results import ReportSettings, analyse
 
     results = analyse(demo / "study" / "key", [demo / "sessions"], ReportSettings(n_boot=200, include_silent=True))

@@ -14,7 +14,7 @@ log = logging.getLogger("stimuli")
 
 
 def _build(args) -> int:
-    from .build import build
+    from stimuli.build import build
 
     report = build(args.study, args.out, replace_existing=args.replace, progress=not args.quiet,
                    previews=not args.no_previews, workers=args.workers)
@@ -27,8 +27,8 @@ def _build(args) -> int:
 
 
 def _check(args) -> int:
-    from .plan import plan
-    from .schedule import predicted_coverage
+    from stimuli.build_plan import plan
+    from stimuli.design.schedule import predicted_coverage
 
     p = plan(args.study)
     log.info("study %s: %d stimuli from %d clip(s), %d version(s); driven shapes: %s", p.study.study_id,
@@ -44,7 +44,7 @@ def _check(args) -> int:
         cover = predicted_coverage([s.schedule for s in items], s0.material.duration, s0.clip.schedule)
         log.info("%s %s: %.2f s, %d version(s), %.0f%% of the eligible time predicted in some version",
                  where, s0.clip.name, s0.material.duration, len(items), 100 * cover)
-    from .speech import balance_lines
+    from stimuli.design.speech import balance_lines
 
     for line in balance_lines(p.stimuli):
         log.info("speech balance, %s", line)
@@ -53,7 +53,7 @@ def _check(args) -> int:
 
 
 def _verify(args) -> int:
-    from .bundle import read_manifest, verify_bundle
+    from stimuli.bundle.manifest import read_manifest, verify_bundle
 
     m = read_manifest(args.bundle)
     verify_bundle(m)
@@ -63,8 +63,8 @@ def _verify(args) -> int:
 
 
 def _group_bundle(args) -> int:
-    from .assemble import write_group_bundle
-    from .bundle import read_manifest
+    from stimuli.assemble import write_group_bundle
+    from stimuli.bundle.manifest import read_manifest
 
     out = write_group_bundle(args.bundle, args.group, args.out)
     m = read_manifest(out)
@@ -88,11 +88,11 @@ def _weights(text: str | None) -> dict[str, float]:
 def _render_settings(args):
     from dataclasses import replace
 
-    from .render import RenderSettings
+    from stimuli.rendering.render import RenderSettings
 
     settings = RenderSettings()
     if args.study:
-        from .study import load_study
+        from stimuli.design.study import load_study
 
         settings = load_study(args.study).render
     size = {k: v for k, v in (("width", args.width), ("height", args.height)) if v}
@@ -115,9 +115,8 @@ def _render_frame(args) -> int:
 
     from conventions.files import atomic_path
     from model import load_rig
-
-    from .framing import framing
-    from .render import render_frame
+    from stimuli.rendering.framing import framing
+    from stimuli.rendering.render import render_frame
 
     rig = load_rig(args.rig)
     settings = _render_settings(args)
@@ -135,8 +134,7 @@ def _render_frame(args) -> int:
 def _export_gltf(args) -> int:
     from model import load_rig
     from model.rigs.gltf import write_gltf
-
-    from .looks import export_materials
+    from stimuli.rendering.looks import export_materials
 
     rig = load_rig(args.rig)
     scale = args.scale if args.scale is not None else (0.01 if rig.units == "cm" else 1.0)

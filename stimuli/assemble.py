@@ -1,5 +1,5 @@
 """Assembling a build's bundle and key from its plan and rendered clips (formats:
-:mod:`stimuli.bundle`, whose writers make every record here).
+:mod:`stimuli.bundle.manifest`, whose writers make every record here).
 
 The bundle is staged beside the old one (``OUT/bundle.<pid>.part``), its files hard-linked (or
 copied) from the render cache with one fixed modification time (so that mtimes reveal no build
@@ -10,7 +10,7 @@ encoder's output size follows the motion; so every version of an item is padded 
 largest, rounded up to 4 KiB) with an ISO BMFF ``free`` box appended at the file's end, which
 players skip. File sizes then say nothing about the versions (``BENCHMARKS.md``: blinding).
 
-The judged tests' videos (:mod:`stimuli.renderings`) are padded alike: the renderings of one item
+The judged tests' videos (:mod:`stimuli.composition.renderings`) are padded alike: the renderings of one item
 to one size, and its pair videos to another.
 
 **Group bundles** (:func:`write_group_bundle`): a bundle holding one participant group's clips and
@@ -34,12 +34,12 @@ import shutil
 from dataclasses import asdict
 from pathlib import Path
 
-from . import bundle as fmt
-from . import key as key_fmt
-from .cache import checkpoint_digest
-from .compose import transition_zones
-from .encode import probe_mp4
-from .schedule import latin_square
+from stimuli.bundle import key as key_fmt
+from stimuli.bundle import manifest as fmt
+from stimuli.cache import checkpoint_digest
+from stimuli.composition.compose import transition_zones
+from stimuli.design.schedule import latin_square
+from stimuli.rendering.encode import probe_mp4
 
 FIXED_MTIME = 946684800  # 2000-01-01: every bundle file gets it
 SIZE_QUANTUM = 4096  # bytes: padded file sizes are multiples of it
@@ -138,9 +138,9 @@ def key_entry(p, sha256: str, render_digest: str | None, names: tuple[str, ...] 
 
 def _judged(tests, paths: dict[str, Path]) -> tuple[list, list, dict]:
     """(manifest stimuli, manifest test records, key records) of the judged tests' videos placed at
-    ``paths[id]`` (:mod:`stimuli.renderings`)."""
-    from .paradigms import PLUGINS
-    from .renderings import PairVideo
+    ``paths[id]`` (:mod:`stimuli.composition.renderings`)."""
+    from stimuli.composition.renderings import PairVideo
+    from stimuli.paradigms import PLUGINS
 
     if tests is None:
         return [], [], {}
@@ -186,7 +186,7 @@ def documents(plan_, renders: dict[str, Path], digests: dict[str, str] | None = 
               videos: dict[str, Path] | None = None, video_digests: dict[str, str] | None = None
               ) -> tuple[dict, dict]:
     """(manifest, key) of a plan whose stimuli are rendered to ``renders[id]``; ``tests``: its
-    judged tests (:class:`stimuli.renderings.TestsPlan`) whose videos are at ``videos[id]``."""
+    judged tests (:class:`stimuli.composition.renderings.TestsPlan`) whose videos are at ``videos[id]``."""
     st = plan_.study
     made = created_by()
     records = {p.id: stimulus(p, renders[p.id]) for p in plan_.stimuli}
@@ -258,7 +258,7 @@ def place_clip(source: Path, target: Path, size: int) -> None:
 def _stage_clips(plan_, renders: dict[str, Path], staging: Path, tests=None,
                  videos: dict[str, Path] | None = None) -> tuple[dict[str, Path], dict[str, Path]]:
     """(detection stimuli, judged videos) placed in ``staging/clips``, padded per item and kind."""
-    from .renderings import PairVideo
+    from stimuli.composition.renderings import PairVideo
 
     (staging / "clips").mkdir(parents=True)
     groups = {p.id: p.item for p in plan_.stimuli}

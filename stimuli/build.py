@@ -1,11 +1,11 @@
 """Building a study: plan, predict and compose, render what the cache lacks, assemble the bundle.
 
-:func:`build` runs the steps, each in its own module: :mod:`stimuli.plan` (load and check every
-input, draw the schedules; one :class:`~stimuli.study.StudyError` lists every problem before
+:func:`build` runs the steps, each in its own module: :mod:`stimuli.build_plan` (load and check every
+input, draw the schedules; one :class:`~stimuli.design.study.StudyError` lists every problem before
 anything is rendered), :mod:`stimuli.cache` (predictions and renders stored under digests of what
-they depend on, so an unchanged clip is reused), :mod:`stimuli.compose` (what each stimulus
-shows), :mod:`stimuli.render` and :mod:`stimuli.encode` (the clip files) and
-:mod:`stimuli.renderings` (the judged tests' whole-clip renderings and pairs),
+they depend on, so an unchanged clip is reused), :mod:`stimuli.composition.compose` (what each stimulus
+shows), :mod:`stimuli.rendering.render` and :mod:`stimuli.rendering.encode` (the clip files) and
+:mod:`stimuli.composition.renderings` (the judged tests' whole-clip renderings and pairs),
 :mod:`stimuli.assemble` (bundle and key, staged and swapped in; a folder that holds another build
 is refused unless ``replace_existing``). Every file is written under a temporary name and renamed
 when complete.
@@ -28,14 +28,21 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from conventions.files import atomic_path
-
-from .assemble import check_replaceable, existing_id_secret, write_bundle
-from .cache import predicted_track, render_digest, render_path
-from .compose import Composed, compose_stimulus
-from .plan import Plan, Planned, plan
-from .renderings import TestsPlan, WholeClip, compose_whole, make_pair, pair_digest, pair_path, plan_tests
-from .sources import SourceError
-from .study import StudyError, load_study
+from stimuli.assemble import check_replaceable, existing_id_secret, write_bundle
+from stimuli.build_plan import Plan, Planned, plan
+from stimuli.cache import predicted_track, render_digest, render_path
+from stimuli.composition.compose import Composed, compose_stimulus
+from stimuli.composition.renderings import (
+    TestsPlan,
+    WholeClip,
+    compose_whole,
+    make_pair,
+    pair_digest,
+    pair_path,
+    plan_tests,
+)
+from stimuli.composition.sources import SourceError
+from stimuli.design.study import StudyError, load_study
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +54,7 @@ class BuildReport:
     reused: list[str] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=dict)
     frames_rendered: int = 0
-    commands: list[dict] = field(default_factory=list)  # runs of command conditions (stimuli.conditions)
+    commands: list[dict] = field(default_factory=list)  # runs of command conditions (stimuli.composition.conditions)
 
     @property
     def manifest(self) -> Path:
@@ -59,12 +66,12 @@ class BuildReport:
 
 
 def render_stimulus(plan_: Plan, c: Composed, path: Path, pool, *, progress: bool = True) -> None:
-    """Render (with a :class:`~stimuli.render.RenderPool`) and encode one stimulus to ``path``
+    """Render (with a :class:`~stimuli.rendering.render.RenderPool`) and encode one stimulus to ``path``
     (written under a temporary name first)."""
     from tqdm.auto import tqdm
 
-    from .encode import write_mp4
-    from .sources import MIX_RATE
+    from stimuli.composition.sources import MIX_RATE
+    from stimuli.rendering.encode import write_mp4
 
     st = plan_.study
     w = c.rig_weights
@@ -78,7 +85,7 @@ def render_stimulus(plan_: Plan, c: Composed, path: Path, pool, *, progress: boo
 def compose_all(p: Plan, cache: Path, tests: TestsPlan | None = None) -> dict[str, Composed]:
     """Every planned stimulus (and every whole-clip rendering of ``tests``) composed; each clip's
     prediction from each condition computed (or read from the cache) once."""
-    from .conditions import clip_prediction
+    from stimuli.composition.conditions import clip_prediction
 
     predictions = {}
     composed = {}
@@ -106,7 +113,7 @@ def _render_missing(p: Plan, composed: dict[str, Composed], renders: dict[str, P
     report.reused += [i for i in composed if renders[i].is_file()]
     if not todo:
         return
-    from .render import RenderPool
+    from stimuli.rendering.render import RenderPool
 
     with RenderPool(p.rig, p.study.render) as pool:
         for i in todo:
@@ -147,7 +154,7 @@ def build(study_path, out, *, replace_existing: bool = False, progress: bool = T
         study = replace(study, render=replace(study.render, workers=workers))
     p = plan(study, id_secret=existing_id_secret(out, study.study_id), cache=out / "cache")
     report.seconds["plan"] = time.perf_counter() - t0
-    from .speech import balance_lines
+    from stimuli.design.speech import balance_lines
 
     for line in balance_lines(p.stimuli):
         log.info("speech balance, %s", line)
@@ -170,7 +177,7 @@ def build(study_path, out, *, replace_existing: bool = False, progress: bool = T
                  digests=digests, tests=tests, videos=videos, video_digests=all_digests)
     report.seconds["bundle"] = time.perf_counter() - t3
     if previews:
-        from .preview import write_previews
+        from stimuli.preview import write_previews
 
         t4 = time.perf_counter()
         write_previews(p, composed, renders, out / "key")

@@ -15,8 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from conventions.files import atomic_path
-
-from .compose import frame_range, transition_zones
+from stimuli.composition.compose import frame_range, transition_zones
 
 COLORS = {"captured": "#1f77b4", "predicted": "#d62728", "composed": "#222222"}
 
@@ -76,7 +75,7 @@ def contact_sheet(composed, video: Path, path: Path, n: int = 8) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .encode import decode_frames
+    from stimuli.rendering.encode import decode_frames
 
     p = composed.planned
     fps, frames = p.material.fps, p.material.frames

@@ -6,16 +6,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .bundle import group_records, stimulus_set_id
-from .key import key_document, key_entry, read_key
-from .key import write_key as write
-from .schedule import ScheduleParams, draw_versions, latin_square
+from stimuli.bundle.key import key_document, key_entry, read_key
+from stimuli.bundle.key import write_key as write
+from stimuli.bundle.manifest import group_records, stimulus_set_id
+from stimuli.design.schedule import ScheduleParams, draw_versions, latin_square
 
 
 def write_key(path: Path, n_items: int = 4, versions: int = 2, duration_s: float = 20.0, *, fps: float = 30.0,
               params: ScheduleParams = ScheduleParams(count=2, catch=1), seed: int = 7, practice: bool = True,
               conditions: tuple[str, ...] = ("model",), speaking: tuple[tuple[float, float], ...] = ()):
-    """Write ``path`` (key.json) and return the key as :func:`stimuli.key.read_key` reads it;
+    """Write ``path`` (key.json) and return the key as :func:`stimuli.bundle.key.read_key` reads it;
     ``conditions``: the conditions' names, given to the intervals as a build does; ``speaking``:
     the avatar's speaking time (start, end seconds) recorded for every clip (default: none)."""
     h = params.crossfade / 2

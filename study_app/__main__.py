@@ -16,11 +16,12 @@ log = logging.getLogger("study_app")
 def _simulate(args, manifest, logs: Path) -> int:
     from tqdm import tqdm
 
-    from .log import check_participant
-    from .simulate import completed_session, read_plan, run_session
+    from study_app.desktop.simulated import run_session
+    from study_app.protocol.input_plan import completed_session, read_input_plan
+    from study_app.protocol.log import check_participant
 
     codes = [check_participant(c) for c in args.simulate]
-    plans = {c: read_plan(args.plans / f"{c}.json") for c in codes} if args.plans else {}
+    plans = {c: read_input_plan(args.plans / f"{c}.json") for c in codes} if args.plans else {}
     for code in tqdm(codes, desc="simulated sessions", unit="session", disable=len(codes) < 2):
         done = completed_session(logs, code, 1, manifest.stimulus_set)
         if done is not None:  # a simulation is not resumed: its completed session is kept as it is
@@ -33,7 +34,7 @@ def _simulate(args, manifest, logs: Path) -> int:
 
 
 def _run(args) -> int:
-    from stimuli.bundle import read_manifest, verify_bundle
+    from stimuli.bundle.manifest import read_manifest, verify_bundle
 
     manifest = read_manifest(args.bundle)
     verify_bundle(manifest)  # every clip's SHA-256, before anything is shown
@@ -43,7 +44,7 @@ def _run(args) -> int:
     logs = args.logs or args.bundle.resolve().parent / "logs"
     if args.simulate:
         return _simulate(args, manifest, logs)
-    from .app import StudyWindow
+    from study_app.desktop.app import StudyWindow
 
     window = StudyWindow(manifest, logs, fullscreen=args.fullscreen, require_audio=not args.without_audio)
     if not args.fullscreen:
@@ -65,7 +66,7 @@ def parser() -> argparse.ArgumentParser:
                    "QT_QPA_PLATFORM=offscreen) for these participant codes, one after another, write their logs "
                    "and exit")
     p.add_argument("--plans", type=Path, metavar="DIR", help="with --simulate: input plans DIR/<CODE>.json (format: "
-                   "study_app/simulate.py; python -m analysis simulate --plans writes them)")
+                   "study_app/desktop/simulated.py; python -m analysis simulate --plans writes them)")
     p.add_argument("--rate", type=float, default=1.0, help="with --simulate: playback rate (default 1: real time)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated input without a plan (default: 0)")
     p.add_argument("--screenshots", type=Path, metavar="DIR", help="with --simulate: save a PNG of every screen")
@@ -77,8 +78,8 @@ def _serve(args) -> int:
     import re
     from dataclasses import replace
 
-    from .online import OnlineSettings
-    from .server import ID_FORMATS, serve
+    from study_app.online.server import ID_FORMATS, serve
+    from study_app.online.sessions import OnlineSettings
 
     pattern = ID_FORMATS.get(args.id_format, args.id_format)
     if pattern is not None:
@@ -98,8 +99,7 @@ def _links(args) -> int:
     import csv
 
     from conventions.files import atomic_path
-
-    from .participants import ParticipantStore
+    from study_app.online.participants import ParticipantStore
 
     if args.out.exists():
         raise InputError(f"{args.out}: exists; links are written once (choose another file)")
@@ -115,7 +115,7 @@ def _links(args) -> int:
 
 
 def _simulate_online(args) -> int:
-    from .browser import simulate_online
+    from study_app.online.browser import simulate_online
 
     plans = sorted(args.plans.glob("*.json"))[: args.n]
     if not plans:
@@ -126,7 +126,7 @@ def _simulate_online(args) -> int:
 
 
 def online_parser() -> argparse.ArgumentParser:
-    from .online import OnlineSettings
+    from study_app.online.sessions import OnlineSettings
 
     p = cli.parser("python -m study_app", "Online sessions: serve a bundle to participants' browsers, or write "
                    "participant links.")

@@ -67,7 +67,7 @@ def rewrite(path, edit, *, name=None, folder=None):
     knows the format would), under ``name`` in ``folder`` (default: in place)."""
     import json
 
-    from study_app.log import line_sha256
+    from study_app.protocol.log import line_sha256
 
     recs = [json.loads(line) for line in path.read_text().splitlines()]
     recs = edit(recs) or recs
@@ -186,7 +186,7 @@ def judged_build(tmp_path_factory, data_dir) -> Path:
 def three_path(tmp_path_factory):
     """A synthetic key of 6 clips x 3 versions (40 s) with three conditions (lstm, ridge, control),
     one interval of each per version and a catch interval."""
-    from stimuli.schedule import ScheduleParams
+    from stimuli.design.schedule import ScheduleParams
     from stimuli.synthetic import write_key
 
     path = tmp_path_factory.mktemp("key3") / "key.json"
@@ -198,6 +198,6 @@ def three_path(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def three(three_path):
-    from stimuli.key import read_key
+    from stimuli.bundle.key import read_key
 
     return read_key(three_path)

@@ -1,4 +1,4 @@
-"""The cumulative link mixed model (analysis.clmm) against R's ordinal package, and its recovery
+"""The cumulative link mixed model (analysis.models.clmm) against R's ordinal package, and its recovery
 of known parameters on ratings of the study's shape."""
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def test_wine_matches_ordinals_clmm():
     clmm(rating ~ temp + contact + (1 | judge), data = wine): tempwarm 3.0630 (SE 0.5954),
     contactyes 1.8349 (0.5125), thresholds -1.6237, 1.5134, 4.2285, 6.0888 (SE 0.6824, 0.6044,
     0.8090, 0.9725), judge sd 1.131 (variance 1.279), logLik -81.57, AIC 177.13."""
-    from analysis.clmm import fit_clmm
+    from analysis.models.clmm import fit_clmm
 
     y, X, judge = _wine()
     f = fit_clmm(y, X, ["tempwarm", "contactyes"], {"judge": (judge, None)})
@@ -53,7 +53,7 @@ def test_known_parameters_are_recovered():
     5 data sets, the mean estimates within 0.2 of the effects and 0.25 of the sds."""
     from scipy.special import expit
 
-    from analysis.clmm import fit_clmm
+    from analysis.models.clmm import fit_clmm
 
     th, beta, sds = np.array([-2.0, -0.5, 0.8, 2.2]), np.array([0.8, -0.6]), (0.9, 0.4)
     est = []
@@ -72,7 +72,7 @@ def test_known_parameters_are_recovered():
 
 
 def test_bad_ratings_are_refused():
-    from analysis.clmm import fit_clmm
+    from analysis.models.clmm import fit_clmm
 
     with pytest.raises(ValueError, match="every category"):
         fit_clmm(np.array([0, 2, 2, 0]), np.zeros((4, 1)), ["x"], {"g": (np.array([0, 0, 1, 1]), None)})

@@ -7,14 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stimuli.schedule import ScheduleParams
+from stimuli.design.schedule import ScheduleParams
 from stimuli.synthetic import write_key
 
 PARAMS = ScheduleParams(count=2, catch=1, min_duration=1.5, max_duration=3.0, min_gap=1.5)
 
 
 def _sampled(marks, intervals, excluded, lag, duration, step=1e-3):
-    """|P ∩ U| and |P| by sampling every millisecond (independent of analysis.intervals)."""
+    """|P ∩ U| and |P| by sampling every millisecond (independent of analysis.scoring.intervals)."""
     t = np.arange(0, duration, step) + step / 2
 
     def inside(ivs):
@@ -28,9 +28,9 @@ def _sampled(marks, intervals, excluded, lag, duration, step=1e-3):
 
 
 def test_detection_per_condition_equals_a_sampling_count(three):
-    from analysis.load import Sessions
-    from analysis.observers import ObserverModel, simulate
-    from analysis.table import condition_scores, score_table
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import condition_scores, score_table
+    from analysis.simulation.observers import ObserverModel, simulate
 
     assert three.conditions == ("lstm", "ridge", "control")
     logs = simulate(three, 4, ObserverModel(), seed=3)
@@ -39,7 +39,7 @@ def test_detection_per_condition_equals_a_sampling_count(three):
     cs = condition_scores(sessions, lag=lag)
     scores = score_table(sessions, lag=lag)
     assert set(cs["condition"]) == {"lstm", "ridge", "control"}
-    from analysis.scoring import first_viewing_marks
+    from analysis.scoring.viewings import first_viewing_marks
 
     checked = 0
     for log in logs[:2]:
@@ -66,10 +66,10 @@ def test_hit_probability_per_condition_is_recovered(three):
     """60 observers; each condition's hit probability within +-0.05 of the model's."""
     from dataclasses import replace
 
-    from analysis.estimates import estimate_parameters
-    from analysis.load import Sessions
-    from analysis.observers import ObserverModel, simulate
-    from analysis.table import condition_scores, score_table
+    from analysis.models.estimates import estimate_parameters
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import condition_scores, score_table
+    from analysis.simulation.observers import ObserverModel, simulate
 
     m = ObserverModel()
     hits = (("lstm", 0.3), ("ridge", 0.5), ("control", 0.9))
@@ -87,9 +87,9 @@ def test_hit_probability_per_condition_is_recovered(three):
 def test_report_tests_each_condition_and_pair_and_shows_the_figure(three, three_path, tmp_path):
     from dataclasses import replace
 
-    from analysis.observers import ObserverModel, write_logs
-    from analysis.report import build_report
+    from analysis.report.write import build_report
     from analysis.results import ReportSettings
+    from analysis.simulation.observers import ObserverModel, write_logs
 
     m = ObserverModel()
     hits = (("lstm", 0.2), ("ridge", 0.2), ("control", 0.95))
@@ -120,16 +120,16 @@ def test_report_tests_each_condition_and_pair_and_shows_the_figure(three, three_
 def test_one_condition_gives_the_numbers_of_the_pooled_analysis(tmp_path):
     import pandas as pd
 
-    from analysis.load import Sessions
-    from analysis.observers import ObserverModel, simulate
-    from analysis.stats import compare, compare_conditions
-    from analysis.table import (
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import (
         condition_participant_table,
         condition_scores,
         participant_table,
         score_table,
         single_condition_scores,
     )
+    from analysis.simulation.observers import ObserverModel, simulate
+    from analysis.stats import compare, compare_conditions
 
     key = write_key(tmp_path / "key.json", n_items=6, params=PARAMS)
     assert key.conditions == ("model",)
@@ -160,10 +160,10 @@ def test_bootstrap_per_condition(three, tmp_path):
 
     import pandas as pd
 
-    from analysis.bootstrap import cluster_bootstrap, condition_bootstrap
-    from analysis.load import Sessions
-    from analysis.observers import ObserverModel, simulate
-    from analysis.table import condition_scores, score_table
+    from analysis.models.bootstrap import cluster_bootstrap, condition_bootstrap
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import condition_scores, score_table
+    from analysis.simulation.observers import ObserverModel, simulate
 
     m = ObserverModel()
     hits = (("lstm", 0.2), ("ridge", 0.4), ("control", 0.95))
@@ -189,7 +189,7 @@ def test_bootstrap_per_condition(three, tmp_path):
     first = boot[(boot["statistic"] == "first") & (boot["resampled"] == "participants")].set_index("condition")
     assert first.loc["control", "ci_low"] > first.loc["lstm", "ci_high"]
     # one condition: the pooled bootstrap, number for number
-    from analysis.table import single_condition_scores
+    from analysis.scoring.table import single_condition_scores
 
     (tmp_path / "one").mkdir()
     one = write_key(tmp_path / "one" / "key.json", n_items=6, params=PARAMS)
@@ -203,7 +203,7 @@ def test_bootstrap_per_condition(three, tmp_path):
 
 
 def _rates_frames(slope_sd: dict, n_participants=30, n_items=8, seed=0):
-    """Score and condition-score frames (the columns analysis.mixed reads) drawn from the model
+    """Score and condition-score frames (the columns analysis.models.mixed reads) drawn from the model
     rate = base + condition effect + participant intercept + participant x condition slope
     + clip intercept + noise; a slope sd of 0 makes that condition's per-participant mean
     difference from the captured time the same for everyone (exactly, per phase)."""
@@ -237,7 +237,7 @@ def _rates_frames(slope_sd: dict, n_participants=30, n_items=8, seed=0):
 
 
 def test_mixed_model_fits_a_random_slope_per_condition():
-    from analysis.mixed import mixed_model
+    from analysis.models.mixed import mixed_model
 
     scores, cs = _rates_frames({"lstm": 0.08, "control": 0.15})
     m = mixed_model(scores, cs)
@@ -254,7 +254,7 @@ def test_mixed_model_fits_a_random_slope_per_condition():
 
 
 def test_mixed_model_drops_a_singular_slope_and_says_so():
-    from analysis.mixed import mixed_model
+    from analysis.models.mixed import mixed_model
 
     scores, cs = _rates_frames({"lstm": 0.0, "control": 0.15}, seed=3)
     m = mixed_model(scores, cs)
@@ -273,9 +273,9 @@ def stats_doc(tmp_path):
 def test_report_states_the_random_slopes(three, three_path, tmp_path):
     import json
 
-    from analysis.observers import ObserverModel, write_logs
-    from analysis.report import build_report
+    from analysis.report.write import build_report
     from analysis.results import ReportSettings
+    from analysis.simulation.observers import ObserverModel, write_logs
 
     # participants' hit probabilities vary widely (Beta, concentration 2)
     write_logs(three, tmp_path / "logs", 8, ObserverModel(hit_concentration=2.0), seed=5)
@@ -288,10 +288,10 @@ def test_report_states_the_random_slopes(three, three_path, tmp_path):
     # are then really at 0), and the slopes kept are exactly those above 0
     from test_analysis_fit_property import independent_lmm
 
-    from analysis.lmm import random_design
-    from analysis.load import load_sessions
-    from analysis.mixed import design, long_rates, random_terms
-    from analysis.table import score_tables
+    from analysis.models.lmm import random_design
+    from analysis.models.mixed import design, long_rates, random_terms
+    from analysis.scoring.load import load_sessions
+    from analysis.scoring.table import score_tables
 
     data = long_rates(*score_tables(load_sessions(three_path, [tmp_path / "logs"])))
     terms_ = random_terms(data, ["lstm", "ridge", "control"])

@@ -15,9 +15,9 @@ TEXT = "object"
 
 @pytest.fixture(scope="module")
 def scored(three):
-    from analysis.load import Sessions
-    from analysis.observers import ObserverModel, simulate
-    from analysis.table import condition_participant_table, condition_scores, participant_table, score_table
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import condition_participant_table, condition_scores, participant_table, score_table
+    from analysis.simulation.observers import ObserverModel, simulate
 
     sessions = Sessions(three, simulate(three, 6, ObserverModel(), seed=5))
     scores, cond = score_table(sessions), condition_scores(sessions)
@@ -51,7 +51,7 @@ def test_score_tables_have_fixed_dtypes(scored):
 
 
 def test_long_rates_have_fixed_dtypes(scored, three):
-    from analysis.mixed import long_rates
+    from analysis.models.mixed import long_rates
 
     scores, cond, _, _ = scored
     data = long_rates(scores, cond)
@@ -65,8 +65,8 @@ def test_fits_do_not_depend_on_the_designs_memory_order(scored):
     """The same numbers in C and Fortran order give the same fit to the bit (pandas 3's
     DataFrame.to_numpy returns Fortran order, pandas 2's C order; a last-bit difference once sent
     the likelihood-ratio tests' optimizer to a relative sd of 1e8 and a failed Cholesky)."""
-    from analysis.lmm import fit_reml
-    from analysis.mixed import design, long_rates, random_terms
+    from analysis.models.lmm import fit_reml
+    from analysis.models.mixed import design, long_rates, random_terms
 
     scores, cond, _, _ = scored
     data = long_rates(scores, cond)
@@ -84,7 +84,7 @@ def test_the_lmm_criterion_steps_back_from_a_factor_that_fails():
     """Where the factor is not positive definite (far from the optimum, at a relative sd of 1e8,
     say) the criterion is +inf, so the line search steps back: the fit ends where the factor works,
     lower than its start, instead of raising (the LinAlgError that ended the report, issue 35)."""
-    from analysis import lmm
+    from analysis.models import lmm
 
     rng = np.random.default_rng(0)
     g = np.repeat(np.arange(8), 6)
@@ -114,10 +114,10 @@ def test_the_lmm_criterion_steps_back_from_a_factor_that_fails():
 def test_a_reduced_model_that_cannot_be_fitted_is_reported_not_computed(three, three_path, tmp_path, monkeypatch):
     """The likelihood-ratio test whose reduced model fails says so, with the reason; the other tests
     and the rest of the report are there."""
-    import analysis.lrt as lrt
-    from analysis.observers import ObserverModel, write_logs
-    from analysis.report import build_report
+    import analysis.models.lrt as lrt
+    from analysis.report.write import build_report
     from analysis.results import ReportSettings
+    from analysis.simulation.observers import ObserverModel, write_logs
 
     real = lrt.fit_model
 
@@ -127,7 +127,7 @@ def test_a_reduced_model_that_cannot_be_fitted_is_reported_not_computed(three, t
         return real(data, slopes, X=X, reml=reml, start=start)
 
     monkeypatch.setattr(lrt, "fit_model", fit_model)
-    monkeypatch.setattr("analysis.parallel.MAX_WORKERS", 1)  # the fits in this process, where the patch is
+    monkeypatch.setattr("analysis.models.parallel.MAX_WORKERS", 1)  # the fits in this process, where the patch is
     write_logs(three, tmp_path / "logs", 6, ObserverModel(), seed=5)
     build_report(three_path, [tmp_path / "logs"], tmp_path / "report", ReportSettings(n_pb=0, n_boot=100))
     stats = json.loads((tmp_path / "report" / "stats.json").read_text())

@@ -133,7 +133,7 @@ def _terms(p, i, t):
 
 @pytest.fixture(scope="module")
 def glmm_fits():
-    from analysis.glmm import fit_laplace
+    from analysis.models.glmm import fit_laplace
 
     out = []
     for seed in range(N_GLMM):
@@ -146,8 +146,8 @@ def glmm_fits():
 
 def test_every_reduced_model_of_a_likelihood_ratio_test_reaches_its_maximum():
     """The type x phase test's reduced model (no interaction), fitted from its own starts as
-    analysis.lrt fits it, on every 8th data set: never below the independent fit by 1e-6."""
-    from analysis.glmm import fit_laplace
+    analysis.models.lrt fits it, on every 8th data set: never below the independent fit by 1e-6."""
+    from analysis.models.glmm import fit_laplace
 
     short = []
     for seed in range(0, N_GLMM, 8):
@@ -186,7 +186,7 @@ def test_the_known_sds_are_recovered_on_average(glmm_fits):
 def test_every_lmm_fit_reaches_the_maximum():
     """The LMM (maximum likelihood, the fit its likelihood-ratio tests compare) on rates of the
     same shape: never below the independent dense fit by more than 1e-6."""
-    from analysis.lmm import fit_reml
+    from analysis.models.lmm import fit_reml
 
     short = []
     for seed in range(N_LMM):

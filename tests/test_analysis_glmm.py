@@ -1,6 +1,6 @@
-"""The binomial GLMM (analysis.glmm) against lme4's glmer, its exact gradient against finite
+"""The binomial GLMM (analysis.models.glmm) against lme4's glmer, its exact gradient against finite
 differences, and its recovery of known parameters; the study's GLMM and the likelihood-ratio
-tests (analysis.mixed, analysis.lrt), the LMM's maximum-likelihood fit against lme4."""
+tests (analysis.models.mixed, analysis.models.lrt), the LMM's maximum-likelihood fit against lme4."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def test_cbpp_matches_lme4(se):
     herd variance 0.41245527438386, theta 0.642226809144453, AIC 194.052674598026 (5 parameters),
     so -2 log L = 184.0527 and logLik = -92.026. Its documentation prints (an older fit, whose
     fixed effects differ from today's in the fourth digit) SEs 0.2312, 0.3032, 0.3228, 0.4220."""
-    from analysis.glmm import fit_laplace
+    from analysis.models.glmm import fit_laplace
 
     k, n, X, terms = _cbpp()
     r = fit_laplace(k, n, X, ["(Intercept)", "period2", "period3", "period4"], terms, se=se)
@@ -52,7 +52,7 @@ def test_cbpp_from_a_start_at_zero_reaches_lme4s_optimum():
     the fit still reaches lme4's optimum (-2 log L = 184.0527), by the boundary probe; a plain
     gradient search from there (no probe, no polish: the optimizer before issue 36) stays at 0, at
     deviance 198.06."""
-    from analysis.glmm import fit_laplace
+    from analysis.models.glmm import fit_laplace
 
     k, n, X, terms = _cbpp()
     names = ["(Intercept)", "period2", "period3", "period4"]
@@ -60,7 +60,7 @@ def test_cbpp_from_a_start_at_zero_reaches_lme4s_optimum():
     assert r.converged and r.deviance == pytest.approx(184.0527, abs=1e-3)
     assert r.theta["herd"] == pytest.approx(0.642226809144453, rel=1e-3)
     assert r.starts[0].escapes >= 1  # the probe moved it off the bound
-    from analysis import optimum
+    from analysis.models import optimum
 
     real = optimum.PROBE
     try:
@@ -74,7 +74,7 @@ def test_cbpp_from_a_start_at_zero_reaches_lme4s_optimum():
 def test_the_gradient_is_exact():
     """The analytic gradient of the Laplace deviance (intercept, slope and crossed intercept terms)
     against central differences, inside the bounds and with a variance on its bound 0."""
-    from analysis.glmm import _Model
+    from analysis.models.glmm import _Model
 
     rng = np.random.default_rng(3)
     N = 400
@@ -103,7 +103,7 @@ def test_known_parameters_are_recovered():
     """Data drawn from the model the study fits (participant intercepts and a slope, crossed item
     intercepts; 60 participants x 24 items x 2 types, 12 trials a cell): every fixed effect within
     2.5 standard errors of the truth, each sd within 35% of it."""
-    from analysis.glmm import fit_laplace
+    from analysis.models.glmm import fit_laplace
 
     rng = np.random.default_rng(11)
     P, n_items = 60, 24
@@ -129,11 +129,11 @@ def test_study_glmm_tells_conditions_apart(three):
     condition term rejects, and with equal hit probabilities it does not."""
     from dataclasses import replace
 
-    from analysis.load import Sessions
-    from analysis.lrt import likelihood_ratio_tests
-    from analysis.mixed import binomial_model, long_rates, mixed_model
-    from analysis.observers import ObserverModel, simulate
-    from analysis.table import score_tables
+    from analysis.models.lrt import likelihood_ratio_tests
+    from analysis.models.mixed import binomial_model, long_rates, mixed_model
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import score_tables
+    from analysis.simulation.observers import ObserverModel, simulate
 
     m = ObserverModel()
     for hits, differs in (((("control", 0.9),), True), ((), False)):
@@ -158,7 +158,7 @@ def test_boundary_mixture_p():
     mixture 1/4 chi2(0) + 1/2 chi2(1) + 1/4 chi2(2) (Self & Liang 1987)."""
     from scipy.stats import chi2
 
-    from analysis.lrt import chibar_p
+    from analysis.models.lrt import chibar_p
 
     assert chi2.sf(4.81, 2) == pytest.approx(0.090, abs=5e-4)
     assert chibar_p(4.81, 2) == pytest.approx(0.0367, abs=5e-4)
@@ -173,7 +173,7 @@ def test_lmm_maximum_likelihood_matches_lme4_sleepstudy():
     from scipy.stats import chi2
     from test_analysis_stats import _sleepstudy
 
-    from analysis.lmm import fit_reml
+    from analysis.models.lmm import fit_reml
 
     d = _sleepstudy()
     s = pd.factorize(d["Subject"])[0]
@@ -194,7 +194,7 @@ def test_a_cell_nobody_marked_is_called_separation_and_its_odds_ratio_does_not_o
     """Two participants who marked nothing in the captured time of one viewing: that cell's log
     odds run off to -infinity; the report says so and prints the odds ratio without an overflow."""
     from analysis.apa import odds
-    from analysis.mixed import separation
+    from analysis.models.mixed import separation
 
     data = pd.DataFrame({"type": pd.Categorical(["captured", "captured", "lstm", "lstm"]),
                          "phase": ["first", "repeated", "first", "repeated"], "k": [0, 3, 5, 6],
@@ -213,7 +213,7 @@ def test_cluster_robust_ses_follow_the_overdispersion():
     from scipy.special import expit
     from test_analysis_fit_property import BETA, _design, _terms
 
-    from analysis.glmm import fit_laplace
+    from analysis.models.glmm import fit_laplace
 
     ratios = {}
     for od in (0.0, 1.0):

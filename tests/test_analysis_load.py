@@ -1,4 +1,4 @@
-"""The rules that decide which logs and sessions are scored (analysis/load.py): each case, once
+"""The rules that decide which logs and sessions are scored (analysis/scoring/load.py): each case, once
 silently accepted and changing the numbers, is now refused or excluded, naming the file."""
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ import re
 import pytest
 from conftest import log_of, rewrite
 
-from analysis.load import StudyMismatchError, load_sessions
-from analysis.observers import ObserverModel, write_logs
+from analysis.scoring.load import StudyMismatchError, load_sessions
+from analysis.simulation.observers import ObserverModel, write_logs
 from stimuli.synthetic import write_key
-from study_app.log import LogError, read_log
+from study_app.protocol.log import LogError, read_log
 
 
 @pytest.fixture
@@ -40,7 +40,7 @@ def test_clips_before_an_accepted_consent_exclude_the_session_naming_the_file(st
 
 
 def test_a_mark_without_a_media_time_is_not_scored_and_names_its_line(study):
-    from analysis.table import score_table
+    from analysis.scoring.table import score_table
 
     key, logs = study
 
@@ -72,7 +72,7 @@ def test_marks_past_the_end_are_clamped_within_a_frame_and_refused_beyond(study)
             nonlocal end_us
             for r in recs:
                 if r["event"] == "intervals_final" and r["clip"] == entry["clip"]:
-                    from stimuli.key import read_key
+                    from stimuli.bundle.key import read_key
 
                     end_us = int(round(read_key(key).entries[r["clip"]].duration_s * 1e6))
                     r["data"]["intervals_us"] = [[end_us - 500_000, end_us + by_us]]
@@ -112,7 +112,7 @@ def test_negative_or_swapped_marks_are_invalid(study, change):
 
 def test_a_second_session_of_a_participant_is_left_out(study, tmp_path):
     key, logs = study
-    from stimuli.key import read_key
+    from stimuli.bundle.key import read_key
 
     write_logs(read_key(key), tmp_path / "other", 3, ObserverModel(), seed=5)  # other marks, same codes
     src = log_of(tmp_path / "other", "S001")
@@ -201,7 +201,7 @@ def test_a_report_over_a_forged_a_conflicting_and_a_silent_log_analyses_the_rest
 
     import pandas as pd
 
-    from stimuli.key import read_key
+    from stimuli.bundle.key import read_key
 
     key = write_key(tmp_path / "key" / "key.json", n_items=4)
     logs = tmp_path / "logs"

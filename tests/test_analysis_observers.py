@@ -15,9 +15,9 @@ def key(tmp_path_factory):
 
 
 def test_written_logs_read_back_and_pass_the_loader(tmp_path):
-    from analysis.load import load_sessions
-    from analysis.observers import ObserverModel, simulate, write_logs
-    from study_app.log import read_log
+    from analysis.scoring.load import load_sessions
+    from analysis.simulation.observers import ObserverModel, simulate, write_logs
+    from study_app.protocol.log import read_log
 
     key = write_key(tmp_path / "key.json", n_items=10)
     paths = write_logs(key, tmp_path / "logs", 3, ObserverModel(), seed=5)
@@ -43,10 +43,10 @@ def test_known_parameters_are_recovered(key):
     """60 observers x 10 clips x 2 phases; tolerances: hit probability +-0.04, false alarms per
     minute +-15%, median lag +-0.05 s (frames are 1/30 s; in the repeated viewing from the half of
     the stretches set while the clip played), median hold +-10%."""
-    from analysis.estimates import estimate_parameters
-    from analysis.load import Sessions
-    from analysis.observers import ObserverModel, PhaseModel, simulate
-    from analysis.table import score_table
+    from analysis.models.estimates import estimate_parameters
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import score_table
+    from analysis.simulation.observers import ObserverModel, PhaseModel, simulate
 
     model = ObserverModel(first=PhaseModel(hit_prob=0.55, false_alarms_per_min=2.0, lag_median_s=0.8,
                                            hold_median_s=1.0),
@@ -66,10 +66,10 @@ def test_known_parameters_are_recovered(key):
 
 
 def test_null_observers_mark_predicted_and_captured_time_alike(key):
-    from analysis.load import Sessions
-    from analysis.observers import ObserverModel, PhaseModel, simulate
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import participant_table, score_table
+    from analysis.simulation.observers import ObserverModel, PhaseModel, simulate
     from analysis.stats import compare
-    from analysis.table import participant_table, score_table
 
     null = ObserverModel(first=PhaseModel(hit_prob=0.0, catch_hit_prob=0.9),
                          repeated=PhaseModel(hit_prob=0.0, false_alarms_per_min=1.0))
@@ -80,7 +80,7 @@ def test_null_observers_mark_predicted_and_captured_time_alike(key):
 
 
 def test_vectorised_tost_equals_the_reports_tost():
-    from analysis.power import tost_reject
+    from analysis.simulation.power import tost_reject
     from analysis.stats import tost_paired
 
     rng = np.random.default_rng(0)
@@ -91,7 +91,7 @@ def test_vectorised_tost_equals_the_reports_tost():
 
 
 def test_simulated_power_agrees_with_the_analytic_formula():
-    from analysis.power import participants_needed, tost_power_analytic, tost_power_simulated
+    from analysis.simulation.power import participants_needed, tost_power_analytic, tost_power_simulated
 
     pool = np.random.default_rng(1).normal(0.0, 0.06, 20000)  # a large normal pool
     sim = tost_power_simulated(pool, [8, 16, 32], 0.05, n_sim=4000, seed=3)
@@ -103,8 +103,8 @@ def test_simulated_power_agrees_with_the_analytic_formula():
 
 
 def test_power_analysis_of_a_study(key):
-    from analysis.observers import ObserverModel, PhaseModel
-    from analysis.power import power_analysis
+    from analysis.simulation.observers import ObserverModel, PhaseModel
+    from analysis.simulation.power import power_analysis
 
     null = ObserverModel(first=PhaseModel(hit_prob=0.0), repeated=PhaseModel(hit_prob=0.0))
     r = power_analysis(key, null, margin=0.05, ns=(4, 12, 24), pool=120, n_sim=1000, seed=0)
@@ -114,10 +114,10 @@ def test_power_analysis_of_a_study(key):
 
 
 def test_two_way_bootstrap_is_wider_when_clips_differ(key):
-    from analysis.bootstrap import cluster_bootstrap
-    from analysis.load import Sessions
-    from analysis.observers import ObserverModel, simulate
-    from analysis.table import participant_table, score_table
+    from analysis.models.bootstrap import cluster_bootstrap
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import participant_table, score_table
+    from analysis.simulation.observers import ObserverModel, simulate
 
     scores = score_table(Sessions(key, simulate(key, 30, ObserverModel(item_sd=1.2), seed=4)))
     by_p = cluster_bootstrap(scores, by="participant", n_boot=1000, seed=1).set_index("statistic")
@@ -136,13 +136,13 @@ def test_input_plans_match_the_simulated_logs_and_bad_plans_are_refused(tmp_path
     import json
     import math
 
-    from analysis.intervals import normalize
-    from analysis.observers import ObserverModel, simulate, write_plans
-    from analysis.scoring import first_viewing_marks, repeated_viewing_marks
-    from study_app.simulate import read_plan
+    from analysis.scoring.intervals import normalize
+    from analysis.scoring.viewings import first_viewing_marks, repeated_viewing_marks
+    from analysis.simulation.observers import ObserverModel, simulate, write_plans
+    from study_app.protocol.input_plan import read_input_plan
 
     (path,) = write_plans(key, tmp_path, ["P003"], ObserverModel(), seed=4)
-    plan = read_plan(path)
+    plan = read_input_plan(path)
     (log,) = simulate(key, 1, ObserverModel(), seed=4, codes=["P003"])  # the same observer, as a log
     for sid, phases in plan["marks"].items():
         if key.entries[sid].practice:
@@ -157,7 +157,7 @@ def test_input_plans_match_the_simulated_logs_and_bad_plans_are_refused(tmp_path
     doc["marks"][next(iter(doc["marks"]))]["first"] = [[3.0, 2.0]]
     path.write_text(json.dumps(doc))
     with pytest.raises(ValueError, match="start < end"):
-        read_plan(path)
+        read_input_plan(path)
     path.write_text("{}")
     with pytest.raises(ValueError, match="not an input plan"):
-        read_plan(path)
+        read_input_plan(path)

@@ -1,6 +1,6 @@
-"""The other perceptual tests' analyses (analysis.paradigms) against published references (the
+"""The other perceptual tests' analyses (analysis.judged.paradigms) against published references (the
 Bradley-Terry fit of BradleyTerry2's citations example; R's binom.test example) and against
-simulated participants with known preferences and ratings (analysis.paradigms.simulate)."""
+simulated participants with known preferences and ratings (analysis.simulation.judges)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def test_bradley_terry_matches_the_published_citations_fit():
     cited x citing, the cited journal the winner). Turner & Firth (2012, JSS 48(9), section 2.1)
     and Agresti (2002, p. 448) report the log-abilities against Biometrika: Comm Statist -2.9491,
     JASA -0.4796, JRSS-B 0.2690; residual deviance 4.293 on 3 df, AIC 46.39."""
-    from analysis.paradigms.ab import bradley_terry
+    from analysis.judged.paradigms.ab import bradley_terry
 
     cited_by = np.array([714, 33, 320, 284, 730, 425, 813, 276, 498, 68, 1072, 325, 221, 17, 142, 188])
     citations = cited_by.reshape(4, 4, order="F")  # R fills column-major: rows cited, columns citing
@@ -34,7 +34,7 @@ def test_bradley_terry_matches_the_published_citations_fit():
 
 def test_preference_ci_is_the_exact_clopper_pearson_interval_r_documents():
     """R's ?binom.test example (Mendel's peas): 682 of 925, 95% CI [0.7076683, 0.7654066]."""
-    from analysis.paradigms.ab import preferences
+    from analysis.judged.paradigms.ab import preferences
 
     trials = pd.DataFrame({"participant": "S001", "item": "i0", "a": ["x"] * 925 + ["y"] * 3,
                            "b": ["y"] * 925 + ["x"] * 3, "choice": ["a"] * 682 + ["b"] * 243 + ["none"] * 3})
@@ -49,8 +49,8 @@ def test_ab_analysis_recovers_known_preferences():
     side bias of 0.4. The GLMM's abilities within 0.25 of the truth (about 2.5 standard errors),
     its side bias within 0.2; Bradley-Terry without random effects attenuated toward 0 but in
     order; every pair preferred in the right direction, the far pairs Holm-significant."""
-    from analysis.paradigms.ab import bradley_terry, choice_glmm, preferences, side_bias, win_matrix
-    from analysis.paradigms.simulate import Observers, ab_trials
+    from analysis.judged.paradigms.ab import bradley_terry, choice_glmm, preferences, side_bias, win_matrix
+    from analysis.simulation.judges import Observers, ab_trials
 
     quality = dict(zip(CONDITIONS, [0.0, -0.5, -1.0, -2.0], strict=True))
     trials = ab_trials(Observers(quality, side_bias=0.4, tie_prob=0.05), CONDITIONS, ITEMS, 40, seed=3)
@@ -81,8 +81,8 @@ def _expected_acr(q: float, cuts, u_sd: float, v_sd: float, draws: int = 200_000
 
 
 def test_rating_analysis_recovers_known_mean_opinion_scores():
-    from analysis.paradigms.rating import contrasts, mos, rating_lmm
-    from analysis.paradigms.simulate import Observers, ratings
+    from analysis.judged.paradigms.rating import contrasts, mos, rating_lmm
+    from analysis.simulation.judges import Observers, ratings
 
     quality = dict(zip(CONDITIONS, [1.5, 0.5, 0.0, -1.5], strict=True))
     obs = Observers(quality, participant_sd=0.4, item_sd=0.2)
@@ -105,8 +105,8 @@ def test_rating_analysis_recovers_known_mean_opinion_scores():
 
 
 def test_mushra_screening_flags_careless_raters_and_states_its_rule():
-    from analysis.paradigms.mushra import screen, summary
-    from analysis.paradigms.simulate import Observers, mushra
+    from analysis.judged.paradigms.mushra import screen, summary
+    from analysis.simulation.judges import Observers, mushra
 
     # an attentive rater scores the hidden reference about 99 (sd 3): below 90 hardly ever, and
     # once in 12 items would be 8% (within the 15% allowed)
@@ -132,8 +132,8 @@ def test_real_or_generated_recovers_known_sensitivity():
     """Small offsets, so the expected d' is z(H) - z(F) of the conditions' own probabilities."""
     from scipy.stats import norm
 
-    from analysis.paradigms.real_or_generated import sdt
-    from analysis.paradigms.simulate import Observers, real_or_generated
+    from analysis.judged.paradigms.real_or_generated import sdt
+    from analysis.simulation.judges import Observers, real_or_generated
 
     quality = dict(zip(CONDITIONS, [1.0, 0.6, 0.0, -2.0], strict=True))
     j = real_or_generated(Observers(quality, participant_sd=0.05, item_sd=0.05), CONDITIONS,

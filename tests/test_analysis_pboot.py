@@ -1,4 +1,4 @@
-"""The parametric bootstrap of the GLMM's likelihood-ratio tests (analysis.pboot, pbkrtest's
+"""The parametric bootstrap of the GLMM's likelihood-ratio tests (analysis.models.pboot, pbkrtest's
 PBmodcomp scheme): the simulated counts follow the null model, the p-value is (1 + #{LR* >= LR}) /
 (1 + nsim), it is near the chi-square p under a true null, and it does not depend on the number
 of worker processes."""
@@ -18,7 +18,7 @@ def test_simulated_counts_follow_the_null_model():
     module); with a participant sd the per-participant means spread as that sd implies."""
     from scipy.special import expit
 
-    from analysis.pboot import simulate_counts
+    from analysis.models.pboot import simulate_counts
 
     rows = pd.DataFrame({"participant": np.repeat(["a", "b", "c", "d"], 2), "item": ["i", "j"] * 4,
                          "type": pd.Categorical(["captured", "model"] * 4, ["captured", "model"]),
@@ -43,10 +43,10 @@ def test_simulated_counts_follow_the_null_model():
 @pytest.fixture(scope="module")
 def null_study(three):
     """Simulated observers who notice every condition alike: the condition term is truly null."""
-    from analysis.load import Sessions
-    from analysis.mixed import binomial_model, long_rates
-    from analysis.observers import ObserverModel, simulate
-    from analysis.table import score_tables
+    from analysis.models.mixed import binomial_model, long_rates
+    from analysis.scoring.load import Sessions
+    from analysis.scoring.table import score_tables
+    from analysis.simulation.observers import ObserverModel, simulate
 
     m = ObserverModel()
     model = replace(m, first=replace(m.first, condition_hit_prob=()),
@@ -58,7 +58,7 @@ def null_study(three):
 
 
 def _condition_test(data, glmm, fit, lr=None):
-    from analysis.mixed import conditions_of, design, fit_binomial, reduced_design
+    from analysis.models.mixed import conditions_of, design, fit_binomial, reduced_design
 
     counted = data[data["n"] > 0].reset_index(drop=True)
     X = design(counted)
@@ -72,10 +72,10 @@ def _condition_test(data, glmm, fit, lr=None):
 def test_the_p_value_counts_the_simulated_ratios_at_least_as_large(null_study, monkeypatch):
     """An observed ratio no simulation reaches gives 1 / (nsim + 1); a ratio of 0, which every
     simulation reaches, gives 1."""
-    import analysis.parallel
-    from analysis.pboot import pb_pvalues
+    import analysis.models.parallel
+    from analysis.models.pboot import pb_pvalues
 
-    monkeypatch.setattr(analysis.parallel, "MAX_WORKERS", 1)
+    monkeypatch.setattr(analysis.models.parallel, "MAX_WORKERS", 1)
     data, glmm, fit = null_study
     counted, X, test, _ = _condition_test(data, glmm, fit, lr=1e6)
     huge = pb_pvalues([test], counted, glmm.slopes, X, 10, seed=5)["condition"]
@@ -88,15 +88,15 @@ def test_the_p_value_counts_the_simulated_ratios_at_least_as_large(null_study, m
 def test_under_a_true_null_it_is_near_the_chi_square_p_and_independent_of_the_workers(null_study, monkeypatch):
     from scipy.stats import chi2
 
-    import analysis.parallel
-    from analysis.pboot import pb_pvalues
+    import analysis.models.parallel
+    from analysis.models.pboot import pb_pvalues
 
     data, glmm, fit = null_study
     counted, X, test, observed = _condition_test(data, glmm, fit)
     p_chi2 = chi2.sf(observed, X.shape[1] - test["X_red"].shape[1])
     runs = {}
     for workers in (1, 2):
-        monkeypatch.setattr(analysis.parallel, "MAX_WORKERS", workers)
+        monkeypatch.setattr(analysis.models.parallel, "MAX_WORKERS", workers)
         runs[workers] = pb_pvalues([test], counted, glmm.slopes, X, 40, seed=11)["condition"]
     assert runs[1] == runs[2]  # chunks carry their own seeds
     got = runs[1]

@@ -111,8 +111,8 @@ def test_a_log_of_another_build_is_excluded_or_refused_when_strict(study, tmp_pa
 
 
 def test_a_study_with_only_a_first_viewing_is_reported(tmp_path):
-    from analysis.observers import ObserverModel, write_logs
-    from analysis.report import ReportSettings, build_report
+    from analysis.report.write import ReportSettings, build_report
+    from analysis.simulation.observers import ObserverModel, write_logs
 
     key = write_key(tmp_path / "key.json", n_items=3)
     write_logs(key, tmp_path / "logs", 6, ObserverModel(), seed=1, phases=("first",))
@@ -126,7 +126,7 @@ def test_a_study_with_only_a_first_viewing_is_reported(tmp_path):
 
 
 def test_a_bundle_of_another_build_is_refused(study, tmp_path):
-    from stimuli.bundle import Stimulus, manifest_document, write_manifest
+    from stimuli.bundle.manifest import Stimulus, manifest_document, write_manifest
 
     (tmp_path / "bundle").mkdir()
     clip = Stimulus("sx", "c01", "clips/sx.mp4", 10.0, 300, 30.0, "0" * 64, 1000)

@@ -20,10 +20,10 @@ CONDITIONS = ("lstm", "ridge", "control")
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    from analysis.observers import ObserverModel, write_logs
-    from analysis.report import build_report
+    from analysis.report.write import build_report
     from analysis.results import ReportSettings
-    from stimuli.schedule import ScheduleParams
+    from analysis.simulation.observers import ObserverModel, write_logs
+    from stimuli.design.schedule import ScheduleParams
     from stimuli.synthetic import write_key
 
     root = tmp_path_factory.mktemp("page")
@@ -43,7 +43,7 @@ def test_the_report_reads_as_a_reviewer_needs(report, tmp_path):
     need_tool("chromium", "chromedriver")
     from selenium.webdriver.common.by import By
 
-    from study_app.browser import chromium
+    from study_app.online.browser import chromium
 
     folder, stats = report
     driver = chromium()
@@ -95,7 +95,7 @@ def test_the_timelines_colour_each_condition(report):
     """A timeline's predicted intervals in each condition's colour (blended over white as drawn)."""
     from PIL import Image
 
-    from analysis.figures import condition_colors
+    from analysis.report.figures import condition_colors
 
     folder, _ = report
     html = (folder / "report.html").read_text()

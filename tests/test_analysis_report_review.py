@@ -16,16 +16,16 @@ import pandas as pd
 import pytest
 from conftest import log_of, need_module, rewrite
 
-LAG_MEDIAN_S = 0.7  # the simulated observers' first-viewing reaction lag (analysis.observers' default)
+LAG_MEDIAN_S = 0.7  # the simulated observers' first-viewing reaction lag (analysis.simulation.observers' default)
 SPEAKING = ((0.0, 14.0),)  # the avatar speaks in the first 14 s of each 30 s clip
 
 
 @pytest.fixture(scope="module")
 def review(tmp_path_factory):
-    from analysis.observers import ObserverModel, write_logs
-    from analysis.report import build_report
+    from analysis.report.write import build_report
     from analysis.results import ReportSettings
-    from stimuli.schedule import ScheduleParams
+    from analysis.simulation.observers import ObserverModel, write_logs
+    from stimuli.design.schedule import ScheduleParams
     from stimuli.synthetic import write_key
 
     root = tmp_path_factory.mktemp("review")
@@ -143,7 +143,7 @@ def test_the_lag_is_set_by_the_rule_from_the_practice_clips(review):
 
 def test_detection_by_speech_state_adds_up_to_the_whole(review):
     """Each state's scored time per condition and viewing sums to that condition's predicted time
-    in condition_scores.csv (scored apart, by analysis.table) over the participants analysed; both
+    in condition_scores.csv (scored apart, by analysis.scoring.table) over the participants analysed; both
     states hold predicted time, so the GLMM with speech state is fitted."""
     folder, stats = review
     states = pd.DataFrame(stats["speech_states"]["rows"])

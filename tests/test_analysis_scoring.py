@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from analysis.intervals import clip, complement, intersect, length, normalize, shift, subtract
-from analysis.scoring import first_viewing_marks, rates, repeated_viewing_marks
+from analysis.scoring.intervals import clip, complement, intersect, length, normalize, shift, subtract
+from analysis.scoring.viewings import first_viewing_marks, rates, repeated_viewing_marks
 
 
 def test_hand_made_cases():
@@ -91,7 +91,7 @@ def test_marks_from_log_records():
 def _key(tmp_path, stimulus_set="set1"):
     """A key in the stimuli key format with one item in two versions and a practice clip."""
 
-    from stimuli.key import key_document, key_entry, write_key
+    from stimuli.bundle.key import key_document, key_entry, write_key
 
     def entry(sid, version, predicted, practice=False):
         trans = [(x - 0.075, x + 0.075) for p in predicted for x in p]
@@ -105,7 +105,7 @@ def _key(tmp_path, stimulus_set="set1"):
 
 
 def _session(folder, pid, marks_first, marks_repeated, *, clip="sa", complete=True, stimulus_set="set1"):
-    from study_app.log import SessionLog
+    from study_app.protocol.log import SessionLog
 
     with SessionLog.create(folder, pid, 1, stimulus_set) as log:
         log.write("session_start", group=1)
@@ -123,8 +123,8 @@ def _session(folder, pid, marks_first, marks_repeated, *, clip="sa", complete=Tr
 
 
 def test_score_table_from_a_key_and_logs(tmp_path):
-    from analysis.load import load_sessions
-    from analysis.table import score_table
+    from analysis.scoring.load import load_sessions
+    from analysis.scoring.table import score_table
 
     key = _key(tmp_path)
     logs = tmp_path / "logs"
@@ -147,8 +147,8 @@ def test_score_table_from_a_key_and_logs(tmp_path):
 def test_mismatched_and_duplicate_logs_are_refused(tmp_path):
     import shutil
 
-    from analysis.load import StudyMismatchError, load_sessions
-    from study_app.log import LogError
+    from analysis.scoring.load import StudyMismatchError, load_sessions
+    from study_app.protocol.log import LogError
 
     key = _key(tmp_path)
     logs = tmp_path / "logs"
@@ -175,7 +175,7 @@ def test_mismatched_and_duplicate_logs_are_refused(tmp_path):
 def test_dprime_matches_a_published_calculator():
     """Perlman's |STAT dprime(1) manual (October 1985), EXAMPLE: `dprime .7 .4` prints
     d' 0.78 and beta 0.90 (from cd.textfiles.com/pcsig08/901_1000/DISK0992/DPRIME.MAN)."""
-    from analysis.sdt import dprime
+    from analysis.scoring.sdt import dprime
 
     r = dprime(7, 10, 4, 10, correction="none")
     assert round(r.d, 2) == 0.78 and round(r.beta, 2) == 0.90
@@ -183,7 +183,7 @@ def test_dprime_matches_a_published_calculator():
 
 
 def test_loglinear_correction_keeps_extreme_rates_finite():
-    from analysis.sdt import dprime
+    from analysis.scoring.sdt import dprime
 
     r = dprime(10, 10, 0, 10)
     assert r.hit_rate == pytest.approx(10.5 / 11) and r.fa_rate == pytest.approx(0.5 / 11)
@@ -191,7 +191,7 @@ def test_loglinear_correction_keeps_extreme_rates_finite():
 
 
 def test_segment_counts_by_hand():
-    from analysis.sdt import segment_counts
+    from analysis.scoring.sdt import segment_counts
 
     predicted = [(2.0, 4.0), (6.5, 7.2)]  # segments 2, 3 signal; 6 (0.5 s) signal; 7 (0.2 s) neither
     marked = [(2.2, 2.4), (8.5, 8.6), (7.1, 7.15)]
@@ -205,8 +205,8 @@ def test_segment_counts_by_hand():
 def test_sdt_columns_lag_sweep_and_catch_checks(tmp_path):
     import json
 
-    from analysis.load import load_sessions
-    from analysis.table import attentive, catch_table, lag_sweep, score_table
+    from analysis.scoring.load import load_sessions
+    from analysis.scoring.table import attentive, catch_table, lag_sweep, score_table
 
     key = _key(tmp_path)
     doc = json.loads(key.read_text())
@@ -238,7 +238,7 @@ def test_sdt_columns_lag_sweep_and_catch_checks(tmp_path):
 
 
 def test_event_view_by_hand():
-    from analysis.scoring import events
+    from analysis.scoring.viewings import events
 
     predicted = [(2.0, 4.0), (10.0, 12.0), (20.0, 21.0)]
     marked = [(4.8, 5.2),   # 0.8 s after the first interval ended: within 1.5 s, a hit
@@ -257,7 +257,7 @@ def test_event_view_by_hand():
 
 
 def test_a_mark_ending_on_a_segment_edge_marks_only_the_segment_before_it():
-    from analysis.sdt import segment_counts
+    from analysis.scoring.sdt import segment_counts
 
     predicted = [(2.0, 3.0)]  # segment 2 signal; the others noise
     before = segment_counts([(1.5, 2.0)], predicted, 10.0)  # [1.5, 2.0): segment 1 only
@@ -276,7 +276,7 @@ normal_sets = ivs.map(normalize)
 @given(x=normal_sets, y=normal_sets)
 def test_intersect_of_normal_sets_equals_every_pairwise_overlap(x, y):
     """The fast path (no checks) against the definition: every pair's overlap, sorted; the result normal."""
-    from analysis.intervals import intersect_normal, length_normal
+    from analysis.scoring.intervals import intersect_normal, length_normal
 
     got = intersect_normal(x, y)
     want = sorted((max(a, c), min(b, d)) for a, b in x for c, d in y if max(a, c) < min(b, d))
@@ -286,7 +286,7 @@ def test_intersect_of_normal_sets_equals_every_pairwise_overlap(x, y):
 
 
 def _segment_counts_by_loop(marked, predicted, duration, lag, exclude, segment_s):
-    """A direct loop over segments with the interval functions (the rule in analysis.sdt's docstring)."""
+    """A direct loop over segments with the interval functions (the rule in analysis.scoring.sdt's docstring)."""
     u = shift(marked, -lag, 0.0, duration)
     hits = signals = fas = noises = 0
     for k in range(int(math.ceil(duration / segment_s - 1e-9))):
@@ -306,7 +306,7 @@ def _segment_counts_by_loop(marked, predicted, duration, lag, exclude, segment_s
 @settings(max_examples=200, deadline=None)
 @given(marked=ivs, predicted=ivs, exclude=ivs, lag=st.floats(0, 1.5), segment_s=st.sampled_from([0.5, 1.0, 1.3]))
 def test_vectorised_segment_counts_equal_a_loop(marked, predicted, exclude, lag, segment_s):
-    from analysis.sdt import segment_counts
+    from analysis.scoring.sdt import segment_counts
 
     c = segment_counts(marked, predicted, 10.0, lag=lag, exclude=exclude, segment_s=segment_s)
     assert (c.hits, c.signals, c.false_alarms, c.noises) == _segment_counts_by_loop(
@@ -314,8 +314,8 @@ def test_vectorised_segment_counts_equal_a_loop(marked, predicted, exclude, lag,
 
 
 def test_a_session_run_twice_is_refused_but_a_resumed_one_is_not(tmp_path):
-    from analysis.load import StudyMismatchError, load_sessions
-    from study_app.log import SessionLog
+    from analysis.scoring.load import StudyMismatchError, load_sessions
+    from study_app.protocol.log import SessionLog
 
     key = _key(tmp_path)
     logs = tmp_path / "logs"
@@ -335,7 +335,7 @@ def test_a_session_run_twice_is_refused_but_a_resumed_one_is_not(tmp_path):
 def test_repeated_viewing_lag_moves_only_the_edges_set_while_playing():
     """By hand: [1.0, 2.0] set while paused, [4.0 (live), 5.0 (paused)], [7.0, 8.0] both live; a
     lag of 0.5 s gives [1, 2], [3.5, 5], [6.5, 7.5]. A log without edges_live moves every edge."""
-    from analysis.scoring import lagged
+    from analysis.scoring.viewings import lagged
 
     rec = {"event": "intervals_final", "clip": "c", "data": {
         "intervals_us": [[4_000_000, 5_000_000], [1_000_000, 2_000_000], [7_000_000, 8_000_000]],

@@ -1,5 +1,5 @@
 """Statistics against published reference results (numbers computed by others, cited per test),
-through the code paths the report uses (analysis.stats.compare, analysis.lmm.fit_reml)."""
+through the code paths the report uses (analysis.stats.compare, analysis.models.lmm.fit_reml)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ SLEEP_2 = [1.9, 0.8, 1.1, 0.1, -0.1, 4.4, 5.5, 1.6, 4.6, 3.4]
 
 
 def _participants(x, y, phase="first"):
-    """A participant table (analysis.table.participant_table's columns) with detection = x, ambiguity = y."""
+    """A participant table (analysis.scoring.table.participant_table's columns) with detection = x, ambiguity = y."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     return pd.DataFrame({"participant": [f"P{k + 1:03d}" for k in range(len(x))], "phase": phase,
                          "detection": x, "ambiguity": y, "difference": x - y})
@@ -100,7 +100,7 @@ def test_crossed_random_intercepts_match_lme4_penicillin():
     Mixed-effects modeling with R", 2010, ch. 2): REML criterion 330.9; variances plate 0.7169,
     sample 3.7311, residual 0.3024; intercept 22.9722 (SE 0.8086). Metida.jl's test suite checks
     the same fit: 0.716908, 3.73092, 0.302415, SE 0.808573."""
-    from analysis.lmm import fit_reml
+    from analysis.models.lmm import fit_reml
 
     d = np.array(PENICILLIN.split(), float).reshape(24, 6)
     plate, sample = np.repeat(np.arange(24), 6), np.tile(np.arange(6), 24)
@@ -195,9 +195,9 @@ def test_random_slopes_match_lme4_sleepstudy():
     Linear Mixed-Effects Models Using lme4", J. Stat. Softw. 67(1), 2015; Bates, "lme4:
     Mixed-effects modeling with R", 2010, ch. 4): variances Subject 627.57, Days 35.86, residual
     653.58; fixed effects 251.405 (SE 6.885) and 10.467 (SE 1.559); REML criterion 1743.7. The
-    random-slope form analysis.mixed uses: a slope as an uncorrelated variance component
-    (analysis.lmm)."""
-    from analysis.lmm import fit_reml
+    random-slope form analysis.models.mixed uses: a slope as an uncorrelated variance component
+    (analysis.models.lmm)."""
+    from analysis.models.lmm import fit_reml
 
     d = _sleepstudy()
     subject = pd.factorize(d["Subject"])[0]
@@ -215,7 +215,7 @@ def test_correlated_random_slopes_match_lme4_sleepstudy():
     """lme4: lmer(Reaction ~ Days + (Days | Subject), sleepstudy), REML (the same sources; also
     Dale Barr's lme4 course notes): variances 612.10 and 35.07, correlation 0.07 (0.0656),
     residual 654.94; SEs 6.825 and 1.546; REML criterion 1743.6."""
-    from analysis.lmm import fit_reml
+    from analysis.models.lmm import fit_reml
 
     d = _sleepstudy()
     subject = pd.factorize(d["Subject"])[0]
@@ -232,7 +232,7 @@ def test_correlated_random_slopes_match_lme4_sleepstudy():
 def test_a_variance_the_data_do_not_support_lands_on_zero():
     """Penicillin's plates with the sample means removed: nothing is left for a sample intercept,
     and the bounded fit puts its variance at exactly 0, as lme4's does (isSingular)."""
-    from analysis.lmm import fit_reml
+    from analysis.models.lmm import fit_reml
 
     d = np.array(PENICILLIN.split(), float).reshape(24, 6)
     d = d - d.mean(axis=0) + d.mean()

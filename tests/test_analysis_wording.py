@@ -50,7 +50,7 @@ def test_the_sentence_says_detection_exceeds_the_margin():
 
 def test_numbers_and_p_values_are_never_printed_as_zero():
     from analysis import apa
-    from analysis.html import cell
+    from analysis.report.html import cell
 
     assert apa.p(0.0) == "p < .001" and apa.p_value(0.0) == "< .001" and apa.p_value(0.2404) == ".240"
     assert apa.p_value(1.0) == "> .999" and apa.p_value(math.nan) == ""

@@ -18,7 +18,8 @@ COMPARISONS = [
     re.compile(rf"\bcase\s+{QUOTED}\s*:"),  # JS switch
 ]
 #: the plugins and their registries, where a type's name belongs
-PLUGIN_PLACES = ("analysis/paradigms/", "stimuli/paradigms/", "study_app/paradigms/", "study_app/web/paradigms/")
+PLUGIN_PLACES = ("analysis/judged/paradigms/", "stimuli/paradigms/", "study_app/protocol/paradigms/",
+                 "study_app/online/web/paradigms/")
 
 
 def comparisons(package: str) -> list[str]:
@@ -44,11 +45,11 @@ def test_the_check_finds_a_comparison_with_a_type_name():
 
 
 def test_analysis_never_branches_on_a_test_type():
-    """The judged tests' analysis, figures and plan loop over analysis.paradigms.PLUGINS."""
+    """The judged tests' analysis, figures and plan loop over analysis.judged.paradigms.PLUGINS."""
     assert comparisons("analysis") == []
 
 
 def test_stimuli_and_the_app_never_branch_on_a_test_type():
     """The build loops over stimuli.paradigms.PLUGINS, the app and the page over
-    study_app.paradigms.PLUGINS (and the page loads each type's screen module by its name)."""
+    study_app.protocol.paradigms.PLUGINS (and the page loads each type's screen module by its name)."""
     assert comparisons("stimuli") + comparisons("study_app") == []

@@ -43,7 +43,7 @@ def test_no_function_over_80_lines():
 
 def test_no_page_script_over_600_lines():
     """The page's core (study.js), its shared screens and each type's screen module."""
-    scripts = sorted((ROOT / "study_app" / "web").rglob("*.js"))
+    scripts = sorted((ROOT / "study_app" / "online" / "web").rglob("*.js"))
     assert {"study.js", "trial.js", "mushra.js"} <= {p.name for p in scripts}
     long = [f"{p.relative_to(ROOT)}: {n}" for p in scripts
             if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE]

@@ -43,7 +43,7 @@ def test_files_written_before_the_marker_was_unified_are_read(tmp_path):
 
 
 def test_a_session_log_of_the_old_spelling_is_read(tmp_path):
-    from study_app.log import SessionLog, read_log
+    from study_app.protocol.log import SessionLog, read_log
 
     with SessionLog.create(tmp_path, "P001", 1, "set") as log:
         log.write("consent", accepted=True)
@@ -70,23 +70,24 @@ def test_atomic_writes_leave_nothing_on_failure(tmp_path):
 
 
 def test_one_exception_root():
-    import analysis.load
     import analysis.results
+    import analysis.scoring.load
     import model.data.audio
     import model.fitting.capture
     import model.rigs.rig
     import model.speech.checkpoint
     import model.tracks.track
-    import stimuli.bundle
-    import stimuli.schedule
-    import stimuli.study
-    import study_app.log
+    import stimuli.bundle.manifest
+    import stimuli.design.schedule
+    import stimuli.design.study
+    import study_app.protocol.log
 
     for cls in (model.data.audio.AudioError, model.fitting.capture.CaptureError,
                 model.speech.checkpoint.CheckpointError, model.rigs.rig.RigError, model.tracks.track.WeightError,
                 model.tracks.track.MissingShapeError,
-                stimuli.bundle.BundleError, stimuli.schedule.ScheduleError, stimuli.study.StudyError,
-                study_app.log.LogError, analysis.results.ReportError, analysis.load.StudyMismatchError):
+                stimuli.bundle.manifest.BundleError, stimuli.design.schedule.ScheduleError,
+                stimuli.design.study.StudyError, study_app.protocol.log.LogError, analysis.results.ReportError,
+                analysis.scoring.load.StudyMismatchError):
         assert issubclass(cls, FacestudyError), cls
     assert str(NotFoundError("no take 'x'")) == "no take 'x'"  # not quoted as a KeyError's would be
     assert issubclass(model.tracks.track.MissingShapeError, KeyError)

@@ -55,7 +55,7 @@ def _study(tmp_path, tests: str) -> Path:
 
 
 def test_a_study_file_names_its_tests_and_their_conditions_are_checked(tmp_path, data_dir):
-    from stimuli.study import StudyError, load_study
+    from stimuli.design.study import StudyError, load_study
 
     good = _study(tmp_path, '[[tests]]\ntype = "detection"\n[[tests]]\ntype = "ab"\nno_preference = true\n'
                             '[[tests]]\ntype = "rating"\n')

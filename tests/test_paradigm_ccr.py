@@ -1,6 +1,6 @@
 """The proof that a new test type is one plugin per layer (issue 37): comparison category rating
 (CCR, ITU-T P.800 Annex E) was added as conventions/paradigms/ccr.py, stimuli/paradigms/ccr.py,
-study_app/paradigms/ccr.py, study_app/web/paradigms/ccr.js and analysis/paradigms/ccr.py, each
+study_app/protocol/paradigms/ccr.py, study_app/online/web/paradigms/ccr.js and analysis/judged/paradigms/ccr.py, each
 registered once. Here it runs end to end on the tiny real study: built, answered in the app under
 Xvfb with real keys, on the page in headless Chromium, by simulated judges of known qualities, and
 reported; its analysis is checked against numbers worked out by hand and against known
@@ -18,9 +18,9 @@ import pytest
 from conftest import need_module, need_tool, write_links
 
 from conventions.paradigms import record_problems
-from stimuli.bundle import read_manifest
-from stimuli.key import read_key
-from study_app.log import read_log
+from stimuli.bundle.key import read_key
+from stimuli.bundle.manifest import read_manifest
+from study_app.protocol.log import read_log
 
 CCR_TEST = '[[tests]]\ntype = "ccr"\nmax_plays = 2\n'
 
@@ -118,8 +118,8 @@ def test_ccr_runs_on_the_page_in_chromium_and_its_report(ccr_build, tmp_path):
     need_module("aiohttp")
     need_module("selenium")
     need_tool("chromium", "chromedriver")
-    from study_app.browser import BrowserParticipant, chromium
-    from study_app.server import ServerProcess
+    from study_app.online.browser import BrowserParticipant, chromium
+    from study_app.online.server import ServerProcess
 
     logs = tmp_path / "logs"
     links = write_links(logs, 2, tmp_path / "links.csv")
@@ -200,7 +200,7 @@ def test_preference_scores_by_hand():
     (B better: +1) -> mean 1.5; P2: A then B 0, B then A +1 (B worse: -1) -> -0.5. Pair score =
     mean of 1.5 and -0.5 = 0.5; t = 0.5 / (sd(1.5, -0.5) / sqrt 2) = 0.5 / (1.41421 / 1.41421) = 0.5,
     df 1. Order effect: P1 (2 - 1) / 2 = 0.5, P2 (0 + 1) / 2 = 0.5: mean 0.5 with sd 0."""
-    from analysis.paradigms.ccr import order_effect, preference_scores
+    from analysis.judged.paradigms.ccr import order_effect, preference_scores
 
     t = pd.DataFrame({"participant": ["P1", "P1", "P2", "P2"], "item": ["i1", "i2", "i1", "i2"],
                       "a": ["A", "B", "A", "B"], "b": ["B", "A", "B", "A"], "score": [2, -1, 0, 1]})
@@ -218,7 +218,7 @@ def test_the_model_recovers_known_qualities_and_order_effect():
     normal noise (sd 0.5); scores are not rounded, so the LMM's assumptions hold (and stay within
     -3 .. 3). 60 participants see every ordered pair on 4 items. The estimates fall within 4 SE of
     the truth, and the pair scores agree with the differences of qualities."""
-    from analysis.paradigms.ccr import ccr_lmm, preference_scores
+    from analysis.judged.paradigms.ccr import ccr_lmm, preference_scores
 
     rng = np.random.default_rng(7)
     q = {"C": 0.0, "M": -0.8, "R": 0.4}
@@ -260,7 +260,7 @@ def test_the_page_is_served_only_the_registered_types_modules(ccr_build, tmp_pat
     import urllib.error
     import urllib.request
 
-    from study_app.server import ServerProcess
+    from study_app.online.server import ServerProcess
 
     server = ServerProcess(ccr_build / "bundle", tmp_path / "logs").start()
     try:

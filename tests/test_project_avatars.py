@@ -18,7 +18,7 @@ from gltf_tools import glb_json, gltf_transform, gltfpack, trimesh_glb
 
 from model.rigs.gltf import load_gltf
 from model.rigs.rig import RigError
-from stimuli.render import RenderSettings, render_frame
+from stimuli.rendering.render import RenderSettings, render_frame
 
 SETTINGS = RenderSettings(width=320, height=240, supersample=1.0, workers=1)
 RED, BLUE, GREEN = np.array([220, 40, 40]), np.array([40, 40, 220]), np.array([40, 200, 40])

@@ -47,10 +47,10 @@ def parallel_starts(url: str, token: str, n: int) -> list[int]:
 @pytest.fixture(scope="module")
 def online(tmp_path_factory, tiny_build):
     need_tool("chromium", "chromedriver")
-    from analysis.observers import ObserverModel, PhaseModel, write_plans
-    from stimuli.key import read_key
-    from study_app.browser import BrowserParticipant, chromium
-    from study_app.simulate import read_plan
+    from analysis.simulation.observers import ObserverModel, PhaseModel, write_plans
+    from stimuli.bundle.key import read_key
+    from study_app.online.browser import BrowserParticipant, chromium
+    from study_app.protocol.input_plan import read_input_plan
 
     root = tmp_path_factory.mktemp("online")
     logs = root / "logs"
@@ -62,14 +62,14 @@ def online(tmp_path_factory, tiny_build):
                           repeated=PhaseModel(hit_prob=1.0, false_alarms_per_min=0.0, lag_median_s=0.3,
                                               lag_sd_log=0.2, hold_median_s=0.6, hold_sd_log=0.2, catch_hit_prob=1.0))
     write_plans(key, root / "plans", CODES, model, seed=9)
-    from study_app.server import ServerProcess
+    from study_app.online.server import ServerProcess
 
     server = ServerProcess(tiny_build / "bundle", logs).start()
     driver = chromium()
     try:
         def page(code):
             url = links[code].replace("http://127.0.0.1:0", server.url)
-            plan = read_plan(root / "plans" / f"{code}.json")
+            plan = read_input_plan(root / "plans" / f"{code}.json")
             return BrowserParticipant(driver, url, plan["marks"], plan.get("live", {}))
 
         first = page(CODES[0])
@@ -99,8 +99,8 @@ def online(tmp_path_factory, tiny_build):
 
 
 def test_a_browser_session_is_scored_as_its_planned_marks(online):
-    from analysis.scoring import rates
-    from study_app.simulate import read_plan
+    from analysis.scoring.viewings import rates
+    from study_app.protocol.input_plan import read_input_plan
 
     root, key, first, second, cut = online
     assert first.completion and first.seen[-1][0] == "end"
@@ -113,7 +113,7 @@ def test_a_browser_session_is_scored_as_its_planned_marks(online):
         if row.excluded:
             continue
         e = key.entries[row.stimulus]
-        planned = read_plan(root / "plans" / f"{row.participant}.json")["marks"][row.stimulus][row.phase]
+        planned = read_input_plan(root / "plans" / f"{row.participant}.json")["marks"][row.stimulus][row.phase]
         exclude = [(i.start_s, i.end_s) for i in e.transitions]
         exclude += [(i.start_s, min(e.duration_s, i.end_s + tol_s)) for i in e.catch]
         want = rates([tuple(m) for m in planned], [(i.start_s, i.end_s) for i in e.predicted], e.duration_s,
@@ -127,7 +127,7 @@ def test_a_browser_session_is_scored_as_its_planned_marks(online):
     # driver waited for, and within 3 frames of it (the key takes a few ms through the browser's
     # input pipeline, more on a loaded 2-core machine: once 100 ms; the timing itself is measured
     # by bench/browser_timing.py, BENCHMARKS.md)
-    from study_app.log import read_log
+    from study_app.protocol.log import read_log
 
     recs = [r for p in sorted((root / "logs" / CODES[0]).glob("*.jsonl")) for r in read_log(p).records
             if r["event"] in ("mark_press", "mark_release")]
@@ -138,7 +138,7 @@ def test_a_browser_session_is_scored_as_its_planned_marks(online):
 
 
 def test_a_killed_server_resumes_the_session_and_loses_nothing(online):
-    from study_app.log import read_log
+    from study_app.protocol.log import read_log
 
     root, key, first, second, cut = online
     assert second.seen[-1][0] == "end" and ("continue", None) in second.seen[7:]
@@ -162,9 +162,9 @@ def test_a_first_viewing_the_server_refused_is_said_in_the_log_and_the_report(on
     over all three lists it as refused and does not score it."""
     import shutil
 
-    from stimuli.bundle import read_manifest
-    from study_app.online import OnlineStudy, SessionError
-    from study_app.participants import ParticipantStore
+    from stimuli.bundle.manifest import read_manifest
+    from study_app.online.participants import ParticipantStore
+    from study_app.online.sessions import OnlineStudy, SessionError
 
     root = online[0]
     logs = tmp_path / "logs"

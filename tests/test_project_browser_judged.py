@@ -15,9 +15,9 @@ need_module("aiohttp")
 need_module("selenium")
 
 
-from stimuli.bundle import read_manifest  # noqa: E402
-from stimuli.key import read_key  # noqa: E402
-from study_app.log import read_log  # noqa: E402
+from stimuli.bundle.key import read_key  # noqa: E402
+from stimuli.bundle.manifest import read_manifest  # noqa: E402
+from study_app.protocol.log import read_log  # noqa: E402
 
 RESPONSES = ("ab_choice", "rating", "real_or_generated", "mushra_ratings")
 
@@ -25,8 +25,8 @@ RESPONSES = ("ab_choice", "rating", "real_or_generated", "mushra_ratings")
 @pytest.fixture(scope="module")
 def judged_online(tmp_path_factory, judged_build):
     need_tool("chromium", "chromedriver")
-    from study_app.browser import BrowserParticipant, chromium
-    from study_app.server import ServerProcess
+    from study_app.online.browser import BrowserParticipant, chromium
+    from study_app.online.server import ServerProcess
 
     root = tmp_path_factory.mktemp("judged-online")
     logs = root / "logs"

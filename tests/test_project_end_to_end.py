@@ -16,10 +16,11 @@ CODES = [f"P{k:03d}" for k in range(1, 9)]
 
 @pytest.fixture(scope="module")
 def chain(tmp_path_factory, tiny_build):
-    from analysis.observers import ObserverModel, PhaseModel, write_plans
-    from stimuli.bundle import read_manifest
-    from stimuli.key import read_key
-    from study_app.simulate import read_plan, run_session
+    from analysis.simulation.observers import ObserverModel, PhaseModel, write_plans
+    from stimuli.bundle.key import read_key
+    from stimuli.bundle.manifest import read_manifest
+    from study_app.desktop.simulated import run_session
+    from study_app.protocol.input_plan import read_input_plan
 
     root = tmp_path_factory.mktemp("e2e")
     (root / "out").symlink_to(tiny_build, target_is_directory=True)
@@ -32,9 +33,9 @@ def chain(tmp_path_factory, tiny_build):
                                               lag_sd_log=0.2, hold_median_s=0.6, hold_sd_log=0.2, catch_hit_prob=1.0))
     write_plans(key, root / "plans", CODES, model, seed=9)
     for code in CODES:
-        run_session(manifest, root / "logs", code, plan=read_plan(root / "plans" / f"{code}.json"), rate=8.0,
+        run_session(manifest, root / "logs", code, plan=read_input_plan(root / "plans" / f"{code}.json"), rate=8.0,
                     timeout_s=120)
-    from analysis.report import ReportSettings, build_report
+    from analysis.report.write import ReportSettings, build_report
 
     stats = build_report(root / "out" / "key", root / "logs", root / "report",
                          ReportSettings(n_pb=0, n_boot=200, include_silent=True),  # the app's simulations run silent
@@ -67,8 +68,8 @@ def test_reported_rates_equal_eqs_7_and_8_on_the_planned_marks(chain):
     observers were told to make: exactly in the repeated viewing (entered on the timeline while
     paused, so not moved by the lag; the log says so), within a frame per mark edge in the first
     viewing (keys pressed on the first frame at the planned time)."""
-    from analysis.scoring import rates
-    from study_app.simulate import read_plan
+    from analysis.scoring.viewings import rates
+    from study_app.protocol.input_plan import read_input_plan
 
     root, key, model, stats = chain
     scores = pd.read_csv(root / "report" / "tables" / "scores.csv", keep_default_na=False)
@@ -76,7 +77,7 @@ def test_reported_rates_equal_eqs_7_and_8_on_the_planned_marks(chain):
     checked = 0
     for row in scores.itertuples():
         e = key.entries[row.stimulus]
-        planned = read_plan(root / "plans" / f"{row.participant}.json")["marks"][row.stimulus][row.phase]
+        planned = read_input_plan(root / "plans" / f"{row.participant}.json")["marks"][row.stimulus][row.phase]
         # excluded: the crossfades, and each catch interval with the tolerance after it
         exclude = [(i.start_s, i.end_s) for i in e.transitions]
         exclude += [(i.start_s, min(e.duration_s, i.end_s + tol_s)) for i in e.catch]

@@ -3,7 +3,7 @@ inputs exist in the data directory (no rendering)."""
 
 import pytest
 
-from stimuli.plan import plan
+from stimuli.build_plan import plan
 
 
 @pytest.mark.parametrize("name,clips,frames", [("demo-study", 3, 4140), ("paper-study", 5, 6696)])

@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conventions.errors import FacestudyError
-from study_app.log import line_sha256
+from study_app.protocol.log import line_sha256
 
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers(min_value=-(2**70), max_value=2**70)
@@ -25,7 +25,7 @@ json_values = st.recursive(
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
-    from analysis.observers import ObserverModel, write_logs
+    from analysis.simulation.observers import ObserverModel, write_logs
     from stimuli.synthetic import write_key
 
     root = tmp_path_factory.mktemp("forged")
@@ -83,13 +83,13 @@ def edits(draw, n_records):
 def check(root, key, folder, path):
     """What a report and a resumed session do with the forged log at ``path``: no exception but
     the project's own (the analysis excludes or scores it; the plan is a plan or a refusal)."""
-    from analysis.estimates import estimate_parameters
-    from analysis.load import load_sessions
+    from analysis.models.estimates import estimate_parameters
     from analysis.results import simulated_models
-    from analysis.table import catch_table, lag_sweep, marks_table, score_tables
-    from study_app.log import read_log
-    from study_app.machine import PlanError, SessionMachine, replay
-    from study_app.session import session_steps
+    from analysis.scoring.load import load_sessions
+    from analysis.scoring.table import catch_table, lag_sweep, marks_table, score_tables
+    from study_app.protocol.log import read_log
+    from study_app.protocol.machine import PlanError, SessionMachine, replay
+    from study_app.protocol.session import session_steps
 
     s = load_sessions(root / "key", folder)  # never raises for one log
     assert {"S001", "S003"} <= {lg.participant for lg in s.logs}
@@ -138,7 +138,7 @@ FIELDS = ["event", "clip", "phase", "media_time_us", "monotonic_ns", "participan
 def test_every_field_of_every_kind_of_record_forged_to_any_wrong_value(study, tmp_path):
     """Systematically: one record of each event, each field (and each data field the readers
     use), each of a list of wrong values."""
-    from study_app.log import DATA_RULES
+    from study_app.protocol.log import DATA_RULES
 
     root, key, victim, records = study
     firsts = {}

@@ -17,8 +17,8 @@ def test_report_plan_lists_each_judged_tests_deviations(judged_build, tmp_path):
     need_module("PyQt6.QtMultimedia")
     from tiny_study import judged_study_text, write_study
 
-    from stimuli.bundle import read_manifest
-    from study_app.simulate import run_session
+    from stimuli.bundle.manifest import read_manifest
+    from study_app.desktop.simulated import run_session
 
     planned = judged_study_text().replace('scale = "slider"', 'scale = "acr5"')
     planned += '[[tests]]\ntype = "ccr"\n'  # planned, then left out of the build

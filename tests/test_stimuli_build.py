@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from tiny_study import STUDY, write_study
 
-from stimuli.bundle import BundleError, read_manifest, verify_bundle
-from stimuli.key import read_key
+from stimuli.bundle.key import read_key
+from stimuli.bundle.manifest import BundleError, read_manifest, verify_bundle
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,7 @@ def test_blinding_ids_secret_group_order_and_file_sizes(built):
     or a guess give away); every version of a clip has the same file size; the key is private."""
     import hashlib
 
-    from stimuli.encode import probe_mp4
+    from stimuli.rendering.encode import probe_mp4
 
     root, study_path, _ = built
     m = read_manifest(root / "out" / "bundle")
@@ -72,7 +72,7 @@ def test_blinding_ids_secret_group_order_and_file_sizes(built):
 
 
 def test_videos_have_exact_frames_and_synchronised_audio(built):
-    from stimuli.encode import probe_mp4
+    from stimuli.rendering.encode import probe_mp4
 
     root = built[0]
     m = read_manifest(root / "out" / "bundle")
@@ -126,12 +126,12 @@ def test_key_records_the_truth(built, data_dir):
 
 def _reference_renders(study_path, out: Path, stimulus_id: str):
     """Uncompressed renders of one stimulus with the captured-only and predicted-only face."""
+    from stimuli.build_plan import plan
+    from stimuli.bundle.key import read_key
     from stimuli.cache import predicted_track
-    from stimuli.compose import compose_stimulus
-    from stimuli.key import read_key
-    from stimuli.plan import plan
-    from stimuli.render import RenderPool
-    from stimuli.study import load_study
+    from stimuli.composition.compose import compose_stimulus
+    from stimuli.design.study import load_study
+    from stimuli.rendering.render import RenderPool
 
     study = load_study(study_path)
     p = plan(study, id_secret=read_key(out / "key").raw["id_secret"])  # the build's ids
@@ -149,7 +149,7 @@ def _reference_renders(study_path, out: Path, stimulus_id: str):
 def test_decoded_frames_follow_the_schedule(built):
     """Inside predicted intervals the video shows the predicted face, outside the captured one
     (transition zones and catch intervals aside), judged on frames where the two differ."""
-    from stimuli.encode import decode_frames
+    from stimuli.rendering.encode import decode_frames
 
     root, study, _ = built
     key = read_key(root / "out" / "key")
@@ -181,7 +181,7 @@ def test_decoded_frames_follow_the_schedule(built):
 
 
 def test_bundle_leaks_nothing_about_the_schedule(built):
-    from stimuli.encode import probe_mp4
+    from stimuli.rendering.encode import probe_mp4
 
     root = built[0]
     bundle = root / "out" / "bundle"
@@ -275,7 +275,7 @@ def test_build_is_deterministic_from_scratch(built, tmp_path):
     differ, spread that over the following frames at 43-50 dB; a blink a frame off would be about
     35 dB. A rebuild in the same folder reuses the cached files and is byte-identical.)"""
     from stimuli.build import build
-    from stimuli.encode import decode_frames
+    from stimuli.rendering.encode import decode_frames
 
     root, study, _ = built
     build(study, tmp_path / "again", progress=False, previews=False)
@@ -347,14 +347,14 @@ def test_changed_input_rerenders_exactly_what_depends_on_it(built, tmp_path):
 
 
 def test_interrupted_build_leaves_nothing_that_looks_complete(built, tmp_path, monkeypatch):
-    import stimuli.encode
+    import stimuli.rendering.encode
     from stimuli.build import build
 
     root, _, _ = built
     out = tmp_path / "out"
     shutil.copytree(root / "out", out)
     study = write_study(tmp_path, STUDY.replace("seed = 11", "seed = 12"))
-    real = stimuli.encode.write_mp4
+    real = stimuli.rendering.encode.write_mp4
 
     def dies_midway(path, frames, n, *a, **kw):
         def some():
@@ -364,7 +364,7 @@ def test_interrupted_build_leaves_nothing_that_looks_complete(built, tmp_path, m
                 yield f
         return real(path, some(), n, *a, **kw)
 
-    monkeypatch.setattr(stimuli.encode, "write_mp4", dies_midway)
+    monkeypatch.setattr(stimuli.rendering.encode, "write_mp4", dies_midway)
     renders_before = set((out / "cache" / "renders").iterdir())
     manifest_before = (out / "bundle" / "manifest.json").read_bytes()
     with pytest.raises(KeyboardInterrupt):
@@ -405,7 +405,7 @@ def test_tampered_bundle_is_named(built, tmp_path):
 ])
 def test_invalid_inputs_are_refused_before_rendering(tmp_path, data_dir, change, needles):
     from stimuli.build import build
-    from stimuli.study import StudyError
+    from stimuli.design.study import StudyError
 
     old, new = change
     assert old in STUDY
@@ -439,8 +439,8 @@ def test_a_vertex_capture_take_is_fitted_and_keeps_its_head_motion(tmp_path, ict
 
     from model.fitting.simulate import KinectNoise, simulate_capture
     from model.shapes import shape_set
-    from stimuli.plan import plan
-    from stimuli.study import load_study
+    from stimuli.build_plan import plan
+    from stimuli.design.study import load_study
 
     seconds = 8.0
     frames = int(seconds * 30)

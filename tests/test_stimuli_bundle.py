@@ -1,4 +1,4 @@
-"""The bundle's one validator (stimuli/bundle.py): every setting and path the app uses is checked by
+"""The bundle's one validator (stimuli/bundle/manifest.py): every setting and path the app uses is checked by
 ``read_manifest``, which ``stimuli verify`` and the app call; files that have no place in a bundle
 are refused, anything that looks like the key loudly; group bundles."""
 
@@ -13,7 +13,7 @@ import sys
 import pytest
 from tiny_bundle import make_bundle
 
-from stimuli.bundle import BundleError, read_manifest, verify_bundle
+from stimuli.bundle.manifest import BundleError, read_manifest, verify_bundle
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from tiny_study import STUDY, write_study
 from model.shapes import livelink_name
 from model.tracks.formats import read_audio2face_json, read_plain_csv, read_track
 from model.tracks.track import TrackError
-from stimuli.study import StudyError
+from stimuli.design.study import StudyError
 
 
 def a2f_export(path: Path, track, *, fps: float | None = None, names=None, pascal=False) -> Path:
@@ -137,7 +137,7 @@ def test_three_conditions_planned_composed_and_balanced(tmp_path, corpus):
     from dataclasses import replace
 
     from stimuli.build import compose_all
-    from stimuli.plan import plan
+    from stimuli.build_plan import plan
 
     a = corpus.load("1114_2_01").track
     other = replace(a, weights=a.weights[::-1].copy())  # take a's capture backwards, written at 60 fps
@@ -215,7 +215,7 @@ def test_bad_conditions_are_reported_before_anything_is_built(tmp_path, corpus, 
 
 def test_command_runs_once_per_take_and_is_cached(tmp_path, corpus):
     """A real command: a Python script that writes a plain CSV track from the audio's length."""
-    from stimuli.plan import plan
+    from stimuli.build_plan import plan
 
     script = tmp_path / "my_model.py"
     counter = tmp_path / "runs.txt"
@@ -265,7 +265,7 @@ command = "{sys.executable} {script} {{audio}} {{out}}"
 
 
 def test_condition_and_clip_problems_come_in_one_list(tmp_path, corpus):
-    from stimuli.plan import plan
+    from stimuli.build_plan import plan
 
     plain_csv(tmp_path / "short.csv", corpus.load("1114_2_01").track.slice_frames(0, 90))
     study = study_with(tmp_path, '[conditions.x]\nsource = "tracks"\ntracks = {a = "short.csv", b = "short.csv"}\n')
@@ -306,7 +306,7 @@ tracks = {a = "a-theirs.csv", b = "b-theirs.csv"}
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "interpolating the missing frames" in out.stderr and "a-capture.csv" in out.stderr
-    from stimuli.plan import plan
+    from stimuli.build_plan import plan
 
     p = plan(study, cache=tmp_path / "cache")
     assert [c.name for c in p.conditions] == ["model", "phone"]

@@ -8,9 +8,9 @@ import json
 
 import numpy as np
 
-from stimuli.bundle import read_manifest, verify_bundle
-from stimuli.encode import decode_frames, probe_mp4
-from stimuli.key import read_key
+from stimuli.bundle.key import read_key
+from stimuli.bundle.manifest import read_manifest, verify_bundle
+from stimuli.rendering.encode import decode_frames, probe_mp4
 
 
 def _walk(x, keys, values, path=""):

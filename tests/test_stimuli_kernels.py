@@ -1,4 +1,4 @@
-"""The renderer's per-frame CPU kernels (stimuli.kernels) against references written here
+"""The renderer's per-frame CPU kernels (stimuli.rendering.kernels) against references written here
 independently: numpy's scatter-add for the normals, pixel replication then block means for the
 box filter, and weights worked out by hand."""
 
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stimuli.kernels import BoxFilter, box_taps, gather_vertices, vertex_normals
+from stimuli.rendering.kernels import BoxFilter, box_taps, gather_vertices, vertex_normals
 
 
 def test_vertex_normals_of_a_flat_grid_point_up_and_match_a_scatter_add():

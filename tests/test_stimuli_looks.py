@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from gltf_asset import write_scene
 
-from stimuli.render import FaceRenderer, RenderSettings, render_frame, visible_parts
+from stimuli.rendering.render import FaceRenderer, RenderSettings, render_frame, visible_parts
 
 SETTINGS = RenderSettings(width=320, height=240, supersample=1.0, workers=1)
 
@@ -40,7 +40,7 @@ def test_the_id_render_sees_lash_cards_drawn_opaque(ict_rig, monkeypatch):
     """The check above can fail: with every layer drawn opaque, as before, the lash cards show."""
     import dataclasses
 
-    import stimuli.looks as looks
+    import stimuli.rendering.looks as looks
 
     real = looks.draw_groups
     monkeypatch.setattr(looks, "draw_groups", lambda rig, **kw: [dataclasses.replace(g, transparent=False)
@@ -87,7 +87,7 @@ def test_blinks_close_the_eyes_and_brows_still_move(ict_rig):
 def ict_metres(ict_rig, tmp_path_factory):
     """The ICT head exported as glTF in metres with its look (python -m stimuli export-gltf)."""
     from model.rigs.gltf import write_gltf
-    from stimuli.looks import export_materials
+    from stimuli.rendering.looks import export_materials
 
     path = tmp_path_factory.mktemp("gltf") / "ict-metres.glb"
     return write_gltf(ict_rig, path, export_materials(ict_rig), scale=0.01,
@@ -176,7 +176,7 @@ def test_several_meshes_with_their_materials_and_a_node_transform(ict_rig, tmp_p
     assert sorted(rig.parts) == ["eyes", "skin", "teeth"] and len(rig.material_props) == 4
     assert np.allclose(rig.neutral[:, 1].max(), 1.5 + ict_rig.neutral[:11248, 1].max() * 0.01, atol=1e-4)
     assert np.allclose(rig.joints["Neck"], (0.4, 1.5 - 0.06, -0.2 - 0.02), atol=1e-6)  # parent transform applied
-    from stimuli.framing import framing
+    from stimuli.rendering.framing import framing
 
     f = framing(rig, SETTINGS)
     assert "'Neck' node" in f.source and np.allclose(f.pivot, rig.joints["Neck"])

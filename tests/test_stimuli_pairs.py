@@ -1,4 +1,4 @@
-"""A/B pairs composed into one video (stimuli.pairs) from two real renderings of one clip (the
+"""A/B pairs composed into one video (stimuli.rendering.pairs) from two real renderings of one clip (the
 tiny real build): side by side, each half is its rendering frame for frame, with a's audio;
 one after the other, b follows a after the gap. Decoded and compared as a player shows them."""
 
@@ -10,7 +10,7 @@ import pytest
 
 @pytest.fixture(scope="module")
 def two_versions(tiny_build):
-    from stimuli.key import read_key
+    from stimuli.bundle.key import read_key
 
     key = read_key(tiny_build / "key")
     by_item: dict = {}
@@ -29,8 +29,8 @@ def _close(x, y) -> float:
 def test_side_by_side_shows_each_rendering_in_its_half_with_its_audio(two_versions, tmp_path):
     from PIL import Image
 
-    from stimuli.encode import decode_frames, probe_mp4
-    from stimuli.pairs import compose_pair
+    from stimuli.rendering.encode import decode_frames, probe_mp4
+    from stimuli.rendering.pairs import compose_pair
 
     a, b = two_versions
     ia = probe_mp4(a)
@@ -55,8 +55,8 @@ def test_side_by_side_shows_each_rendering_in_its_half_with_its_audio(two_versio
 
 
 def test_one_after_the_other_plays_b_after_the_gap(two_versions, tmp_path):
-    from stimuli.encode import decode_frames, probe_mp4
-    from stimuli.pairs import compose_pair
+    from stimuli.rendering.encode import decode_frames, probe_mp4
+    from stimuli.rendering.pairs import compose_pair
 
     a, b = two_versions
     ia, ib = probe_mp4(a), probe_mp4(b)
@@ -72,8 +72,8 @@ def test_one_after_the_other_plays_b_after_the_gap(two_versions, tmp_path):
 
 
 def test_renderings_that_do_not_match_are_refused_naming_both(two_versions, tmp_path):
-    from stimuli.encode import decode_frames, probe_mp4, write_mp4
-    from stimuli.pairs import PairError, compose_pair
+    from stimuli.rendering.encode import decode_frames, probe_mp4, write_mp4
+    from stimuli.rendering.pairs import PairError, compose_pair
 
     a, _ = two_versions
     ia = probe_mp4(a)

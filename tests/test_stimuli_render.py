@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stimuli.encode import EncodeSettings, decode_frames, probe_mp4, write_mp4
-from stimuli.render import FaceRenderer, RenderPool, RenderSettings
+from stimuli.rendering.encode import EncodeSettings, decode_frames, probe_mp4, write_mp4
+from stimuli.rendering.render import FaceRenderer, RenderPool, RenderSettings
 
 SMALL = RenderSettings(width=160, height=120, supersample=1.0, workers=1, frame_top=2.0, frame_bottom=-12.0)
 
@@ -70,14 +70,14 @@ def test_head_pose_moves_the_head(ict_rig, renderer):
 
 
 def test_culling_the_icts_back_faces_changes_nothing_a_viewer_sees(ict_rig, monkeypatch):
-    """ICT's opaque surfaces are drawn with their back faces culled (stimuli.looks): against the
+    """ICT's opaque surfaces are drawn with their back faces culled (stimuli.rendering.looks): against the
     same frames with both sides drawn, open-mouthed and pursed, with the head turned and tilted
     (the inside of the mouth and the neck in view), at most a handful of edge pixels move by 1 level."""
     from dataclasses import replace
 
     from scipy.spatial.transform import Rotation
 
-    import stimuli.looks as looks
+    import stimuli.rendering.looks as looks
 
     st = RenderSettings(width=320, height=240, workers=1)
     faces = [_weights(ict_rig, jawOpen=1.0), _weights(ict_rig, jawOpen=0.6, mouthFunnel=1.0),
@@ -101,12 +101,12 @@ def test_culling_the_icts_back_faces_changes_nothing_a_viewer_sees(ict_rig, monk
 
 
 def test_the_shaders_compiled_in_lights_are_the_scenes_lights(ict_rig, renderer):
-    """The constants compiled into the shader (stimuli.render.lights_glsl) are pyrender's lights
+    """The constants compiled into the shader (stimuli.rendering.render.lights_glsl) are pyrender's lights
     in the same scene: a unit vector toward each (a directional light shines along its node's -z,
     in pyrender's convention) and its intensity, the lights white."""
     import re
 
-    import stimuli.render as render
+    import stimuli.rendering.render as render
 
     text = render.lights_glsl(render.LIGHTS)
     arrays = {name: [float(x) for x in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", body)]
@@ -124,7 +124,7 @@ def test_the_shaders_compiled_in_lights_are_the_scenes_lights(ict_rig, renderer)
 def test_a_light_from_one_side_lights_that_side_of_the_face(ict_rig, monkeypatch, yaw, lit):
     """One light, from the viewer's left (yaw < 0) or right: that half of the face is the
     brighter, and the face is far darker lit from behind (a flipped direction would swap them)."""
-    import stimuli.render as render
+    import stimuli.rendering.render as render
 
     st = RenderSettings(width=160, height=120, workers=1)
 
@@ -236,7 +236,7 @@ def test_pool_survives_a_dying_worker(ict_rig, renderer, monkeypatch, caplog):
 
     from crashing import die
 
-    import stimuli.render as sr
+    import stimuli.rendering.render as sr
 
     w = np.zeros((24, ict_rig.n_shapes), np.float32)
     w[:, list(ict_rig.resolve("jawOpen"))] = np.linspace(0, 1, 24)[:, None]

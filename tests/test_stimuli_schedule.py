@@ -9,9 +9,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from stimuli.compose import compose, frame_range, raised_cosine, switch_weight, transition_zones
-from stimuli.idle import IdleParams, blink_times, blink_track, synthetic_head_motion
-from stimuli.schedule import (
+from stimuli.composition.compose import compose, frame_range, raised_cosine, switch_weight, transition_zones
+from stimuli.composition.idle import blink_times, blink_track, synthetic_head_motion
+from stimuli.design.schedule import (
     ScheduleError,
     ScheduleParams,
     check_feasible,
@@ -19,6 +19,7 @@ from stimuli.schedule import (
     latin_square,
     predicted_coverage,
 )
+from stimuli.design.study import IdleParams
 
 
 def _brute_overlap(a, b, step=1e-3):
@@ -193,7 +194,7 @@ def test_compose_switches_only_the_driven_shapes_inside_the_intervals():
 
 
 def test_catch_artifacts():
-    from stimuli.schedule import Catch
+    from stimuli.design.schedule import Catch
 
     t = np.arange(300) / 30.0
     jaw = 0.5 + 0.4 * np.sin(2 * np.pi * t)
@@ -241,7 +242,7 @@ def test_synthetic_head_motion_is_small_smooth_and_seeded():
     np.testing.assert_array_equal(poses, again)
 
 
-# --- conditions: balance rules (stimuli.schedule module docstring) ---
+# --- conditions: balance rules (stimuli.design.schedule module docstring) ---
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(conditions=st.integers(2, 4), per=st.integers(1, 2), versions=st.integers(1, 6),
@@ -285,7 +286,7 @@ def test_one_condition_draws_exactly_the_one_system_schedule():
 
 
 def test_an_unbalanced_count_is_refused_with_the_multiple_to_use():
-    from stimuli.schedule import check_balanced
+    from stimuli.design.schedule import check_balanced
 
     with pytest.raises(ScheduleError, match="multiple of 3"):
         check_balanced(4, 3, "clips[0].schedule")

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stimuli.schedule import ScheduleParams, VersionSchedule
-from stimuli.speech import balance, problems, speaking_intervals
+from stimuli.design.schedule import ScheduleParams, VersionSchedule
+from stimuli.design.speech import balance, problems, speaking_intervals
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -62,7 +62,7 @@ def test_shares_of_listening_time_by_hand():
 
 @pytest.fixture(scope="module")
 def demo_plan(data_dir):
-    from stimuli.plan import plan
+    from stimuli.build_plan import plan
 
     return plan(ROOT / "examples" / "demo-study.toml")
 
@@ -90,8 +90,8 @@ def test_no_demo_condition_lies_mostly_in_listening_time(demo_plan):
 
 def test_a_balance_the_clip_cannot_meet_is_refused_naming_the_clip(data_dir, tmp_path):
     """The demo's dialogue with no tolerance at all: no draw meets it, and the problem names the clip."""
-    from stimuli.plan import plan
-    from stimuli.study import StudyError
+    from stimuli.build_plan import plan
+    from stimuli.design.study import StudyError
 
     text = (ROOT / "examples" / "demo-study.toml").read_text()
     text = text.replace('[[clips]]\nname = "dialogue"',

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from stimuli.study import StudyError, load_study
+from stimuli.design.study import StudyError, load_study
 
 STUDY = '''
 study_id = "types"

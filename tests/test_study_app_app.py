@@ -14,12 +14,8 @@ need_module("PyQt6.QtMultimedia")
 from PyQt6.QtCore import Qt  # noqa: E402
 from tiny_bundle import FPS, make_bundle  # noqa: E402
 
-from stimuli.bundle import (  # noqa: E402
-    BundleError,
-    read_manifest,
-    verify_bundle,
-)
-from study_app.log import read_log  # noqa: E402
+from stimuli.bundle.manifest import BundleError, read_manifest, verify_bundle  # noqa: E402
+from study_app.protocol.log import read_log  # noqa: E402
 
 
 @pytest.fixture
@@ -32,8 +28,8 @@ def events(driver):
 
 
 def window(qtbot, bundle, tmp_path, show=False):
-    from study_app.app import StudyWindow
-    from study_app.driver import Driver
+    from study_app.desktop.app import StudyWindow
+    from study_app.desktop.driver import Driver
 
     w = StudyWindow(bundle, tmp_path / "logs", require_audio=False)
     qtbot.addWidget(w)
@@ -49,7 +45,7 @@ def key(qtbot, window, k, release=True):
 
 
 def test_a_complete_session_with_both_phases_practice_and_a_break(qtbot, bundle, tmp_path):
-    from study_app.app import TITLE
+    from study_app.desktop.app import TITLE
 
     w, d = window(qtbot, bundle, tmp_path, show=True)
     d.fill_setup("P002")
@@ -167,9 +163,9 @@ from pathlib import Path
 from PyQt6.QtCore import Qt, QTimer
 from PyQt6.QtTest import QTest
 from PyQt6.QtWidgets import QApplication
-from stimuli.bundle import read_manifest
-from study_app.app import StudyWindow
-from study_app.driver import Driver
+from stimuli.bundle.manifest import read_manifest
+from study_app.desktop.app import StudyWindow
+from study_app.desktop.driver import Driver
 
 app = QApplication([])
 w = StudyWindow(read_manifest(sys.argv[1]), Path(sys.argv[2]), require_audio=False)
@@ -201,7 +197,7 @@ def test_kill_mid_clip_then_resume(qtbot, tmp_path):
     import sys
     import time
 
-    from study_app.app import StudyWindow
+    from study_app.desktop.app import StudyWindow
 
     bundle = make_bundle(tmp_path / "bundle", seconds=(1.5, 1.5, 1.5))
     logs = tmp_path / "logs"
@@ -230,7 +226,7 @@ def test_kill_mid_clip_then_resume(qtbot, tmp_path):
     marks = [r for r in crashed.records if r["event"] == "mark_press"]
     assert len(marks) >= 3  # practice, clip 1 and the interrupted clip: nothing lost
     assert sum(r["event"] == "intervals_final" for r in crashed.records) == 2
-    from study_app.driver import Driver
+    from study_app.desktop.driver import Driver
 
     w = StudyWindow(bundle, logs, require_audio=False)
     qtbot.addWidget(w)
@@ -247,8 +243,8 @@ def test_kill_mid_clip_then_resume(qtbot, tmp_path):
 
 
 def test_index_frames_survive_coding(tmp_path):
-    from stimuli.encode import decode_frames, write_mp4
-    from study_app.timing import index_frames, read_index
+    from stimuli.rendering.encode import decode_frames, write_mp4
+    from study_app.desktop.timing import index_frames, read_index
 
     frames = index_frames(90)
     write_mp4(tmp_path / "i.mp4", iter(frames), 90, FPS, np.zeros(48000, np.float32), 16000)
@@ -259,7 +255,7 @@ def test_index_frames_survive_coding(tmp_path):
 def test_mark_media_time_matches_the_frame_on_screen(qtbot, tmp_path):
     """Marks posted when chosen frames arrive: the logged media time names the frame shown when
     the key event was handled, within one frame period for >= 99% of marks."""
-    from study_app.timing import measure, write_timing_bundle
+    from study_app.desktop.timing import measure, write_timing_bundle
 
     errors = measure(write_timing_bundle(tmp_path / "bundle"), tmp_path / "logs")["logged"]
     assert len(errors) >= 50
@@ -269,7 +265,7 @@ def test_mark_media_time_matches_the_frame_on_screen(qtbot, tmp_path):
 def test_timeline_editing_with_the_mouse(qtbot):
     from PyQt6.QtCore import QPoint
 
-    from study_app.app import Timeline
+    from study_app.desktop.app import Timeline
 
     tl = Timeline()
     qtbot.addWidget(tl)
@@ -310,7 +306,7 @@ def test_a_held_mouse_button_marks_in_the_first_viewing(qtbot, bundle, tmp_path)
 def test_simulated_session_through_the_real_app_with_screenshots(bundle, tmp_path):
     from PIL import Image
 
-    from study_app.simulate import run_session
+    from study_app.desktop.simulated import run_session
 
     path = run_session(bundle, tmp_path / "logs", "P012", seed=3, screenshots=tmp_path / "shots",
                        mean_gap_s=0.5, mean_hold_s=0.2)
@@ -338,7 +334,7 @@ def test_a_real_session_needs_an_audio_output(bundle, tmp_path):
 
     from PyQt6.QtMultimedia import QMediaDevices
 
-    from study_app.app import AudioOutputError, StudyWindow
+    from study_app.desktop.app import AudioOutputError, StudyWindow
 
     if QMediaDevices.audioOutputs():
         pytest.skip("this machine has an audio output device")
@@ -414,7 +410,8 @@ def test_repeated_viewing_records_which_edges_were_set_while_playing(qtbot, bund
 def test_a_simulated_participant_sets_planned_stretches_while_the_clip_plays(bundle, tmp_path):
     """The input plan's ``live`` stretches are marked while the clip plays ([ and ] sent on the
     frames at their edges), the others entered while paused; the log's edges_live says which."""
-    from study_app.simulate import PLAN_FORMAT, PLAN_VERSION, run_session
+    from study_app.desktop.simulated import run_session
+    from study_app.protocol.input_plan import PLAN_FORMAT, PLAN_VERSION
 
     ids = [s.id for s in bundle.stimuli] + ([bundle.practice.id] if bundle.practice else [])
     dur = {sid: bundle.stimulus(sid).duration_s for sid in ids}

@@ -16,14 +16,14 @@ need_module("selenium")
 
 from tiny_bundle import make_bundle  # noqa: E402
 
-from study_app.log import read_log  # noqa: E402
+from study_app.protocol.log import read_log  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     need_tool("chromium", "chromedriver")
-    from study_app.browser import chromium
-    from study_app.server import ServerProcess
+    from study_app.online.browser import chromium
+    from study_app.online.server import ServerProcess
 
     root = tmp_path_factory.mktemp("page")
     manifest = make_bundle(root / "bundle", seconds=(2.0, 2.0), practice=2.0)
@@ -35,7 +35,7 @@ def served(tmp_path_factory):
 
 def _new_participant(root):
     """A link written while the server runs (the store is shared through its file lock)."""
-    from study_app.participants import ParticipantStore
+    from study_app.online.participants import ParticipantStore
 
     (token, code), = ParticipantStore.in_logs(root / "logs").new_tokens(1)
     return token, code
@@ -48,7 +48,7 @@ def _events(root, code):
 def test_no_clip_before_consent_and_a_decline_ends_the_session(served):
     from selenium.webdriver.common.keys import Keys
 
-    from study_app.browser import BrowserParticipant
+    from study_app.online.browser import BrowserParticipant
 
     root, manifest, url, driver = served
     token, code = _new_participant(root)
@@ -81,7 +81,7 @@ def test_pointer_marks_and_timeline_edits_with_the_pointer(served):
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.by import By
 
-    from study_app.browser import BrowserParticipant
+    from study_app.online.browser import BrowserParticipant
 
     root, manifest, url, driver = served
     token, code = _new_participant(root)
@@ -123,7 +123,7 @@ def test_without_frame_callbacks_marks_fall_back_to_current_time(served):
     take video.currentTime in the handler, and the log says so."""
     from selenium.webdriver.common.action_chains import ActionChains
 
-    from study_app.browser import BrowserParticipant, chromium
+    from study_app.online.browser import BrowserParticipant, chromium
 
     root, manifest, url, _ = served
     driver = chromium()
@@ -172,7 +172,7 @@ def test_the_first_viewing_shows_no_editing_controls_on_screen(served, tmp_path)
     the repeated viewing's screenshot has them. The consent screen asks its question once."""
     from PIL import Image
 
-    from study_app.browser import BrowserParticipant
+    from study_app.online.browser import BrowserParticipant
 
     root, manifest, url, driver = served
     token, _ = _new_participant(root)
@@ -200,7 +200,7 @@ def test_the_first_viewing_shows_no_editing_controls_on_screen(served, tmp_path)
 def test_two_tabs_on_one_link_give_one_session_and_one_log(served):
     """The same link opened in two tabs at once: both get the same start (one log file); the tab
     that answers first owns it, the other shows that the session is open in another window."""
-    from study_app.browser import BrowserParticipant
+    from study_app.online.browser import BrowserParticipant
 
     root, manifest, url, driver = served
     token, code = _new_participant(root)
@@ -232,7 +232,7 @@ def test_a_plan_sets_some_repeated_stretches_while_the_clip_plays(served):
     """A simulated participant as real ones behave: the plan's live stretch is marked while the
     clip plays ([ and ] on the frames at its edges), the other placed while paused; the log says
     which (edges_live) and puts both where the plan does."""
-    from study_app.browser import BrowserParticipant
+    from study_app.online.browser import BrowserParticipant
 
     root, manifest, url, driver = served
     token, code = _new_participant(root)

@@ -20,8 +20,8 @@ need_module("aiohttp")
 
 from tiny_bundle import make_bundle  # noqa: E402
 
-from study_app.log import read_log  # noqa: E402
-from study_app.participants import ParticipantStore  # noqa: E402
+from study_app.online.participants import ParticipantStore  # noqa: E402
+from study_app.protocol.log import read_log  # noqa: E402
 
 ENV = {"audio_confirmed": True, "user_agent": "hostile test"}
 STATUSES: list[int] = []  # every status the server answered in this module
@@ -62,7 +62,7 @@ def get_no_redirect(url: str, headers: dict | None = None):
 
 @pytest.fixture(scope="module")
 def world(tmp_path_factory):
-    from study_app.server import ServerProcess
+    from study_app.online.server import ServerProcess
 
     root = tmp_path_factory.mktemp("hostile")
     manifest = make_bundle(root / "bundle", seconds=(1.5, 1.5, 1.5), practice=1.0)

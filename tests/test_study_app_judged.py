@@ -15,9 +15,9 @@ need_module("PyQt6.QtMultimedia")
 from xwindow import newest_log, wait_for  # noqa: E402
 
 from conventions.paradigms import record_problems  # noqa: E402
-from stimuli.bundle import read_manifest  # noqa: E402
-from stimuli.key import read_key  # noqa: E402
-from study_app.log import read_log  # noqa: E402
+from stimuli.bundle.key import read_key  # noqa: E402
+from stimuli.bundle.manifest import read_manifest  # noqa: E402
+from study_app.protocol.log import read_log  # noqa: E402
 
 RESPONSES = ("ab_choice", "rating", "real_or_generated", "mushra_ratings")
 
@@ -151,10 +151,10 @@ def test_every_judged_test_runs_in_the_app_with_real_keys(xscreen, judged_build,
 
 
 def test_a_simulated_participant_answers_every_judged_test_in_the_app(judged_build, tmp_path):
-    """A simulated participant without a plan (study_app.simulate: each type's plugin draws its
+    """A simulated participant without a plan (study_app.desktop.simulated: each type's plugin draws its
     answer and presses the keys that give it) answers every trial of every judged test, and each
     record passes its type's own check with the test's parameters."""
-    from study_app.simulate import run_session
+    from study_app.desktop.simulated import run_session
 
     manifest = read_manifest(judged_build / "bundle")
     path = run_session(manifest, tmp_path / "logs", "P005", seed=4, rate=8.0)

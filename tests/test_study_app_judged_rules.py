@@ -1,5 +1,5 @@
 """The judged tests' rules, as the online server enforces them whatever a page sends (the plan of
-study_app.machine; the server fills in what the page does not say), and the analysis of logs
+study_app.protocol.machine; the server fills in what the page does not say), and the analysis of logs
 written through them: known answers in, the same numbers out (tests/tiny_study.py's judged build)."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ import json
 
 import pytest
 
-from stimuli.bundle import read_manifest
-from stimuli.key import read_key
-from study_app.log import read_log
-from study_app.online import OnlineSettings, OnlineStudy, SessionError
+from stimuli.bundle.key import read_key
+from stimuli.bundle.manifest import read_manifest
+from study_app.online.sessions import OnlineSettings, OnlineStudy, SessionError
+from study_app.protocol.log import read_log
 
 
 class Page:
@@ -136,7 +136,7 @@ def test_known_answers_come_out_of_the_report(study, judged_build, tmp_path):
     """Four participants who always prefer captured motion, rate it 80 and the model 40 (on the
     slider), always tell captured from generated, and score it 95 and the model 40 in MUSHRA (but
     W0004 scores the hidden reference 20): the report says exactly that."""
-    from analysis.report import build_report
+    from analysis.report.write import build_report
     from analysis.results import ReportSettings
 
     key = read_key(judged_build / "key")

@@ -10,7 +10,7 @@ import textwrap
 
 import pytest
 
-from study_app.log import LogError, SessionLog, check_participant, read_log
+from study_app.protocol.log import LogError, SessionLog, check_participant, read_log
 
 
 def test_records_round_trip_with_every_field(tmp_path):
@@ -48,7 +48,7 @@ def test_every_record_survives_a_kill(tmp_path):
     """The writer is killed with SIGKILL right after its 50th record: all 50 are on disk."""
     code = textwrap.dedent(f"""
         import sys, time
-        from study_app.log import SessionLog
+        from study_app.protocol.log import SessionLog
         log = SessionLog.create({str(tmp_path)!r}, "P2", 1, "s")
         for i in range(50):
             log.write("mark_press", clip="c", phase="first", media_time_us=i * 33_333)
@@ -133,7 +133,7 @@ def test_a_log_written_before_the_hash_chain_is_read_as_unchained(tmp_path):
 def test_a_name_in_the_participant_field_is_refused_naming_the_line(tmp_path):
     path, lines = _three_records(tmp_path)
     recs = [json.loads(line) for line in lines]
-    from study_app.log import line_sha256
+    from study_app.protocol.log import line_sha256
 
     prev, out = line_sha256(path.name), []
     for r in recs:  # a forger who rewrites the chain, but puts a name in the file

@@ -1,4 +1,4 @@
-"""The session state machine (study_app/machine.py), tested as its table: in every state, every
+"""The session state machine (study_app/protocol/machine.py), tested as its table: in every state, every
 event the page or the app could send is either the one transition the specification below
 allows, or refused naming the rule, with the machine left where it was. The specification is
 written here by hand from the plan (docs/app.md), not taken from the module."""
@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import pytest
 
-from study_app.machine import PlanError, SessionMachine, replay
-from study_app.session import Step
+from study_app.protocol.machine import PlanError, SessionMachine, replay
+from study_app.protocol.session import Step
 
 C, D, P = "clipC", "clipD", "practice"
 

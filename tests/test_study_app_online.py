@@ -15,9 +15,9 @@ need_module("aiohttp")
 
 from tiny_bundle import make_bundle  # noqa: E402
 
-from study_app.log import read_log  # noqa: E402
-from study_app.online import OnlineStudy  # noqa: E402
-from study_app.participants import ParticipantStore  # noqa: E402
+from study_app.online.participants import ParticipantStore  # noqa: E402
+from study_app.online.sessions import OnlineStudy  # noqa: E402
+from study_app.protocol.log import read_log  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,7 @@ async def _served(study, **kw):
     """A test client of the study's server (127.0.0.1), closed (the server gone) on leaving."""
     from aiohttp.test_utils import TestClient, TestServer
 
-    from study_app.server import make_app
+    from study_app.online.server import make_app
 
     client = TestClient(TestServer(make_app(study, **kw), host="127.0.0.1"))
     await client.start_server()

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from collections import Counter
 
-from study_app.log import SessionLog, read_log
-from study_app.session import Step, clip_order, default_group, plan_session
+from study_app.protocol.log import SessionLog, read_log
+from study_app.protocol.session import Step, clip_order, default_group, plan_session
 
 CLIPS = ["s01", "s02", "s03", "s04"]
 

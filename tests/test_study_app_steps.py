@@ -15,7 +15,7 @@ need_module("PyQt6.QtMultimedia")
 from tiny_bundle import make_bundle  # noqa: E402
 from xwindow import events, newest_log, wait_for  # noqa: E402
 
-from study_app.log import read_log  # noqa: E402
+from study_app.protocol.log import read_log  # noqa: E402
 
 
 @pytest.fixture(scope="module")

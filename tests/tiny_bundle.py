@@ -1,19 +1,19 @@
 """A tiny real bundle for the participant-app tests: three clips of 1.5 s and a practice clip
-whose frames show their own index as a grey level, two groups, written with stimuli.bundle's
+whose frames show their own index as a grey level, two groups, written with stimuli.bundle.manifest's
 writers."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from stimuli.bundle import SessionSettings, Stimulus, manifest_document, read_manifest, write_manifest
+from stimuli.bundle.manifest import SessionSettings, Stimulus, manifest_document, read_manifest, write_manifest
 
 FPS = 30.0
 
 
 def make_bundle(root, seconds=(1.5, 1.5, 1.5), practice=1.0):
-    """A bundle in the manifest format (stimuli/bundle.py): two groups, three clips, a practice."""
-    from stimuli.encode import write_mp4
+    """A bundle in the manifest format (stimuli/bundle/manifest.py): two groups, three clips, a practice."""
+    from stimuli.rendering.encode import write_mp4
 
     (root / "clips").mkdir(parents=True)
     records = []

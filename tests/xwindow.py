@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from study_app.log import read_log
+from study_app.protocol.log import read_log
 
 
 class XScreen:

@@ -16,7 +16,7 @@ plugin: one module per type with
 
 A study's ``[[tests]]`` list (:func:`parse_tests`) names the tests in the order they run; without
 one, the study runs the paper's detection test alone (:mod:`.detection`). The steps each type runs
-in the app and on the page, and its scoring (``analysis.paradigms``), are keyed by ``NAME``.
+in the app and on the page, and its scoring (``analysis.judged.paradigms``), are keyed by ``NAME``.
 
 Every type runs in the app and on the page (:data:`RUNNABLE`).
 
@@ -46,6 +46,8 @@ RESPONSE_FIELDS = {TYPES[name].RECORD: TYPES[name].RESPONSE for name in JUDGED}
 #: (one screen of several clips, as MUSHRA's)
 STEPS = {name: TYPES[name].STEP for name in JUDGED}
 MAX_TESTS = 16
+#: the name of captured motion among the systems a judged test compares (never a condition's name)
+CAPTURED = "captured"
 
 
 def parse_tests(entries, where: str = "tests") -> tuple[list[tuple[str, object]], list[str]]:

@@ -22,7 +22,7 @@ from ._pairs import Trial
 
 NAME = "ab"
 RECORD = "ab_choice"
-STEP = "trial"  # its trials' step in a session (study_app.session): one clip, then the answer
+STEP = "trial"  # its trials' step in a session (study_app.protocol.session): one clip, then the answer
 CHOICES = ("a", "b", "none")
 SHOWN = ("question", "layout", "no_preference", "max_plays")  # the parameters a bundle carries (no condition)
 STIMULI = ("stimulus_a", "stimulus_b")  # the record's fields naming what was shown (filled by the app / server)

@@ -22,7 +22,7 @@ from . import _pairs, _records
 
 NAME = "ccr"
 RECORD = "ccr_rating"
-STEP = "trial"  # its trials' step in a session (study_app.session): one video of the pair, then the answer
+STEP = "trial"  # its trials' step in a session (study_app.protocol.session): one video of the pair, then the answer
 #: ITU-T P.800 Annex E's categories, scores -3 .. 3
 LABELS = ("Much worse", "Worse", "Slightly worse", "About the same", "Slightly better", "Better", "Much better")
 SCORES = tuple(range(-3, 4))

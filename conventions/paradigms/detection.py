@@ -1,7 +1,7 @@
 """The paper's test: participants mark what feels unnatural while a clip plays (first viewing) and
 correct their marks on a second viewing (repeated viewing); scored by eqs. 7-8 (``analysis``).
 Its records are the session log's own (``mark_press``, ``mark_release``, ``intervals_final``:
-:mod:`study_app.log`); its settings are the study's ``[session]`` and ``[schedule]`` tables."""
+:mod:`study_app.protocol.log`); its settings are the study's ``[session]`` and ``[schedule]`` tables."""
 
 from __future__ import annotations
 
@@ -22,4 +22,4 @@ def params_problems(params: Params) -> list[str]:
 
 
 def record_problems(data, params=None) -> list[str]:
-    return []  # checked by the session log's reader (study_app.log) and analysis.load
+    return []  # checked by the session log's reader (study_app.protocol.log) and analysis.scoring.load

@@ -24,7 +24,7 @@ from . import _records
 
 NAME = "mushra"
 RECORD = "mushra_ratings"
-STEP = "screen"  # its trials' step in a session (study_app.session): one screen of several clips
+STEP = "screen"  # its trials' step in a session (study_app.protocol.session): one screen of several clips
 MAX_STIMULI = 12
 SHOWN = ("question",)
 STIMULI = ("stimuli",)

@@ -14,7 +14,7 @@ from . import _records
 
 NAME = "rating"
 RECORD = "rating"
-STEP = "trial"  # its trials' step in a session (study_app.session): one clip, then the answer
+STEP = "trial"  # its trials' step in a session (study_app.protocol.session): one clip, then the answer
 ACR_LABELS = ("Bad", "Poor", "Fair", "Good", "Excellent")  # ITU-T P.910, scores 1-5
 SHOWN = ("question", "scale", "labels", "max_plays")
 STIMULI = ("stimulus",)

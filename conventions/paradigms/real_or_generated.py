@@ -1,6 +1,6 @@
 """Real-or-generated judgments: one clip at a time, answered "captured" (motion captured from a
 person) or "generated", optionally with a confidence 1-5; scored as detection of generated motion
-(d' and c per condition, ``analysis.sdt``).
+(d' and c per condition, ``analysis.scoring.sdt``).
 
 Record ``real_or_generated``: ``{test, trial, stimulus, answer: "captured" | "generated", confidence:
 1-5 or null, rt_ms, plays}``.
@@ -15,7 +15,7 @@ from . import _records
 
 NAME = "real_or_generated"
 RECORD = "real_or_generated"
-STEP = "trial"  # its trials' step in a session (study_app.session): one clip, then the answer
+STEP = "trial"  # its trials' step in a session (study_app.protocol.session): one clip, then the answer
 ANSWERS = ("captured", "generated")
 SHOWN = ("question", "confidence", "max_plays")
 STIMULI = ("stimulus",)

@@ -20,7 +20,7 @@ with ``Rig.material_props`` (base colour factor, roughness, metallic, alpha mode
 and its base-colour and normal textures, decoded into ``Rig.textures`` with row 0 the image's
 top); MToon and unlit materials are drawn with their base colour and texture. Vertex colours
 (``COLOR_0``) are kept in the render mesh. Named nodes' world positions are kept in ``Rig.joints``
-(the framing of :mod:`stimuli.framing` looks for a neck there).
+(the framing of :mod:`stimuli.rendering.framing` looks for a neck there).
 
 **Texture coordinates**, as the specification says: glTF's origin is the image's top-left corner;
 the rig's (``RenderMesh.uv``) is the bottom-left, as OpenGL samples an image uploaded bottom row

@@ -1,8 +1,8 @@
-// The participant page's logic (study_app/web/timeline.js), with Node's own test runner.
+// The participant page's logic (study_app/online/web/timeline.js), with Node's own test runner.
 import assert from "node:assert/strict";
 import { test } from "node:test";
 
-import { Intervals, Outbox, frameAt, merge } from "../../study_app/web/timeline.js";
+import { Intervals, Outbox, frameAt, merge } from "../../study_app/online/web/timeline.js";
 
 test("merge unites overlapping and touching intervals and turns reversed ones round", () => {
   assert.deepEqual(merge([[3, 4], [1, 2], [2, 2.5], [5, 4.5], [6, 6]]), [[1, 2.5], [3, 4], [4.5, 5]]);
