@@ -127,7 +127,7 @@ def judged_screens(build: Path, tmp: Path) -> list[Path]:
             d.key(Qt.Key.Key_S)
             continue
         wait(lambda: getattr(window.step, "answerable", False), "a trial's answer")
-        kind = window.step.step.paradigm
+        kind = window.step.step.type
         if kind == "rating":
             for _ in range(20):
                 d.key(Qt.Key.Key_Right)

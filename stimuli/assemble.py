@@ -172,13 +172,13 @@ def _test_records(plan_, judged_specs: list) -> tuple[list, list]:
     by_index = dict(judged_specs[0]) if judged_specs else {}
     key_by_index = judged_specs[1] if judged_specs else {}
     manifest, key = [], []
-    for k, (kind, _params) in enumerate(plan_.study.tests):
+    for k, (test_type, _params) in enumerate(plan_.study.tests):
         if k in by_index:
             manifest.append(by_index[k])
             key.append(key_by_index[k])
         else:
-            manifest.append(fmt.TestSpec(kind, fmt.TYPES[kind].Params()))
-            key.append({"type": kind})
+            manifest.append(fmt.TestSpec(test_type, fmt.TYPES[test_type].Params()))
+            key.append({"type": test_type})
     return manifest, key
 
 

@@ -60,7 +60,7 @@ def test_the_server_enforces_each_judged_trials_rules(study):
     page.send("instructions")
     page.send("test_start")
     ab = steps[3]
-    assert ab["kind"] == "trial" and ab["paradigm"] == "ab"
+    assert ab["kind"] == "trial" and ab["type"] == "ab"
     page.send("clip_start", clip=ab["clip"], phase="trial", media_time_us=0)
     # an answer while the clip plays is out of turn
     assert page.refused("ab_choice", clip=ab["clip"], phase="trial", data={"choice": "a", "rt_ms": 5}).rule == "plan"
@@ -92,7 +92,7 @@ def test_the_server_enforces_each_judged_trials_rules(study):
     page.send("ab_choice", clip=page.reply["steps"][page.reply["steps"].index(again) + 1]["clip"], phase="trial",
               data={"choice": "a", "rt_ms": 400})
     page.send("test_start")
-    rating = next(s for s in page.reply["steps"] if s["kind"] == "trial" and s["paradigm"] == "rating")
+    rating = next(s for s in page.reply["steps"] if s["kind"] == "trial" and s["type"] == "rating")
     page.trial_clip(rating, plays=2)
     assert page.refused("clip_start", clip=rating["clip"], phase="trial", media_time_us=0).rule == "plays"
     assert "score = 150" in str(page.refused("rating", clip=rating["clip"], phase="trial",
@@ -118,8 +118,8 @@ def run_session(study, code, answer) -> None:
             page.send("test_start")
         elif step["kind"] == "trial":
             page.trial_clip(step)
-            page.send({"ab": "ab_choice"}.get(step["paradigm"], step["paradigm"]), clip=step["clip"], phase="trial",
-                      data=answer(step["paradigm"], step, code))
+            page.send({"ab": "ab_choice"}.get(step["type"], step["type"]), clip=step["clip"], phase="trial",
+                      data=answer(step["type"], step, code))
         elif step["kind"] == "screen":
             for i, clip in enumerate(step["samples"]):
                 page.trial_clip({**step, "clip": clip})

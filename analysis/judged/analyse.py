@@ -47,11 +47,11 @@ class JudgedResult:
         return PLUGINS[self.type].sentences(self) if len(self.responses) else []
 
 
-def responses(sessions, index: int, kind: str):
-    """The trials of test ``index`` (of type ``kind``) in the scored logs, joined to the key."""
+def responses(sessions, index: int, test_type: str):
+    """The trials of test ``index`` (of type ``test_type``) in the scored logs, joined to the key."""
     import pandas as pd
 
-    plugin = PLUGINS[kind]
+    plugin = PLUGINS[test_type]
     rows = []
     for log in sessions.logs:
         for r in log.records:

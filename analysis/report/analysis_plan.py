@@ -100,10 +100,11 @@ def make_plan(study_path, settings: ReportSettings, participants: int, *, rule: 
             "secondary": ["Wilcoxon signed-rank tests", "cluster bootstraps", "segment d' and c",
                           "the main results at reaction lags " + ", ".join(f"{x:g}" for x in TABLE_LAGS) + " s",
                           "per-item rates", "observer parameters with bootstrap intervals", "power per condition"],
-            "perceptual_tests": [test_section(kind, params, design.conditions) for kind, params in design.tests]}
+            "perceptual_tests": [test_section(test_type, params, design.conditions)
+                                 for test_type, params in design.tests]}
 
 
-def test_section(kind: str, params: dict, conditions) -> dict:
+def test_section(test_type: str, params: dict, conditions) -> dict:
     """A perceptual test's section of the plan: its type and parameters, and for a judged type the
     systems it compares (captured motion first) and its plugin's section (the analysis and its
     models, :mod:`analysis.judged.paradigms`)."""
@@ -111,10 +112,11 @@ def test_section(kind: str, params: dict, conditions) -> dict:
 
     from stimuli.paradigms import compared
 
-    if kind not in PLUGINS:  # the detection test: the plan's other fields
-        return {"type": kind, "parameters": params, "analysis": PLANS[kind]}
-    systems = compared(kind, SimpleNamespace(**params), tuple(conditions))
-    return {"type": kind, "parameters": params, "systems": systems, **PLUGINS[kind].plan_section(params, systems)}
+    if test_type not in PLUGINS:  # the detection test: the plan's other fields
+        return {"type": test_type, "parameters": params, "analysis": PLANS[test_type]}
+    systems = compared(test_type, SimpleNamespace(**params), tuple(conditions))
+    return {"type": test_type, "parameters": params, "systems": systems,
+            **PLUGINS[test_type].plan_section(params, systems)}
 
 
 def write_analysis_plan(doc: dict, out) -> Path:
@@ -241,14 +243,15 @@ def judged_deviations(plan: dict, r) -> list[dict]:
     tests = [t for t in plan.get("perceptual_tests", []) if isinstance(t, dict)]
     by_index = {res.index: res for res in r.judged}
     for k, t in enumerate(tests):
-        kind, what = t.get("type"), f"test {k + 1} ({t.get('type')})"
-        if kind not in PLUGINS:
+        test_type, what = t.get("type"), f"test {k + 1} ({t.get('type')})"
+        if test_type not in PLUGINS:
             if not r.detection:
                 out.append({"what": what, "planned": "run", "actual": "not run", "note": ""})
             continue
         res = by_index.get(k)
-        if res is None or res.type != kind:
-            out.append({"what": what, "planned": kind, "actual": res.type if res else "not in the key", "note": ""})
+        if res is None or res.type != test_type:
+            out.append({"what": what, "planned": test_type, "actual": res.type if res else "not in the key",
+                        "note": ""})
             continue
         used = _plain(asdict(res.params))
         out += [{"what": f"{what} parameter {name}", "planned": value, "actual": used[name], "note": ""}

@@ -119,6 +119,6 @@ def plan_answers(key, code: str, obs: Observers, seed: int) -> dict[str, dict[st
     out: dict[str, dict[str, object]] = {}
     for s in steps:  # each type's plugin draws its answers (analysis.judged.paradigms: simulated)
         item = key.renderings[s.shown[0]].item
-        answers = PLUGINS[s.paradigm].simulated(s, key.tests[s.test].params, q, rng, obs, u, v[item])
+        answers = PLUGINS[s.type].simulated(s, key.tests[s.test].params, q, rng, obs, u, v[item])
         out.setdefault(str(s.test), {}).update(answers)
     return out

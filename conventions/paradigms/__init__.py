@@ -66,26 +66,26 @@ def parse_tests(entries, where: str = "tests") -> tuple[list[tuple[str, object]]
         if not isinstance(entry, Mapping):
             problems.append(f"{place}: must be a table with a type, not {show(entry)}")
             continue
-        kind = entry.get("type")
-        if kind not in TYPES:
-            problems.append(f"{place}.type = {show(kind)}: must be one of {', '.join(map(repr, TYPES))}")
+        test_type = entry.get("type")
+        if test_type not in TYPES:
+            problems.append(f"{place}.type = {show(test_type)}: must be one of {', '.join(map(repr, TYPES))}")
             continue
-        params, found = from_table(TYPES[kind].Params, {k: v for k, v in entry.items() if k != "type"}, place)
+        params, found = from_table(TYPES[test_type].Params, {k: v for k, v in entry.items() if k != "type"}, place)
         problems += found
-        problems += [f"{place}: {p}" for p in TYPES[kind].params_problems(params)]
-        out.append((kind, params))
-    kinds = [k for k, _ in out]
-    if kinds.count(detection.NAME) > 1:
+        problems += [f"{place}: {p}" for p in TYPES[test_type].params_problems(params)]
+        out.append((test_type, params))
+    test_types = [k for k, _ in out]
+    if test_types.count(detection.NAME) > 1:
         problems.append(f"{where}: the detection test can run once per session")
     return out, problems
 
 
-def record_problems(kind: str, data, params=None) -> list[str]:
-    """What is wrong with one trial record's ``data`` of the test type ``kind`` (each field on its
+def record_problems(test_type: str, data, params=None) -> list[str]:
+    """What is wrong with one trial record's ``data`` of the test type ``test_type`` (each field on its
     own, whatever the log's checksum says); ``params``: the test's parameters (its scale, whether
     it offers no preference or asks for a confidence, its replay limit), None to accept any."""
-    if kind not in TYPES:
-        return [f"unknown test type {show(kind)}"]
+    if test_type not in TYPES:
+        return [f"unknown test type {show(test_type)}"]
     if not isinstance(data, Mapping):
         return [f"data must be an object, not {show(data)}"]
-    return TYPES[kind].record_problems(data, params)
+    return TYPES[test_type].record_problems(data, params)

@@ -384,16 +384,16 @@ def tests_from_records(raw, by_id: Mapping[str, Stimulus], where: str, problems:
     out = []
     for k, t in enumerate(raw):
         w = f"{where}[{k}]"
-        kind = t.get("type") if isinstance(t, dict) else None
-        if kind not in RUNNABLE:
-            problems.append(f"{w}.type = {show(kind)}: must be one of {', '.join(RUNNABLE)}")
+        test_type = t.get("type") if isinstance(t, dict) else None
+        if test_type not in RUNNABLE:
+            problems.append(f"{w}.type = {show(test_type)}: must be one of {', '.join(RUNNABLE)}")
             continue
-        if kind not in JUDGED:
+        if test_type not in JUDGED:
             if set(t) != {"type"}:
                 problems.append(f"{w}: the detection test takes its settings from session, not {sorted(t)}")
-            out.append(TestSpec(kind, TYPES[kind].Params()))
+            out.append(TestSpec(test_type, TYPES[test_type].Params()))
             continue
-        spec = _judged_test(t, kind, by_id, w, problems)
+        spec = _judged_test(t, test_type, by_id, w, problems)
         if spec is not None:
             out.append(spec)
     if [t.type for t in out].count("detection") > 1:
@@ -401,19 +401,20 @@ def tests_from_records(raw, by_id: Mapping[str, Stimulus], where: str, problems:
     return tuple(out)
 
 
-def _judged_test(t: dict, kind: str, by_id: Mapping[str, Stimulus], w: str, problems: list[str]) -> TestSpec | None:
+def _judged_test(t: dict, test_type: str, by_id: Mapping[str, Stimulus], w: str,
+                 problems: list[str]) -> TestSpec | None:
     import itertools
 
     found: list[str] = []
-    plugin = PLUGINS[kind]  # what its record holds (stimuli.paradigms)
+    plugin = PLUGINS[test_type]  # what its record holds (stimuli.paradigms)
     extra = set(t) - {"type", "params", "slots", "clips"} - ({"reference"} if plugin.REFERENCE else set())
     if extra:
         found.append(f"{w}: unknown field(s) {', '.join(sorted(map(str, extra)))}")
     raw_params = t.get("params") if isinstance(t.get("params"), dict) else None
-    if raw_params is None or set(raw_params) - set(TYPES[kind].SHOWN):
-        found.append(f"{w}.params: must be an object of {', '.join(TYPES[kind].SHOWN)}")
+    if raw_params is None or set(raw_params) - set(TYPES[test_type].SHOWN):
+        found.append(f"{w}.params: must be an object of {', '.join(TYPES[test_type].SHOWN)}")
         raw_params = {}
-    params, bad = from_table(TYPES[kind].Params, raw_params, f"{w}.params")
+    params, bad = from_table(TYPES[test_type].Params, raw_params, f"{w}.params")
     found += bad
     slots = t.get("slots")
     if not (isinstance(slots, list) and 1 <= len(slots) <= 26 and all(
@@ -459,7 +460,7 @@ def _judged_test(t: dict, kind: str, by_id: Mapping[str, Stimulus], w: str, prob
             (i, c) in {(x.item, x.clip) for x in clips} for i, c in reference.items())):
         found.append(f"{w}.reference: must name, for each item, one of its clips")
     problems += found
-    return None if found else TestSpec(kind, params, tuple(slots), tuple(clips), dict(reference))
+    return None if found else TestSpec(test_type, params, tuple(slots), tuple(clips), dict(reference))
 
 
 def read_manifest(bundle_dir: os.PathLike | str) -> Manifest:

@@ -113,11 +113,11 @@ def plan_tests(plan_) -> TestsPlan:
     from stimuli.paradigms import PLUGINS, compared
 
     tests, pairs = [], {}  # pairs by id: two paired tests of one layout share their videos
-    for k, (kind, params) in enumerate(st.tests):
-        if kind not in PLUGINS:  # the detection test
+    for k, (test_type, params) in enumerate(st.tests):
+        if test_type not in PLUGINS:  # the detection test
             continue
-        plugin = PLUGINS[kind]
-        systems = compared(kind, params, names)
+        plugin = PLUGINS[test_type]
+        systems = compared(test_type, params, names)
         order = list(systems)
         random.Random(derived_id(plan_.id_secret, "slots", str(k))).shuffle(order)
         slots = {f"v{j + 1}": cond for j, cond in enumerate(order)}
@@ -132,7 +132,7 @@ def plan_tests(plan_) -> TestsPlan:
                     videos.append(pairs.setdefault(pid, PairVideo(pid, item, a, b, layout)))
             else:
                 videos += [rendering(item, slots[s]) for s in sorted(by_cond.values())]
-        tests.append(JudgedTest(k, kind, params, slots, tuple(videos)))
+        tests.append(JudgedTest(k, test_type, params, slots, tuple(videos)))
     return TestsPlan(tuple(tests), tuple(renderings.values()), tuple(pairs.values()))
 
 

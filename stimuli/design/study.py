@@ -371,13 +371,13 @@ def _tests(entries, conditions: list[str], problems: list[str]) -> list:
 
     tests, found = parse_tests(entries)
     problems += found
-    for i, (kind, params) in enumerate(tests, 1):
+    for i, (test_type, params) in enumerate(tests, 1):
         unknown = [c for c in getattr(params, "conditions", ()) if c not in conditions]
         if unknown:
             problems.append(f"tests[{i}].conditions: {', '.join(map(repr, unknown))} not among the study's "
                             f"conditions ({', '.join(conditions)})")
-        if kind in PLUGINS:
-            problems += PLUGINS[kind].study_problems(params, conditions, f"tests[{i}]")
+        if test_type in PLUGINS:
+            problems += PLUGINS[test_type].study_problems(params, conditions, f"tests[{i}]")
     return tests
 
 

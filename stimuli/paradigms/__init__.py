@@ -24,9 +24,9 @@ from stimuli.paradigms import ab, ccr, mushra, rating, real_or_generated
 PLUGINS = {m.NAME: m for m in (ab, rating, mushra, real_or_generated, ccr)}
 
 
-def compared(kind: str, params, conditions: tuple[str, ...]) -> list[str]:
+def compared(test_type: str, params, conditions: tuple[str, ...]) -> list[str]:
     """The systems a judged test compares, in the study's order, captured motion first: its
     ``conditions`` where the type has that parameter (default every condition), and captured
     motion where its plugin says so (``with_captured``)."""
     chosen = list(getattr(params, "conditions", ()) or conditions)
-    return ([CAPTURED] if PLUGINS[kind].with_captured(params) else []) + chosen
+    return ([CAPTURED] if PLUGINS[test_type].with_captured(params) else []) + chosen

@@ -52,7 +52,7 @@ class Driver:
         step = self.window.step
         if getattr(step, "kind", "") != "trial":
             return None
-        return step.step.test, step.step.clip, step.step.paradigm, step.params
+        return step.step.test, step.step.clip, step.step.type, step.params
 
     @property
     def held(self) -> bool:

@@ -313,7 +313,7 @@ class TestIntroStep(TextStep):
         self.window.show_text(f"{intro_text(t.type, t.params)} {self.step.total} {unit}.\n\nPress Enter to begin.")
 
     def confirmed(self) -> None:
-        self.write("test_start", test=self.step.test, type=self.step.paradigm)
+        self.write("test_start", test=self.step.test, type=self.step.type)
         self.finish()
 
 
@@ -331,7 +331,7 @@ class TrialStep(ViewingStep):
         self.answerable = False
         self.ended_ns = 0
         self.answer = None  # real_or_generated with a confidence: the answer waiting for it
-        self.keys = answer_keys(step.paradigm, self.params)
+        self.keys = answer_keys(step.type, self.params)
 
     def hint(self) -> str:
         return "Watch the clip to its end, then answer."
@@ -354,7 +354,7 @@ class TrialStep(ViewingStep):
         self._offer(self.keys)
 
     def _offer(self, keys) -> None:
-        slider = PLUGINS[self.step.paradigm].slider(self.params) and self.answer is None
+        slider = PLUGINS[self.step.type].slider(self.params) and self.answer is None
         again = f"  R: play again ({self.params.max_plays - self.plays} left)" if self.plays < self.params.max_plays \
             else ""
         self.window.clip.hint.setText(("Left/Right or the mouse move the slider; S submits." if slider else
@@ -386,7 +386,7 @@ class TrialStep(ViewingStep):
         if not self.answerable or self._finished:
             return
         rt_ms = round((time.monotonic_ns() - self.ended_ns) / 1e6, 1)
-        p = self.step.paradigm
+        p = self.step.type
         plugin = PLUGINS[p]
         if plugin.asks_confidence(self.params) and self.answer is None:
             self.answer = (value, rt_ms)
@@ -478,7 +478,7 @@ class MushraStep(StepScreen):
                        f"{', '.join(map(str, unrated)) or 'none'}")
             return
         self.window.player.pause()
-        self.write(RECORDS[self.step.paradigm], **self._fields(self.reference), test=self.step.test,
+        self.write(RECORDS[self.step.type], **self._fields(self.reference), test=self.step.test,
                    trial=self.step.trial, stimuli=[s.id for s in self.samples], scores=self.window.mushra_scores(),
                    rt_ms=round((time.monotonic_ns() - self.started_ns) / 1e6, 1))
         self.finish()

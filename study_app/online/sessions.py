@@ -449,12 +449,12 @@ def _filled(machine: SessionMachine, f: dict) -> dict:
 
     s = machine.upcoming()
     if f["event"] == "test_start" and s is not None and s.kind == "test_intro":
-        f = {**f, "data": {**f["data"], "test": s.test, "type": s.paradigm}}
+        f = {**f, "data": {**f["data"], "test": s.test, "type": s.type}}
     elif f["event"] in RESPONSES and s is not None and s.kind == "screen":
-        f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, TYPES[s.paradigm].STIMULI[0]: list(s.shown)}}
+        f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, TYPES[s.type].STIMULI[0]: list(s.shown)}}
     elif f["event"] in RESPONSES and s is not None and s.kind == "trial":
         f = {**f, "data": {**f["data"], "test": s.test, "trial": s.trial, "plays": machine.plays,
-                           **dict(zip(TYPES[s.paradigm].STIMULI, s.shown, strict=True))}}
+                           **dict(zip(TYPES[s.type].STIMULI, s.shown, strict=True))}}
     return f
 
 

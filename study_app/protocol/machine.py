@@ -262,21 +262,21 @@ class SessionMachine:
         from conventions.paradigms import TYPES, record_problems
 
         if s.kind == "test_intro":
-            if data.get("test") != s.test or data.get("type") != s.paradigm:
-                raise PlanError(f"test_start: the plan's test now is number {s.test} ({s.paradigm})", rule="plan")
+            if data.get("test") != s.test or data.get("type") != s.type:
+                raise PlanError(f"test_start: the plan's test now is number {s.test} ({s.type})", rule="plan")
             return
         if event == "clip_start" and self.plays >= s.max_plays:
             raise PlanError(f"clip_start: trial {s.trial} was played {self.plays} times; the test allows "
                             f"{s.max_plays}", rule="plays")
         if event not in RESPONSE_EVENTS:
             return
-        kind = TYPES[s.paradigm]
-        if event != kind.RECORD:
-            raise PlanError(f"{event}: trial {s.trial} of test {s.test} is answered by {kind.RECORD}", rule="plan")
+        decl = TYPES[s.type]
+        if event != decl.RECORD:
+            raise PlanError(f"{event}: trial {s.trial} of test {s.test} is answered by {decl.RECORD}", rule="plan")
         params = self.tests[s.test].params if s.test < len(self.tests) else None
-        problems = record_problems(s.paradigm, data, params)
+        problems = record_problems(s.type, data, params)
         expected = {"test": s.test, "trial": s.trial, "plays": self.plays,
-                    **dict(zip(kind.STIMULI, s.shown, strict=True))}
+                    **dict(zip(decl.STIMULI, s.shown, strict=True))}
         problems += [f"{k} = {data.get(k)!r}: the plan's is {v!r}" for k, v in expected.items() if data.get(k) != v]
         if problems:
             raise PlanError(f"{event}: " + "; ".join(problems), rule="fields")
@@ -286,7 +286,7 @@ class SessionMachine:
         was played to its end."""
         from conventions.paradigms import TYPES, record_problems
 
-        kind = TYPES[s.paradigm]
+        decl = TYPES[s.type]
         if event in CLIP_EVENTS and (phase != "trial" or (clip not in s.shown and clip != s.clip)):
             raise PlanError(f"{event}: clip {str(clip)[:40]!r} ({phase}) is not on this screen", rule="plan")
         if event == "clip_end" and clip != self.playing:
@@ -295,11 +295,11 @@ class SessionMachine:
             raise PlanError(f"clip_start: {self.plays} plays on this screen; at most {s.max_plays}", rule="plays")
         if event not in RESPONSE_EVENTS:
             return
-        if event != kind.RECORD:
-            raise PlanError(f"{event}: screen {s.trial} of test {s.test} is answered by {kind.RECORD}", rule="plan")
+        if event != decl.RECORD:
+            raise PlanError(f"{event}: screen {s.trial} of test {s.test} is answered by {decl.RECORD}", rule="plan")
         params = self.tests[s.test].params if s.test < len(self.tests) else None
-        problems = record_problems(s.paradigm, data, params)
-        expected = {"test": s.test, "trial": s.trial, kind.STIMULI[0]: list(s.shown)}
+        problems = record_problems(s.type, data, params)
+        expected = {"test": s.test, "trial": s.trial, decl.STIMULI[0]: list(s.shown)}
         problems += [f"{k} = {data.get(k)!r}: the plan's is {v!r}" for k, v in expected.items() if data.get(k) != v]
         unplayed = [c for c in s.shown if c not in self.played_out]
         if unplayed:

@@ -15,19 +15,19 @@ from conventions.paradigms import RECORDS
 from study_app.protocol.paradigms import PLUGINS
 
 
-def answer_keys(paradigm: str, params) -> list[tuple[str, str, object]]:
+def answer_keys(test_type: str, params) -> list[tuple[str, str, object]]:
     """(button label, key name, value) of a judged test's answers (module docstring)."""
-    return PLUGINS[paradigm].answer_keys(params)
+    return PLUGINS[test_type].answer_keys(params)
 
 
 CONFIDENCE = [(f"{k}: {label}", str(k), k) for k, label in enumerate(
     ("guessing", "unsure", "fairly sure", "sure", "certain"), 1)]
 
 
-def intro_text(paradigm: str, params) -> str:
+def intro_text(test_type: str, params) -> str:
     """A judged test's opening screen: its question and how to answer (the screen adds the number
     of clips and how to begin), as the type's plugin words it."""
-    return PLUGINS[paradigm].intro(params)
+    return PLUGINS[test_type].intro(params)
 
 
 def slider_anchors(params) -> list[str]:

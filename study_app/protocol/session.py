@@ -81,7 +81,7 @@ class Step:
     """One screen of a session: a viewing (``kind`` = its phase, ``clip`` = the stimulus id), a
     judged test's trial (``kind`` = ``trial``: ``clip`` the video, ``test`` the test's place in the
     manifest's tests, ``trial`` its 0-based number, ``shown`` the stimulus ids its record names,
-    ``paradigm`` the test type), a test's opening screen (``test_intro``) or a text screen
+    ``type`` the test type), a test's opening screen (``test_intro``) or a text screen
     (consent, continue, instructions, break, end)."""
 
     kind: str
@@ -91,7 +91,7 @@ class Step:
     test: int = 0
     trial: int = -1
     shown: tuple[str, ...] = ()
-    paradigm: str | None = None
+    type: str | None = None  # a judged test's type (conventions.paradigms)
     max_plays: int = 1
     total: int = 0  # trials of the test
 
@@ -103,7 +103,7 @@ class Step:
         """What a page gets of the step (``study_app.online.sessions``)."""
         d = {"kind": self.kind, "clip": self.clip, "practice": self.practice, "position": self.position}
         if self.kind in (*JUDGED_KINDS, "test_intro"):
-            d |= {"test": self.test, "trial": self.trial, "paradigm": self.paradigm, "max_plays": self.max_plays,
+            d |= {"test": self.test, "trial": self.trial, "type": self.type, "max_plays": self.max_plays,
                   "total": self.total}
         if self.kind == "screen":
             d["samples"] = list(self.shown)
@@ -208,11 +208,11 @@ def test_steps(tests, participant: str, stimulus_set: str, earlier: list = ()) -
             out.append(Step(VIEWINGS))
             continue
         planned = PLUGINS[t.type].trials(t, k, participant, stimulus_set)
-        trials = [Step(STEPS[t.type], clip, position=i + 1, test=k, trial=i, paradigm=t.type, shown=shown,
+        trials = [Step(STEPS[t.type], clip, position=i + 1, test=k, trial=i, type=t.type, shown=shown,
                        max_plays=plays, total=len(planned))
                   for i, (clip, shown, plays) in enumerate(planned) if (k, i) not in answered]
         if trials:
-            out.append(Step("test_intro", test=k, paradigm=t.type, total=len(planned)))
+            out.append(Step("test_intro", test=k, type=t.type, total=len(planned)))
             out += trials
     return out
 

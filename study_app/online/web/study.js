@@ -204,8 +204,8 @@ const STEPS = {
     await record("test_start");
   },
   // a judged test's trial or screen: its type's module (paradigms/<type>.js, loaded by name)
-  trial: (step, mine) => typeScreens[step.paradigm](step, mine, page),
-  screen: (step, mine) => typeScreens[step.paradigm](step, mine, page),
+  trial: (step, mine) => typeScreens[step.type](step, mine, page),
+  screen: (step, mine) => typeScreens[step.type](step, mine, page),
 };
 
 // What a type's screen module gets of the page (the plan and the generation as they are now).
@@ -219,7 +219,7 @@ const typeScreens = {}; // a judged type's name -> its screen (step, mine, page)
 async function loadScreens(steps) {
   // each judged type of the session's steps: /static/paradigms/<type>.js (the server serves the
   // registered types' modules only: study_app/online/server.py)
-  for (const name of new Set(steps.map((s) => s.paradigm).filter(Boolean))) {
+  for (const name of new Set(steps.map((s) => s.type).filter(Boolean))) {
     if (!(name in typeScreens)) typeScreens[name] = (await import(`/static/paradigms/${name}.js`)).default;
   }
 }
