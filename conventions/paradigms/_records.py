@@ -29,6 +29,14 @@ def stimulus(data, key: str, out: list[str]) -> None:
         out.append(f"{key} = {show(v)}: must be a stimulus id (letters, digits, - and _)")
 
 
+def pair(data, out: list[str]) -> None:
+    """A paired type's two stimuli: ``stimulus_a`` and ``stimulus_b``, two distinct clips."""
+    stimulus(data, "stimulus_a", out)
+    stimulus(data, "stimulus_b", out)
+    if data.get("stimulus_a") is not None and data.get("stimulus_a") == data.get("stimulus_b"):
+        out.append("stimulus_a and stimulus_b are the same clip")
+
+
 def rt_ms(data, out: list[str]) -> None:
     v = data.get("rt_ms")
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= MAX_RT_MS:

@@ -57,10 +57,7 @@ def record_problems(data, params: Params | None = None) -> list[str]:
     _records.unknown(data, {"test", "trial", "stimulus_a", "stimulus_b", "choice", "rt_ms", "plays"}, out)
     _records.test(data, out)
     _records.trial(data, out)
-    _records.stimulus(data, "stimulus_a", out)
-    _records.stimulus(data, "stimulus_b", out)
-    if data.get("stimulus_a") is not None and data.get("stimulus_a") == data.get("stimulus_b"):
-        out.append("stimulus_a and stimulus_b are the same clip")
+    _records.pair(data, out)
     if data.get("choice") not in CHOICES:
         out.append(f"choice = {data.get('choice')!r}: must be one of {', '.join(map(repr, CHOICES))}")
     elif data.get("choice") == "none" and params is not None and not params.no_preference:

@@ -58,10 +58,7 @@ def record_problems(data, params: Params | None = None) -> list[str]:
     _records.unknown(data, {"test", "trial", "stimulus_a", "stimulus_b", "score", "rt_ms", "plays"}, out)
     _records.test(data, out)
     _records.trial(data, out)
-    _records.stimulus(data, "stimulus_a", out)
-    _records.stimulus(data, "stimulus_b", out)
-    if data.get("stimulus_a") is not None and data.get("stimulus_a") == data.get("stimulus_b"):
-        out.append("stimulus_a and stimulus_b are the same clip")
+    _records.pair(data, out)
     _records.number(data, "score", SCORES[0], SCORES[-1], out, whole=True)
     if params is not None:
         _records.max_plays(data, params.max_plays, out)
