@@ -8,6 +8,8 @@ from its own wing and lower ones only (``tests/test_project_imports.py``):
 
 - base: :mod:`analysis.stats` (paired t, Wilcoxon, TOST, Holm) and :mod:`analysis.apa` (numbers
   as APA style writes them);
+- :mod:`analysis.metrics`: the field's objective metrics of vertex sequences (LVE, MVE, FDD, the
+  lip-sync offset);
 - :mod:`analysis.scoring`: the key and logs, checked; eqs. 7-8; segment d' and c; the tidy tables;
 - :mod:`analysis.models`: the mixed models, likelihood-ratio tests, bootstraps;
 - :mod:`analysis.judged`: the judged tests, one plugin per type;

@@ -221,6 +221,27 @@ def _settings_args(r: argparse.ArgumentParser) -> None:
     r.add_argument("--seed", type=int, default=d.seed, help="seed of every resampling (default %(default)d)")
 
 
+def _metrics(args) -> int:
+    from analysis.metrics.compare import compare, write_metrics
+
+    predicted = {}
+    for spec in args.predicted:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path:
+            raise InputError(f"--predicted {spec!r}: NAME=FILE (a system's name and its vertex sequence)")
+        if name in predicted:
+            raise InputError(f"--predicted: {name!r} named twice")
+        predicted[name] = Path(path)
+    doc = compare(args.template, args.captured, predicted, args.fps, args.lip_vertices, args.upper_vertices,
+                  args.audio)
+    path = write_metrics(doc, args.out)
+    for s in doc["systems"]:
+        log.info("%s: LVE %.4g, MVE %.4g, FDD %.4g over %d frames", s["name"], s["lve"], s["mve"], s["fdd"],
+                 s["frames"])
+    log.info("metrics: %s (table: %s)", path, path.with_name("metrics.csv"))
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
 
     p = cli.parser("python -m analysis", "Turn session logs and the hidden key into "
@@ -258,8 +279,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="seed (recorded in every log)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     s.add_argument("--quality", metavar="NAME=Q,...", help="with --plans, for a key with judged tests (A/B, ratings, "
-                   "real-or-generated): each system's latent quality on the logit scale (analysis/judged/paradigms/"
-                   "simulate.py; default captured=1, every condition 0)")
+                   "real-or-generated): each system's latent quality on the logit scale (analysis/simulation/"
+                   "judges.py; default captured=1, every condition 0)")
     _observer_args(s)
     s.set_defaults(run=_simulate)
     w = sub.add_parser("power", help="participants needed for the equivalence test, by simulation and analytically")
@@ -275,6 +296,17 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--out", type=Path, help="write the result as JSON")
     _observer_args(w, null=True)  # by default: predicted motion not noticed (equivalence holds)
     w.set_defaults(run=_power)
+    m = sub.add_parser("metrics", help="LVE, MVE, FDD and the lip-sync offset of vertex sequences against "
+                       "captured motion (analysis/metrics)")
+    m.add_argument("--template", type=Path, required=True, help="the template mesh (.ply, .obj, or .npy of (V, 3))")
+    m.add_argument("--captured", type=Path, required=True, help="the captured vertex sequence (.npy or .npz)")
+    m.add_argument("--predicted", required=True, nargs="+", metavar="NAME=FILE", help="each system's sequence")
+    m.add_argument("--fps", type=float, help="frames/s of .npy sequences (an .npz carries its own)")
+    m.add_argument("--lip-vertices", type=Path, required=True, help="lip vertex indices (CodeTalker's lve.txt)")
+    m.add_argument("--upper-vertices", type=Path, required=True, help="upper-face vertex indices (fdd.txt)")
+    m.add_argument("--audio", type=Path, help="the speech (WAV/FLAC), for the lip-sync offsets")
+    m.add_argument("--out", type=Path, required=True, help="folder for metrics.json and metrics.csv")
+    m.set_defaults(run=_metrics)
     return p
 
 

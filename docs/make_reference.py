@@ -38,6 +38,9 @@ PAGES = {  # page -> (title, owning modules)
                                                                       "analysis/scoring/table.py",
                                                                       "analysis/judged/analyse.py"]),
     "analysis-plan": ("Analysis plan (plan.json)", ["analysis/report/analysis_plan.py"]),
+    "metrics": ("Vertex sequences and the metrics of systems against captured motion (metrics.json)",
+                ["analysis/metrics/sequences.py", "analysis/metrics/vertex.py", "analysis/metrics/lipsync.py",
+                 "analysis/metrics/compare.py"]),
     "tests": ("Perceptual tests: parameters and trial records",
               # every registered type's declaration, in the registry's order (a new type needs no line here)
               ["conventions/paradigms/__init__.py", *(f"conventions/paradigms/{name}.py" for name in TYPES),

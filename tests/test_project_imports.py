@@ -35,7 +35,7 @@ LEVELS = {
     "stimuli": {"paradigms": 0, "cache": 0, "bundle": 1, "rendering": 2, "design": 3, "composition": 4,
                 "build_plan": 5, "assemble": 5, "preview": 5, "synthetic": 5, "build": 6, "__main__": 7},
     "study_app": {"protocol": 1, "desktop": 2, "online": 2, "__main__": 3},
-    "analysis": {"stats": 0, "apa": 0, "scoring": 1, "models": 2, "judged": 3, "simulation": 4,
+    "analysis": {"stats": 0, "apa": 0, "metrics": 1, "scoring": 1, "models": 2, "judged": 3, "simulation": 4,
                  "sensitivity": 5, "robustness": 5, "results": 6, "report": 7, "__main__": 8},
 }
 #: what a package may import of another (besides conventions, which every package may import):
