@@ -233,7 +233,7 @@ def _metrics(args) -> int:
             raise InputError(f"--predicted: {name!r} named twice")
         predicted[name] = Path(path)
     doc = compare(args.template, args.captured, predicted, args.fps, args.lip_vertices, args.upper_vertices,
-                  args.audio)
+                  args.audio, rig=args.rig)
     path = write_metrics(doc, args.out)
     for s in doc["systems"]:
         log.info("%s: LVE %.4g, MVE %.4g, FDD %.4g over %d frames", s["name"], s["lve"], s["mve"], s["fdd"],
@@ -298,12 +298,17 @@ def parser() -> argparse.ArgumentParser:
     w.set_defaults(run=_power)
     m = sub.add_parser("metrics", help="LVE, MVE, FDD and the lip-sync offset of vertex sequences against "
                        "captured motion (analysis/metrics)")
-    m.add_argument("--template", type=Path, required=True, help="the template mesh (.ply, .obj, or .npy of (V, 3))")
-    m.add_argument("--captured", type=Path, required=True, help="the captured vertex sequence (.npy or .npz)")
+    m.add_argument("--template", type=Path, help="the template mesh (.ply, .obj, or .npy of (V, 3))")
+    m.add_argument("--rig", help="instead of vertex sequences, weight tracks (Live Link Face CSV, .npz) through "
+                   "this rig (an ICT-FaceKit folder, .gltf/.glb/.vrm, or 'ict' for the data directory's)")
+    m.add_argument("--captured", type=Path, required=True, help="the captured vertex sequence (.npy or .npz) "
+                   "or, with --rig, weight track")
     m.add_argument("--predicted", required=True, nargs="+", metavar="NAME=FILE", help="each system's sequence")
     m.add_argument("--fps", type=float, help="frames/s of .npy sequences (an .npz carries its own)")
-    m.add_argument("--lip-vertices", type=Path, required=True, help="lip vertex indices (CodeTalker's lve.txt)")
-    m.add_argument("--upper-vertices", type=Path, required=True, help="upper-face vertex indices (fdd.txt)")
+    m.add_argument("--lip-vertices", type=Path, help="lip vertex indices (CodeTalker's lve.txt; with --rig: "
+                   "default from the rig's lip shapes)")
+    m.add_argument("--upper-vertices", type=Path, help="upper-face vertex indices (fdd.txt; with --rig: default "
+                   "from its brow shapes)")
     m.add_argument("--audio", type=Path, help="the speech (WAV/FLAC), for the lip-sync offsets")
     m.add_argument("--out", type=Path, required=True, help="folder for metrics.json and metrics.csv")
     m.set_defaults(run=_metrics)

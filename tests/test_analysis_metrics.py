@@ -135,3 +135,40 @@ def test_the_command_writes_metrics_json_and_its_table(tmp_path):
                           tmp_path / "lve.txt", "--upper-vertices", tmp_path / "fdd.txt", "--out", tmp_path / "o2"],
                          capture_output=True, text=True)
     assert bad.returncode == 1 and "--predicted 'x': NAME=FILE" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_the_ict_rigs_own_tracks_give_metrics_through_the_rig(tmp_path):
+    """A FACEGOOD capture (Live Link Face CSV) against itself and against itself delayed by 5
+    frames, through the ICT rig: zero error for itself, an error for the delay, and the lip-sync
+    offset of the delayed track 5 frames after the capture's. The rig's regions come from its lip
+    and brow shapes."""
+    from dataclasses import replace
+
+    from analysis.metrics.rig import load, regions
+    from model.data.corpus import FacegoodCorpus
+    from model.tracks.livelink import write_livelink_csv
+
+    take = FacegoodCorpus().load("1114_2_01")
+    t = take.track
+    part = replace(t, weights=t.weights[300:900])
+    delayed = replace(t, weights=t.weights[295:895])  # the same motion 5 frames later
+    write_livelink_csv(part, tmp_path / "gt.csv")
+    write_livelink_csv(delayed, tmp_path / "late.csv")
+    import soundfile
+
+    rate = take.audio.sr
+    soundfile.write(tmp_path / "speech.wav", np.asarray(take.audio.samples)[int(10 * rate):int(30 * rate)], rate)
+    rig = load("ict")
+    lips, upper = regions(rig)
+    face = set(rig.parts["face"].tolist())
+    assert 50 < len(lips) < 3000 and 50 < len(upper) < 5000 and set(lips) <= face and not set(lips) & set(upper)
+    r = subprocess.run([sys.executable, "-m", "analysis", "metrics", "--rig", "ict", "--captured", tmp_path / "gt.csv",
+                        "--predicted", f"itself={tmp_path / 'gt.csv'}", f"late={tmp_path / 'late.csv'}",
+                        "--audio", tmp_path / "speech.wav", "--out", tmp_path / "out"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    itself, late = doc["systems"]
+    assert itself["lve"] == 0 and itself["mve"] == 0 and itself["fdd"] == 0
+    assert late["lve"] > 0.01 and late["mve"] > 0  # cm^2 and cm: the lips move between frames
+    assert late["lipsync"]["offset_frames"] - doc["captured_lipsync"]["offset_frames"] == 5
+    assert doc["lips"]["vertices"] == len(lips) and doc["template"]["vertices"] == rig.n_vertices

@@ -44,7 +44,8 @@ LEVELS = {
 #: with the build's encoder
 CROSS = {
     "study_app": ("stimuli.bundle", "study_app.desktop.timing -> stimuli.rendering.encode"),
-    "analysis": ("stimuli.bundle", "stimuli.paradigms", "stimuli.design.overview", "study_app.protocol"),
+    "analysis": ("stimuli.bundle", "stimuli.paradigms", "stimuli.design.overview", "study_app.protocol",
+                 "analysis.metrics.rig -> model"),
     "stimuli": ("model",), "model": (),
 }
 WING_LEVEL = {k: v for k, v in LEVELS["model"].items() if v and k != "__main__"}  # model's wings

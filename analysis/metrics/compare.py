@@ -1,7 +1,7 @@
 """Systems against captured motion, by the field's metrics (``python -m analysis metrics``): each
 predicted vertex sequence's LVE, MVE and FDD (:mod:`.vertex`) and, with the speech audio, the
-lip-sync offset of the capture and of each system (:mod:`.lipsync`). The format of its output
-is owned here.
+lip-sync offset of the capture and of each system (:mod:`.lipsync`); blendshape systems'
+weight tracks through a rig (:mod:`.rig`). The format of its output is owned here.
 
 **metrics.json** (``format = "facestudy.metrics"``, ``schema_version = 1``)::
 
@@ -21,6 +21,8 @@ import datetime
 import logging
 from dataclasses import asdict
 from pathlib import Path
+
+import numpy as np
 
 from conventions.files import write_json_atomic, write_text_atomic
 from conventions.formats import header
@@ -50,13 +52,36 @@ def _read_audio(path: Path):
 
 
 def compare(template, captured, predicted: dict[str, Path], fps: float | None, lips, upper,
-            audio=None) -> dict:
+            audio=None, rig=None) -> dict:
     """The metrics.json document (module docstring) of the systems ``predicted`` (name -> file)
     against ``captured``, on ``template``; ``lips``, ``upper``: region files; ``audio``: the
-    speech, for the lip-sync offsets."""
-    tpl = read_template(template)
-    gt = read_sequence(captured, fps, len(tpl))
-    lip_idx, upper_idx = read_regions(lips, len(tpl)), read_regions(upper, len(tpl))
+    speech, for the lip-sync offsets. With ``rig`` (a path, or "ict"), the files are weight
+    tracks, turned into vertices through the rig (:mod:`.rig`): its neutral face is the template
+    and, unless region files are given, its shapes give the regions."""
+    if rig is not None:
+        from . import rig as rigs
+
+        r = rigs.load(rig)
+        tpl, template = np.asarray(r.neutral, float), f"rig {r.name} (neutral)"
+
+        def read(path, fps_):
+            return rigs.read_track(r, path, fps_)
+
+        found = rigs.regions(r) if lips is None or upper is None else (None, None)
+        lip_idx = read_regions(lips, len(tpl)) if lips is not None else found[0]
+        upper_idx = read_regions(upper, len(tpl)) if upper is not None else found[1]
+        lips, upper = lips or f"rig {r.name}: lip shapes", upper or f"rig {r.name}: brow shapes"
+    else:
+        if template is None or lips is None or upper is None:
+            raise SequenceError("vertex sequences need --template, --lip-vertices and --upper-vertices (or --rig "
+                                "for weight tracks)")
+        tpl = read_template(template)
+
+        def read(path, fps_):
+            return read_sequence(path, fps_, len(tpl))
+
+        lip_idx, upper_idx = read_regions(lips, len(tpl)), read_regions(upper, len(tpl))
+    gt = read(captured, fps)
     warnings = []
     env = None
     if audio is not None:
@@ -70,7 +95,7 @@ def compare(template, captured, predicted: dict[str, Path], fps: float | None, l
 
     systems = []
     for name, path in predicted.items():
-        seq = read_sequence(path, gt.fps if fps is None else fps, len(tpl))
+        seq = read(path, gt.fps if fps is None else fps)
         if seq.fps != gt.fps:
             raise SequenceError(f"{path}: {seq.fps:g} frames/s, the capture {gt.fps:g}; resample one of them first")
         m = metrics(gt.vertices, seq.vertices, tpl, lip_idx, upper_idx)
