@@ -172,3 +172,32 @@ def test_the_ict_rigs_own_tracks_give_metrics_through_the_rig(tmp_path):
     assert late["lve"] > 0.01 and late["mve"] > 0  # cm^2 and cm: the lips move between frames
     assert late["lipsync"]["offset_frames"] - doc["captured_lipsync"]["offset_frames"] == 5
     assert doc["lips"]["vertices"] == len(lips) and doc["template"]["vertices"] == rig.n_vertices
+
+
+def test_faceformers_biwi_template_and_a_sequence_in_its_shape(tmp_path):
+    """FaceFormer's BIWI.ply (binary PLY by VCGLIB, MIT; tests/assets/faceformer) read as the
+    template: its header's 23,370 vertices. A sequence saved as FaceFormer's demo.py saves one,
+    (frames, 70110) float32, with the jaw region moving, against the same motion 3 frames later:
+    the lip-sync offset (against an envelope that is the motion itself) moves by exactly 3."""
+    from pathlib import Path
+
+    from analysis.metrics.sequences import read_template
+
+    tpl = read_template(Path(__file__).parent / "assets" / "faceformer" / "BIWI.ply")
+    assert tpl.shape == (23370, 3)
+    jaw = np.flatnonzero(tpl[:, 1] < np.quantile(tpl[:, 1], 0.15))  # the lowest 15% of the face
+    rng = np.random.default_rng(1)
+    opening = np.convolve(rng.random(260), np.ones(5) / 5, mode="same")  # a smooth opening, 0..1
+    frames = np.repeat(tpl[None], 260, axis=0).astype(np.float32)
+    depth = (tpl[jaw, 1].max() - tpl[jaw, 1]) / np.ptp(tpl[jaw, 1])  # the chin moves most: the mouth opens
+    frames[:, jaw, 1] -= (0.02 * opening[:, None] * depth[None]).astype(np.float32)
+    np.save(tmp_path / "gt.npy", frames[3:].reshape(257, -1))
+    np.save(tmp_path / "late.npy", frames[:-3].reshape(257, -1))  # the same motion 3 frames later
+    gt = read_sequence(tmp_path / "gt.npy", fps=25, n_vertices=len(tpl))
+    late = read_sequence(tmp_path / "late.npy", fps=25, n_vertices=len(tpl))
+    env = np.abs(np.diff(opening[3:], prepend=opening[3]))  # the sound, as the mouth's own speed
+    base = offset(env, mouth_opening(gt.vertices, jaw), 25)
+    shifted = offset(env, mouth_opening(late.vertices, jaw), 25)
+    assert base.offset_frames == 0 and shifted.offset_frames == 3
+    m = metrics(gt.vertices, late.vertices, tpl, jaw, np.flatnonzero(tpl[:, 1] > np.quantile(tpl[:, 1], 0.8)))
+    assert m.mve > 0 and m.lve > 0 and m.fdd == pytest.approx(0, abs=1e-12)  # the upper face is still

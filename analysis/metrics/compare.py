@@ -91,7 +91,12 @@ def compare(template, captured, predicted: dict[str, Path], fps: float | None, l
     def sync(seq):
         if env is None:
             return None
-        return asdict(offset(env, mouth_opening(seq.vertices, lip_idx), seq.fps))
+        try:
+            return asdict(offset(env, mouth_opening(seq.vertices, lip_idx), seq.fps))
+        except ValueError as exc:  # too short, or nothing moves: said, not raised
+            warnings.append(f"{seq.path}: {exc}")
+            log.warning(warnings[-1])
+            return None
 
     systems = []
     for name, path in predicted.items():

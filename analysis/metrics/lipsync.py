@@ -76,4 +76,6 @@ def offset(env: np.ndarray, opening: np.ndarray, fps: float, max_lag_s: float = 
         r = float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else -np.inf
         if r > best_r:
             best, best_r = lag, r
+    if best_r == -np.inf:
+        raise ValueError("no lip-sync offset: the mouth does not move or the audio is silent")
     return LipSync(best, best / fps, best_r, max_lag)
