@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-CHUNK_FRAMES = 128  # frames per chunk: 128 x 23,370 vertices x 3 x 8 bytes = 72 MB per array
+CHUNK_FRAMES = 32  # frames per chunk: 32 x 23,370 vertices x 3 x 8 bytes = 18 MB per array
 
 
 @dataclass(frozen=True)
