@@ -25,8 +25,9 @@ the format marker was unified say ``schema = "facestudy.session-log"``, and are 
     prev_sha256   the hash chain (above); absent in version 1
     event         session_start | consent | instructions | clip_start | mark_press |
                   mark_release | clip_end | clip_interrupted | intervals_final | break_start |
-                  break_end | test_start | ab_choice | rating | real_or_generated |
-                  mushra_ratings | session_end
+                  break_end | test_start | a judged type's record (conventions.paradigms
+                  RECORDS: ab_choice, rating, real_or_generated, mushra_ratings, ccr_rating) |
+                  session_end
     app_version   the facestudy version that wrote it
     participant   pseudonymous id (a code of 1-4 letters and 1-6 digits, checked by the app and the
                   reader; never a name)
@@ -56,8 +57,8 @@ the format marker was unified say ``schema = "facestudy.session-log"``, and are 
                   absent in logs written before it was recorded)}; session_end: {reason:
                   completed | consent declined | window closed};
                   test_start: {test (its place in the manifest's tests), type};
-                  ab_choice, rating, real_or_generated, mushra_ratings: the judged trial's record
-                  (conventions.paradigms: {test, trial, the stimuli shown, the answer, rt_ms, plays})
+                  a judged type's record: the trial's (conventions.paradigms.<type>.RECORD:
+                  {test, trial, the stimuli shown, the answer, rt_ms, plays})
 
 **Every record is checked on its own** by :func:`record_problem`, when it is made (every writer
 goes through :func:`make_record`) and when it is read, whatever the hash chain says: the types

@@ -32,11 +32,11 @@ session has ended and nothing more may be written)::
     trial         playing    clip_end                       answer
     trial         answer     clip_start (plays < max_plays) playing
     trial         answer     the test's response record     NEXT
-    mushra        ready      clip_start (a sample or the reference)   playing
-    mushra        playing    clip_start (another)           playing     (the one playing is stopped)
-    mushra        playing    clip_end (of the one playing)  open
-    mushra        open       clip_start                     playing
-    mushra        open       mushra_ratings (every sample played to its end)   NEXT
+    screen        ready      clip_start (a sample or the reference)   playing
+    screen        playing    clip_start (another)           playing     (the one playing is stopped)
+    screen        playing    clip_end (of the one playing)  open
+    screen        open       clip_start                     playing
+    screen        open       the test's response record (every sample played to its end)   NEXT
     end           ready      session_end (completed)        END
     (any but open/ready and END)  session_end (window closed)  END   an early end; a later start resumes
 
