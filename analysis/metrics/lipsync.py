@@ -12,10 +12,10 @@ after the sound (the video lags the audio).
 
 What it measures: whether the mouth moves with the sound in time, not whether the shapes are
 right (a mouth that opens and closes at every syllable with the wrong shapes scores as well as
-the right one), and not the size of the motion. SyncNet's LSE-D and LSE-C need trained weights, and
-no package on the Python registry ships them in its wheel (checked 2026-12-22: the one SyncNet
-package there, ``syncnet-python`` 0.2.3, is a 37 KB wheel of code without weights); they are not
-computed, and nothing is downloaded at run time.
+the right one), and not the size of the motion. SyncNet's LSE-D and LSE-C need trained weights;
+the SyncNet package found on the Python registry (``syncnet-python`` 0.2.3, checked 2026-12-22)
+is a 37 KB wheel of code without them, so they are not computed, and nothing is downloaded at
+run time.
 """
 
 from __future__ import annotations
