@@ -5,10 +5,8 @@ delayed by k frames moves the offset by exactly k. A positive offset means the m
 after the sound (the video lags the audio).
 
 - Speech envelope: the RMS of the audio in windows of one video frame, centred on each frame.
-- Mouth opening: per frame, the extent of the lip vertices along the template's vertical axis
-  (its longest extent among the lips' of x, y and z being horizontal, the vertical is the
-  template's y axis, as FLAME's, BIWI's and ICT's are); its speed is the absolute frame-to-frame
-  change.
+- Mouth opening: per frame, the extent of the lip vertices along the template's vertical axis,
+  y (as in FLAME, BIWI and ICT); its speed is the absolute frame-to-frame change.
 
 What it measures: whether the mouth moves with the sound in time, not whether the shapes are
 right (a mouth that opens and closes at every syllable with the wrong shapes scores as well as
