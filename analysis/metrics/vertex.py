@@ -64,15 +64,6 @@ class _RunningStd:
         return np.sqrt(self.m2 / self.n)
 
 
-def upper_face_dynamics(frames_iter, template: np.ndarray, upper: np.ndarray) -> float:
-    """Mean over ``upper`` vertices of the std over time of ``|x_t,v - template_v|^2``."""
-    acc = _RunningStd(len(upper))
-    for chunk in frames_iter:
-        d = np.asarray(chunk[:, upper], float) - template[upper]
-        acc.add((d * d).sum(axis=2))
-    return float(acc.std().mean())
-
-
 def metrics(captured: np.ndarray, predicted: np.ndarray, template: np.ndarray, lips: np.ndarray,
             upper: np.ndarray, chunk_frames: int = CHUNK_FRAMES) -> VertexMetrics:
     """LVE, MVE and FDD of ``predicted`` against ``captured`` (each (frames, V, 3); module
