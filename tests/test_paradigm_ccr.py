@@ -273,3 +273,48 @@ def test_the_page_is_served_only_the_registered_types_modules(ccr_build, tmp_pat
             assert e.value.code == 404, bad
     finally:
         server.stop()
+
+
+def test_the_server_holds_a_ccr_page_to_the_plan_whatever_it_sends(ccr_build, tmp_path):
+    """A page that breaks the rules on purpose, through the online server's session logic: an
+    answer before the pair has played to its end, a score off the scale or not whole, a forged
+    pair of stimuli, a third play, the same answer twice, anything after the end. Each is refused
+    with its rule and nothing is recorded; the log holds the plan's answers only."""
+    from test_study_app_judged_rules import Page
+
+    from study_app.online.sessions import OnlineSettings, OnlineStudy
+
+    study = OnlineStudy(read_manifest(ccr_build / "bundle"), tmp_path / "logs",
+                        settings=OnlineSettings(watch_tolerance_s=10.0))
+    try:
+        [(_, code)] = study.store.new_tokens(1)
+        page = Page(study, code)
+        page.send("consent", data={"accepted": True})
+        page.send("instructions")
+        page.send("test_start", data={})
+        trials = [s for s in page.reply["steps"] if s["kind"] == "trial"]
+        assert len(trials) == 2 and all(s["type"] == "ccr" for s in trials)
+        first = trials[0]
+        answer = {"score": 1, "rt_ms": 900.0}
+        assert page.refused("ccr_rating", clip=first["clip"], phase="trial", data=answer).rule == "plan"  # unplayed
+        page.trial_clip(first)
+        for bad in ({"score": 4, "rt_ms": 900.0}, {"score": 1.5, "rt_ms": 900.0}, {"score": True, "rt_ms": 9.0}):
+            assert page.refused("ccr_rating", clip=first["clip"], phase="trial", data=bad).rule == "fields", bad
+        forged = {**answer, "stimulus_a": first["clip"], "stimulus_b": first["clip"]}
+        assert page.refused("ccr_rating", clip=first["clip"], phase="trial", data=forged).rule == "fields"
+        page.trial_clip(first)  # the second play max_plays allows
+        assert page.refused("clip_start", clip=first["clip"], phase="trial", media_time_us=0).rule == "plays"
+        page.send("ccr_rating", clip=first["clip"], phase="trial", data=answer)
+        assert page.refused("ccr_rating", clip=first["clip"], phase="trial", data=answer).rule == "plan"  # twice
+        page.trial_clip(trials[1])
+        page.send("ccr_rating", clip=trials[1]["clip"], phase="trial", data={"score": -3, "rt_ms": 400.0})
+        page.send("session_end", data={"reason": "completed"})
+        assert page.refused("ccr_rating", clip=trials[1]["clip"], phase="trial", data=answer).rule == "ended"
+        [path] = sorted((tmp_path / "logs" / code).glob("*.jsonl"))
+        rated = [r for r in read_log(path).records if r["event"] == "ccr_rating"]
+        assert [(r["data"]["score"], r["data"]["plays"]) for r in rated] == [(1, 2), (-3, 1)]
+        key = read_key(ccr_build / "key")
+        assert all((r["data"]["stimulus_a"], r["data"]["stimulus_b"]) == (key.pairs[r["clip"]].a,
+                                                                          key.pairs[r["clip"]].b) for r in rated)
+    finally:
+        study.close()
